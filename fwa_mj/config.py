@@ -1,0 +1,425 @@
+"""Scenario configuration: one frozen dataclass per section, units in the field names.
+
+Every field declares its range and meaning through :mod:`fwa_mj.schema`; the scenario loader
+(:mod:`fwa_mj.scenario`) builds these from YAML and nothing else constructs them from user input.
+Defaults are SPEC.md's (article Tables 1 and 2 where the article gives a value).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fwa_mj.schema import (
+    choice,
+    flag,
+    integer,
+    mapping,
+    num,
+    points,
+    section,
+    tagged,
+    tagged_list,
+    text,
+    vec,
+)
+
+# ------------------------------------------------------------------------------------ aircraft
+
+
+@dataclass(frozen=True)
+class AircraftConfig:
+    """Article Table 1 (SPEC §2)."""
+
+    mass_kg: float = num(0.6, "total mass m", "kg", lo=0, lo_open=True)
+    gravity_mps2: float = num(9.8, "gravitational acceleration g", "m/s^2", lo=0)
+    inertia_kgm2: tuple[float, float, float] = vec(
+        (0.015, 0.015, 0.030), "principal inertia (Ix, Iy, Iz) about the centre of mass", "kg m^2",
+        lo=0, lo_open=True, broadcast=False)
+    half_span_m: float = num(0.55, "one wing's span b", "m", lo=0, lo_open=True)
+    wing_area_m2: float = num(0.32, "total wing area S (both wings)", "m^2", lo=0, lo_open=True)
+    flap_frequency_hz: float = num(5.5, "flapping frequency f", "Hz", lo=0, lo_open=True)
+    air_density_kgpm3: float = num(1.225, "air density rho", "kg/m^3", lo=0)
+
+
+# ------------------------------------------------------------------------------------ initial
+
+
+@dataclass(frozen=True)
+class InitialConfig:
+    """Initial state of the aircraft (article §4.2 starts the spiral at (0, 1, 0))."""
+
+    position_m: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "p_W at t = 0", "m")
+    velocity_mps: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "v_W at t = 0", "m/s")
+    euler_deg: tuple[float, float, float] = vec(
+        (0.0, 0.0, 0.0), "(roll, pitch, yaw) at t = 0, Z-Y-X", "deg", lo=-360, hi=360)
+    body_rates_radps: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "omega_B at t = 0",
+                                                       "rad/s")
+
+
+# ---------------------------------------------------------------------------------- references
+
+
+@dataclass(frozen=True)
+class StepRef:
+    """Hold `start_m` until `time_s`, then `target_m` (article §4.1: z from 0 to 5 m)."""
+
+    start_m: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "position before the step", "m")
+    target_m: tuple[float, float, float] = vec((0.0, 0.0, 5.0), "position after the step", "m")
+    time_s: float = num(0.0, "time of the step", "s", lo=0)
+
+
+@dataclass(frozen=True)
+class HelixRef:
+    """x = cx + r cos(w t + phase), y = cy + r sin(w t + phase), z = cz + vz t (SPEC §8)."""
+
+    radius_m: float = num(1.0, "radius r", "m", lo=0, lo_open=True)
+    omega_radps: float = num(0.5, "angular rate w (negative turns clockwise)", "rad/s")
+    climb_mps: float = num(0.25, "vertical speed vz", "m/s")
+    center_m: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "centre at t = 0", "m")
+    phase_rad: float = num(0.0, "phase at t = 0", "rad")
+
+    def check(self) -> list[tuple[str, str]]:
+        if self.omega_radps == 0:
+            return [("omega_radps", "expected a non-zero rate, got 0 (use 'step' for a hover)")]
+        return []
+
+
+@dataclass(frozen=True)
+class LissajousRef:
+    """p = center + amplitude * sin(2 pi t / period + phase) per axis.
+
+    A circle: equal x/y amplitudes, equal periods, phases (pi/2, 0). A figure-8: the y period
+    half the x period. An axis with amplitude 0 stays at its centre.
+    """
+
+    amplitude_m: tuple[float, float, float] = vec((1.0, 1.0, 0.0), "amplitude per axis", "m")
+    period_s: tuple[float, float, float] = vec((12.0, 12.0, 12.0), "period per axis", "s",
+                                               lo=0, lo_open=True)
+    phase_rad: tuple[float, float, float] = vec((1.5707963267948966, 0.0, 0.0),
+                                                "phase per axis", "rad")
+    center_m: tuple[float, float, float] = vec((0.0, 0.0, 1.0), "centre", "m")
+
+
+@dataclass(frozen=True)
+class FigureEightRef:
+    """Lissajous special case: x = a sin(2 pi t / T), y = (a/2) sin(4 pi t / T) at height z."""
+
+    size_m: float = num(1.0, "half-width a of the figure-8", "m", lo=0, lo_open=True)
+    period_s: float = num(20.0, "time for one figure-8", "s", lo=0, lo_open=True)
+    center_m: tuple[float, float, float] = vec((0.0, 0.0, 1.0), "centre", "m")
+
+
+@dataclass(frozen=True)
+class WaypointsRef:
+    """Minimum-jerk segments between waypoints, at rest at each waypoint."""
+
+    points_m: tuple[tuple[float, float, float], ...] = points(
+        ((0.0, 0.0, 0.0), (0.0, 0.0, 1.0)), "waypoints, at least two", "m")
+    segment_s: float = num(4.0, "duration of each segment", "s", lo=0, lo_open=True)
+
+
+REFERENCES = {
+    "step": StepRef,
+    "helix": HelixRef,
+    "lissajous": LissajousRef,
+    "figure8": FigureEightRef,
+    "waypoints": WaypointsRef,
+}
+
+
+@dataclass(frozen=True)
+class AttitudeRefConfig:
+    """Attitude reference law (SPEC §5; the article does not say)."""
+
+    mode: str = choice("heading", "heading: yaw follows the reference's horizontal velocity; "
+                       "constant: fixed angles; coordinated_turn: heading plus bank "
+                       "atan(V psi' / g)", ("heading", "constant", "coordinated_turn"))
+    constant_deg: tuple[float, float, float] = vec(
+        (0.0, 0.0, 0.0), "(roll, pitch, yaw) for mode constant; roll/pitch for heading", "deg",
+        lo=-90, hi=90)
+    min_speed_mps: float = num(0.05, "below this horizontal speed the heading is held", "m/s",
+                               lo=0)
+
+
+# -------------------------------------------------------------------------------- disturbances
+
+
+@dataclass(frozen=True)
+class SinusoidDist:
+    """amplitude * sin(2 pi f t + phase) per axis (article Eq. 29: sin(pi t) is f = 0.5 Hz)."""
+
+    amplitude: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "amplitude per axis",
+                                                "m/s^2 (force) or rad/s^2 (torque)")
+    frequency_hz: tuple[float, float, float] = vec((0.5, 0.5, 0.5), "frequency per axis", "Hz",
+                                                   lo=0)
+    phase_rad: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "phase per axis", "rad")
+
+
+@dataclass(frozen=True)
+class ConstantDist:
+    """A constant value per axis."""
+
+    value: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "value per axis",
+                                            "m/s^2 (force) or rad/s^2 (torque)")
+
+
+@dataclass(frozen=True)
+class StepGustDist:
+    """`amplitude` from `onset_s` for `duration_s` (a rectangular gust), zero otherwise."""
+
+    amplitude: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "amplitude per axis",
+                                                "m/s^2 (force) or rad/s^2 (torque)")
+    onset_s: float = num(1.0, "start of the gust", "s", lo=0)
+    duration_s: float = num(1.0, "length of the gust", "s", lo=0, lo_open=True)
+
+
+DISTURBANCES = {"sinusoid": SinusoidDist, "constant": ConstantDist, "step_gust": StepGustDist}
+
+
+@dataclass(frozen=True)
+class DisturbanceConfig:
+    """Article Eq. 9/29: o1 (acceleration, m/s^2) and o2 (angular acceleration, rad/s^2)."""
+
+    force: tuple[object, ...] = tagged_list("terms of o1, summed", DISTURBANCES)
+    torque: tuple[object, ...] = tagged_list("terms of o2, summed (body frame)", DISTURBANCES)
+    force_frame: str = choice("world", "frame o1 acts in", ("world", "body"))
+
+
+@dataclass(frozen=True)
+class WindConfig:
+    """Wind field read by the MuJoCo plant's aerodynamics (world frame, m/s). Terms summed."""
+
+    terms: tuple[object, ...] = tagged_list("wind velocity terms (m/s)", DISTURBANCES)
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Zero-mean Gaussian sensor noise, one generator per channel from the run's seed."""
+
+    position_sigma_m: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "position noise sigma",
+                                                       "m", lo=0)
+    velocity_sigma_mps: tuple[float, float, float] = vec((0.0, 0.0, 0.0),
+                                                         "velocity noise sigma", "m/s", lo=0)
+    attitude_sigma_rad: tuple[float, float, float] = vec(
+        (0.0, 0.0, 0.0), "roll/pitch/yaw noise sigma", "rad", lo=0)
+    body_rate_sigma_radps: tuple[float, float, float] = vec((0.0, 0.0, 0.0),
+                                                            "body-rate noise sigma", "rad/s", lo=0)
+
+
+# ---------------------------------------------------------------------------------- actuators
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    """Actuator limits per body axis (both plants; SPEC §9 defaults)."""
+
+    force_N: tuple[float, float, float] = vec((15.0, 15.0, 15.0), "|F_B| limit per axis", "N",
+                                              lo=0, lo_open=True)
+    moment_Nm: tuple[float, float, float] = vec((0.5, 0.5, 0.5), "|M_B| limit per axis", "N m",
+                                                lo=0, lo_open=True)
+    lag_s: float = num(0.0, "first-order actuator lag time constant (0: none)", "s", lo=0)
+
+
+# ---------------------------------------------------------------------------------- plants
+
+
+@dataclass(frozen=True)
+class ReducedPlantConfig:
+    """The article's 6-DOF rigid body (SPEC §3)."""
+
+    substeps: int = integer(10, "RK4 sub-steps per control period", lo=1, hi=10000)
+
+
+@dataclass(frozen=True)
+class FlappingConfig:
+    """Flapping schedule phi_w(t) = amplitude sin(2 pi f t) + bias (f from aircraft)."""
+
+    amplitude_deg: float = num(30.0, "stroke amplitude A", "deg", lo=0, hi=80)
+    bias_deg: float = num(5.0, "stroke bias (dihedral) about the body x axis", "deg",
+                          lo=-45, hi=45)
+    pitch_down_deg: float = num(0.0, "wing pitch on the downstroke (flat)", "deg", lo=-90, hi=90)
+    pitch_up_deg: float = num(45.0, "wing pitch on the upstroke (feathered)", "deg",
+                              lo=-90, hi=90)
+    hold: bool = flag(False, "hold the wings at mid-stroke (no flapping)")
+
+
+@dataclass(frozen=True)
+class AeroConfig:
+    """Article Eqs. 4-7 aerodynamics on the MuJoCo plant (SPEC §9)."""
+
+    wings: bool = flag(True, "blade-element wing forces (Eq. 4)")
+    fuselage: bool = flag(True, "fuselage drag (Eq. 5)")
+    tail: bool = flag(True, "tail lift (Eq. 6)")
+    strips: int = integer(10, "spanwise blade-element strips per wing", lo=1, hi=200)
+    coefficients: str = choice("flat_plate", "C_L(alpha), C_D(alpha) set",
+                               ("flat_plate", "dickinson1999", "wang2004"))
+    backend: str = choice("auto", "aerodynamics kernel: numba if installed, else numpy",
+                          ("auto", "numba", "numpy"))
+
+
+@dataclass(frozen=True)
+class MujocoPlantConfig:
+    """The MJCF ornithopter (SPEC §9)."""
+
+    model: str = text("models/ornithopter.xml", "MJCF file, relative to the repository or "
+                      "scenario folder")
+    timestep_s: float = num(0.0005, "physics timestep", "s", lo=0, lo_open=True, hi=0.01)
+    integrator: str = choice("RK4", "MuJoCo integrator", ("Euler", "RK4", "implicit",
+                                                          "implicitfast"))
+    flapping: FlappingConfig = section(FlappingConfig, "wing schedule")
+    aero: AeroConfig = section(AeroConfig, "aerodynamics switches and settings")
+    wind: WindConfig = section(WindConfig, "wind field")
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    kind: str = choice("reduced", "which plant flies the scenario", ("reduced", "mujoco"))
+    limits: LimitsConfig = section(LimitsConfig, "actuator limits, both plants")
+    reduced: ReducedPlantConfig = section(ReducedPlantConfig, "reduced-plant settings")
+    mujoco: MujocoPlantConfig = section(MujocoPlantConfig, "MuJoCo-plant settings")
+
+
+# ------------------------------------------------------------------------------- controllers
+
+
+@dataclass(frozen=True)
+class LadrcConfig:
+    """Second-order LADRC per position channel (article §3.1, SPEC §4)."""
+
+    w0_radps: float = num(60.0, "observer bandwidth w0 (Table 2)", "rad/s", lo=0, lo_open=True)
+    wc_ratio: float = num(0.25, "controller bandwidth wc = wc_ratio * w0 (article §3.1.1)",
+                          lo=0, lo_open=True)
+    b0: float = num(1.0, "input gain b0 of y'' = f + b0 U", lo=0, lo_open=True)
+    td_r_mps2: float | None = num(None, "TD speed factor r; null derives it from the force "
+                                  "limits (half the authority left after gravity)", "m/s^2",
+                                  lo=0, lo_open=True, nullable=True)
+    td_h_s: float | None = num(None, "TD filter factor h; null means the control period", "s",
+                               lo=0, lo_open=True, nullable=True)
+    discretization: str = choice("euler", "LESO discretisation", ("euler", "zoh"))
+    force_mapping: str = choice("exact", "U -> F_B mapping: exact inverse or corrected "
+                                "article Eq. 14", ("exact", "small_angle"))
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """Δu-augmented condensed MPC for attitude (article §3.2, SPEC §6)."""
+
+    Np: int = integer(50, "prediction horizon (Table 2 swaps Np and N: see README)", lo=1,
+                      hi=500)
+    Nc: int = integer(10, "control horizon, <= Np", lo=1, hi=500)
+    Q: tuple[float, float, float] = vec((10.0, 10.0, 10.0), "output weights (Table 2)", lo=0)
+    R: tuple[float, float, float] = vec((10.0, 10.0, 10.0), "input-increment weights", lo=0,
+                                        lo_open=True)
+    S: tuple[float, float, float] = vec((20.0, 20.0, 20.0), "terminal output weights", lo=0)
+    du_max_Nm: tuple[float, float, float] = vec((0.1, 0.1, 0.1), "|du| limit per step", "N m",
+                                                lo=0, lo_open=True)
+    terminal_constraint: bool = flag(False, "impose y(t+Nc+1) = y_ref (article Eq. 28)")
+    discretization: str = choice("euler", "Ad = I + A ts (article Eq. 22) or exact ZOH",
+                                 ("euler", "zoh"))
+    relinearize_radps: float = num(0.02, "re-linearise (and refactor the QP) when the body "
+                                   "rates moved this far from the last linearisation point; "
+                                   "0 re-linearises every step", "rad/s", lo=0)
+    eps_abs: float = num(1e-5, "OSQP absolute tolerance (SPEC §11: <= 1e-5 for accurate moves)",
+                         lo=0, lo_open=True, hi=1)
+    eps_rel: float = num(1e-5, "OSQP relative tolerance", lo=0, hi=1)
+    max_iter: int = integer(4000, "OSQP iteration limit", lo=1, hi=10**7)
+    max_failures: int = integer(20, "consecutive QP failures that end the run as diverged",
+                                lo=1, hi=10**6)
+
+
+@dataclass(frozen=True)
+class PidConfig:
+    """Cascaded PID baseline (SPEC §7). Null gains are derived from the bandwidths below."""
+
+    position_bandwidth_radps: float = num(
+        15.0, "closed-loop bandwidth of the position loop (same class as LADRC's wc)", "rad/s",
+        lo=0, lo_open=True)
+    attitude_bandwidth_radps: float = num(40.0, "closed-loop bandwidth of the attitude loop",
+                                          "rad/s", lo=0, lo_open=True)
+    damping: float = num(1.0, "damping ratio of each loop", lo=0, lo_open=True)
+    integral_ratio: float = num(0.2, "integral corner as a fraction of the bandwidth", lo=0)
+    derivative_filter_s: float = num(0.0, "first-order filter on the measured-rate derivative "
+                                     "(0: none)", "s", lo=0)
+    velocity_feedforward: bool = flag(False, "add Kd * v_ref (the reference's analytic "
+                                      "velocity) to the derivative-on-measurement term; "
+                                      "LADRC-MPC gets no such signal")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    kind: str = choice("ladrc_mpc", "which controller flies", ("ladrc_mpc", "pid", "custom"))
+    ladrc: LadrcConfig = section(LadrcConfig, "LADRC position loop")
+    mpc: MpcConfig = section(MpcConfig, "MPC attitude loop")
+    pid: PidConfig = section(PidConfig, "PID baseline")
+    attitude_reference: AttitudeRefConfig = section(AttitudeRefConfig, "attitude reference law")
+    entry: str | None = text(None, "custom controller 'package.module:Class'", nullable=True)
+    params: dict[str, object] = mapping("custom controller parameters, passed as given")
+
+    def check(self) -> list[tuple[str, str]]:
+        out = []
+        if self.kind == "custom" and not self.entry:
+            out.append(("entry", "expected 'package.module:Class' for kind custom, got nothing"))
+        if self.mpc.Nc > self.mpc.Np:
+            out.append(("mpc.Nc", f"expected Nc <= Np = {self.mpc.Np}, got {self.mpc.Nc} (the "
+                        "control horizon cannot exceed the prediction horizon; article Table 2 "
+                        "prints the two swapped)"))
+        return out
+
+
+# ---------------------------------------------------------------------------------- run
+
+
+@dataclass(frozen=True)
+class DivergenceConfig:
+    """When a run is declared diverged (SPEC §10, issue: reliability)."""
+
+    max_tilt_deg: float = num(85.0, "roll or pitch magnitude bound", "deg", lo=0, lo_open=True,
+                              hi=180)
+    max_rate_radps: float = num(50.0, "body-rate magnitude bound", "rad/s", lo=0, lo_open=True)
+    persistence_s: float = num(0.2, "how long an attitude or rate bound must be exceeded "
+                               "(about a wingbeat)", "s", lo=0)
+    max_position_error_m: float = num(20.0, "position-error norm bound", "m", lo=0,
+                                      lo_open=True)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete, resolved scenario."""
+
+    name: str = text("scenario", "name used in output file names")
+    description: str = text("-", "one line saying what the scenario shows")
+    duration_s: float = num(10.0, "simulated time", "s", lo=0, lo_open=True, hi=1e6)
+    control_period_s: float = num(0.01, "control period ts (Table 2)", "s", lo=0, lo_open=True,
+                                  hi=1.0)
+    seed: int = integer(0, "seed of the run's random generators", lo=0, hi=2**63 - 1)
+    evaluation_start_s: float = num(2.0, "metrics window starts here (transient excluded)", "s",
+                                    lo=0)
+    aircraft: AircraftConfig = section(AircraftConfig, "article Table 1")
+    initial: InitialConfig = section(InitialConfig, "initial state")
+    reference: object = tagged(None, "position reference", REFERENCES)
+    disturbance: DisturbanceConfig = section(DisturbanceConfig, "o1 / o2 disturbances")
+    noise: NoiseConfig = section(NoiseConfig, "sensor noise")
+    plant: PlantConfig = section(PlantConfig, "plant choice and settings")
+    controller: ControllerConfig = section(ControllerConfig, "controller choice and settings")
+    divergence: DivergenceConfig = section(DivergenceConfig, "divergence bounds")
+
+    def check(self) -> list[tuple[str, str]]:
+        out: list[tuple[str, str]] = []
+        if self.reference is None:
+            out.append(("reference", "expected a reference section (kind: step, helix, "
+                        "lissajous, figure8 or waypoints), got nothing"))
+        if self.evaluation_start_s >= self.duration_s:
+            out.append(("evaluation_start_s", f"expected a value < duration_s = "
+                        f"{self.duration_s:g}, got {self.evaluation_start_s:g}"))
+        ts = self.control_period_s
+        n_ctrl = self.duration_s / ts
+        if abs(n_ctrl - round(n_ctrl)) > 1e-9 * max(1.0, n_ctrl):
+            out.append(("duration_s", f"expected a whole number of control periods "
+                        f"({ts:g} s), got {self.duration_s:g} s"))
+        dt = self.plant.mujoco.timestep_s
+        ratio = ts / dt
+        if self.plant.kind == "mujoco" and abs(ratio - round(ratio)) > 1e-9 * ratio:
+            out.append(("plant.mujoco.timestep_s", f"expected a timestep that divides "
+                        f"control_period_s = {ts:g} s a whole number of times, got {dt:g} s "
+                        f"(ratio {ratio:.6g})"))
+        return out

@@ -1,0 +1,216 @@
+"""Strict scenario loading: YAML file -> validated, frozen :class:`~fwa_mj.config.Scenario`.
+
+Safe YAML only; aliases, duplicate keys and tags are refused; unknown keys are refused with the
+nearest valid key suggested; every number must be finite and in range; cross-field checks
+(Nc <= Np, each LADRC channel's discrete closed loop stable, a whole number of plant sub-steps)
+run after the fields. Every problem in a file is reported at once, each naming the file, the key
+path, what was expected and what was found.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from fwa_mj.config import Scenario
+from fwa_mj.schema import ConfigError, Issue, build
+
+__all__ = ["load_scenario", "scenario_from_dict", "scenario_to_dict", "ConfigError",
+           "MAX_FILE_BYTES", "resolve_model_path", "REPO_ROOT", "SCENARIO_DIR",
+           "find_scenario"]
+
+MAX_FILE_BYTES = 1_000_000
+REPO_ROOT = Path(__file__).resolve().parent.parent
+SCENARIO_DIR = REPO_ROOT / "scenarios"
+HEADLINE = "paper_spiral_disturbed"
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that refuses aliases (alias bombs) and duplicate keys."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:  # type: ignore[override]
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise yaml.constructor.ConstructorError(
+                None, None, "aliases (*name) are not allowed in scenario files",
+                event.start_mark)
+        return super().compose_node(parent, index)
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, Any] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    "while reading a mapping", node.start_mark,
+                    f"duplicate key {key!r} (first at line {seen[key].line + 1})",
+                    key_node.start_mark)
+            seen[key] = key_node.start_mark
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml_error(source: str, exc: yaml.YAMLError) -> ConfigError:
+    mark = getattr(exc, "problem_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    problem = getattr(exc, "problem", None) or str(exc)
+    context = getattr(exc, "context", None)
+    text = f"{where}{problem}" + (f" ({context})" if context else "")
+    if "could not determine a constructor" in text:
+        text += ": YAML tags are not allowed in scenario files"
+    return ConfigError(source, [Issue("", f"not valid scenario YAML: {text}")])
+
+
+def read_yaml(path: Path) -> Any:
+    """Parse a scenario file strictly, raising ConfigError with the file named."""
+    source = str(path)
+    if not path.exists():
+        raise ConfigError(source, [Issue("", "no such file")])
+    if not path.is_file():
+        raise ConfigError(source, [Issue("", "not a file")])
+    size = path.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise ConfigError(source, [Issue("", f"file is {size} bytes; scenario files are "
+                                             f"limited to {MAX_FILE_BYTES} bytes")])
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(source, [Issue("", f"cannot read the file: {exc}")]) from exc
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - strict SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise _yaml_error(source, exc) from exc
+    if data is None:
+        raise ConfigError(source, [Issue("", "the file is empty: expected a mapping of "
+                                             "scenario keys")])
+    if not isinstance(data, Mapping):
+        raise ConfigError(source, [Issue("", f"expected a mapping of scenario keys at the top "
+                                             f"level, got a {type(data).__name__}")])
+    return data
+
+
+def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
+    keys = dotted.split(".")
+    node = data
+    for k in keys[:-1]:
+        nxt = node.get(k)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            node[k] = nxt
+        node = nxt
+    node[keys[-1]] = value
+
+
+def resolve_model_path(model: str, scenario_dir: Path | None) -> Path:
+    """A model path as written in a scenario: absolute, or relative to the scenario's folder,
+    or relative to the repository (where `models/` lives)."""
+    p = Path(model)
+    if p.is_absolute():
+        return p
+    candidates = ([scenario_dir / p] if scenario_dir is not None else []) + [REPO_ROOT / p]
+    for c in candidates:
+        if c.exists():
+            return c
+    return candidates[-1]
+
+
+def _cross_checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
+    issues: list[Issue] = []
+    ctrl = sc.controller
+    if ctrl.kind == "ladrc_mpc":
+        from fwa_mj.control.ladrc import closed_loop_spectral_radius
+
+        lc = ctrl.ladrc
+        wc = lc.wc_ratio * lc.w0_radps
+        ts = sc.control_period_s
+        rho = closed_loop_spectral_radius(lc.w0_radps, wc, lc.b0, ts, lc.discretization,
+                                         td_h=lc.td_h_s)
+        if not rho < 1.0:
+            issues.append(Issue("controller.ladrc.w0_radps", (
+                f"expected a nominal discrete closed loop with spectral radius < 1, got "
+                f"{rho:.3f} at w0 = {lc.w0_radps:g} rad/s, wc = {wc:g} rad/s, ts = {ts:g} s "
+                f"({lc.discretization} LESO): lower w0 or wc_ratio, or shorten "
+                f"control_period_s")))
+    if sc.plant.kind == "mujoco":
+        path = resolve_model_path(sc.plant.mujoco.model, scenario_dir)
+        if not path.is_file():
+            issues.append(Issue("plant.mujoco.model", f"expected an MJCF file, got {str(path)!r}"
+                                                      f" which does not exist"))
+    return issues
+
+
+def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",
+                       overrides: Mapping[str, Any] | None = None,
+                       scenario_dir: Path | None = None) -> Scenario:
+    """Validate a parsed mapping (plus dotted-key overrides) into a Scenario."""
+    raw = copy.deepcopy(dict(data))
+    if "name" not in raw and source not in ("<scenario>",):
+        raw["name"] = Path(source).stem
+    for key, value in (overrides or {}).items():
+        _set_dotted(raw, key, value)
+    sc, issues = build(Scenario, raw)
+    if sc is not None:
+        issues = _cross_checks(sc, scenario_dir)
+    if issues:
+        raise ConfigError(source, issues)
+    assert sc is not None
+    return sc
+
+
+def find_scenario(name_or_path: str | Path | None) -> Path:
+    """A scenario argument as a path: an existing file, or a shipped scenario's name."""
+    if name_or_path is None:
+        return SCENARIO_DIR / f"{HEADLINE}.yaml"
+    p = Path(name_or_path)
+    if p.exists() or p.suffix in (".yaml", ".yml"):
+        return p
+    shipped = SCENARIO_DIR / f"{name_or_path}.yaml"
+    return shipped if shipped.exists() else p
+
+
+def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Load and validate a scenario file; raises ConfigError listing every problem.
+
+    overrides: dotted keys set before validation, e.g. ``{"plant.kind": "mujoco", "seed": 3}``.
+    """
+    p = Path(path)
+    data = read_yaml(p)
+    return scenario_from_dict(data, str(p), overrides, scenario_dir=p.resolve().parent)
+
+
+def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
+    """A plain, YAML/JSON-serialisable dict of the resolved scenario (tagged sections keep
+    their `kind`)."""
+
+    def conv(obj: Any) -> Any:
+        if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+            out: dict[str, Any] = {}
+            from fwa_mj.config import DISTURBANCES, REFERENCES
+
+            for table in (REFERENCES, DISTURBANCES):
+                for kind, cls in table.items():
+                    if type(obj) is cls:
+                        out["kind"] = kind
+            for f in dataclasses.fields(obj):
+                out[f.name] = conv(getattr(obj, f.name))
+            return out
+        if isinstance(obj, (list, tuple)):
+            return [conv(v) for v in obj]
+        if isinstance(obj, dict):
+            return {k: conv(v) for k, v in obj.items()}
+        return obj
+
+    result: dict[str, Any] = conv(sc)
+    return result
+
+
+def scenario_hash(sc: Scenario) -> str:
+    """sha256 of the resolved scenario's canonical JSON."""
+    blob = json.dumps(scenario_to_dict(sc), sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()

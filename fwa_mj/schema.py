@@ -1,0 +1,412 @@
+"""Declarative, strict field specifications for the scenario dataclasses.
+
+Each config dataclass field carries a :class:`Spec` in its metadata: the value's kind, its range,
+its unit and a one-line description. One generic builder (:func:`build`) turns a YAML mapping into
+the frozen dataclass, checking every key and value and collecting *all* errors with their key path,
+so a user sees every problem in a file at once. The README's scenario reference is generated from
+the same specs (:func:`describe`), so the docs cannot drift from the code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = [
+    "Spec",
+    "ConfigError",
+    "Issue",
+    "num",
+    "integer",
+    "vec",
+    "flag",
+    "points",
+    "choice",
+    "text",
+    "section",
+    "tagged",
+    "tagged_list",
+    "mapping",
+    "build",
+    "describe",
+]
+
+
+@dataclass(frozen=True)
+class Issue:
+    """One problem in a scenario: where (key path) and what."""
+
+    path: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.message}" if self.path else self.message
+
+
+class ConfigError(ValueError):
+    """All problems found in one scenario file, reported together."""
+
+    def __init__(self, source: str, issues: Sequence[Issue]):
+        self.source = source
+        self.issues = list(issues)
+        lines = [f"{source}: {issue}" for issue in self.issues]
+        super().__init__("\n".join(lines))
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What one field accepts.
+
+    kind: 'float', 'int', 'vec', 'bool', 'choice', 'str', 'section', 'tagged', 'tagged_list',
+    'mapping'. lo/hi bound numbers (and every vector element); lo_open/hi_open make the bound
+    strict. nullable admits YAML null (meaning "derive it", documented per field).
+    """
+
+    kind: str
+    doc: str = ""
+    unit: str = ""
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    size: int | None = None
+    broadcast: bool = False
+    options: tuple[str, ...] = ()
+    nullable: bool = False
+    cls: Any = None
+    variants: Mapping[str, Any] | None = None
+
+
+def _f(default: Any, spec: Spec) -> Any:
+    if isinstance(default, (list, dict)):
+        raise TypeError("mutable defaults are not allowed: use tuples")
+    return field(default=default, metadata={"spec": spec})
+
+
+def num(default: float | None, doc: str, unit: str = "", *, lo: float | None = None,
+        hi: float | None = None, lo_open: bool = False, hi_open: bool = False,
+        nullable: bool = False) -> Any:
+    """A finite real number."""
+    return _f(default, Spec("float", doc, unit, lo, hi, lo_open, hi_open, nullable=nullable))
+
+
+def integer(default: int | None, doc: str, unit: str = "", *, lo: int | None = None,
+            hi: int | None = None, nullable: bool = False) -> Any:
+    """A whole number (10.0 is refused: a horizon is a count)."""
+    return _f(default, Spec("int", doc, unit, lo, hi, nullable=nullable))
+
+
+def vec(default: tuple[float, ...] | None, doc: str, unit: str = "", *, size: int = 3,
+        lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+        broadcast: bool = True, nullable: bool = False) -> Any:
+    """A fixed-size vector of finite numbers; a single number is broadcast when allowed."""
+    return _f(default, Spec("vec", doc, unit, lo, hi, lo_open, size=size, broadcast=broadcast,
+                            nullable=nullable))
+
+
+def points(default: tuple[tuple[float, ...], ...], doc: str, unit: str = "", *,
+           size: int = 3, min_count: int = 2) -> Any:
+    """A list of at least `min_count` vectors of `size` finite numbers (waypoints)."""
+    return _f(default, Spec("points", doc, unit, lo=float(min_count), size=size))
+
+
+def flag(default: bool, doc: str) -> Any:
+    """true or false (YAML booleans only; 'yes' strings and 0/1 are refused)."""
+    return _f(default, Spec("bool", doc))
+
+
+def choice(default: str, doc: str, options: Sequence[str]) -> Any:
+    """One of a fixed set of names."""
+    return _f(default, Spec("choice", doc, options=tuple(options)))
+
+
+def text(default: str | None, doc: str, *, nullable: bool = False) -> Any:
+    """Free text (names, entry points)."""
+    return _f(default, Spec("str", doc, nullable=nullable))
+
+
+def section(cls: Any, doc: str) -> Any:
+    """A nested config section; omitted means all its defaults."""
+    return field(default_factory=cls, metadata={"spec": Spec("section", doc, cls=cls)})
+
+
+def tagged(default_factory: Callable[[], Any] | None, doc: str, variants: Mapping[str, Any],
+           *, nullable: bool = False) -> Any:
+    """A section whose `kind:` key selects one of several dataclasses."""
+    spec = Spec("tagged", doc, variants=dict(variants), nullable=nullable)
+    if default_factory is None:
+        return field(default=None, metadata={"spec": spec})
+    return field(default_factory=default_factory, metadata={"spec": spec})
+
+
+def tagged_list(doc: str, variants: Mapping[str, Any]) -> Any:
+    """A list of tagged sections (summed, e.g. disturbance terms)."""
+    return field(default=(), metadata={"spec": Spec("tagged_list", doc, variants=dict(variants))})
+
+
+def mapping(doc: str) -> Any:
+    """A free-form mapping passed through (a custom controller's own parameters)."""
+    return field(default_factory=dict, metadata={"spec": Spec("mapping", doc)})
+
+
+# --------------------------------------------------------------------------------------------
+# building
+
+
+def _join(path: str, key: str | int) -> str:
+    if isinstance(key, int):
+        return f"{path}[{key}]"
+    return f"{path}.{key}" if path else key
+
+
+def _typename(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"the boolean {str(value).lower()}"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, float):
+        if math.isnan(value):
+            return ".nan"
+        if math.isinf(value):
+            return ".inf" if value > 0 else "-.inf"
+        return repr(value)
+    if isinstance(value, int):
+        return repr(value)
+    if isinstance(value, Mapping):
+        return "a mapping"
+    if isinstance(value, (list, tuple)):
+        return f"a list of {len(value)}"
+    return type(value).__name__
+
+
+def _as_number(value: Any) -> float | None:
+    """A YAML number, or a string YAML 1.1 failed to read as one ('1e-3' without a dot)."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, (int, float)):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            parsed = float(value.strip())
+        except ValueError:
+            return None
+        return parsed  # 'nan'/'inf' spellings come back non-finite and are refused later
+    return None
+
+
+def _range_text(spec: Spec) -> str:
+    parts = []
+    if spec.lo is not None:
+        parts.append(f"{'>' if spec.lo_open else '>='} {spec.lo:g}")
+    if spec.hi is not None:
+        parts.append(f"{'<' if spec.hi_open else '<='} {spec.hi:g}")
+    return " and ".join(parts)
+
+
+def _check_range(x: float, spec: Spec) -> bool:
+    if spec.lo is not None and (x <= spec.lo if spec.lo_open else x < spec.lo):
+        return False
+    return not (spec.hi is not None and (x >= spec.hi if spec.hi_open else x > spec.hi))
+
+
+def _number(value: Any, spec: Spec, path: str, issues: list[Issue], what: str) -> float | None:
+    x = _as_number(value)
+    rng = _range_text(spec)
+    expected = f"expected {what}" + (f" {rng}" if rng else "") + (
+        f" ({spec.unit})" if spec.unit else "")
+    if x is None:
+        issues.append(Issue(path, f"{expected}, got {_typename(value)}"))
+        return None
+    if not math.isfinite(x):
+        issues.append(Issue(path, f"{expected}, got {_typename(x)}"))
+        return None
+    if not _check_range(x, spec):
+        issues.append(Issue(path, f"{expected}, got {x:g}"))
+        return None
+    return x
+
+
+def _value(value: Any, spec: Spec, path: str, issues: list[Issue]) -> Any:
+    if value is None:
+        if spec.nullable:
+            return None
+        issues.append(Issue(path, "expected a value, got null"))
+        return None
+    kind = spec.kind
+    if kind == "float":
+        return _number(value, spec, path, issues, "a finite number")
+    if kind == "int":
+        x = _number(value, spec, path, issues, "a whole number")
+        if x is None:
+            return None
+        if isinstance(value, float) or (isinstance(value, str) and not value.strip().lstrip(
+                "+-").isdigit()) or x != int(x):
+            issues.append(Issue(path, f"expected a whole number, got {_typename(value)}"))
+            return None
+        return int(x)
+    if kind == "vec":
+        size = spec.size or 3
+        if not isinstance(value, (list, tuple)):
+            if spec.broadcast and _as_number(value) is not None:
+                x = _number(value, spec, path, issues, "a finite number")
+                return None if x is None else (x,) * size
+            issues.append(Issue(path, f"expected a list of {size} finite numbers"
+                                      f"{' or one number' if spec.broadcast else ''}, "
+                                      f"got {_typename(value)}"))
+            return None
+        if len(value) != size:
+            issues.append(Issue(path, f"expected a list of {size} numbers, got {len(value)}"))
+            return None
+        out = [_number(v, spec, _join(path, i), issues, "a finite number")
+               for i, v in enumerate(value)]
+        return None if any(v is None for v in out) else tuple(out)
+    if kind == "points":
+        n_min = int(spec.lo or 0)
+        if not isinstance(value, (list, tuple)) or len(value) < n_min:
+            issues.append(Issue(path, f"expected a list of at least {n_min} points, got "
+                                      f"{_typename(value)}"))
+            return None
+        elem = Spec("vec", size=spec.size, broadcast=False)
+        pts = [_value(v, elem, _join(path, i), issues) for i, v in enumerate(value)]
+        return None if any(p is None for p in pts) else tuple(pts)
+    if kind == "bool":
+        if not isinstance(value, bool):
+            issues.append(Issue(path, f"expected true or false, got {_typename(value)}"))
+            return None
+        return value
+    if kind == "choice":
+        if not isinstance(value, str) or value not in spec.options:
+            hint = _suggest(str(value), spec.options)
+            issues.append(Issue(path, f"expected one of {', '.join(spec.options)}, got "
+                                      f"{_typename(value)}{hint}"))
+            return None
+        return value
+    if kind == "str":
+        if not isinstance(value, str) or not value.strip():
+            issues.append(Issue(path, f"expected a non-empty string, got {_typename(value)}"))
+            return None
+        return value
+    if kind == "mapping":
+        if not isinstance(value, Mapping):
+            issues.append(Issue(path, f"expected a mapping, got {_typename(value)}"))
+            return None
+        return dict(value)
+    if kind == "section":
+        return _build(spec.cls, value, path, issues)
+    if kind == "tagged":
+        return _tagged(value, spec, path, issues)
+    if kind == "tagged_list":
+        items = value if isinstance(value, (list, tuple)) else None
+        if items is None:
+            if isinstance(value, Mapping):
+                items = [value]  # a single term may be written without the list
+            else:
+                issues.append(Issue(path, f"expected a list of sections, got {_typename(value)}"))
+                return None
+        built = [_tagged(v, spec, _join(path, i), issues) for i, v in enumerate(items)]
+        return None if any(b is None for b in built) else tuple(built)
+    raise AssertionError(f"unknown spec kind {kind}")
+
+
+def _suggest(word: str, options: Sequence[str]) -> str:
+    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _tagged(value: Any, spec: Spec, path: str, issues: list[Issue]) -> Any:
+    variants = spec.variants or {}
+    if not isinstance(value, Mapping):
+        issues.append(Issue(path, f"expected a mapping with a 'kind' key, got {_typename(value)}"))
+        return None
+    kind = value.get("kind")
+    if not isinstance(kind, str) or kind not in variants:
+        found = "nothing" if kind is None else _typename(kind)
+        hint = _suggest(str(kind), list(variants))
+        issues.append(Issue(_join(path, "kind"),
+                            f"expected one of {', '.join(variants)}, got {found}{hint}"))
+        return None
+    rest = {k: v for k, v in value.items() if k != "kind"}
+    return _build(variants[kind], rest, path, issues, extra_keys=("kind",))
+
+
+def _build(cls: Any, data: Any, path: str, issues: list[Issue],
+           extra_keys: Sequence[str] = ()) -> Any:
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        issues.append(Issue(path, f"expected a mapping, got {_typename(data)}"))
+        return None
+    fields = {f.name: f for f in dataclasses.fields(cls) if "spec" in f.metadata}
+    for key in data:
+        if not isinstance(key, str):
+            issues.append(Issue(_join(path, str(key)), "keys must be strings"))
+        elif key not in fields:
+            hint = _suggest(key, list(fields) + list(extra_keys))
+            issues.append(Issue(_join(path, key), f"unknown key{hint}; valid keys: "
+                                                  f"{', '.join(fields)}"))
+    kwargs: dict[str, Any] = {}
+    ok = True
+    for name, f in fields.items():
+        if name not in data:
+            continue
+        n_before = len(issues)
+        v = _value(data[name], f.metadata["spec"], _join(path, name), issues)
+        if len(issues) > n_before:
+            ok = False
+        else:
+            kwargs[name] = v
+    if not ok:
+        return None
+    try:
+        obj = cls(**kwargs)
+    except (ValueError, TypeError) as exc:  # a class-level cross-field check
+        issues.append(Issue(path, str(exc)))
+        return None
+    check = getattr(obj, "check", None)
+    if check is not None:
+        for sub, message in check():
+            issues.append(Issue(_join(path, sub) if sub else path, message))
+    return obj
+
+
+def build(cls: Any, data: Any, path: str = "") -> tuple[Any, list[Issue]]:
+    """Build `cls` from `data`, returning the object (None on error) and every issue found."""
+    issues: list[Issue] = []
+    obj = _build(cls, data, path, issues)
+    return (obj if not issues else None), issues
+
+
+def describe(cls: Any, prefix: str = "") -> list[tuple[str, str, str, str]]:
+    """Rows (key path, default, unit/range, description) for the docs, recursively."""
+    rows: list[tuple[str, str, str, str]] = []
+    for f in dataclasses.fields(cls):
+        spec: Spec | None = f.metadata.get("spec")
+        if spec is None:
+            continue
+        key = _join(prefix, f.name)
+        if spec.kind == "section":
+            rows.append((key, "", "section", spec.doc))
+            rows.extend(describe(spec.cls, key))
+            continue
+        if spec.kind in ("tagged", "tagged_list"):
+            rows.append((key, "", "section, `kind:` " + " / ".join(spec.variants or {}),
+                         spec.doc))
+            for name, vcls in (spec.variants or {}).items():
+                sub = f"{key}[kind={name}]" if spec.kind == "tagged" else f"{key}[].{name}"
+                rows.extend(describe(vcls, sub))
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else "{}"
+        unit = spec.unit
+        rng = _range_text(spec)
+        if spec.kind == "choice":
+            unit = " / ".join(spec.options)
+        elif rng:
+            unit = f"{unit}, {rng}" if unit else rng
+        rows.append((key, "null" if default is None else str(default), unit, spec.doc))
+    return rows
