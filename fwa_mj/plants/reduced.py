@@ -1,0 +1,210 @@
+"""The article's reduced 6-DOF rigid-body plant (SPEC §3; article Eqs. 1-3, 9-11).
+
+    m p_W'' = R_WB F_B - m g e_z + m o1          (o1 in W, or in B when configured)
+    I omega_B' = M_B - omega_B x (I omega_B) + I o2
+
+State x = [p_W (3), v_W (3), q_WB (4, wxyz), omega_B (3)], integrated with classical RK4 at
+`substeps` sub-steps per control period, inputs held (zero-order hold) over the period. The
+disturbances are evaluated at each RK4 stage time, so a sinusoidal o1 is integrated to RK4
+accuracy, not sampled. The attitude is a unit quaternion, renormalised after each sub-step: the
+article's Euler kinematics (Eq. 8) are singular at pitch ±90°, which a tumbling body reaches.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fwa_mj._jit import jit
+from fwa_mj.config import AircraftConfig, LimitsConfig
+from fwa_mj.plants.base import PlantState
+
+Array = NDArray[np.float64]
+
+#: o(t_array) -> (o1 (n, 3) m/s^2, o2 (n, 3) rad/s^2), vectorised over times
+DisturbanceFn = Callable[[Array], tuple[Array, Array]]
+
+
+@jit
+def _deriv(x: Array, F_B: Array, M_B: Array, o1: Array, o2: Array, o1_body: bool, m: float,
+           g: float, Ix: float, Iy: float, Iz: float, out: Array) -> None:
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    p, q, r = x[10], x[11], x[12]
+    # R_WB from the quaternion (need not be exactly unit inside an RK4 stage: normalise)
+    n2 = qw * qw + qx * qx + qy * qy + qz * qz
+    s = 2.0 / n2
+    r00 = 1 - s * (qy * qy + qz * qz)
+    r01 = s * (qx * qy - qw * qz)
+    r02 = s * (qx * qz + qw * qy)
+    r10 = s * (qx * qy + qw * qz)
+    r11 = 1 - s * (qx * qx + qz * qz)
+    r12 = s * (qy * qz - qw * qx)
+    r20 = s * (qx * qz - qw * qy)
+    r21 = s * (qy * qz + qw * qx)
+    r22 = 1 - s * (qx * qx + qy * qy)
+    fx, fy, fz = F_B[0] / m, F_B[1] / m, F_B[2] / m
+    if o1_body:
+        fx += o1[0]
+        fy += o1[1]
+        fz += o1[2]
+    ax = r00 * fx + r01 * fy + r02 * fz
+    ay = r10 * fx + r11 * fy + r12 * fz
+    az = r20 * fx + r21 * fy + r22 * fz - g
+    if not o1_body:
+        ax += o1[0]
+        ay += o1[1]
+        az += o1[2]
+    out[0] = x[3]
+    out[1] = x[4]
+    out[2] = x[5]
+    out[3] = ax
+    out[4] = ay
+    out[5] = az
+    # q' = 0.5 q ⊗ (0, omega_B)
+    out[6] = 0.5 * (-qx * p - qy * q - qz * r)
+    out[7] = 0.5 * (qw * p + qy * r - qz * q)
+    out[8] = 0.5 * (qw * q - qx * r + qz * p)
+    out[9] = 0.5 * (qw * r + qx * q - qy * p)
+    # Euler's equations, principal axes (article Eq. 9/11 rotational rows)
+    out[10] = (M_B[0] - (Iz - Iy) * q * r) / Ix + o2[0]
+    out[11] = (M_B[1] - (Ix - Iz) * r * p) / Iy + o2[1]
+    out[12] = (M_B[2] - (Iy - Ix) * p * q) / Iz + o2[2]
+
+
+@jit
+def rk4_substeps(x: Array, F_B: Array, M_B: Array, o1: Array, o2: Array, o1_body: bool,
+                 m: float, g: float, Ix: float, Iy: float, Iz: float, h: float,
+                 n: int) -> None:
+    """Advance x (13,) in place by n RK4 steps of h with inputs held.
+
+    o1, o2: (2 n + 1, 3) disturbances at the half-step times t0 + k h / 2.
+    """
+    k1 = np.empty(13)
+    k2 = np.empty(13)
+    k3 = np.empty(13)
+    k4 = np.empty(13)
+    xt = np.empty(13)
+    for i in range(n):
+        j = 2 * i
+        _deriv(x, F_B, M_B, o1[j], o2[j], o1_body, m, g, Ix, Iy, Iz, k1)
+        for c in range(13):
+            xt[c] = x[c] + 0.5 * h * k1[c]
+        _deriv(xt, F_B, M_B, o1[j + 1], o2[j + 1], o1_body, m, g, Ix, Iy, Iz, k2)
+        for c in range(13):
+            xt[c] = x[c] + 0.5 * h * k2[c]
+        _deriv(xt, F_B, M_B, o1[j + 1], o2[j + 1], o1_body, m, g, Ix, Iy, Iz, k3)
+        for c in range(13):
+            xt[c] = x[c] + h * k3[c]
+        _deriv(xt, F_B, M_B, o1[j + 2], o2[j + 2], o1_body, m, g, Ix, Iy, Iz, k4)
+        for c in range(13):
+            x[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
+        nq = np.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+        for c in range(6, 10):
+            x[c] /= nq
+
+
+class ReducedPlant:
+    """The article's rigid-body model as a :class:`~fwa_mj.plants.base.Plant`.
+
+    Actuator limits clip the commanded wrench per body axis (so saturation shows here too);
+    an optional first-order lag (LimitsConfig.lag_s) filters it, discretised exactly per
+    sub-step. disturbance(t_array) gives o1 (frame per `o1_body`) and o2 (body frame).
+    """
+
+    def __init__(self, aircraft: AircraftConfig, limits: LimitsConfig, control_period_s: float,
+                 substeps: int = 10, disturbance: DisturbanceFn | None = None,
+                 o1_body: bool = False):
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        if not control_period_s > 0:
+            raise ValueError(f"control_period_s must be > 0, got {control_period_s}")
+        self.control_period_s = float(control_period_s)
+        self.substeps = int(substeps)
+        self._m = aircraft.mass_kg
+        self._g = aircraft.gravity_mps2
+        self._I = tuple(float(v) for v in aircraft.inertia_kgm2)
+        self._F_lim = np.asarray(limits.force_N, dtype=float)
+        self._M_lim = np.asarray(limits.moment_Nm, dtype=float)
+        self._lag_s = float(limits.lag_s)
+        self._disturbance = disturbance
+        self._o1_body = bool(o1_body)
+        h = self.control_period_s / self.substeps
+        self._h = h
+        self._stage_offsets = np.arange(2 * self.substeps + 1) * (h / 2.0)
+        self._zeros = np.zeros((2 * self.substeps + 1, 3))
+        self._chunk: tuple[Array, Array] | None = None
+        self._chunk_t0 = 0.0
+        self._x = np.zeros(13)
+        self._x[6] = 1.0
+        self._F_act = np.zeros(3)
+        self._M_act = np.zeros(3)
+        self._F_avg = np.zeros(3)
+        self._M_avg = np.zeros(3)
+
+    def reset(self, state: PlantState) -> None:
+        self._x[0:3] = state.p_W
+        self._x[3:6] = state.v_W
+        self._x[6:10] = state.q_WB / np.linalg.norm(state.q_WB)
+        self._x[10:13] = state.omega_B
+        self._F_act[:] = 0.0
+        self._M_act[:] = 0.0
+        self._F_avg = np.zeros(3)
+        self._M_avg = np.zeros(3)
+
+    def step(self, t: float, F_B: Array, M_B: Array) -> None:
+        F_cmd = np.clip(F_B, -self._F_lim, self._F_lim)
+        M_cmd = np.clip(M_B, -self._M_lim, self._M_lim)
+        if self._disturbance is not None:
+            o1, o2 = self._disturbance_at(t)
+        else:
+            o1 = o2 = self._zeros
+        m, g, (Ix, Iy, Iz) = self._m, self._g, self._I
+        if self._lag_s <= 0.0:
+            self._F_act[:] = F_cmd
+            self._M_act[:] = M_cmd
+            rk4_substeps(self._x, F_cmd, M_cmd, o1, o2, self._o1_body, m, g, Ix, Iy, Iz,
+                         self._h, self.substeps)
+            return
+        # First-order lag, exact per sub-step; the wrench is held within each sub-step.
+        a = float(np.exp(-self._h / self._lag_s))
+        F_sum = np.zeros(3)
+        M_sum = np.zeros(3)
+        for i in range(self.substeps):
+            self._F_act[:] = a * self._F_act + (1 - a) * F_cmd
+            self._M_act[:] = a * self._M_act + (1 - a) * M_cmd
+            rk4_substeps(self._x, self._F_act, self._M_act, o1[2 * i:2 * i + 3],
+                         o2[2 * i:2 * i + 3], self._o1_body, m, g, Ix, Iy, Iz, self._h, 1)
+            F_sum += self._F_act
+            M_sum += self._M_act
+        self._F_avg = F_sum / self.substeps
+        self._M_avg = M_sum / self.substeps
+
+    _CHUNK = 200  # control periods of disturbance evaluated at once (one numpy call each)
+
+    def _disturbance_at(self, t: float) -> tuple[Array, Array]:
+        """o1, o2 at this period's 2 n + 1 RK4 stage times, from a table filled in chunks."""
+        ts, n2 = self.control_period_s, 2 * self.substeps
+        j = round((t - self._chunk_t0) / ts) if self._chunk is not None else -1
+        if not 0 <= j < self._CHUNK or abs(t - self._chunk_t0 - j * ts) > 1e-9 * ts:
+            assert self._disturbance is not None
+            self._chunk_t0, j = t, 0
+            grid = t + np.arange(self._CHUNK * n2 + 1, dtype=np.float64) * (self._h / 2.0)
+            self._chunk = self._disturbance(grid)
+        o1, o2 = self._chunk  # type: ignore[misc]  # filled above
+        return o1[j * n2:j * n2 + n2 + 1], o2[j * n2:j * n2 + n2 + 1]
+
+    def state(self) -> PlantState:
+        x = self._x
+        return PlantState(x[0:3].copy(), x[3:6].copy(), x[6:10].copy(), x[10:13].copy())
+
+    def applied(self) -> tuple[Array, Array]:
+        if self._lag_s > 0.0:
+            return self._F_avg.copy(), self._M_avg.copy()
+        return self._F_act.copy(), self._M_act.copy()
+
+    def warnings(self) -> str | None:
+        if not np.all(np.isfinite(self._x)):
+            return "non-finite state"
+        return None
