@@ -1,0 +1,53 @@
+"""Attitude reference law (SPEC §5; the article does not say how it picks its Euler references).
+
+heading: yaw follows the heading of the reference's horizontal velocity, held while that speed
+is below `min_speed_mps`, unwrapped next to the current yaw; roll and pitch from
+`constant_deg` (zero by default). constant: all three from `constant_deg`.
+coordinated_turn: heading plus the bank of a coordinated turn, phi = atan(V psi' / g).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fwa_mj.config import AttitudeRefConfig
+from fwa_mj.control.base import Reference
+from fwa_mj.rotations import unwrap_near
+
+Array = NDArray[np.float64]
+
+
+class AttitudeReference:
+    """Euler-angle reference (roll, pitch, yaw) in rad from the position reference."""
+
+    def __init__(self, cfg: AttitudeRefConfig, gravity_mps2: float):
+        self._mode = cfg.mode
+        self._const = np.radians(np.asarray(cfg.constant_deg, float))
+        self._vmin = cfg.min_speed_mps
+        self._g = gravity_mps2
+        self._psi_hold = float(self._const[2])
+
+    def reset(self, yaw: float) -> None:
+        """Hold the current yaw until the reference starts moving."""
+        self._psi_hold = yaw if self._mode != "constant" else float(self._const[2])
+
+    def __call__(self, ref: Reference, yaw_now: float) -> Array:
+        if self._mode == "constant":
+            out = self._const.copy()
+            out[2] = unwrap_near(out[2], yaw_now)
+            return out
+        vx, vy = float(ref.v_W[0]), float(ref.v_W[1])
+        speed2 = vx * vx + vy * vy
+        if speed2 >= self._vmin * self._vmin:
+            self._psi_hold = math.atan2(vy, vx)
+        psi = unwrap_near(self._psi_hold, yaw_now)
+        phi, theta = float(self._const[0]), float(self._const[1])
+        if self._mode == "coordinated_turn" and speed2 >= self._vmin * self._vmin:
+            # psi' = (vx ay - vy ax) / V^2 ; bank so that lift balances the turn
+            ax, ay = float(ref.a_W[0]), float(ref.a_W[1])
+            psi_dot = (vx * ay - vy * ax) / speed2
+            phi = math.atan(math.sqrt(speed2) * psi_dot / self._g)
+        return np.array([phi, theta, psi])
