@@ -274,6 +274,12 @@ class MujocoPlantConfig:
 @dataclass(frozen=True)
 class PlantConfig:
     kind: str = choice("reduced", "which plant flies the scenario", ("reduced", "mujoco"))
+    mass_scale: float = num(1.0, "true mass / nominal mass: the plant flies m * mass_scale "
+                            "while the controller keeps the nominal aircraft (model mismatch)",
+                            lo=0, lo_open=True, hi=100)
+    inertia_scale: tuple[float, float, float] = vec(
+        (1.0, 1.0, 1.0), "true inertia / nominal inertia per axis (model mismatch)", lo=0,
+        lo_open=True)
     limits: LimitsConfig = section(LimitsConfig, "actuator limits, both plants")
     reduced: ReducedPlantConfig = section(ReducedPlantConfig, "reduced-plant settings")
     mujoco: MujocoPlantConfig = section(MujocoPlantConfig, "MuJoCo-plant settings")

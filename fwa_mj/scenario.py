@@ -145,6 +145,20 @@ def _cross_checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
     return issues
 
 
+def _resolve_entry(sc: Scenario, scenario_dir: Path | None) -> Scenario:
+    """A custom controller given as 'file.py:Class' relative to the scenario: make it absolute,
+    so the resolved scenario (and its manifest) fly from anywhere."""
+    entry = sc.controller.entry
+    if not entry or ":" not in entry:
+        return sc
+    file, _, cls = entry.rpartition(":")
+    if not file.endswith(".py") or Path(file).is_absolute():
+        return sc
+    base = scenario_dir if scenario_dir is not None else Path.cwd()
+    resolved = f"{(base / file).resolve()}:{cls}"
+    return dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, entry=resolved))
+
+
 def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",
                        overrides: Mapping[str, Any] | None = None,
                        scenario_dir: Path | None = None) -> Scenario:
@@ -157,6 +171,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",
     sc, issues = build(Scenario, raw)
     if sc is not None:
         issues = _cross_checks(sc, scenario_dir)
+        sc = _resolve_entry(sc, scenario_dir)
     if issues:
         raise ConfigError(source, issues)
     assert sc is not None

@@ -326,8 +326,8 @@ def test_gains_and_default_td_r():
     assert ladrc_gains(60.0, 0.25) == pytest.approx((225.0, 30.0))
     r = default_td_r(make_ctx())
     assert r == pytest.approx([12.5, 12.5, 0.5 * (25.0 - G)])
-    with pytest.raises(ValueError, match="cannot hold"):
-        default_td_r(make_ctx(force=5.0))
+    # limits below the weight: no climb authority, vertical r falls back to the horizontal rule
+    assert default_td_r(make_ctx(force=5.0))[2] == pytest.approx(0.5 * 5.0 / 0.6)
     ctrl = LadrcPosition(LadrcConfig(), make_ctx())
     assert ctrl.r == pytest.approx(r) and ctrl.h == pytest.approx([TS] * 3)
     ctrl = LadrcPosition(LadrcConfig(td_r_mps2=3.0, td_h_s=0.02), make_ctx())

@@ -289,15 +289,15 @@ def default_td_r(ctx: ControllerContext, fraction: float = _R_LIMIT_FRACTION) ->
     correction and the disturbance compensation -z3 need the rest. A horizontal demand of r on
     both world axes at once lands on one body axis as up to sqrt(2) r at 45 deg of yaw, i.e. 71 %
     of the limit at one half. r = 50 with |F| <= 15 N diverged in the prototype (SPEC §11).
-    Raises ValueError when the vertical limit cannot hold the weight (set ``td_r_mps2``).
+    When the vertical limit cannot even hold the weight there is no climb authority to share;
+    the vertical r then falls back to the horizontal rule (fraction F_lim / m) so the run
+    still flies and shows what such an aircraft does (it sinks; the divergence checks say so).
     """
     a_lim = np.asarray(ctx.force_limit_N, dtype=float) / ctx.mass_kg
     r = fraction * a_lim
-    r[2] = fraction * (a_lim[2] - ctx.gravity_mps2)
-    if r[2] <= 0:
-        raise ValueError(f"the body-z force limit {ctx.force_limit_N[2]:g} N cannot hold "
-                         f"m g = {ctx.mass_kg * ctx.gravity_mps2:g} N: no TD speed factor can be "
-                         "derived from it; set controller.ladrc.td_r_mps2 explicitly")
+    climb = a_lim[2] - ctx.gravity_mps2
+    if climb > 0:
+        r[2] = fraction * climb
     return r
 
 

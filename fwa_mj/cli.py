@@ -1,0 +1,265 @@
+"""The `fwa-mj` command line: a thin layer over the Python API.
+
+Exit codes: 0 completed, 3 diverged, 2 bad input, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from fwa_mj import __version__
+from fwa_mj.outputs import OutputError
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+
+class _StopFlag:
+    """Set by SIGINT/SIGTERM; the runner polls it and ends the run as interrupted."""
+
+    def __init__(self) -> None:
+        self.set = False
+        self._old: dict[int, Any] = {}
+
+    def __call__(self) -> bool:
+        return self.set
+
+    def _handler(self, signum: int, frame: FrameType | None) -> None:
+        if self.set:  # a second Ctrl-C: stop at once
+            raise KeyboardInterrupt
+        self.set = True
+
+    def __enter__(self) -> _StopFlag:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+class _Progress:
+    """A one-line progress indicator on stderr with the time left (only on a terminal,
+    or when forced; silent otherwise so logs stay clean)."""
+
+    def __init__(self, label: str, enabled: bool):
+        self.label, self.enabled = label, enabled
+        self.t0 = time.perf_counter()
+
+    def __call__(self, t: float, total: float) -> None:
+        if not self.enabled:
+            return
+        wall = time.perf_counter() - self.t0
+        left = wall / t * (total - t) if t > 0 else 0.0
+        pct = 100.0 * t / total
+        sys.stderr.write(f"\r{self.label}: {t:6.1f}/{total:.1f} s simulated ({pct:5.1f} %), "
+                         f"{left:5.1f} s left ")
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\r" + " " * 78 + "\r")
+            sys.stderr.flush()
+
+
+def _fmt(x: Any, unit: str = "", digits: int = 4) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}{unit}"
+    return f"{x}{unit}"
+
+
+def summary_table(m: dict[str, Any]) -> str:
+    """A short human summary of a metrics dict."""
+    rows = [
+        ("status", m["status"] + (f" ({m['reason']})" if m.get("reason") else "")),
+        ("simulated", f"{_fmt(m['t_end_s'], ' s')} of {_fmt(m['duration_s'], ' s')}"),
+    ]
+    pr = m["position_rmse_m"]
+    rows.append((f"position RMSE (t >= {m['evaluation_start_s']:g} s)",
+                 f"{_fmt(pr['norm'], ' m')}  [x {_fmt(pr['x'])}, y {_fmt(pr['y'])}, "
+                 f"z {_fmt(pr['z'])}]"))
+    rows.append(("position max error", _fmt(m["position_max_error_m"]["norm"], " m")))
+    ar = m["attitude_rmse_rad"]
+    rows.append(("attitude RMSE (rad)", f"roll {_fmt(ar['roll'])}, pitch {_fmt(ar['pitch'])}, "
+                                        f"yaw {_fmt(ar['yaw'])}"))
+    if m.get("step"):
+        st = m["step"]
+        rows.append(("step (" + st["axis"] + ")", f"overshoot {_fmt(st['overshoot_pct'], ' %')}, "
+                     f"rise {_fmt(st['rise_time_s'], ' s')}, settling "
+                     f"{_fmt(st['settling_time_s'], ' s')}"))
+    c = m["control"]
+    sat = c["saturation_fraction"]
+    rows.append(("control", f"force RMS {_fmt(c['force_rms_N'], ' N')}, torque RMS "
+                            f"{_fmt(c['torque_rms_Nm'], ' N m')}, saturated "
+                            f"{_fmt(None if sat is None else 100 * sat, ' %', 3)} of periods"))
+    if m.get("eso"):
+        e = m["eso"]["z3_rmse_mps2"]
+        rows.append(("LESO z3 error RMS (m/s^2)", f"x {_fmt(e['x'])}, y {_fmt(e['y'])}, "
+                                                  f"z {_fmt(e['z'])}"))
+    if m.get("mpc"):
+        mp = m["mpc"]
+        rows.append(("MPC", f"{mp['solves']} solves, median {_fmt(mp['median_solve_us'], ' us', 3)}"
+                            f", p99 {_fmt(mp['p99_solve_us'], ' us', 3)}, fallbacks "
+                            f"{mp['fallbacks']}"))
+    rows.append(("speed", f"{_fmt(m['wall_s'], ' s', 3)} wall, "
+                          f"{_fmt(m['realtime_factor'], 'x', 3)} real time"))
+    width = max(len(k) for k, _ in rows)
+    head = f"{m['scenario']}  plant={m['plant']}  controller={m['controller']}  seed={m['seed']}"
+    return "\n".join([head] + [f"  {k:<{width}}  {v}" for k, v in rows])
+
+
+# ------------------------------------------------------------------------------- commands
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    ov: dict[str, Any] = {}
+    if getattr(args, "plant", None):
+        ov["plant.kind"] = args.plant
+    if getattr(args, "controller", None):
+        ov["controller.kind"] = args.controller
+    if getattr(args, "seed", None) is not None:
+        ov["seed"] = args.seed
+    return ov
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {value}")
+    return value
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from fwa_mj.jobs import fly_and_write
+    from fwa_mj.manifest import scenario_from_manifest
+    from fwa_mj.outputs import check_output_dir
+    from fwa_mj.scenario import find_scenario, load_scenario, scenario_from_dict, scenario_to_dict
+    from fwa_mj.sim import ExitStatus
+
+    scenario_path: Path | None
+    if args.from_manifest:
+        sc = scenario_from_manifest(Path(args.from_manifest))
+        ov = _overrides(args)
+        if ov:
+            sc = scenario_from_dict(scenario_to_dict(sc), args.from_manifest, ov)
+        scenario_path = None
+        inputs = [Path(args.from_manifest)]
+    else:
+        scenario_path = find_scenario(args.scenario)
+        sc = load_scenario(scenario_path, _overrides(args))
+        inputs = [scenario_path]
+    out = check_output_dir(Path(args.out or "runs"), create=args.out is None)
+    progress = _Progress(f"{sc.name} ({sc.plant.kind}, {sc.controller.kind})",
+                         enabled=sys.stderr.isatty() and not args.quiet)
+    with _StopFlag() as stop:
+        res, metrics, files = fly_and_write(sc, out, scenario_path=scenario_path, inputs=inputs,
+                                            force=args.force, record=not args.no_record,
+                                            progress=progress, stop=stop)
+    progress.done()
+    if not args.quiet:
+        print(summary_table(metrics))
+        print("  wrote " + ", ".join(str(p) for p in files.all()))
+    if res.status is ExitStatus.COMPLETED:
+        return EXIT_OK
+    if res.status is ExitStatus.INTERRUPTED:
+        return EXIT_INTERRUPTED
+    return EXIT_DIVERGED
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from fwa_mj.scenario import ConfigError, find_scenario, load_scenario
+
+    bad = 0
+    for name in args.scenarios:
+        path = find_scenario(name)
+        try:
+            sc = load_scenario(path, _overrides(args))
+        except ConfigError as exc:
+            print(exc, file=sys.stderr)
+            bad += 1
+            continue
+        print(f"{path}: ok ({sc.name}: {sc.reference.__class__.__name__}, "
+              f"{sc.duration_s:g} s, plant {sc.plant.kind}, controller {sc.controller.kind})")
+    return EXIT_BAD_INPUT if bad else EXIT_OK
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from fwa_mj.record import view_recording
+
+    return view_recording(Path(args.file))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="fwa-mj", description="MuJoCo validation rig for flapping-wing aircraft "
+        "flight controllers. Exit codes: 0 completed, 3 diverged, 2 bad input, 130 interrupted.")
+    p.add_argument("--version", action="version", version=f"fwa-mj {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    r = sub.add_parser("run", help="fly one scenario and write its metrics (and recording)",
+                       description="Fly one scenario. Writes DIR/<scenario>-<plant>-<controller>"
+                       ".metrics.json, .manifest.json and .rrd. With no SCENARIO it flies the "
+                       "headline scenario paper_spiral_disturbed.")
+    r.add_argument("scenario", nargs="?", help="scenario file, or the name of a shipped one")
+    r.add_argument("--plant", choices=("reduced", "mujoco"), help="override plant.kind")
+    r.add_argument("--controller", choices=("ladrc_mpc", "pid"),
+                   help="override controller.kind")
+    r.add_argument("--seed", type=_seed, help="override the scenario's seed")
+    r.add_argument("--out", help="output folder (must exist; default runs/, created)")
+    r.add_argument("--force", action="store_true", help="overwrite existing results")
+    r.add_argument("--no-record", action="store_true", help="skip the Rerun recording")
+    r.add_argument("--from-manifest", metavar="FILE",
+                   help="fly the resolved scenario of a run's manifest again")
+    r.add_argument("--quiet", action="store_true", help="print nothing on success")
+    r.set_defaults(func=cmd_run)
+
+    v = sub.add_parser("validate", help="check scenario files without flying them",
+                       description="Check scenario files; every problem is listed.")
+    v.add_argument("scenarios", nargs="+", metavar="SCENARIO")
+    v.add_argument("--plant", choices=("reduced", "mujoco"), help="validate for this plant")
+    v.add_argument("--controller", choices=("ladrc_mpc", "pid"))
+    v.set_defaults(func=cmd_validate)
+
+    w = sub.add_parser("view", help="open a run's .rrd recording in the Rerun viewer",
+                       description="Open a recording in the Rerun viewer shipped with "
+                       "rerun-sdk. Without a display it prints how to open the file instead. "
+                       "Exit codes: 0 viewer closed, 1 no viewer could be opened, 2 no such "
+                       "file.")
+    w.add_argument("file", metavar="FILE.rrd", help="recording written by `fwa-mj run`")
+    w.set_defaults(func=cmd_view)
+
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from fwa_mj.scenario import ConfigError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return int(args.func(args))
+    except (ConfigError, OutputError) as exc:
+        print(f"fwa-mj: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("fwa-mj: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,144 @@
+"""Run metrics (SPEC §10): one JSON-serialisable dict per run.
+
+Every number is finite or null: a metric that cannot be computed (an empty window, a run that
+ended before the window) is null, never NaN, so metrics.json always parses as strict JSON.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fwa_mj.config import StepRef
+from fwa_mj.sim import RunResult
+
+Array = NDArray[np.float64]
+
+__all__ = ["compute_metrics", "step_metrics", "METRICS_VERSION"]
+
+METRICS_VERSION = 1
+AXES = ("x", "y", "z")
+
+
+def _f(x: float | np.floating[Any] | None) -> float | None:
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _rmse_axes(err: Array) -> dict[str, float | None]:
+    if err.shape[0] == 0:
+        return {**{a: None for a in AXES}, "norm": None}
+    out: dict[str, float | None] = {a: _f(np.sqrt(np.mean(err[:, i] ** 2)))
+                                    for i, a in enumerate(AXES)}
+    out["norm"] = _f(np.sqrt(np.mean(np.sum(err ** 2, axis=1))))
+    return out
+
+
+def _max_axes(err: Array) -> dict[str, float | None]:
+    if err.shape[0] == 0:
+        return {**{a: None for a in AXES}, "norm": None}
+    out: dict[str, float | None] = {a: _f(np.max(np.abs(err[:, i]))) for i, a in enumerate(AXES)}
+    out["norm"] = _f(np.max(np.linalg.norm(err, axis=1)))
+    return out
+
+
+def step_metrics(t: Array, y: Array, y0: float, y1: float, t_step: float,
+                 band: float = 0.02) -> dict[str, float | None]:
+    """Overshoot (% of the step), 10-90 % rise time and 2 % settling time (s after the step)."""
+    span = y1 - y0
+    if span == 0 or t.size == 0:
+        return {"overshoot_pct": None, "rise_time_s": None, "settling_time_s": None}
+    after = t >= t_step
+    ta, ya = t[after] - t_step, (y[after] - y0) / span
+    if ta.size == 0:
+        return {"overshoot_pct": None, "rise_time_s": None, "settling_time_s": None}
+    overshoot = max(0.0, float(np.max(ya)) - 1.0) * 100.0
+    i10 = np.argmax(ya >= 0.1) if np.any(ya >= 0.1) else None
+    i90 = np.argmax(ya >= 0.9) if np.any(ya >= 0.9) else None
+    rise = float(ta[i90] - ta[i10]) if i10 is not None and i90 is not None else None
+    outside = np.abs(ya - 1.0) > band
+    if not outside[-1]:
+        last_out = np.nonzero(outside)[0]
+        settle = float(ta[last_out[-1] + 1]) if last_out.size else 0.0
+    else:
+        settle = None  # never settled within the run
+    return {"overshoot_pct": _f(overshoot), "rise_time_s": _f(rise),
+            "settling_time_s": _f(settle)}
+
+
+def compute_metrics(res: RunResult) -> dict[str, Any]:
+    """The metrics dict of a run (keys of SPEC §10, plus a few more)."""
+    sc = res.scenario
+    t = res.t
+    win = t >= sc.evaluation_start_s
+    err = res.p_W - res.p_ref
+    att_err = res.euler - res.euler_ref
+    finite_att = np.all(np.isfinite(att_err), axis=1)
+    att_win = win & finite_att
+    lim = sc.plant.limits
+    F_lim, M_lim = np.asarray(lim.force_N), np.asarray(lim.moment_Nm)
+    F_cmd = res.F_cmd
+    sat = (np.any(np.abs(F_cmd) >= F_lim * (1 - 1e-9), axis=1)
+           | np.any(np.abs(res.M_cmd) >= M_lim * (1 - 1e-9), axis=1)) if res.n else np.zeros(0)
+    ok_rows = np.all(np.isfinite(res.F_applied), axis=1)
+    m: dict[str, Any] = {
+        "metrics_version": METRICS_VERSION,
+        "scenario": sc.name,
+        "plant": sc.plant.kind,
+        "controller": sc.controller.kind,
+        "seed": sc.seed,
+        "status": res.status.value,
+        "reason": res.reason,
+        "t_end_s": _f(res.t_end_s),
+        "duration_s": sc.duration_s,
+        "evaluation_start_s": sc.evaluation_start_s,
+        "position_rmse_m": _rmse_axes(err[win]),
+        "position_max_error_m": _max_axes(err[win]),
+        "position_rmse_whole_run_m": _rmse_axes(err),
+        "position_max_error_whole_run_m": _max_axes(err),
+        "attitude_rmse_rad": {
+            name: (_f(np.sqrt(np.mean(att_err[att_win, i] ** 2))) if att_win.any() else None)
+            for i, name in enumerate(("roll", "pitch", "yaw"))},
+        "control": {
+            "force_rms_N": _f(np.sqrt(np.mean(np.sum(F_cmd[ok_rows] ** 2, axis=1))))
+            if ok_rows.any() else None,
+            "torque_rms_Nm": _f(np.sqrt(np.mean(np.sum(res.M_cmd[ok_rows] ** 2, axis=1))))
+            if ok_rows.any() else None,
+            "saturation_fraction": _f(np.mean(sat)) if res.n else None,
+        },
+    }
+    if isinstance(sc.reference, StepRef):
+        ref = sc.reference
+        d = np.asarray(ref.target_m) - np.asarray(ref.start_m)
+        axis = int(np.argmax(np.abs(d)))
+        m["step"] = {"axis": AXES[axis], **step_metrics(t, res.p_W[:, axis], ref.start_m[axis],
+                                                        ref.target_m[axis], ref.time_s)}
+    eso_ok = win & np.all(np.isfinite(res.eso_z[:, :, 2]), axis=1) & np.all(
+        np.isfinite(res.disturbance_true), axis=1)
+    if eso_ok.any():
+        de = res.eso_z[eso_ok, :, 2] - res.disturbance_true[eso_ok]
+        m["eso"] = {
+            "z3_rmse_mps2": {a: _f(np.sqrt(np.mean(de[:, i] ** 2))) for i, a in enumerate(AXES)},
+            "disturbance_rms_mps2": {a: _f(np.sqrt(np.mean(res.disturbance_true[eso_ok, i] ** 2)))
+                                     for i, a in enumerate(AXES)},
+        }
+    else:
+        m["eso"] = None
+    solved = np.isfinite(res.mpc_solve_s)
+    if solved.any():
+        us = res.mpc_solve_s[solved] * 1e6
+        m["mpc"] = {"solves": int(solved.sum()), "median_solve_us": _f(np.median(us)),
+                    "p99_solve_us": _f(np.percentile(us, 99)),
+                    "max_iter": int(res.mpc_iter.max()),
+                    "fallbacks": int(res.mpc_fallback.sum())}
+    else:
+        m["mpc"] = None
+    m["wall_s"] = _f(res.wall_s)
+    m["sim_s"] = _f(res.t_end_s)
+    m["realtime_factor"] = _f(res.t_end_s / res.wall_s) if res.wall_s > 0 else None
+    return m
