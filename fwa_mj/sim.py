@@ -37,7 +37,7 @@ from fwa_mj.rotations import euler_to_quat, quat_to_euler, quat_to_rotmat
 Array = NDArray[np.float64]
 
 __all__ = ["ExitStatus", "RunResult", "simulate", "make_controller", "make_plant",
-           "controller_context", "MPC_STATUS_CODES"]
+           "controller_context"]
 
 
 class ExitStatus(enum.Enum):
@@ -45,10 +45,6 @@ class ExitStatus(enum.Enum):
     DIVERGED = "diverged"
     INTERRUPTED = "interrupted"
     INVALID = "invalid"
-
-
-#: MPC status names stored as small integers in RunResult.mpc_status (-1: no MPC this step)
-MPC_STATUS_CODES = {"solved": 0, "solved inaccurate": 1, "fallback": 2}
 
 
 @dataclass(frozen=True)
@@ -172,8 +168,9 @@ def true_aircraft(sc: Scenario) -> AircraftConfig:
     p = sc.plant
     if p.mass_scale == 1.0 and p.inertia_scale == (1.0, 1.0, 1.0):
         return sc.aircraft
-    inertia = tuple(float(i * s) for i, s in zip(sc.aircraft.inertia_kgm2, p.inertia_scale,
-                                                  strict=True))
+    ix, iy, iz = (float(i * s) for i, s in zip(sc.aircraft.inertia_kgm2, p.inertia_scale,
+                                                strict=True))
+    inertia = (ix, iy, iz)
     return dataclasses.replace(sc.aircraft, mass_kg=sc.aircraft.mass_kg * p.mass_scale,
                                inertia_kgm2=inertia)
 

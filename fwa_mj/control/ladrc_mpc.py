@@ -1,0 +1,78 @@
+"""The article's controller: LADRC position loop over an MPC attitude loop (article Fig. 2).
+
+Per control period: the LESO is fed the virtual control the actuators actually delivered over
+the previous period (actuator feedback through the inverse force mapping; SPEC §4), the LADRC
+law gives the virtual acceleration U (article Eq. 17 with -z3/b0), the force mapping turns it
+into the body force F_B (SPEC §4: exact inverse by default, corrected Eq. 14 optionally), the
+attitude reference law (SPEC §5) gives the Euler references and the MPC (article §3.2) the body
+moment M_B.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fwa_mj.config import AttitudeRefConfig, LadrcConfig, MpcConfig
+from fwa_mj.control.attitude_ref import AttitudeReference
+from fwa_mj.control.base import Command, ControllerContext, Measurement, Reference
+from fwa_mj.control.ladrc import (
+    LadrcPosition,
+    force_exact,
+    force_small_angle,
+    virtual_from_force,
+)
+from fwa_mj.control.mpc import AttitudeMpc
+from fwa_mj.rotations import euler_rates_matrix, euler_to_rotmat
+
+Array = NDArray[np.float64]
+
+
+class LadrcMpc:
+    """LADRC (position) + MPC (attitude), the article's LADRC-MPC."""
+
+    def __init__(self, ladrc: LadrcConfig, mpc: MpcConfig, attitude: AttitudeRefConfig,
+                 ctx: ControllerContext):
+        self.ctx = ctx
+        self.m, self.g = ctx.mass_kg, ctx.gravity_mps2
+        self.F_lim = np.asarray(ctx.force_limit_N, float)
+        self.small_angle = ladrc.force_mapping == "small_angle"
+        self.position = LadrcPosition(ladrc, ctx)
+        self.attitude = AttitudeMpc(mpc, ctx.inertia_kgm2, ctx.moment_limit_Nm,
+                                    ctx.control_period_s)
+        self.max_failures = mpc.max_failures
+        self.attitude_reference = AttitudeReference(attitude, self.g)
+        self._R_prev = np.eye(3)
+        self._x6 = np.zeros(6)
+
+    def reset(self, measurement: Measurement) -> None:
+        self.position.reset(measurement.p_W, measurement.v_W)
+        self.attitude.reset(measurement.applied_M_B)
+        self.attitude_reference.reset(float(measurement.euler[2]))
+        phi, theta, psi = (float(a) for a in measurement.euler)
+        self._R_prev = euler_to_rotmat(phi, theta, psi)
+
+    def update(self, t: float, measurement: Measurement, reference: Reference) -> Command:
+        phi, theta, psi = (float(a) for a in measurement.euler)
+        # What the actuators delivered last period, as a virtual acceleration (SPEC §4).
+        U_applied = virtual_from_force(measurement.applied_F_B, self._R_prev, self.m, self.g)
+        U = self.position.update(measurement.p_W, reference.p_W, U_applied)
+        R = euler_to_rotmat(phi, theta, psi)
+        self._R_prev = R
+        if self.small_angle:
+            F_B = force_small_angle(U, measurement.euler, self.m, self.g)
+        else:
+            F_B = force_exact(U, R, self.m, self.g)
+        F_B = np.clip(F_B, -self.F_lim, self.F_lim)
+        euler_ref = self.attitude_reference(reference, psi)
+        rates = euler_rates_matrix(phi, theta) @ measurement.omega_B
+        x6 = self._x6
+        x6[0::2] = measurement.euler
+        x6[1::2] = rates
+        M_B, stats = self.attitude.solve(x6, euler_ref)
+        failed = None
+        if self.attitude.consecutive_failures >= self.max_failures:
+            failed = (f"MPC failure streak: {self.attitude.consecutive_failures} consecutive "
+                      f"QP failures (last status '{stats.status}')")
+        return Command(F_B=F_B, M_B=M_B, euler_ref=euler_ref, U_W=U,
+                       eso_z=self.position.z.copy(), mpc=stats, failed=failed)

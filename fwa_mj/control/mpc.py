@@ -1,0 +1,547 @@
+"""Attitude MPC: the article's Δu-augmented, condensed model predictive controller (§3.2).
+
+Model (article Eqs. 18-22, SPEC §6). State ``x = [phi, phi', theta, theta', psi, psi']`` (rad,
+rad/s; Euler angles and Euler-angle rates), input ``u = M_B`` (N m), output
+``y = [phi, theta, psi]``. The article writes Euler's rotation equations with the Euler rates in
+place of the body rates (Eq. 18, exact only near level attitude) and factors each gyroscopic
+product into the state matrix, half on each factor (Eq. 20), so that ``A(x0) x0`` reproduces the
+nonlinear term exactly at the operating point and no affine offset is needed. ``B`` carries
+``1/Ix, 1/Iy, 1/Iz`` (the article prints ``1/Ix`` three times, a typo). Discretisation:
+``Ad = I + A ts``, ``Bd = B ts`` (Eq. 22) or, optionally, the exact zero-order hold.
+
+Controller (Eqs. 23-28). Augmented state ``xi = [x_k; u_{k-1}]`` (9,), decision variable the
+input increments ``dU = [du_0 ... du_{Nc-1}]`` (3 Nc,), condensed prediction
+``Y = Psi xi + Theta dU`` over Np steps (Eqs. 24-26; ``du`` is zero after Nc moves, so the input
+is held at ``u_{Nc-1}``). Cost (Eq. 27): ``sum_j |y_j - r_j|^2_Q`` for j = 1..Np with S in place
+of Q on the last predicted output, plus ``sum |du|^2_R``. Constraints (Eq. 28): ``|du| <= du_max``
+and ``|u_{k-1} + cumulative du| <= M_max`` over the control horizon, and optionally the terminal
+equality ``y(t+Nc+1) = r`` (an OSQP row with l = u; taken at ``y(t+Np)`` when Nc = Np).
+
+The QP ``min 1/2 dU' P dU + q' dU  s.t.  l <= A dU <= u`` is set up once with a fixed sparsity;
+each step updates q, l, u with one matrix-vector product ``[q; l; u] = G [xi; Yref; 1]`` and
+warm-starts OSQP. P (and the terminal rows of A) are refreshed only when the Euler rates move
+more than ``relinearize_radps`` away from the last linearisation point.
+
+Failure policy (SPEC §6). A step is accepted when OSQP reports ``solved``, or ``solved
+inaccurate`` (stopped by the iteration limit with residuals inside OSQP's relaxed tolerances)
+with a finite solution: that fresh, nearly optimal move beats replaying a stale open-loop plan,
+and the status is reported so a run can count it (``accept_inaccurate=False`` treats it as a
+failure). Anything else (infeasible, iteration limit, non-finite solution, non-finite input)
+falls back: the next move of the last accepted plan is applied, and once that plan is exhausted
+the previous input is held (du = 0). ``interrupted`` (Ctrl-C inside OSQP) raises
+:class:`KeyboardInterrupt`. The returned moment is always finite and within the limits.
+
+The yaw reference is used as given: unwrap it next to the current yaw before calling (SPEC §5).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+import osqp
+import scipy.linalg
+import scipy.sparse as sp
+
+from fwa_mj.config import MpcConfig
+from fwa_mj.control.base import Array, MpcStats
+
+__all__ = ["AttitudeMpc", "N_X", "N_U", "N_Y", "N_XI"]
+
+N_X = 6  #: model state [phi, phi', theta, theta', psi, psi']
+N_U = 3  #: input M_B
+N_Y = 3  #: output [phi, theta, psi]
+N_XI = N_X + N_U  #: augmented state [x; u_{k-1}] (article Eq. 23)
+
+# OSQP 1.x renumbered its status codes: take them by name from its own enum.
+_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+_SOLVED_INACCURATE = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+_INTERRUPTED = int(osqp.SolverStatus.OSQP_SIGINT)
+
+#: MpcStats.status of failures the rig detects itself (OSQP's own status strings otherwise)
+STATUS_NONFINITE_INPUT = "non-finite input"
+STATUS_NONFINITE_MODEL = "non-finite model"
+STATUS_NONFINITE_SOLUTION = "non-finite solution"
+
+#: OSQP settings beyond MpcConfig's tolerances and iteration limit.
+OSQP_SETTINGS: dict[str, object] = {
+    "polishing": False,  # polishing costs a factorisation and is not needed at these eps
+    "verbose": False,
+    "warm_starting": True,
+    # Residual check every this many ADMM iterations: OSQP's default 25 puts a floor of 25
+    # iterations under every warm-started solve; a check costs about one iteration here.
+    "check_termination": 5,
+    # rho adaptation after a fixed iteration count keeps runs deterministic (a time-based
+    # interval, adaptive_rho_interval = 0, would make iterates depend on the machine's speed).
+    "adaptive_rho_interval": 25,
+}
+
+
+class AttitudeMpc:
+    """Δu-augmented condensed MPC (article Eqs. 18-28) solved with OSQP.
+
+    Args:
+        cfg: horizons, weights, increment limits and solver settings.
+        inertia_kgm2: (Ix, Iy, Iz) principal inertia, kg m^2.
+        moment_limit_Nm: |M_B| limit per body axis, N m.
+        ts: control period, s.
+        accept_inaccurate: accept OSQP's ``solved inaccurate`` when its solution is finite.
+        fast_path: drive OSQP's compiled solver object directly on the hot path (see
+            :class:`_OsqpQp`); False uses only the documented Python API. Same iterates.
+
+    Attributes:
+        consecutive_failures: current streak of fallbacks (0 after an accepted solve).
+        fallbacks: fallbacks since the last :meth:`reset`.
+        solves: calls to :meth:`solve` since the last :meth:`reset`.
+        relinearizations: model refreshes (P updates) since construction.
+    """
+
+    consecutive_failures: int
+    fallbacks: int
+    solves: int
+    relinearizations: int
+
+    def __init__(self, cfg: MpcConfig, inertia_kgm2: tuple[float, float, float],
+                 moment_limit_Nm: tuple[float, float, float], ts: float, *,
+                 accept_inaccurate: bool = True, fast_path: bool = True) -> None:
+        if cfg.Nc > cfg.Np:
+            raise ValueError(f"MPC: expected Nc <= Np = {cfg.Np}, got Nc = {cfg.Nc} (the control "
+                             "horizon cannot exceed the prediction horizon)")
+        if cfg.discretization not in ("euler", "zoh"):
+            raise ValueError(f"MPC: unknown discretization {cfg.discretization!r}")
+        self.cfg = cfg
+        self.ts = float(ts)
+        self.inertia = np.array(inertia_kgm2, dtype=float).reshape(3)
+        self.u_max = np.array(moment_limit_Nm, dtype=float).reshape(3)
+        self.du_max = np.array(cfg.du_max_Nm, dtype=float).reshape(3)
+        if not (self.ts > 0 and np.all(self.inertia > 0) and np.all(self.u_max > 0)
+                and np.all(self.du_max > 0)):
+            raise ValueError("MPC: expected ts, inertia, moment limits and du limits > 0, got "
+                             f"ts={ts}, inertia={inertia_kgm2}, limits={moment_limit_Nm}, "
+                             f"du_max={cfg.du_max_Nm}")
+        self.accept_inaccurate = bool(accept_inaccurate)
+        Np, Nc = cfg.Np, cfg.Nc
+        self.Np, self.Nc = Np, Nc
+        n = N_U * Nc  # decision variables
+        self._n = n
+        self._terminal = bool(cfg.terminal_constraint)
+        # Block row of Y constrained by the terminal equality: y(t+Nc+1), or y(t+Np) if Nc = Np.
+        self._term_block = min(Nc + 1, Np) - 1
+        m = 2 * n + (N_Y if self._terminal else 0)
+        self._m = m
+
+        # Output weights per predicted sample, S on the last one (article Eq. 27, Table 2).
+        self._q_w = np.tile(np.asarray(cfg.Q, dtype=float), Np)
+        self._q_w[-N_Y:] = cfg.S
+        self._r_w = np.tile(np.asarray(cfg.R, dtype=float), Nc)
+
+        # Augmented model (article Eq. 23): A~ = [[Ad, Bd], [0, I]], B~ = [Bd; I], C~ = [C, 0].
+        self._At = np.eye(N_XI)
+        self._Bt = np.zeros((N_XI, N_U))
+        self._Bt[N_X:] = np.eye(N_U)
+        self._Ct = np.zeros((N_Y, N_XI))
+        self._Ct[[0, 1, 2], [0, 2, 4]] = 1.0
+        self._M = np.empty((N_Y * (Np + 1), N_XI))  # stacked C~ A~^j, j = 0..Np
+
+        # One stacked product gives [q; l; u] = G w with w = [xi; Yref; 1].
+        self._nw = N_XI + N_Y * Np + 1
+        self._w = np.zeros(self._nw)
+        self._w[-1] = 1.0
+        self._w_x = self._w[:N_X]
+        self._w_u = self._w[N_X:N_XI]  # u_{k-1}: the last moment this controller returned
+        self._w_ref = self._w[N_XI:N_XI + N_Y * Np].reshape(Np, N_Y)
+        self._G = np.zeros((n + 2 * m, self._nw))
+        self._qlu = np.zeros(n + 2 * m)
+        self._q = self._qlu[:n]
+        self._l = self._qlu[n:n + m]
+        self._u = self._qlu[n + m:]
+        self._fill_constant_rows()
+
+        # QP sparsity, fixed for the solver's life: P is the dense upper triangle (CSC, column by
+        # column), A = [I; cumulative-sum blocks; terminal rows of Theta].
+        self._P_cols, self._P_rows = np.tril_indices(n)  # (col, row<=col) in CSC order
+        self._A_data, A_idx, A_ptr, self._A_term_pos, self._A_term_rc = self._a_pattern()
+        self._A_idx, self._A_ptr = A_idx, A_ptr
+
+        self._z = np.zeros(n)  # last accepted plan dU, flattened (Nc, 3)
+        self._y = np.zeros(m)  # its dual
+        self._plan = self._z.reshape(Nc, N_U)
+        self._plan_next = Nc  # index of the move a fallback applies next (Nc: none left)
+        self._ws_x = np.zeros(n)
+        self._ws_y = np.zeros(m)
+        self._du = np.zeros(N_U)
+
+        self.relinearizations = 0
+        lin = self._condense(np.zeros(3))
+        if lin is None:  # pragma: no cover - zero rates always give a finite model
+            raise RuntimeError("MPC: non-finite model at zero rates")
+        self._stage(lin, np.zeros(3))
+        if lin.Ax_term is not None:
+            self._A_data[self._A_term_pos] = lin.Ax_term
+        P = sp.csc_matrix((lin.Px, self._P_rows.copy(), _tri_indptr(n)), shape=(n, n))
+        A = sp.csc_matrix((self._A_data, self._A_idx, self._A_ptr), shape=(m, n))
+        np.dot(self._G, self._w, out=self._qlu)
+        settings = dict(OSQP_SETTINGS, eps_abs=cfg.eps_abs, eps_rel=cfg.eps_rel,
+                        max_iter=cfg.max_iter)
+        self._qp = _OsqpQp(P, self._q.copy(), A, self._l.copy(), self._u.copy(), settings,
+                           fast=fast_path)
+        self.reset()
+
+    # ------------------------------------------------------------------------------- model
+
+    def model(self, rates: Array) -> tuple[Array, Array, Array, Array]:
+        """Linear model about the Euler rates ``rates`` = (phi', theta', psi') (rad/s).
+
+        Returns A (6, 6) and B (6, 3) of ``x' = A x + B u`` (article Eq. 20 as printed, B with
+        1/Ix, 1/Iy, 1/Iz) and their discretisation Ad (6, 6), Bd (6, 3) at ts: Euler
+        (article Eq. 22) or the exact zero-order hold (``cfg.discretization == 'zoh'``).
+        """
+        dphi, dtheta, dpsi = (float(r) for r in rates)
+        Ix, Iy, Iz = self.inertia
+        cx, cy, cz = (Iy - Iz) / Ix, (Iz - Ix) / Iy, (Ix - Iy) / Iz  # gyroscopic couplings
+        A = np.zeros((N_X, N_X))
+        A[0, 1] = A[2, 3] = A[4, 5] = 1.0
+        # Article Eq. 20: each bilinear term split in half between its two rate factors, e.g.
+        # phi'' = cx theta' psi' -> (psi'_0 / 2) cx theta' + (theta'_0 / 2) cx psi'.
+        A[1, 3], A[1, 5] = 0.5 * dpsi * cx, 0.5 * dtheta * cx
+        A[3, 1], A[3, 5] = 0.5 * dpsi * cy, 0.5 * dphi * cy
+        A[5, 1], A[5, 3] = 0.5 * dtheta * cz, 0.5 * dphi * cz
+        B = np.zeros((N_X, N_U))
+        B[1, 0], B[3, 1], B[5, 2] = 1.0 / Ix, 1.0 / Iy, 1.0 / Iz  # article prints 1/Ix thrice
+        if self.cfg.discretization == "zoh":
+            blk = np.zeros((N_XI, N_XI))
+            blk[:N_X, :N_X] = A
+            blk[:N_X, N_X:] = B
+            E = scipy.linalg.expm(blk * self.ts)
+            Ad, Bd = E[:N_X, :N_X], E[:N_X, N_X:]
+        else:
+            Ad = np.eye(N_X) + A * self.ts  # article Eq. 22
+            Bd = B * self.ts
+        return A, B, Ad, Bd
+
+    def augmented(self) -> tuple[Array, Array, Array]:
+        """A~ (9, 9), B~ (9, 3), C~ (3, 9) at the current linearisation (article Eq. 23)."""
+        return self._At.copy(), self._Bt.copy(), self._Ct.copy()
+
+    def condensed(self) -> tuple[Array, Array, Array]:
+        """Psi (3 Np, 9), Theta (3 Np, 3 Nc) and H (3 Nc, 3 Nc) at the current linearisation.
+
+        ``Y = Psi xi + Theta dU`` (article Eqs. 24-26); the cost (Eq. 27) is
+        ``dU' H dU + 2 dU' Theta' Qbar (Psi xi - Yref) + const``, so OSQP's P is 2 H.
+        """
+        return self._Psi.copy(), self._Theta.copy(), self._H.copy()
+
+    @property
+    def linearization_rates(self) -> Array:
+        """(3,) Euler rates (rad/s) of the current linearisation point."""
+        return np.array(self._lin_rates)
+
+    @property
+    def u_prev(self) -> Array:
+        """(3,) the last moment returned (N m): u_{k-1} of the next solve."""
+        return self._w_u.copy()
+
+    @property
+    def plan(self) -> Array:
+        """(Nc, 3) the last accepted increment plan dU (N m per step)."""
+        return self._plan.copy()
+
+    @property
+    def diverged(self) -> bool:
+        """True once ``cfg.max_failures`` solves in a row have fallen back (SPEC §6)."""
+        return self.consecutive_failures >= self.cfg.max_failures
+
+    # ------------------------------------------------------------------------------- control
+
+    def reset(self, u_prev: Array | None = None) -> None:
+        """Forget the plan and counters; u_{k-1} = ``u_prev`` (3,) N m (clipped), default 0.
+
+        The linearisation point is kept: the next solve refreshes it if the rates moved.
+        """
+        if u_prev is None:
+            self._w_u[:] = 0.0
+        else:
+            u0 = np.asarray(u_prev, dtype=float).reshape(N_U)
+            if not np.all(np.isfinite(u0)):
+                raise ValueError(f"MPC.reset: expected a finite u_prev, got {u0}")
+            self._w_u[:] = np.clip(u0, -self.u_max, self.u_max)
+        self._z[:] = 0.0
+        self._y[:] = 0.0
+        self._plan_next = self.Nc
+        self.consecutive_failures = 0
+        self.fallbacks = 0
+        self.solves = 0
+        self._ws_x[:] = 0.0
+        self._ws_y[:] = 0.0
+        self._qp.warm_start(self._ws_x, self._ws_y)  # cold start
+
+    def solve(self, x: Array, y_ref: Array) -> tuple[Array, MpcStats]:
+        """One control step.
+
+        Args:
+            x: (6,) ``[phi, phi', theta, theta', psi, psi']``, rad and rad/s (Euler rates).
+            y_ref: (3,) reference ``[phi, theta, psi]`` (rad) held over the horizon, or (Np, 3)
+                previewed, row j-1 for the output j steps ahead.
+
+        Returns:
+            The (3,) body moment M_B (N m) to apply over the next period (finite, within the
+            limits) and the solve's :class:`MpcStats` (``solve_s`` is the wall time of this
+            whole call: model refresh, data update and QP).
+        """
+        t0 = time.perf_counter()
+        self.solves += 1
+        x = np.asarray(x, dtype=float)
+        r = np.asarray(y_ref, dtype=float)
+        if x.shape != (N_X,):
+            raise ValueError(f"MPC.solve: expected x of shape (6,), got {x.shape}")
+        if r.shape != (N_Y,) and r.shape != (self.Np, N_Y):
+            raise ValueError(f"MPC.solve: expected y_ref of shape (3,) or ({self.Np}, 3), "
+                             f"got {r.shape}")
+        # Plain floats: on 6 numbers, math beats numpy's per-call overhead several times over.
+        x0, p, x2, q, x4, s = x.tolist()
+        if not (all(map(math.isfinite, (x0, p, x2, q, x4, s))) and np.isfinite(r).all()):
+            return self._fallback(STATUS_NONFINITE_INPUT, 0, t0)
+
+        thr = self.cfg.relinearize_radps
+        lp, lq, ls = self._lin_rates
+        if thr == 0.0 or max(abs(p - lp), abs(q - lq), abs(s - ls)) > thr:
+            lin = self._condense(np.array((p, q, s)))
+            if lin is None:
+                return self._fallback(STATUS_NONFINITE_MODEL, 0, t0)
+            self._relinearize(lin, (p, q, s))
+
+        self._w_x[:] = x
+        self._w_ref[:] = r  # a (3,) reference broadcasts over the horizon
+        np.dot(self._G, self._w, out=self._qlu)
+        if self._terminal:  # l = u bit for bit: BLAS may round two equal rows differently
+            self._u[2 * self._n:] = self._l[2 * self._n:]
+        if not np.isfinite(self._qlu).all():  # overflow from absurd (finite) inputs
+            return self._fallback(STATUS_NONFINITE_INPUT, 0, t0)
+
+        status, status_name, iters, z, y = self._qp.solve(self._q, self._l, self._u)
+        if status == _INTERRUPTED:
+            self._arm_warm_start_from_plan()
+            raise KeyboardInterrupt("OSQP was interrupted (SIGINT) during the attitude QP")
+        accepted = status == _SOLVED or (self.accept_inaccurate and status == _SOLVED_INACCURATE)
+        if not accepted or not np.isfinite(z).all():
+            name = status_name if not accepted else STATUS_NONFINITE_SOLUTION
+            return self._fallback(name, iters, t0, reseed=True)
+
+        self._z[:] = z
+        self._y[:] = y
+        self._plan_next = 1
+        self.consecutive_failures = 0
+        M_B = self._apply(self._plan[0])
+        return M_B, MpcStats(status=status_name, iterations=iters,
+                             solve_s=time.perf_counter() - t0, fallback=False)
+
+    # ------------------------------------------------------------------------------- internals
+
+    def _apply(self, du: Array) -> Array:
+        """u = clip(u_{k-1} + clip(du)) within the limits; becomes the next u_{k-1}."""
+        d = self._du
+        np.minimum(du, self.du_max, out=d)  # np.clip costs several times two ufuncs here
+        np.maximum(d, -self.du_max, out=d)
+        u = self._w_u
+        u += d
+        np.minimum(u, self.u_max, out=u)
+        np.maximum(u, -self.u_max, out=u)
+        return u.copy()
+
+    def _fallback(self, status: str, iterations: int, t0: float,
+                  reseed: bool = False) -> tuple[Array, MpcStats]:
+        """Shift the last accepted plan (apply its next move), then hold (du = 0).
+
+        ``reseed`` after a failed QP: OSQP's iterate is unusable then (an infeasible QP leaves
+        a certificate direction in x), so the next solve starts from the rest of the plan.
+        """
+        self.fallbacks += 1
+        self.consecutive_failures += 1
+        if self._plan_next < self.Nc:
+            du = self._plan[self._plan_next]
+            self._plan_next += 1
+        else:
+            du = np.zeros(N_U)
+        M_B = self._apply(du)
+        if reseed:
+            self._arm_warm_start_from_plan()
+        return M_B, MpcStats(status=status, iterations=iterations,
+                             solve_s=time.perf_counter() - t0, fallback=True)
+
+    def _arm_warm_start_from_plan(self) -> None:
+        """Seed OSQP with the rest of the accepted plan (shifted, zero-padded) and y = 0."""
+        rest = self._z[N_U * self._plan_next:]
+        self._ws_x[:] = 0.0
+        self._ws_x[:rest.size] = rest
+        self._ws_y[:] = 0.0
+        self._qp.warm_start(self._ws_x, self._ws_y)
+
+    def _fill_constant_rows(self) -> None:
+        """Rows of G that do not depend on the linearisation: the bounds (article Eq. 28)."""
+        n, m = self._n, self._m
+        G, c = self._G, self._nw - 1
+        for lo_hi, off in ((-1.0, n), (1.0, n + m)):
+            G[off:off + n, c] = lo_hi * np.tile(self.du_max, self.Nc)  # |du| <= du_max
+            rows = slice(off + n, off + 2 * n)  # |u_{k-1} + sum du| <= u_max
+            G[rows, c] = lo_hi * np.tile(self.u_max, self.Nc)
+            G[rows, N_X:N_XI] = -np.tile(np.eye(N_U), (self.Nc, 1))
+            if self._terminal:  # y(t+Nc+1) = r: Theta_t dU = r_t - Psi_t xi (Psi part later)
+                b = self._term_block
+                G[off + 2 * n:off + 2 * n + N_Y, N_XI + N_Y * b:N_XI + N_Y * (b + 1)] = np.eye(N_Y)
+
+    def _a_pattern(self) -> tuple[Array, Array, Array, Array, tuple[Array, Array]]:
+        """CSC data, indices, indptr of the constraint matrix and where its Theta rows sit."""
+        n, Nc = self._n, self.Nc
+        data: list[float] = []
+        idx: list[int] = []
+        ptr = [0]
+        term_pos: list[int] = []
+        term_r: list[int] = []
+        term_c: list[int] = []
+        for col in range(n):
+            kb, a = divmod(col, N_U)
+            idx.append(col)  # du bound row
+            data.append(1.0)
+            for i in range(kb, Nc):  # u_k = u_{k-1} + du_0 + ... + du_k
+                idx.append(n + N_U * i + a)
+                data.append(1.0)
+            if self._terminal:
+                for r in range(N_Y):  # structurally dense: gyroscopic terms couple the axes
+                    term_pos.append(len(data))
+                    term_r.append(N_Y * self._term_block + r)
+                    term_c.append(col)
+                    idx.append(2 * n + r)
+                    data.append(0.0)
+            ptr.append(len(data))
+        return (np.array(data), np.array(idx, dtype=np.int64), np.array(ptr, dtype=np.int64),
+                np.array(term_pos, dtype=np.int64),
+                (np.array(term_r, dtype=np.int64), np.array(term_c, dtype=np.int64)))
+
+    def _condense(self, rates: Array) -> _Linearization | None:
+        """Model, Psi, Theta and H about ``rates`` (3,) rad/s; None if anything is non-finite."""
+        _, _, Ad, Bd = self.model(rates)
+        At = np.eye(N_XI)
+        At[:N_X, :N_X] = Ad
+        At[:N_X, N_X:] = Bd
+        Bt = np.zeros((N_XI, N_U))
+        Bt[:N_X] = Bd
+        Bt[N_X:] = np.eye(N_U)
+        Np, Nc = self.Np, self.Nc
+        # Stacked C~ A~^j, j = 0..Np, by doubling: rows [k, k + cnt) = rows [0, cnt) A~^k.
+        M = self._M
+        M[:N_Y] = self._Ct
+        k, Apow = 1, At
+        while k <= Np:
+            cnt = min(k, Np + 1 - k)
+            np.dot(M[:N_Y * cnt], Apow, out=M[N_Y * k:N_Y * (k + cnt)])
+            k += cnt
+            if k <= Np:
+                Apow = Apow @ Apow
+        Psi = M[N_Y:].copy()  # article Eq. 25: C~ A~, ..., C~ A~^Np
+        Tst = M[:N_Y * Np] @ Bt  # (3 Np, 3): block d is C~ A~^d B~
+        # Article Eq. 26: block column k of Theta is Tst shifted down by k blocks (Toeplitz).
+        Theta = np.zeros((N_Y * Np, N_U * Nc))
+        for k in range(Nc):
+            Theta[N_Y * k:, N_U * k:N_U * (k + 1)] = Tst[:N_Y * (Np - k)]
+        Wt = Theta.T * self._q_w  # Theta' Qbar
+        H = Wt @ Theta  # article Eq. 27 in dU: dU' H dU + 2 dU' Theta' Qbar (Psi xi - Yref)
+        H.reshape(-1)[::N_U * Nc + 1] += self._r_w  # + Rbar on the diagonal
+        F_xi = 2.0 * (Wt @ Psi)
+        if not (np.isfinite(H).all() and np.isfinite(F_xi).all()):
+            return None
+        Ax_term = Theta[self._A_term_rc] if self._terminal else None
+        return _Linearization(At, Bt, Psi, Theta, H, F_xi, -2.0 * Wt,
+                              2.0 * H[self._P_rows, self._P_cols], Ax_term)
+
+    def _stage(self, lin: _Linearization, rates: tuple[float, float, float] | Array) -> None:
+        """Write a linearisation into the q rows and terminal rows of G."""
+        self._At, self._Bt, self._Psi, self._Theta, self._H = (lin.At, lin.Bt, lin.Psi,
+                                                                lin.Theta, lin.H)
+        n, m = self._n, self._m
+        G = self._G
+        G[:n, :N_XI] = lin.F_xi  # q = 2 Theta' Qbar (Psi xi - Yref)
+        G[:n, N_XI:N_XI + N_Y * self.Np] = lin.F_r
+        if self._terminal:
+            b = self._term_block
+            for off in (n, n + m):
+                G[off + 2 * n:off + 2 * n + N_Y, :N_XI] = -lin.Psi[N_Y * b:N_Y * (b + 1)]
+        self._lin_rates = tuple(float(v) for v in rates)
+
+    def _relinearize(self, lin: _Linearization, rates: tuple[float, float, float]) -> None:
+        """Commit a new linearisation: G, then P (and A's terminal rows) in one OSQP update."""
+        self._stage(lin, rates)
+        self.relinearizations += 1
+        # OSQP keeps its iterate across the update; re-seeding it with the shifted plan was
+        # measured to save nothing (median 20 iterations either way).
+        self._qp.update_matrices(lin.Px, lin.Ax_term, self._A_term_pos)
+
+
+class _Linearization(NamedTuple):
+    """Everything the QP needs from one linearisation point (shapes for Np, Nc)."""
+
+    At: Array  # (9, 9) A~
+    Bt: Array  # (9, 3) B~
+    Psi: Array  # (3 Np, 9)
+    Theta: Array  # (3 Np, 3 Nc)
+    H: Array  # (3 Nc, 3 Nc) Theta' Qbar Theta + Rbar
+    F_xi: Array  # (3 Nc, 9) q's xi columns, 2 Theta' Qbar Psi
+    F_r: Array  # (3 Nc, 3 Np) q's reference columns, -2 Theta' Qbar
+    Px: Array  # (3 Nc (3 Nc + 1) / 2,) P = 2 H, upper triangle in CSC order
+    Ax_term: Array | None  # (9 Nc,) the terminal rows' values in A's CSC order
+
+
+class _OsqpQp:
+    """The attitude QP in OSQP: set up once; then vector updates, warm starts and solves.
+
+    OSQP's Python wrapper copies and clamps l and u, looks constants up through importlib and
+    builds a fresh namespace of every info field on each call: about 15 µs a step, a fifth of
+    a typical solve here. With ``fast`` the hot path (vector update, solve, reading the result)
+    calls the compiled solver object the wrapper itself drives (``OSQP._solver``) with the
+    same arguments the wrapper would pass; if that object is missing or lacks those methods
+    (another OSQP version), the public API is used. Matrix updates always go through the
+    public API. l and u are finite here, so skipping the wrapper's clamp changes nothing.
+    """
+
+    _FAST_METHODS = ("update_data_vec", "solve", "warm_start", "info", "solution")
+
+    def __init__(self, P: sp.csc_matrix, q: Array, A: sp.csc_matrix, lo: Array, hi: Array,
+                 settings: dict[str, object], fast: bool = True) -> None:
+        self.osqp = osqp.OSQP()
+        self.osqp.setup(P, q, A, lo, hi, **settings)
+        ext = getattr(self.osqp, "_solver", None)
+        self.fast = bool(fast) and all(hasattr(ext, a) for a in self._FAST_METHODS)
+        self._ext = ext if self.fast else None
+
+    def warm_start(self, x: Array, y: Array) -> None:
+        """Seed the next solve with x (n,) and y (m,) (unscaled, as OSQP reports them)."""
+        self.osqp.warm_start(x=x, y=y)
+
+    def update_matrices(self, Px: Array, Ax: Array | None, Ax_idx: Array) -> None:
+        """New values for all of P (fixed pattern) and, if given, A's entries at ``Ax_idx``."""
+        if Ax is None:
+            self.osqp.update(Px=Px)
+        else:
+            self.osqp.update(Px=Px, Ax=Ax, Ax_idx=Ax_idx)
+
+    def solve(self, q: Array, lo: Array, hi: Array) -> tuple[int, str, int, Array, Array]:
+        """Set q, l = lo, u = hi and solve from the stored iterate.
+
+        Returns (status value, status name, iterations, x (n,), y (m,)).
+        """
+        ext = self._ext
+        if ext is not None:
+            ext.update_data_vec(q=q, l=lo, u=hi)
+            ext.solve()
+            info, sol = ext.info, ext.solution
+            return int(info.status_val), str(info.status), int(info.iter), sol.x, sol.y
+        self.osqp.update(q=q, l=lo, u=hi)
+        res = self.osqp.solve(raise_error=False)
+        return (int(res.info.status_val), str(res.info.status), int(res.info.iter), res.x,
+                res.y)
+
+
+def _tri_indptr(n: int) -> Array:
+    """indptr of a dense upper-triangular n x n CSC matrix (column j holds rows 0..j)."""
+    return np.concatenate(([0], np.cumsum(np.arange(1, n + 1)))).astype(np.int64)
