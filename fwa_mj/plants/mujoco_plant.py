@@ -1,0 +1,989 @@
+"""The MuJoCo ornithopter plant (SPEC §9): wings that really flap, aerodynamics every step.
+
+The plant owns MuJoCo. It loads ``models/ornithopter.xml`` through :class:`mujoco.MjSpec`, sets
+it up from the scenario (timestep, integrator, gravity, actuator limits, wing strips, held
+wings) and fits the fuselage's inertial so that the composite mass and inertia about the "com"
+site equal the scenario's aircraft (article Table 1) at the mid-stroke pose (see
+:func:`_fit_fuselage`). Ids are looked up by name once; nothing outside this module slices qpos.
+
+Two rates (STYLE.md): :meth:`MujocoPlant.step` advances one control period ts, which must be a
+whole number of physics steps dt (default 0.5 ms). Within the period, before every physics step:
+
+1. MuJoCo's kinematics are brought up to the current state (``mj_kinematics``, ``mj_comPos``,
+   ``mj_comVel``: after ``mj_step`` those arrays describe an earlier or an intermediate state);
+2. the wing servos get the flapping and feathering schedule with velocity and acceleration
+   feedforward; the six body-wrench motors get the command, clipped to the limits and passed
+   through the optional first-order lag (exact interval mean of the continuous lag);
+3. the aerodynamics (article Eqs. 4-7, :mod:`fwa_mj.aero`) are computed from those arrays and
+   written to ``xfrc_applied`` (world frame, every row overwritten: MuJoCo never clears it), and
+   the disturbance o1, o2 is added on the fuselage at the com site;
+4. ``mj_step``.
+
+Steps 2-3 are one compiled numba call on the fast path. MuJoCo's warning counters and the
+state's finiteness are read every step: a NaN ends the run with a reason (``warnings()``), never
+a silent reset (auto-reset is disabled in the model and enforced here).
+
+Numba's on-disk cache (``cache=True``) keys a kernel on its own file only: the fused kernel here
+compiles :func:`fwa_mj.aero.wrench_compiled` into itself, so after editing the aero loop delete
+``fwa_mj/plants/__pycache__/mujoco_plant.*.nb[ic]`` (``test_plant_backends_fly_identically``
+catches a stale kernel).
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from fwa_mj import aero
+from fwa_mj._jit import jit
+from fwa_mj.aero import wrench_compiled as _wrench_c
+from fwa_mj.config import Scenario
+from fwa_mj.plants.base import PlantState
+from fwa_mj.rotations import rotmat_to_quat
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: disturbance(t, state) -> (o1 (3,) m/s^2 world frame, o2 (3,) rad/s^2 body frame), per step
+StateDisturbance = Callable[[float, PlantState], tuple[Array, Array]]
+#: disturbance(t (n,)) -> (o1 (n, 3), o2 (n, 3)): fwa_mj.disturbances.Disturbance's form
+TimeDisturbance = Callable[[Array], tuple[Array, Array]]
+#: wind(t, p_W) -> (3,) m/s world-frame air velocity at p_W
+WindField = Callable[[float, Array], Array]
+
+__all__ = ["MujocoPlant", "MassProperties", "flap_schedule", "FUSELAGE_DRAG_AREA_M2",
+           "PITCH_TRANSITION_SHARPNESS", "REPO_ROOT"]
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+#: Fuselage drag areas (C_D S) along body x, y, z, m^2 (article Eq. 5 gives no values).
+#: x: C_D 0.4 (blunt nose, exposed battery and motor) on the frontal area pi 0.025^2;
+#: y, z: C_D 1.2 (circular cylinder in cross flow, Re ~ 1e4) on the 0.40 x 0.05 m side area.
+FUSELAGE_DRAG_AREA_M2 = (0.4 * math.pi * 0.025**2, 1.2 * 0.40 * 0.05, 1.2 * 0.40 * 0.05)
+
+#: kappa of the feathering schedule's tanh(kappa cos(2 pi f t)) transition: 3 keeps about 3/4
+#: of each half stroke within 10 % of its pitch, and the peak pitch acceleration at 45 deg of
+#: feathering and 5.5 Hz near 3e3 rad/s^2 (a 0.4 N m peak servo torque per wing).
+PITCH_TRANSITION_SHARPNESS = 3.0
+
+_BODIES = ("fuselage", "wing_left", "wing_right", "tail")
+_WINGS = ("wing_left", "wing_right")
+_SERVO_JOINTS = ("flap_left", "flap_right", "pitch_left", "pitch_right")
+_MOTORS = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")
+_INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
+                "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+_WARNING_NAMES = tuple(mujoco.mjtWarning(i).name for i in range(int(mujoco.mjtWarning.mjNWARNING)))
+_REL_TOL = 1e-6  # model geometry vs AircraftConfig
+
+# packed schedule parameters (see flap_schedule)
+_S_AMP, _S_BIAS, _S_OMEGA, _S_PMID, _S_PHALF, _S_KAPPA, _S_INVTANH, _S_LEN = range(8)
+# return codes of the per-step check
+_OK, _MJ_WARNING, _NONFINITE = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class MassProperties:
+    """Composite mass properties at the mid-stroke pose, from MuJoCo's computed quantities.
+
+    mass_kg; com_B (3,) m, centre of mass in the fuselage frame (the com site is the origin);
+    inertia_B (3, 3) kg m^2 about the com site, fuselage axes; deficit_kgm2: how far Iz falls
+    short of the target because MuJoCo requires A + B >= C of every body (0 when the target is
+    reachable; with a dihedral stroke bias it is 2 sum(m z^2) of the model, 6.6e-5 kg m^2 or
+    0.22 % of Iz at the default 5 deg; see :func:`_fit_fuselage`).
+    """
+
+    mass_kg: float
+    com_B: Array
+    inertia_B: Array
+    deficit_kgm2: float
+
+
+# ------------------------------------------------------------------------------ schedule
+
+
+def flap_schedule(t: float, sp: Array, out: Array) -> None:
+    """Wing schedule at time t (s) into out (6,): phi, phi', phi'', theta, theta', theta''.
+
+    phi_w(t) = A sin(2 pi f t) + bias (SPEC §9), rad; positive = wing tip up. Feathering
+    theta(t) = mid + half tanh(kappa cos(2 pi f t)) / tanh(kappa), rad, positive = leading edge
+    up: cos > 0 is the upstroke (phi' > 0), pitched to FlappingConfig.pitch_up_deg (feathered);
+    cos < 0 the downstroke, pitched to pitch_down_deg (flat). sp: packed (A, bias, 2 pi f, mid,
+    half, kappa, 1 / tanh(kappa)).
+    """
+    A, w = sp[_S_AMP], sp[_S_OMEGA]
+    s = math.sin(w * t)
+    c = math.cos(w * t)
+    out[0] = A * s + sp[_S_BIAS]
+    out[1] = A * w * c
+    out[2] = -A * w * w * s
+    k = sp[_S_KAPPA]
+    th = math.tanh(k * c)
+    sech2 = 1.0 - th * th
+    ud = -k * w * s  # d/dt (kappa cos)
+    udd = -k * w * w * c
+    half, inv = sp[_S_PHALF], sp[_S_INVTANH]
+    out[3] = sp[_S_PMID] + half * th * inv
+    out[4] = half * inv * sech2 * ud
+    out[5] = half * inv * (sech2 * udd - 2.0 * sech2 * th * ud * ud)
+
+
+def _check_state(qpos: Array, qvel: Array, warn: NDArray[np.int32], seen: IntArray) -> int:
+    """_MJ_WARNING if a MuJoCo warning counter moved, _NONFINITE if qpos/qvel is not finite."""
+    for i in range(warn.shape[0]):
+        if warn[i] > seen[i]:
+            return _MJ_WARNING
+    for i in range(qpos.shape[0]):
+        if not math.isfinite(qpos[i]):
+            return _NONFINITE
+    for i in range(qvel.shape[0]):
+        if not math.isfinite(qvel[i]):
+            return _NONFINITE
+    return _OK
+
+
+def _actuate(t: float, sp: Array, servo_act: IntArray, servo_sel: IntArray, servo_ff: Array,
+             motor_act: IntArray, cmd: Array, lag: Array, lag_state: Array, applied_sum: Array,
+             sched: Array, ctrl: Array) -> None:
+    """Write the wing-servo targets and the lagged body-wrench commands into ctrl.
+
+    Servo target = q_d + (kv/kp) q_d' + (J/kp) q_d'' (servo_ff rows: kv/kp, J/kp), so a
+    position servo with force kp (ctrl - q) - kv q' follows the schedule without phase lag.
+    Lag (lag = (a, b) with a = exp(-dt/tau), b = tau/dt (1 - a)): the wrench delivered over the
+    step is the exact mean of the continuous first-order response, cmd + (w - cmd) b, and the
+    state advances exactly, w <- cmd + (w - cmd) a. No lag: a = b = 0.
+    """
+    _flap_schedule_nb(t, sp, sched)
+    for i in range(servo_act.shape[0]):
+        j = 3 * servo_sel[i]  # 0: flap (sched[0:3]), 1: pitch (sched[3:6])
+        ctrl[servo_act[i]] = (sched[j] + servo_ff[i, 0] * sched[j + 1]
+                              + servo_ff[i, 1] * sched[j + 2])
+    a, b = lag[0], lag[1]
+    for i in range(6):
+        dw = lag_state[i] - cmd[i]
+        u = cmd[i] + dw * b
+        lag_state[i] = cmd[i] + dw * a
+        ctrl[motor_act[i]] = u
+        applied_sum[i] += u
+
+
+def _add_disturbance(o: Array, o1_body: bool, mass: float, inertia: Array, body: int,
+                     site: int, xipos: Array, site_xpos: Array, site_xmat: Array, xfrc: Array,
+                     out: Array) -> None:
+    """Add the disturbance o = (o1, o2) as a wrench acting at the com site (article Eq. 9).
+
+    Force m o1 (o1 in the world frame, or in the body frame when o1_body), torque R_WB (I o2)
+    with o2 in the body frame; both added to xfrc[body] (world, at xipos, so plus the moment of
+    the com site's offset). The com site's axes are the body frame. out (6,): the world wrench.
+    """
+    R = site_xmat[site]
+    if o1_body:
+        fx = mass * (R[0] * o[0] + R[1] * o[1] + R[2] * o[2])
+        fy = mass * (R[3] * o[0] + R[4] * o[1] + R[5] * o[2])
+        fz = mass * (R[6] * o[0] + R[7] * o[1] + R[8] * o[2])
+    else:
+        fx, fy, fz = mass * o[0], mass * o[1], mass * o[2]
+    tb0, tb1, tb2 = inertia[0] * o[3], inertia[1] * o[4], inertia[2] * o[5]
+    tx = R[0] * tb0 + R[1] * tb1 + R[2] * tb2
+    ty = R[3] * tb0 + R[4] * tb1 + R[5] * tb2
+    tz = R[6] * tb0 + R[7] * tb1 + R[8] * tb2
+    rx = site_xpos[site, 0] - xipos[body, 0]
+    ry = site_xpos[site, 1] - xipos[body, 1]
+    rz = site_xpos[site, 2] - xipos[body, 2]
+    xfrc[body, 0] += fx
+    xfrc[body, 1] += fy
+    xfrc[body, 2] += fz
+    xfrc[body, 3] += tx + ry * fz - rz * fy
+    xfrc[body, 4] += ty + rz * fx - rx * fz
+    xfrc[body, 5] += tz + rx * fy - ry * fx
+    out[0], out[1], out[2], out[3], out[4], out[5] = fx, fy, fz, tx, ty, tz
+
+
+_flap_schedule_nb = jit(flap_schedule)
+_check_state_nb = jit(_check_state)
+_actuate_nb = jit(_actuate)
+_add_disturbance_nb = jit(_add_disturbance)
+
+# The per-step kernel's work arrays live in one float and one int buffer: every argument costs
+# numba ~60 ns of dispatch per call, i.e. per physics step (SPEC §11). Float buffer layout:
+_FB_SP = 0            # (8,) schedule parameters, see flap_schedule
+_FB_CMD = 8           # (6,) clipped command F_B, M_B
+_FB_LAG = 14          # (2,) lag coefficients a, b (see _actuate)
+_FB_LAGSTATE = 16     # (6,) lag state
+_FB_APPLIED = 22      # (6,) sum over the period of the delivered wrench
+_FB_SCHED = 28        # (6,) schedule now
+_FB_DIST = 34         # (6,) disturbance force and torque applied (world, at the com site)
+_FB_FF = 40           # (4, 2) servo feedforward kv/kp, J/kp
+_FB_RHO = 48          # air density, kg/m^3
+_FB_MASS = 49         # aircraft mass (disturbance force m o1), kg
+_FB_INERTIA = 50      # (3,) aircraft inertia (disturbance torque I o2), kg m^2
+_FB_PARTS = 53        # (3, 6) aerodynamic wrench per part
+_FB_HEAD = 71         # then wind (ne, 3), element forces (ne, 3), element floats (ne, 4)
+# Int buffer layout:
+_IB_NSERVO, _IB_FUS, _IB_COM, _IB_NE, _IB_O1BODY, _IB_WIND_EACH = range(6)
+_IB_SERVO_ACT = 6     # (4,) servo actuator ids
+_IB_SERVO_SEL = 10    # (4,) 0 flap, 1 pitch
+_IB_MOTOR = 14        # (6,) body-wrench motor ids
+_IB_SEEN = 20         # (mjNWARNING,) warning counts already reported
+_IB_HEAD = 20 + len(_WARNING_NAMES)  # then element ints (ne, 6)
+
+
+def _unpack(fb: Array, ib: IntArray) -> tuple[Any, ...]:
+    """Views into the packed buffers (same code in Python and numba)."""
+    ns, ne = ib[_IB_NSERVO], ib[_IB_NE]
+    h = _FB_HEAD
+    return (fb[_FB_SP:_FB_SP + 8], fb[_FB_CMD:_FB_CMD + 6], fb[_FB_LAG:_FB_LAG + 2],
+            fb[_FB_LAGSTATE:_FB_LAGSTATE + 6], fb[_FB_APPLIED:_FB_APPLIED + 6],
+            fb[_FB_SCHED:_FB_SCHED + 6], fb[_FB_DIST:_FB_DIST + 6],
+            fb[_FB_FF:_FB_FF + 2 * ns].reshape((ns, 2)), fb[_FB_INERTIA:_FB_INERTIA + 3],
+            fb[_FB_PARTS:_FB_PARTS + 18].reshape((3, 6)),
+            fb[h:h + 3 * ne].reshape((ne, 3)), fb[h + 3 * ne:h + 6 * ne].reshape((ne, 3)),
+            fb[h + 6 * ne:h + 10 * ne].reshape((ne, 4)),
+            ib[_IB_SERVO_ACT:_IB_SERVO_ACT + ns], ib[_IB_SERVO_SEL:_IB_SERVO_SEL + ns],
+            ib[_IB_MOTOR:_IB_MOTOR + 6], ib[_IB_SEEN:_IB_HEAD],
+            ib[_IB_HEAD:_IB_HEAD + 6 * ne].reshape((ne, 6)))
+
+
+_unpack_nb = jit(_unpack)
+
+
+def _substep_numba(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
+                   wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
+                   warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array, xipos: Array,
+                   cvel: Array, subtree_com: Array, xfrc: Array) -> int:
+    """Checks, actuation, aerodynamics and disturbance of physics step k at time t (compiled).
+
+    fb, ib: the packed work buffers; dist_tab (n, 6): o1, o2 per step of the period;
+    wind_tab (n, 3): uniform wind per step (unless the wind buffer is filled per element);
+    the rest are MuJoCo's arrays (ctrl and xfrc_applied are written).
+    """
+    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
+     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
+    code = _check_state_nb(qpos, qvel, warn, seen)
+    if code != _OK:
+        return code
+    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, motor_act, cmd, lag, lag_state,
+                applied_sum, sched, ctrl)
+    if ib[_IB_WIND_EACH] == 0:
+        for e in range(wind.shape[0]):
+            wind[e, 0], wind[e, 1], wind[e, 2] = wind_tab[k, 0], wind_tab[k, 1], wind_tab[k, 2]
+    com = ib[_IB_COM]
+    _wrench_c(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl, fb[_FB_RHO],
+              site_xpos[com], xfrc, parts, elem)
+    _add_disturbance_nb(dist_tab[k], ib[_IB_O1BODY] != 0, fb[_FB_MASS], inertia, ib[_IB_FUS],
+                        com, xipos, site_xpos, site_xmat, xfrc, dist)
+    return _OK
+
+
+def _substep_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
+                   wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
+                   warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array, xipos: Array,
+                   cvel: Array, subtree_com: Array, xfrc: Array) -> int:
+    """:func:`_substep_numba` with the vectorised numpy aerodynamics (called from Python)."""
+    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
+     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
+    code = _check_state_nb(qpos, qvel, warn, seen)
+    if code != _OK:
+        return code
+    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, motor_act, cmd, lag, lag_state,
+                applied_sum, sched, ctrl)
+    if ib[_IB_WIND_EACH] == 0:
+        wind[:] = wind_tab[k]
+    com = int(ib[_IB_COM])
+    aero.wrench_numpy(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl,
+                      float(fb[_FB_RHO]), site_xpos[com], xfrc, parts, elem)
+    _add_disturbance_nb(dist_tab[k], bool(ib[_IB_O1BODY]), float(fb[_FB_MASS]), inertia,
+                        int(ib[_IB_FUS]), com, xipos, site_xpos, site_xmat, xfrc, dist)
+    return _OK
+
+
+_substep_nb = jit(_substep_numba)
+
+
+# ------------------------------------------------------------------------------ model set-up
+
+
+def _resolve_model_path(path: str | Path) -> Path:
+    p = Path(path)
+    if p.is_absolute():
+        return p
+    for base in (REPO_ROOT, Path.cwd()):
+        if (base / p).exists():
+            return base / p
+    raise FileNotFoundError(f"MJCF model {str(path)!r} not found relative to the repository "
+                            f"({REPO_ROOT}) or the working directory")
+
+
+def _rot_x(angle: float) -> Array:
+    """(4,) wxyz quaternion of a rotation by angle (rad) about +x."""
+    return np.array([math.cos(angle / 2), math.sin(angle / 2), 0.0, 0.0])
+
+
+def _fit_fuselage(spec: mujoco.MjSpec, model: mujoco.MjModel, qpos_mid: Array,
+                  mass_kg: float, inertia_kgm2: Array) -> float:
+    """Set the fuselage's inertial so the composite equals (mass, diag inertia) at qpos_mid.
+
+    Everything is taken from MuJoCo's computed quantities at the mid-stroke pose with the
+    fuselage at the origin: the other bodies' masses, centres of mass (xipos) and rotated
+    inertias (ximat diag(body_inertia) ximat^T), shifted to the com site (parallel axes). The
+    fuselage gets the remaining mass, a centre of mass that puts the composite's at the com
+    site, and the remaining inertia about its own centre of mass.
+
+    The remainder must satisfy A + B >= C (MuJoCo checks it, exactly). Table 1 is planar
+    (Iz = Ix + Iy), i.e. sum(m z^2) = 0 about the com, because Ix + Iy - Iz = 2 sum(m z^2) for
+    any mass distribution: every gram above or below the com plane (the wings at a dihedral
+    stroke bias) makes the exact target unreachable, whatever the distribution. Then the
+    fuselage's Izz is lowered by the least amount that makes it physical
+    (:func:`_planar_deficit`), so Ix, Iy and the zero products of inertia stay exact and only
+    Iz falls short; the amount (kg m^2) is returned. Returns 0 when the target is met. No
+    ``balanceinertia`` (which would replace all three moments by their mean).
+    """
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos_mid
+    mujoco.mj_kinematics(model, data)
+    fus = model.body("fuselage").id
+    s = data.site("com").xpos.copy()
+    m_o = 0.0
+    first = np.zeros(3)
+    I_o = np.zeros((3, 3))
+    for b in range(1, model.nbody):
+        if b == fus:
+            continue
+        if model.body_rootid[b] != fus:
+            raise ValueError(f"body {model.body(b).name!r} is not part of the aircraft")
+        mb = float(model.body_mass[b])
+        R = data.ximat[b].reshape(3, 3)
+        d = data.xipos[b] - s
+        I_o += R @ np.diag(model.body_inertia[b]) @ R.T + mb * (d @ d * np.eye(3) - np.outer(d, d))
+        m_o += mb
+        first += mb * d
+    m_f = mass_kg - m_o
+    if m_f <= 0:
+        raise ValueError(f"aircraft mass {mass_kg} kg does not exceed the wings' and tail's "
+                         f"{m_o:.4g} kg")
+    c_f = -first / m_f
+    I_f = (np.diag(inertia_kgm2) - I_o
+           - m_f * (c_f @ c_f * np.eye(3) - np.outer(c_f, c_f)))
+    I_f = 0.5 * (I_f + I_f.T)
+    if np.linalg.eigvalsh(I_f)[0] <= 0:
+        raise ValueError(f"inertia {tuple(inertia_kgm2)} kg m^2 is smaller than the wings' and "
+                         f"tail's own about the centre of mass; cannot fit the fuselage")
+    deficit = _planar_deficit(I_f)
+    I_f[2, 2] -= deficit
+    lam, V = np.linalg.eigh(I_f)
+    if np.linalg.det(V) < 0:
+        V[:, 0] = -V[:, 0]
+    lam[2] = min(lam[2], lam[0] + lam[1])  # rounding only: MuJoCo checks A + B >= C exactly
+    body = spec.body("fuselage")
+    body.mass = m_f
+    body.ipos = c_f + s  # in the fuselage frame (the fuselage sits at the origin here)
+    body.iquat = rotmat_to_quat(V)
+    body.inertia = lam
+    body.fullinertia = np.full(6, np.nan)
+    body.explicitinertial = True
+    return deficit
+
+
+def _planar_deficit(inertia: Array) -> float:
+    """Smallest d >= 0 such that inertia - d e_z e_z^T is physical (A + B >= C).
+
+    A tensor I is physical iff its second moment S = tr(I)/2 - I is positive semi-definite;
+    lowering I_zz by d adds d/2 to S_zz and takes d/2 from S_xx and S_yy. Bisection on the
+    smallest eigenvalue of S; keeps I_xx, I_yy and the products of inertia as they are.
+    """
+    def lowest(d: float) -> float:
+        J = inertia.copy()
+        J[2, 2] -= d
+        return float(np.linalg.eigvalsh(0.5 * np.trace(J) * np.eye(3) - J)[0])
+
+    if lowest(0.0) >= 0.0:
+        return 0.0
+    lo, hi = 0.0, max(1e-12, -4.0 * lowest(0.0))
+    for _ in range(60):
+        if lowest(hi) >= 0.0:
+            break
+        hi *= 2.0
+    else:
+        raise ValueError("cannot make the fuselage's inertia physical by lowering I_zz")
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if lowest(mid) >= 0.0:
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo <= 1e-15 * max(1.0, hi):
+            break
+    return hi
+
+
+def _composite(model: mujoco.MjModel, qpos_mid: Array) -> MassProperties:
+    """Mass, com and inertia about the com site at qpos_mid (fuselage at the origin)."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos_mid
+    mujoco.mj_kinematics(model, data)
+    s = data.site("com").xpos.copy()
+    mass = 0.0
+    first = np.zeros(3)
+    inertia = np.zeros((3, 3))
+    for b in range(1, model.nbody):
+        mb = float(model.body_mass[b])
+        R = data.ximat[b].reshape(3, 3)
+        d = data.xipos[b] - s
+        inertia += R @ np.diag(model.body_inertia[b]) @ R.T + mb * (
+            d @ d * np.eye(3) - np.outer(d, d))
+        mass += mb
+        first += mb * d
+    return MassProperties(mass, first / mass, inertia, 0.0)
+
+
+# ------------------------------------------------------------------------------ the plant
+
+
+class MujocoPlant:
+    """The MJCF ornithopter as a :class:`~fwa_mj.plants.base.Plant` (SPEC §9).
+
+    scenario: the resolved scenario (aircraft, plant.limits, plant.mujoco, control period).
+    disturbance: article Eq. 29's o1 (m/s^2) and o2 (rad/s^2, body frame), applied on the
+    fuselage at the com site as the force m o1 (world) and the torque R_WB (I o2). Two forms:
+    a :class:`fwa_mj.disturbances.Disturbance`-like object (callable on an (n,) time array
+    returning (o1 (n, 3), o2 (n, 3)), with attribute ``o1_body`` saying o1's frame), evaluated
+    once per control period at every physics step's time; or a per-step callable
+    ``disturbance(t, state) -> (o1 (3,) world, o2 (3,) body)``.
+    wind: ``wind(t, p_W) -> (3,)`` m/s world, evaluated at the com once per physics step (the
+    wind is taken uniform over the 1.1 m span; ``wind_at_elements=True`` evaluates it at each
+    aerodynamic element instead, slower). None: the scenario's plant.mujoco.wind terms
+    (uniform in space).
+    model_path: MJCF file (default plant.mujoco.model, relative to the repository).
+    """
+
+    def __init__(self, scenario: Scenario,
+                 disturbance: TimeDisturbance | StateDisturbance | None = None,
+                 wind: WindField | None = None,
+                 model_path: str | Path | None = None,
+                 *, wind_at_elements: bool = False):
+        cfg = scenario.plant.mujoco
+        ac = scenario.aircraft
+        lim = scenario.plant.limits
+        self.scenario = scenario
+        self.control_period_s = float(scenario.control_period_s)
+        dt = float(cfg.timestep_s)
+        ratio = self.control_period_s / dt
+        n_sub = int(round(ratio))
+        if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * ratio:
+            raise ValueError(f"control_period_s = {self.control_period_s:g} s is not a whole "
+                             f"multiple of the MuJoCo timestep plant.mujoco.timestep_s = {dt:g} s "
+                             f"(ratio {ratio:.6g}); choose a timestep that divides the period")
+        self.timestep_s = dt
+        self.substeps = n_sub
+        self._mass = float(ac.mass_kg)
+        self._inertia = np.asarray(ac.inertia_kgm2, dtype=float)
+        self._F_lim = np.asarray(lim.force_N, dtype=float)
+        self._M_lim = np.asarray(lim.moment_Nm, dtype=float)
+        self._rho = float(ac.air_density_kgpm3)
+        fl = cfg.flapping
+        self.hold = bool(fl.hold)
+        self._bias = math.radians(fl.bias_deg)
+        self.aero_backend = aero.resolve_backend(cfg.aero.backend)
+
+        path = _resolve_model_path(model_path if model_path is not None else cfg.model)
+        self.model_path = path
+        spec = mujoco.MjSpec.from_file(str(path))
+        geom = self._configure(spec, scenario)
+        model = spec.compile()
+        qmid = self._mid_stroke_qpos(model)
+        deficit = _fit_fuselage(spec, model, qmid, self._mass, self._inertia)
+        model = spec.compile()
+        self.spec = spec
+        self.model = model
+        self.data = mujoco.MjData(model)
+        props = _composite(model, qmid)
+        self.mass_properties = MassProperties(props.mass_kg, props.com_B, props.inertia_B,
+                                              deficit)
+        self._lookup_ids(model, qmid)
+        self._build_elements(model, cfg.aero, geom)
+
+        # schedule (packed, see flap_schedule)
+        sp = np.zeros(_S_LEN)
+        sp[_S_AMP] = 0.0 if self.hold else math.radians(fl.amplitude_deg)
+        sp[_S_BIAS] = self._bias
+        sp[_S_OMEGA] = 2.0 * math.pi * ac.flap_frequency_hz
+        up, down = math.radians(fl.pitch_up_deg), math.radians(fl.pitch_down_deg)
+        sp[_S_PMID] = 0.5 * (up + down)
+        sp[_S_PHALF] = 0.5 * (up - down)
+        sp[_S_KAPPA] = PITCH_TRANSITION_SHARPNESS
+        sp[_S_INVTANH] = 1.0 / math.tanh(PITCH_TRANSITION_SHARPNESS)
+        self.flap_frequency_hz = float(ac.flap_frequency_hz)
+
+        # lag (exact discretisation per physics step)
+        tau = float(lim.lag_s)
+        a = math.exp(-dt / tau) if tau > 0 else 0.0
+        self._lag = np.array([a, tau / dt * (1.0 - a) if tau > 0 else 0.0])
+
+        # disturbance and wind
+        self._dist_vec: TimeDisturbance | None = None
+        self._dist_state: StateDisturbance | None = None
+        self._o1_body = False
+        if disturbance is not None:
+            if hasattr(disturbance, "o1_body") or _takes_one_argument(disturbance):
+                self._dist_vec = cast(TimeDisturbance, disturbance)
+                self._o1_body = bool(getattr(disturbance, "o1_body", False))
+            else:
+                self._dist_state = cast(StateDisturbance, disturbance)
+        self._wind_fn = wind
+        self._wind_signal = None
+        if wind is None and cfg.wind.terms:
+            from fwa_mj.disturbances import Signal
+
+            self._wind_signal = Signal(cfg.wind.terms)
+        self._wind_at_elements = bool(wind_at_elements)
+
+        # work arrays (no allocation per physics step), packed for the kernel
+        ne = self.elements.count
+        ns = self._servo_act.shape[0]
+        fb = np.zeros(_FB_HEAD + 10 * ne)
+        ib = np.zeros(_IB_HEAD + 6 * ne, dtype=np.int64)
+        ib[_IB_NSERVO], ib[_IB_FUS], ib[_IB_COM], ib[_IB_NE] = ns, self._ids[0], self._ids[1], ne
+        ib[_IB_SERVO_ACT:_IB_SERVO_ACT + ns] = self._servo_act
+        ib[_IB_SERVO_SEL:_IB_SERVO_SEL + ns] = self._servo_sel
+        ib[_IB_MOTOR:_IB_MOTOR + 6] = self._motor_act
+        fb[_FB_SP:_FB_SP + _S_LEN] = sp
+        fb[_FB_LAG:_FB_LAG + 2] = self._lag
+        fb[_FB_FF:_FB_FF + 2 * ns] = self._servo_ff.ravel()
+        fb[_FB_RHO] = self._rho
+        fb[_FB_MASS] = self._mass
+        fb[_FB_INERTIA:_FB_INERTIA + 3] = self._inertia
+        ib[_IB_O1BODY] = int(self._o1_body)
+        ib[_IB_WIND_EACH] = int(self._wind_at_elements and self._wind_fn is not None)
+        self._fb, self._ib = fb, ib
+        (self._sp, self._cmd, _, self._lag_state, self._applied_sum, self._sched, self._dist,
+         _, _, self._parts, self._wind, self._elem, efl, _, _, _, self._seen,
+         eint) = _unpack(fb, ib)
+        efl[:] = self.elements.floats
+        eint[:] = self.elements.ints
+        self._applied = np.zeros(6)
+        self._zeros6, self._zeros3 = np.zeros((n_sub, 6)), np.zeros((n_sub, 3))
+        self._reason: str | None = None
+        # telemetry (log_step / history)
+        self._snap_pose = np.zeros((len(_BODIES), 7))
+        self._snap_angles = np.zeros(4)
+        self._snap_aero = np.zeros((len(aero.PART_NAMES), 6))
+        self._log_pose = np.zeros((1024, len(_BODIES), 7))
+        self._log_angles = np.zeros((1024, 4))
+        self._log_aero = np.zeros((1024, len(aero.PART_NAMES), 6))
+        self._substep = _substep_nb if self.aero_backend == "numba" else _substep_numpy
+        self.reset(PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3)))
+
+    # -------------------------------------------------------------------------- set-up helpers
+
+    def _configure(self, spec: mujoco.MjSpec, sc: Scenario) -> dict[str, float]:
+        """Options, limits, held wings and strip sites on the spec; returns the wing geometry."""
+        cfg = sc.plant.mujoco
+        opt = spec.option
+        opt.timestep = cfg.timestep_s
+        opt.integrator = _INTEGRATORS[cfg.integrator]
+        opt.gravity = np.array([0.0, 0.0, -sc.aircraft.gravity_mps2])
+        opt.density = 0.0  # MuJoCo's fluid model stays off: the rig computes the aerodynamics
+        opt.viscosity = 0.0
+        opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        if all(g.contype == 0 and g.conaffinity == 0 for g in spec.geoms):
+            # visual geoms only: skip collision detection (~0.5 us per RK4 stage); a model
+            # with a collidable ground keeps its contacts
+            opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        lim = sc.plant.limits
+        for name, value in zip(_MOTORS, (*lim.force_N, *lim.moment_Nm), strict=True):
+            act = spec.actuator(name)
+            act.ctrlrange = np.array([-value, value])
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+
+        # wing planform from the membrane geoms, checked against AircraftConfig (SPEC §2)
+        g = spec.geom("wing_left_membrane")
+        chord = 2.0 * float(g.size[0])
+        root = abs(float(g.pos[1])) - float(g.size[1])
+        tip = abs(float(g.pos[1])) + float(g.size[1])
+        x_le = float(g.pos[0]) + float(g.size[0])
+        area = 2.0 * (tip - root) * chord
+        ac = sc.aircraft
+        if abs(tip - ac.half_span_m) > _REL_TOL * ac.half_span_m or \
+                abs(area - ac.wing_area_m2) > _REL_TOL * ac.wing_area_m2:
+            raise ValueError(f"{spec.modelname or 'model'}: wing half-span {tip:.6g} m and area "
+                             f"{area:.6g} m^2 do not match aircraft.half_span_m = "
+                             f"{ac.half_span_m:g} and aircraft.wing_area_m2 = "
+                             f"{ac.wing_area_m2:g}; edit the model's wing geoms")
+
+        # blade-element strips (article Eq. 4): sites at the quarter chord, mid-strip
+        n = sc.plant.mujoco.aero.strips
+        for wing, side in zip(_WINGS, (1.0, -1.0), strict=True):
+            body = spec.body(wing)
+            for j in range(n):
+                y = side * (root + (j + 0.5) * (tip - root) / n)
+                body.add_site(name=f"{wing}_strip{j:02d}", pos=[x_le - 0.25 * chord, y, 0.0],
+                              group=4, size=[0.004, 0.004, 0.004])
+        if self.hold:  # weld the wings at mid-stroke: one rigid body (SPEC §9 cross-check)
+            for name in _SERVO_JOINTS:
+                spec.delete(spec.actuator(f"{name}_servo"))
+                spec.delete(spec.joint(name))
+            spec.body("wing_left").quat = _rot_x(self._bias)
+            spec.body("wing_right").quat = _rot_x(-self._bias)
+        return {"chord": chord, "root": root, "tip": tip, "x_le": x_le}
+
+    def _mid_stroke_qpos(self, model: mujoco.MjModel) -> Array:
+        """qpos of the mid-stroke pose: fuselage at the origin, flap = bias, pitch = 0."""
+        q = model.qpos0.copy()
+        if not self.hold:
+            for name in ("flap_left", "flap_right"):
+                q[model.jnt_qposadr[model.joint(name).id]] = self._bias
+        return q
+
+    def _lookup_ids(self, m: mujoco.MjModel, qmid: Array) -> None:
+        root = m.joint("root")
+        if root.type[0] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ValueError("the model's 'root' joint must be a free joint")
+        self._qadr = int(m.jnt_qposadr[root.id])
+        self._vadr = int(m.jnt_dofadr[root.id])
+        self._body = {name: m.body(name).id for name in _BODIES}
+        site = m.site("com")
+        if m.site_bodyid[site.id] != self._body["fuselage"] or np.any(m.site_pos[site.id]) \
+                or np.any(m.site_quat[site.id] != [1, 0, 0, 0]):
+            raise ValueError("the 'com' site must sit at the fuselage frame's origin, unrotated")
+        self._ids = np.array([self._body["fuselage"], site.id], dtype=np.int64)
+        self._motor_act = np.array([m.actuator(n).id for n in _MOTORS], dtype=np.int64)
+        self._joint_qadr: dict[str, int] = {}
+        self._joint_dadr: dict[str, int] = {}
+        servo_act, servo_sel, servo_ff = [], [], []
+        if not self.hold:
+            d = mujoco.MjData(m)
+            d.qpos[:] = qmid
+            mujoco.mj_forward(m, d)
+            M = np.zeros((m.nv, m.nv))
+            mujoco.mj_fullM(m, d, M)
+            for name in _SERVO_JOINTS:
+                j = m.joint(name).id
+                a = m.actuator(f"{name}_servo")
+                kp, kv = float(a.gainprm[0]), -float(a.biasprm[2])
+                if a.biasprm[1] != -kp or kp <= 0:
+                    raise ValueError(f"actuator {name}_servo must be a position servo")
+                J = float(M[m.jnt_dofadr[j], m.jnt_dofadr[j]])
+                servo_act.append(a.id)
+                servo_sel.append(0 if name.startswith("flap") else 1)
+                servo_ff.append((kv / kp, J / kp))
+                self._joint_qadr[name] = int(m.jnt_qposadr[j])
+                self._joint_dadr[name] = int(m.jnt_dofadr[j])
+        self._servo_act = np.array(servo_act, dtype=np.int64)
+        self._servo_sel = np.array(servo_sel, dtype=np.int64)
+        self._servo_ff = np.array(servo_ff, dtype=float).reshape(-1, 2)
+
+    def _build_elements(self, m: mujoco.MjModel, acfg: Any, geom: dict[str, float]) -> None:
+        rows = []
+        coef = aero.COEFFICIENT_SETS.index(acfg.coefficients)
+        nul = (0.0, 0.0, 0.0)
+
+        def add(name: str, site: str, part: int, kind: int, cid: int, area: float,
+                cda: tuple[float, float, float]) -> None:
+            sid = m.site(site).id
+            body = int(m.site_bodyid[sid])
+            rows.append((name, sid, body, int(m.body_rootid[body]), part, kind, cid, area, cda))
+
+        if acfg.wings:
+            dA = (geom["tip"] - geom["root"]) * geom["chord"] / acfg.strips
+            for wing in _WINGS:
+                for j in range(acfg.strips):
+                    add(f"{wing}_strip{j:02d}", f"{wing}_strip{j:02d}", aero.WINGS,
+                        aero.SURFACE, coef, dA, nul)
+        if acfg.fuselage:
+            add("fuselage", "fuselage_cp", aero.FUSELAGE, aero.BODY_DRAG, 0, 0.0,
+                FUSELAGE_DRAG_AREA_M2)
+        if acfg.tail:
+            gh, gv = m.geom("tail_horizontal"), m.geom("tail_vertical")
+            add("tail_horizontal", "tail_h_cp", aero.TAIL, aero.SURFACE, aero.FLAT_PLATE,
+                4.0 * float(gh.size[0] * gh.size[1]), nul)
+            add("tail_vertical", "tail_v_cp", aero.TAIL, aero.SURFACE, aero.FLAT_PLATE,
+                4.0 * float(gv.size[0] * gv.size[2]), nul)
+        self.elements = aero.AeroElements.build(rows)
+
+    # -------------------------------------------------------------------------- Plant protocol
+
+    def reset(self, state: PlantState) -> None:
+        """Put the aircraft in `state` at t = 0; wings on their schedule, actuators at rest."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        q = np.asarray(state.q_WB, dtype=float)
+        qa, va = self._qadr, self._vadr
+        d.qpos[qa:qa + 3] = state.p_W
+        d.qpos[qa + 3:qa + 7] = q / np.linalg.norm(q)
+        d.qvel[va:va + 3] = state.v_W
+        d.qvel[va + 3:va + 6] = state.omega_B  # free-joint angular qvel is in the body frame
+        flap_schedule(0.0, self._sp, self._sched)
+        for name, adr in self._joint_qadr.items():
+            j = 0 if name.startswith("flap") else 3
+            d.qpos[adr] = self._sched[j]
+            d.qvel[self._joint_dadr[name]] = self._sched[j + 1]
+        d.time = 0.0
+        d.xfrc_applied[:] = 0.0
+        self._lag_state[:] = 0.0
+        self._applied[:] = 0.0
+        self._parts[:] = 0.0
+        self._elem[:] = 0.0
+        self._seen[:] = 0
+        self._reason = None
+        mujoco.mj_forward(m, d)
+
+    def step(self, t: float, F_B: Array, M_B: Array) -> None:
+        """Advance one control period from t with the commanded (3,) F_B (N), (3,) M_B (N m)."""
+        if self._reason is not None:
+            return  # the run has ended; never step a broken state
+        F = np.asarray(F_B, dtype=float)
+        M = np.asarray(M_B, dtype=float)
+        if not (np.all(np.isfinite(F)) and np.all(np.isfinite(M))):
+            self._reason = (f"non-finite command at t = {t:.6g} s: F_B = {F.tolist()}, "
+                            f"M_B = {M.tolist()}")
+            return
+        self._snapshot()
+        np.minimum(np.maximum(F, -self._F_lim), self._F_lim, out=self._cmd[0:3])
+        np.minimum(np.maximum(M, -self._M_lim), self._M_lim, out=self._cmd[3:6])
+        self._applied_sum[:] = 0.0
+        done = self._advance(t, self.substeps)
+        if done:
+            self._applied[:] = self._applied_sum / done
+
+    def state(self) -> PlantState:
+        """True state of the com site: p_W, v_W (world), q_WB (wxyz), omega_B (body)."""
+        qa, va = self._qadr, self._vadr
+        d = self.data
+        return PlantState(d.qpos[qa:qa + 3].copy(), d.qvel[va:va + 3].copy(),
+                          d.qpos[qa + 3:qa + 7].copy(), d.qvel[va + 3:va + 6].copy())
+
+    def applied(self) -> tuple[Array, Array]:
+        """(F_B, M_B) delivered over the last period, after limits and lag (period mean)."""
+        return self._applied[0:3].copy(), self._applied[3:6].copy()
+
+    def warnings(self) -> str | None:
+        """Why the run must stop (non-finite command or state, MuJoCo warning), or None."""
+        return self._reason
+
+    # -------------------------------------------------------------------------- telemetry
+
+    def _snapshot(self) -> None:
+        """Body poses and wing angles at the start of the period (t_k), for log_step."""
+        d = self.data
+        mujoco.mj_kinematics(self.model, d)
+        for i, b in enumerate(self._body.values()):
+            self._snap_pose[i, 0:3] = d.xpos[b]
+            self._snap_pose[i, 3:7] = d.xquat[b]
+        if self.hold:
+            self._snap_angles[:] = (self._bias, self._bias, 0.0, 0.0)
+        for i, adr in enumerate(self._joint_qadr.values()):
+            self._snap_angles[i] = d.qpos[adr]
+
+    def log_step(self, k: int) -> None:
+        """Keep row k of the telemetry (called by the runner after each step).
+
+        Row k holds the values at the start of the period that was just flown (t_k, as the
+        runner's other histories): body poses and wing angles, and the aerodynamic wrench of
+        that period's first physics step.
+        """
+        if k >= self._log_pose.shape[0]:
+            n = max(2 * self._log_pose.shape[0], k + 1)
+            self._log_pose = np.resize(self._log_pose, (n,) + self._log_pose.shape[1:])
+            self._log_angles = np.resize(self._log_angles, (n, 4))
+            self._log_aero = np.resize(self._log_aero, (n,) + self._log_aero.shape[1:])
+        self._log_pose[k] = self._snap_pose
+        self._log_angles[k] = self._snap_angles
+        self._log_aero[k] = self._snap_aero
+
+    def history(self, n: int) -> dict[str, Any]:
+        """The first n rows of the telemetry kept by :meth:`log_step`.
+
+        body_poses: {body: (n, 7) [x y z qw qx qy qz] world}; wing_angles: {joint: (n,) rad};
+        aero_wrench_W: {part: (n, 6) force N, moment N m about the com site, world}.
+        """
+        n = min(n, self._log_pose.shape[0])
+        return {
+            "body_poses": {name: self._log_pose[:n, i].copy()
+                           for i, name in enumerate(self._body)},
+            "wing_angles": {name: self._log_angles[:n, i].copy()
+                            for i, name in enumerate(_SERVO_JOINTS)},
+            "aero_wrench_W": {name: self._log_aero[:n, i].copy()
+                              for i, name in enumerate(aero.PART_NAMES)},
+        }
+
+    def flap_angles(self) -> dict[str, float]:
+        """Wing joint angles now, rad: flap_left/right (tip up +), pitch_left/right (LE up +)."""
+        if self.hold:
+            return {"flap_left": self._bias, "flap_right": self._bias, "pitch_left": 0.0,
+                    "pitch_right": 0.0}
+        return {name: float(self.data.qpos[adr]) for name, adr in self._joint_qadr.items()}
+
+    def schedule(self, t: float) -> Array:
+        """(6,) the wing schedule at t: phi, phi', phi'' (flap), theta, theta', theta'' (pitch).
+
+        rad, rad/s, rad/s^2 (:func:`flap_schedule`); with flapping.hold, phi = bias, theta = 0.
+        """
+        out = np.zeros(6)
+        if self.hold:
+            out[0] = self._bias
+        else:
+            flap_schedule(t, self._sp, out)
+        return out
+
+    def body_poses(self) -> dict[str, tuple[Array, Array]]:
+        """World poses now of fuselage, wing_left, wing_right, tail: (pos (3,) m, quat wxyz)."""
+        mujoco.mj_kinematics(self.model, self.data)
+        return {name: (self.data.xpos[b].copy(), self.data.xquat[b].copy())
+                for name, b in self._body.items()}
+
+    def wing_forces(self) -> dict[str, tuple[Array, Array]]:
+        """Last physics step's aerodynamic wrench per part (wings, fuselage, tail).
+
+        (force (3,) N, moment (3,) N m about the com site), both in the world frame.
+        """
+        return {name: (self._parts[i, 0:3].copy(), self._parts[i, 3:6].copy())
+                for i, name in enumerate(aero.PART_NAMES)}
+
+    def element_forces(self) -> tuple[tuple[str, ...], Array, Array]:
+        """Last step's per-element forces: names, points (n, 3) m and forces (n, 3) N, world."""
+        mujoco.mj_kinematics(self.model, self.data)
+        pts = self.data.site_xpos[self.elements.ints[:, 0]].copy()
+        return self.elements.names, pts, self._elem.copy()
+
+    # -------------------------------------------------------------------------- inner loop
+
+    def hold_run(self, n_steps: int, wind_W: Array | None = None) -> Array:
+        """Advance n physics steps with the fuselage pinned at its current pose and at rest.
+
+        The wings flap on their schedule; the free joint's qpos/qvel are restored before every
+        step, so the aerodynamics always see the held aircraft (trim analysis, tests). No
+        disturbance, no motor command. wind_W (3,) m/s: uniform wind for the run (e.g. a
+        headwind standing in for airspeed); None: still air.
+        Returns (n, 3, 6): per step and part (wings, fuselage, tail) the aerodynamic force and
+        moment about the com site, world frame (as :meth:`wing_forces`).
+        """
+        qa, va = self._qadr, self._vadr
+        pin = self.data.qpos[qa:qa + 7].copy()
+        out = np.zeros((n_steps, len(aero.PART_NAMES), 6))
+        self._cmd[:] = 0.0
+        wind = np.zeros(3) if wind_W is None else np.asarray(wind_W, dtype=float)
+        self._advance(float(self.data.time), n_steps, pin=pin, record=out, wind_W=wind)
+        self.data.qpos[qa:qa + 7] = pin
+        self.data.qvel[va:va + 6] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        return out
+
+    def _tables(self, times: Array, held: bool, wind_W: Array | None) -> tuple[Array, Array]:
+        """Per-step disturbance (n, 6) = (o1, o2) and uniform wind (n, 3) for this period."""
+        n = times.shape[0]
+        if self._zeros6.shape[0] != n:
+            self._zeros6, self._zeros3 = np.zeros((n, 6)), np.zeros((n, 3))
+        dist_tab, wind_tab = self._zeros6, self._zeros3
+        if not held and self._dist_vec is not None:
+            o1, o2 = self._dist_vec(times)
+            dist_tab = np.hstack([np.asarray(o1, dtype=float), np.asarray(o2, dtype=float)])
+        elif not held and self._dist_state is not None:
+            dist_tab = np.zeros((n, 6))  # filled step by step
+        if wind_W is not None:
+            wind_tab = np.broadcast_to(wind_W, (n, 3)).copy()
+        elif self._wind_signal is not None:
+            wind_tab = np.ascontiguousarray(self._wind_signal.at(times), dtype=float)
+        elif self._wind_fn is not None:
+            wind_tab = np.zeros((n, 3))  # filled step by step
+        return dist_tab, wind_tab
+
+    def _advance(self, t0: float, n: int, pin: Array | None = None,
+                 record: Array | None = None, wind_W: Array | None = None) -> int:
+        """n physics steps from t0; returns how many were taken (fewer when the run broke).
+
+        pin: hold the free joint at this qpos (7,) and at rest (no disturbance then); record:
+        (n, 3, 6) receives the per-part aerodynamic wrench of every step; wind_W: uniform wind
+        overriding the plant's wind for these steps.
+        """
+        m, d = self.model, self.data
+        dt = self.timestep_s
+        qa, va = self._qadr, self._vadr
+        qpos, qvel, ctrl, xfrc = d.qpos, d.qvel, d.ctrl, d.xfrc_applied
+        site_xpos, site_xmat, xipos = d.site_xpos, d.site_xmat, d.xipos
+        cvel, subtree_com = d.cvel, d.subtree_com
+        warn = d.warning.number
+        fb, ib, parts = self._fb, self._ib, self._parts
+        sub = self._substep
+        kin, com_pos, com_vel, mj_step = (mujoco.mj_kinematics, mujoco.mj_comPos,
+                                          mujoco.mj_comVel, mujoco.mj_step)
+        times = np.arange(n, dtype=np.float64)
+        times *= dt
+        times += t0
+        dist_tab, wind_tab = self._tables(times, pin is not None, wind_W)
+        dist_state = self._dist_state if pin is None else None
+        wind_fn = self._wind_fn if wind_W is None and self._wind_signal is None else None
+        wind_each = bool(ib[_IB_WIND_EACH])
+        if wind_W is not None:
+            ib[_IB_WIND_EACH] = 0
+        d.time = t0
+        try:
+            for k in range(n):
+                tk = t0 + k * dt
+                if pin is not None:
+                    qpos[qa:qa + 7] = pin
+                    qvel[va:va + 6] = 0.0
+                kin(m, d)  # bring MuJoCo's derived arrays up to the current state
+                com_pos(m, d)
+                com_vel(m, d)
+                if wind_fn is not None:
+                    self._fill_wind(tk, wind_tab[k], wind_each)
+                if dist_state is not None:
+                    o1, o2 = dist_state(tk, self.state())
+                    dist_tab[k, 0:3], dist_tab[k, 3:6] = o1, o2
+                code = sub(k, tk, fb, ib, dist_tab, wind_tab, ctrl, qpos, qvel, warn,
+                           site_xpos, site_xmat, xipos, cvel, subtree_com, xfrc)
+                if code != _OK:
+                    self._set_reason(code, tk)
+                    return k
+                if record is not None:
+                    record[k] = parts
+                if k == 0:
+                    self._snap_aero[:] = parts
+                mj_step(m, d)
+        finally:
+            ib[_IB_WIND_EACH] = int(wind_each)
+        code = _check_state_nb(qpos, qvel, warn, self._seen)
+        if code != _OK:
+            self._set_reason(code, t0 + n * dt)
+        return n
+
+    def _fill_wind(self, t: float, row: Array, each: bool) -> None:
+        """Evaluate the wind callable: at the com into row (3,), or at every element."""
+        assert self._wind_fn is not None
+        if each:
+            pts = self.data.site_xpos[self.elements.ints[:, 0]]
+            for e in range(self.elements.count):
+                self._wind[e] = self._wind_fn(t, pts[e])
+        else:
+            row[:] = self._wind_fn(t, self.data.site_xpos[self._ids[1]])
+
+    def _set_reason(self, code: int, t: float) -> None:
+        if code == _MJ_WARNING:
+            warn = self.data.warning
+            names = [f"{_WARNING_NAMES[i]} (info {int(warn.lastinfo[i])})"
+                     for i in range(len(_WARNING_NAMES)) if warn.number[i] > self._seen[i]]
+            self._reason = f"MuJoCo warning at t = {t:.6g} s: {', '.join(names)}"
+        else:
+            self._reason = f"non-finite state at t = {t:.6g} s"
+        self._seen[:] = self.data.warning.number
+
+
+def _takes_one_argument(fn: Any) -> bool:
+    """True for a callable of one (time-array) argument: the vectorised disturbance form."""
+    try:
+        params = [p for p in inspect.signature(fn).parameters.values()
+                  if p.default is inspect.Parameter.empty
+                  and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    except (TypeError, ValueError):
+        return False
+    return len(params) == 1
+
