@@ -322,6 +322,11 @@ class MpcConfig:
     terminal_constraint: bool = flag(False, "impose y(t+Nc+1) = y_ref (article Eq. 28)")
     discretization: str = choice("euler", "Ad = I + A ts (article Eq. 22) or exact ZOH",
                                  ("euler", "zoh"))
+    linearize_about: str = choice(
+        "reference", "operating point of Eq. 20: the reference's Euler rates (article: "
+        "'expand near the expected value') or the measured ones", ("reference", "state"))
+    preview: bool = flag(True, "predict the reference over the horizon from its rates "
+                         "(y_d(t+j|t) of Eq. 27); false holds it constant")
     relinearize_radps: float = num(0.02, "re-linearise (and refactor the QP) when the body "
                                    "rates moved this far from the last linearisation point; "
                                    "0 re-linearises every step", "rad/s", lo=0)
@@ -397,7 +402,7 @@ class Scenario:
     duration_s: float = num(10.0, "simulated time", "s", lo=0, lo_open=True, hi=1e6)
     control_period_s: float = num(0.01, "control period ts (Table 2)", "s", lo=0, lo_open=True,
                                   hi=1.0)
-    seed: int = integer(0, "seed of the run's random generators", lo=0, hi=2**63 - 1)
+    seed: int = integer(0, "seed of the run's random generators", lo=0, hi=2**32 - 1)
     evaluation_start_s: float = num(2.0, "metrics window starts here (transient excluded)", "s",
                                     lo=0)
     aircraft: AircraftConfig = section(AircraftConfig, "article Table 1")

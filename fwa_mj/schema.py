@@ -200,12 +200,16 @@ def _as_number(value: Any) -> float | None:
     return None
 
 
+def _num_text(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
+
+
 def _range_text(spec: Spec) -> str:
     parts = []
     if spec.lo is not None:
-        parts.append(f"{'>' if spec.lo_open else '>='} {spec.lo:g}")
+        parts.append(f"{'>' if spec.lo_open else '>='} {_num_text(spec.lo)}")
     if spec.hi is not None:
-        parts.append(f"{'<' if spec.hi_open else '<='} {spec.hi:g}")
+        parts.append(f"{'<' if spec.hi_open else '<='} {_num_text(spec.hi)}")
     return " and ".join(parts)
 
 
@@ -382,6 +386,19 @@ def build(cls: Any, data: Any, path: str = "") -> tuple[Any, list[Issue]]:
     return (obj if not issues else None), issues
 
 
+def _yaml_default(value: Any) -> str:
+    """A default as it would be written in YAML."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_yaml_default(v) for v in value) + "]"
+    return str(value)
+
+
 def describe(cls: Any, prefix: str = "") -> list[tuple[str, str, str, str]]:
     """Rows (key path, default, unit/range, description) for the docs, recursively."""
     rows: list[tuple[str, str, str, str]] = []
@@ -408,5 +425,5 @@ def describe(cls: Any, prefix: str = "") -> list[tuple[str, str, str, str]]:
             unit = " / ".join(spec.options)
         elif rng:
             unit = f"{unit}, {rng}" if unit else rng
-        rows.append((key, "null" if default is None else str(default), unit, spec.doc))
+        rows.append((key, _yaml_default(default), unit, spec.doc))
     return rows

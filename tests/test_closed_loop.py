@@ -181,3 +181,13 @@ def test_divergence_is_reported_with_reason_and_time():
     assert r.status is ExitStatus.DIVERGED and "position error" in r.reason
     assert 0 < m["t_end_s"] < 10.0
     assert json.dumps(m, allow_nan=False)  # never NaN in the metrics
+
+
+def test_mpc_reference_preview_removes_the_heading_lag(spiral_disturbed):
+    # Eq. 27 weighs y - y_d(t+j|t): previewing the turning heading over the horizon removes the
+    # lag that a reference held constant over the horizon leaves.
+    held = compute_metrics(simulate(load_scenario(
+        SCEN / "paper_spiral_disturbed.yaml",
+        {"duration_s": 10.0, "controller.mpc.preview": False})))
+    previewed = compute_metrics(spiral_disturbed)
+    assert previewed["attitude_rmse_rad"]["yaw"] < 0.1 * held["attitude_rmse_rad"]["yaw"]

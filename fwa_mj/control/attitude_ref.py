@@ -35,19 +35,31 @@ class AttitudeReference:
         self._psi_hold = yaw if self._mode != "constant" else float(self._const[2])
 
     def __call__(self, ref: Reference, yaw_now: float) -> Array:
+        """(3,) Euler reference (roll, pitch, yaw), rad; see :meth:`with_rates`."""
+        return self.with_rates(ref, yaw_now)[0]
+
+    def with_rates(self, ref: Reference, yaw_now: float) -> tuple[Array, Array]:
+        """(3,) Euler reference and (3,) its rate of change (rad, rad/s).
+
+        The yaw rate of the heading law is psi' = (vx ay - vy ax) / V^2 from the reference's
+        velocity and acceleration; the roll and pitch references are treated as constant
+        (the coordinated-turn bank changes only as fast as the reference's curvature).
+        """
+        rates = np.zeros(3)
         if self._mode == "constant":
             out = self._const.copy()
             out[2] = unwrap_near(out[2], yaw_now)
-            return out
+            return out, rates
         vx, vy = float(ref.v_W[0]), float(ref.v_W[1])
         speed2 = vx * vx + vy * vy
-        if speed2 >= self._vmin * self._vmin:
+        moving = speed2 >= self._vmin * self._vmin
+        if moving:
             self._psi_hold = math.atan2(vy, vx)
+            ax, ay = float(ref.a_W[0]), float(ref.a_W[1])
+            rates[2] = (vx * ay - vy * ax) / speed2
         psi = unwrap_near(self._psi_hold, yaw_now)
         phi, theta = float(self._const[0]), float(self._const[1])
-        if self._mode == "coordinated_turn" and speed2 >= self._vmin * self._vmin:
-            # psi' = (vx ay - vy ax) / V^2 ; bank so that lift balances the turn
-            ax, ay = float(ref.a_W[0]), float(ref.a_W[1])
-            psi_dot = (vx * ay - vy * ax) / speed2
-            phi = math.atan(math.sqrt(speed2) * psi_dot / self._g)
-        return np.array([phi, theta, psi])
+        if self._mode == "coordinated_turn" and moving:
+            # bank so that lift balances the turn: tan(phi) = V psi' / g
+            phi = math.atan(math.sqrt(speed2) * rates[2] / self._g)
+        return np.array([phi, theta, psi]), rates

@@ -41,6 +41,9 @@ class LadrcMpc:
         self.attitude = AttitudeMpc(mpc, ctx.inertia_kgm2, ctx.moment_limit_Nm,
                                     ctx.control_period_s)
         self.max_failures = mpc.max_failures
+        self.preview = mpc.preview
+        self.linearize_about_reference = mpc.linearize_about == "reference"
+        self._steps = (np.arange(1, mpc.Np + 1, dtype=float) * ctx.control_period_s)[:, None]
         self.attitude_reference = AttitudeReference(attitude, self.g)
         self._R_prev = np.eye(3)
         self._x6 = np.zeros(6)
@@ -64,12 +67,15 @@ class LadrcMpc:
         else:
             F_B = force_exact(U, R, self.m, self.g)
         F_B = np.clip(F_B, -self.F_lim, self.F_lim)
-        euler_ref = self.attitude_reference(reference, psi)
+        euler_ref, ref_rates = self.attitude_reference.with_rates(reference, psi)
         rates = euler_rates_matrix(phi, theta) @ measurement.omega_B
         x6 = self._x6
         x6[0::2] = measurement.euler
         x6[1::2] = rates
-        M_B, stats = self.attitude.solve(x6, euler_ref)
+        # y_d(t+j|t) of Eq. 27: the reference extrapolated along its rates, or held
+        y_ref = euler_ref + self._steps * ref_rates if self.preview else euler_ref
+        M_B, stats = self.attitude.solve(
+            x6, y_ref, ref_rates if self.linearize_about_reference else None)
         failed = None
         if self.attitude.consecutive_failures >= self.max_failures:
             failed = (f"MPC failure streak: {self.attitude.consecutive_failures} consecutive "

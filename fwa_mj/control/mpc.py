@@ -277,13 +277,16 @@ class AttitudeMpc:
         self._ws_y[:] = 0.0
         self._qp.warm_start(self._ws_x, self._ws_y)  # cold start
 
-    def solve(self, x: Array, y_ref: Array) -> tuple[Array, MpcStats]:
+    def solve(self, x: Array, y_ref: Array,
+              lin_rates: Array | None = None) -> tuple[Array, MpcStats]:
         """One control step.
 
         Args:
             x: (6,) ``[phi, phi', theta, theta', psi, psi']``, rad and rad/s (Euler rates).
             y_ref: (3,) reference ``[phi, theta, psi]`` (rad) held over the horizon, or (Np, 3)
                 previewed, row j-1 for the output j steps ahead.
+            lin_rates: (3,) Euler rates to linearise Eq. 20 about (e.g. the reference's);
+                None linearises about the measured rates in x.
 
         Returns:
             The (3,) body moment M_B (N m) to apply over the next period (finite, within the
@@ -304,6 +307,10 @@ class AttitudeMpc:
         if not (all(map(math.isfinite, (x0, p, x2, q, x4, s))) and np.isfinite(r).all()):
             return self._fallback(STATUS_NONFINITE_INPUT, 0, t0)
 
+        if lin_rates is not None:
+            p, q, s = (float(v) for v in lin_rates)
+            if not (math.isfinite(p) and math.isfinite(q) and math.isfinite(s)):
+                return self._fallback(STATUS_NONFINITE_INPUT, 0, t0)
         thr = self.cfg.relinearize_radps
         lp, lq, ls = self._lin_rates
         if thr == 0.0 or max(abs(p - lp), abs(q - lq), abs(s - ls)) > thr:
