@@ -206,6 +206,25 @@ class NoiseConfig:
                                                             "body-rate noise sigma", "rad/s", lo=0)
 
 
+@dataclass(frozen=True)
+class FaultsConfig:
+    """Injected faults (all off by default): what a real aircraft's sensors and links do."""
+
+    dropout_start_s: float | None = num(None, "start of a sensor dropout; null: none", "s",
+                                        lo=0, nullable=True)
+    dropout_duration_s: float = num(0.2, "length of the dropout", "s", lo=0, lo_open=True)
+    dropout_mode: str = choice("hold", "hold: the last reading repeats; missing: readings are "
+                               "NaN (the controller must cope)", ("hold", "missing"))
+    outlier_probability: float = num(0.0, "chance that a reading is an outlier, per control "
+                                     "period and sensor", lo=0, hi=1)
+    outlier_sigma: float = num(100.0, "outlier size in multiples of that sensor's noise sigma",
+                               lo=0)
+    sensor_delay_periods: int = integer(0, "measurement latency in control periods", lo=0,
+                                        hi=1000)
+    actuator_delay_periods: int = integer(0, "command transport delay in control periods",
+                                          lo=0, hi=1000)
+
+
 # ---------------------------------------------------------------------------------- actuators
 
 
@@ -394,6 +413,18 @@ class DivergenceConfig:
 
 
 @dataclass(frozen=True)
+class ExpectConfig:
+    """What the scenario's author expects (fault scenarios, regression checks): `fwa-mj run`
+    reports whether it held, and the test suite asserts it for the shipped scenarios."""
+
+    status: str = choice("any", "expected run status", ("any", "completed", "diverged"))
+    reason_contains: str | None = text(None, "text the divergence reason must contain",
+                                       nullable=True)
+    max_position_rmse_m: float | None = num(None, "upper bound on the position RMSE", "m",
+                                            lo=0, lo_open=True, nullable=True)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete, resolved scenario."""
 
@@ -410,9 +441,11 @@ class Scenario:
     reference: object = tagged(None, "position reference", REFERENCES)
     disturbance: DisturbanceConfig = section(DisturbanceConfig, "o1 / o2 disturbances")
     noise: NoiseConfig = section(NoiseConfig, "sensor noise")
+    faults: FaultsConfig = section(FaultsConfig, "injected sensor and actuator faults")
     plant: PlantConfig = section(PlantConfig, "plant choice and settings")
     controller: ControllerConfig = section(ControllerConfig, "controller choice and settings")
     divergence: DivergenceConfig = section(DivergenceConfig, "divergence bounds")
+    expect: ExpectConfig = section(ExpectConfig, "expected outcome (checked, not enforced)")
 
     def check(self) -> list[tuple[str, str]]:
         out: list[tuple[str, str]] = []
@@ -427,6 +460,12 @@ class Scenario:
         if abs(n_ctrl - round(n_ctrl)) > 1e-9 * max(1.0, n_ctrl):
             out.append(("duration_s", f"expected a whole number of control periods "
                         f"({ts:g} s), got {self.duration_s:g} s"))
+        f, nz = self.faults, self.noise
+        if f.outlier_probability > 0 and f.outlier_sigma > 0 and not any(
+                max(v) > 0 for v in (nz.position_sigma_m, nz.velocity_sigma_mps,
+                                     nz.attitude_sigma_rad, nz.body_rate_sigma_radps)):
+            out.append(("faults.outlier_probability", "outliers are multiples of a sensor's "
+                        "noise sigma, but every noise sigma is 0: set one under noise"))
         dt = self.plant.mujoco.timestep_s
         ratio = ts / dt
         if self.plant.kind == "mujoco" and abs(ratio - round(ratio)) > 1e-9 * ratio:

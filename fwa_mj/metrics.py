@@ -71,6 +71,55 @@ def step_metrics(t: Array, y: Array, y0: float, y1: float, t_step: float,
             "settling_time_s": _f(settle)}
 
 
+def _tone(t: Array, x: Array, f: float) -> complex:
+    """Complex amplitude of x at frequency f (Hz) over the samples (single-bin DFT, mean
+    removed), so that x ~ |A| cos(2 pi f t + arg A)."""
+    x = x - np.mean(x)
+    return complex(2.0 / x.size * np.sum(x * np.exp(-2j * np.pi * f * t)))
+
+
+def _wingbeat(res: RunResult, win: Array) -> dict[str, Any] | None:
+    """What the wingbeat does (MuJoCo plant): the fuselage's position and attitude amplitude at
+    the flapping frequency, and the LESO's gain there (|z3| / |true disturbance| at f)."""
+    f = res.scenario.aircraft.flap_frequency_hz
+    ok = win & np.all(np.isfinite(res.p_W), axis=1)
+    if ok.sum() < 16 or f >= 0.5 / res.scenario.control_period_s:
+        return None
+    t = res.t[ok]
+    out: dict[str, Any] = {"frequency_hz": f}
+    out["position_amplitude_m"] = {a: _f(abs(_tone(t, res.p_W[ok, i], f)))
+                                   for i, a in enumerate(AXES)}
+    out["attitude_amplitude_rad"] = {n: _f(abs(_tone(t, res.euler[ok, i], f)))
+                                     for i, n in enumerate(("roll", "pitch", "yaw"))}
+    eso_ok = ok & np.all(np.isfinite(res.eso_z[:, :, 2]), axis=1) & np.all(
+        np.isfinite(res.disturbance_true), axis=1)
+    if eso_ok.sum() >= 16:
+        te = res.t[eso_ok]
+        gains = {}
+        for i, a in enumerate(AXES):
+            d = abs(_tone(te, res.disturbance_true[eso_ok, i], f))
+            z = abs(_tone(te, res.eso_z[eso_ok, i, 2], f))
+            gains[a] = _f(z / d) if d > 1e-9 else None
+        out["disturbance_amplitude_mps2"] = {
+            a: _f(abs(_tone(te, res.disturbance_true[eso_ok, i], f))) for i, a in enumerate(AXES)}
+        out["eso_gain_at_wingbeat"] = gains
+    return out
+
+
+def check_expectation(sc_expect: Any, m: dict[str, Any]) -> list[str]:
+    """The ways a run's metrics miss the scenario's `expect` section (empty: it held)."""
+    misses = []
+    if sc_expect.status != "any" and m["status"] != sc_expect.status:
+        misses.append(f"status {m['status']} (expected {sc_expect.status})")
+    if sc_expect.reason_contains and sc_expect.reason_contains not in (m["reason"] or ""):
+        misses.append(f"reason {m['reason']!r} does not contain {sc_expect.reason_contains!r}")
+    bound = sc_expect.max_position_rmse_m
+    rmse = m["position_rmse_m"]["norm"]
+    if bound is not None and (rmse is None or rmse > bound):
+        misses.append(f"position RMSE {rmse} m above {bound:g} m")
+    return misses
+
+
 def compute_metrics(res: RunResult) -> dict[str, Any]:
     """The metrics dict of a run (keys of SPEC §10, plus a few more)."""
     sc = res.scenario
@@ -129,6 +178,7 @@ def compute_metrics(res: RunResult) -> dict[str, Any]:
         }
     else:
         m["eso"] = None
+    m["wingbeat"] = _wingbeat(res, win) if sc.plant.kind == "mujoco" else None
     solved = np.isfinite(res.mpc_solve_s)
     if solved.any():
         us = res.mpc_solve_s[solved] * 1e6
@@ -138,6 +188,10 @@ def compute_metrics(res: RunResult) -> dict[str, Any]:
                     "fallbacks": int(res.mpc_fallback.sum())}
     else:
         m["mpc"] = None
+    exp = sc.expect
+    if exp.status != "any" or exp.reason_contains or exp.max_position_rmse_m is not None:
+        misses = check_expectation(exp, m)
+        m["expectation"] = {"met": not misses, "misses": misses}
     m["wall_s"] = _f(res.wall_s)
     m["sim_s"] = _f(res.t_end_s)
     m["realtime_factor"] = _f(res.t_end_s / res.wall_s) if res.wall_s > 0 else None

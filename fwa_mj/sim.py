@@ -195,17 +195,62 @@ def initial_state(sc: Scenario) -> PlantState:
                       np.array(ini.body_rates_radps, float))
 
 
-class _Noise:
-    """Seeded sensor noise, one generator per channel, drawn for the whole run up front."""
+class _Sensors:
+    """The measurement chain: truth + seeded noise, then outliers, dropout and latency.
+
+    Each noise source has its own generator spawned from the run's seed (so turning one on
+    never changes another's sequence); all draws are made for the whole run up front.
+    Order: noise -> outliers -> dropout (held or NaN) -> delay.
+    """
 
     def __init__(self, sc: Scenario, n: int):
         seq = np.random.SeedSequence(sc.seed)
-        gens = [np.random.default_rng(s) for s in seq.spawn(4)]
+        gens = [np.random.default_rng(s) for s in seq.spawn(5)]
         cfg = sc.noise
-        sig = [cfg.position_sigma_m, cfg.velocity_sigma_mps, cfg.attitude_sigma_rad,
-               cfg.body_rate_sigma_radps]
-        self.p, self.v, self.e, self.w = (g.standard_normal((n, 3)) * np.asarray(s, float)
-                                          for g, s in zip(gens, sig, strict=True))
+        sig = [np.asarray(s, float) for s in (cfg.position_sigma_m, cfg.velocity_sigma_mps,
+                                              cfg.attitude_sigma_rad, cfg.body_rate_sigma_radps)]
+        self.noise = [g.standard_normal((n, 3)) * s for g, s in zip(gens[:4], sig, strict=True)]
+        f = sc.faults
+        if f.outlier_probability > 0:
+            g = gens[4]
+            for i, s in enumerate(sig):
+                hit = g.random(n) < f.outlier_probability
+                signs = np.where(g.random((n, 3)) < 0.5, -1.0, 1.0)
+                self.noise[i] += hit[:, None] * signs * (f.outlier_sigma * s)
+        ts = sc.control_period_s
+        self._drop = (-1, -1)
+        if f.dropout_start_s is not None:
+            k0 = int(math.ceil(f.dropout_start_s / ts - 1e-9))
+            self._drop = (k0, k0 + int(round(f.dropout_duration_s / ts)))
+        self._missing = f.dropout_mode == "missing"
+        self._delay = f.sensor_delay_periods
+        self._queue: list[Measurement] = []
+        self._last: Measurement | None = None
+
+    def read(self, k: int, t: float, s: PlantState, euler: Array, F_app: Array,
+             M_app: Array) -> Measurement:
+        nz = self.noise
+        meas = Measurement(t=t, p_W=s.p_W + nz[0][k], v_W=s.v_W + nz[1][k],
+                           euler=euler + nz[2][k], omega_B=s.omega_B + nz[3][k],
+                           applied_F_B=F_app, applied_M_B=M_app)
+        if self._drop[0] <= k < self._drop[1]:
+            if self._missing or self._last is None:
+                nan = np.full(3, np.nan)
+                meas = Measurement(t, nan, nan.copy(), nan.copy(), nan.copy(), F_app, M_app)
+            else:
+                last = self._last
+                meas = Measurement(last.t, last.p_W, last.v_W, last.euler, last.omega_B,
+                                   F_app, M_app)
+        else:
+            self._last = meas
+        if self._delay == 0:
+            return meas
+        self._queue.append(meas)
+        if len(self._queue) > self._delay + 1:
+            self._queue.pop(0)
+        old = self._queue[0]  # the reading of `delay` periods ago (the oldest at the start)
+        # actuator feedback is the flight computer's own, not delayed
+        return Measurement(old.t, old.p_W, old.v_W, old.euler, old.omega_B, F_app, M_app)
 
 
 def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = None,
@@ -225,7 +270,9 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
     ref_fn = make_reference(sc.reference)
     ctrl = controller if controller is not None else make_controller(sc)
     pl = plant if plant is not None else make_plant(sc, disturbance)
-    noise = _Noise(sc, n_max + 1)
+    sensors = _Sensors(sc, n_max + 1)
+    act_delay = sc.faults.actuator_delay_periods
+    cmd_queue: list[tuple[Array, Array]] = []
     b0 = sc.controller.ladrc.b0 if sc.controller.kind == "ladrc_mpc" else 1.0
     m, g = sc.aircraft.mass_kg, sc.aircraft.gravity_mps2
     div = sc.divergence
@@ -264,10 +311,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
                 e_true[2] += 2 * math.pi * round((yaw_prev - e_true[2]) / (2 * math.pi))
             yaw_prev = float(e_true[2])
             F_app, M_app = pl.applied() if k > 0 else (zero3, zero3)
-            meas = Measurement(
-                t=t, p_W=s.p_W + noise.p[k], v_W=s.v_W + noise.v[k],
-                euler=e_true + noise.e[k], omega_B=s.omega_B + noise.w[k],
-                applied_F_B=F_app, applied_M_B=M_app)
+            meas = sensors.read(k, t, s, e_true, F_app, M_app)
             if k == 0:
                 ctrl.reset(meas)
             ref = ref_fn.sample(t)
@@ -312,8 +356,13 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
                     break
             else:
                 over_attitude = 0
-            # ---- fly one period
-            pl.step(t, cmd.F_B, cmd.M_B)
+            # ---- fly one period (the command reaches the actuators act_delay periods late)
+            if act_delay:
+                cmd_queue.append((cmd.F_B, cmd.M_B))
+                F_go, M_go = cmd_queue.pop(0) if len(cmd_queue) > act_delay else (zero3, zero3)
+                pl.step(t, F_go, M_go)
+            else:
+                pl.step(t, cmd.F_B, cmd.M_B)
             if extra_logger is not None:
                 extra_logger(k)
             F_done, M_done = pl.applied()

@@ -395,3 +395,18 @@ def test_saturation_applied_control_settles_raw_command_winds_up(r):
     grossly_off = x_raw.max() > 2.0 * step or np.abs(x_raw[-200:] - step).max() > step
     assert grossly_off
     assert np.abs(z3_raw).max() > 100 * np.abs(z3).max()  # the wound-up disturbance estimate
+
+
+def test_leso_runs_open_loop_through_a_missing_reading():
+    # A NaN reading (sensor dropout) must not poison the estimate: that channel predicts on the
+    # model for the period, the others update as usual, and the estimate stays finite.
+    leso = Leso(60.0, TS)
+    leso.reset(np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    z0 = leso.z.copy()
+    z = leso.update(np.array([np.nan, 0.0, 0.0]), np.array([2.0, 0.0, 0.0]))
+    assert np.isfinite(z).all()
+    assert z[0, 0] == pytest.approx(z0[0, 0] + TS * 1.0 + 0.5 * TS * TS * 2.0)
+    assert z[0, 1] == pytest.approx(1.0 + TS * 2.0)
+    ref = Leso(60.0, TS)
+    ref.reset(np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    assert np.allclose(z[1:], ref.update(np.zeros(3), np.array([2.0, 0.0, 0.0]))[1:])

@@ -259,7 +259,25 @@ class Leso:
         X[:, :3] = self._z
         X[:, 3] = u_applied
         X[:, 4] = y
+        if not np.isfinite(X[:, 4]).all():  # a missing reading (sensor dropout)
+            return self._predict_missing(np.asarray(u_applied, dtype=float))
         self._z = X @ self._G
+        return self._z
+
+    def _predict_missing(self, u: Array) -> Array:
+        """Channels without a finite reading run open loop on the observer's model (no
+        correction): z1 += ts z2 + ts^2/2 (z3 + b0 u), z2 += ts (z3 + b0 u), z3 held, the exact
+        ZOH of the extended double integrator. Channels with a reading update as usual."""
+        X, z, ts = self._X, self._z, self.ts
+        ok = np.isfinite(X[:, 4])
+        X[~ok, 4] = 0.0
+        corrected = X @ self._G
+        acc = z[:, 2] + self.b0 * u
+        predicted = np.empty((3, 3))
+        predicted[:, 0] = z[:, 0] + ts * z[:, 1] + 0.5 * ts * ts * acc
+        predicted[:, 1] = z[:, 1] + ts * acc
+        predicted[:, 2] = z[:, 2]
+        self._z = np.where(ok[:, None], corrected, predicted)
         return self._z
 
     @property

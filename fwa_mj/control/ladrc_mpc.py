@@ -47,6 +47,7 @@ class LadrcMpc:
         self.attitude_reference = AttitudeReference(attitude, self.g)
         self._R_prev = np.eye(3)
         self._x6 = np.zeros(6)
+        self._euler_ok = np.zeros(3)
 
     def reset(self, measurement: Measurement) -> None:
         self.position.reset(measurement.p_W, measurement.v_W)
@@ -54,9 +55,17 @@ class LadrcMpc:
         self.attitude_reference.reset(float(measurement.euler[2]))
         phi, theta, psi = (float(a) for a in measurement.euler)
         self._R_prev = euler_to_rotmat(phi, theta, psi)
+        self._euler_ok = measurement.euler.copy() if np.isfinite(measurement.euler).all() \
+            else np.zeros(3)
 
     def update(self, t: float, measurement: Measurement, reference: Reference) -> Command:
-        phi, theta, psi = (float(a) for a in measurement.euler)
+        # A missing attitude reading (NaN, sensor dropout): the force mapping keeps the last
+        # valid attitude; the MPC is handed the NaN and falls back on its plan (SPEC §6); the
+        # LESO runs open loop on a missing position.
+        euler = measurement.euler
+        if np.isfinite(euler).all():
+            self._euler_ok = euler
+        phi, theta, psi = (float(a) for a in self._euler_ok)
         # What the actuators delivered last period, as a virtual acceleration (SPEC §4).
         U_applied = virtual_from_force(measurement.applied_F_B, self._R_prev, self.m, self.g)
         U = self.position.update(measurement.p_W, reference.p_W, U_applied)
@@ -70,7 +79,7 @@ class LadrcMpc:
         euler_ref, ref_rates = self.attitude_reference.with_rates(reference, psi)
         rates = euler_rates_matrix(phi, theta) @ measurement.omega_B
         x6 = self._x6
-        x6[0::2] = measurement.euler
+        x6[0::2] = euler
         x6[1::2] = rates
         # y_d(t+j|t) of Eq. 27: the reference extrapolated along its rates, or held
         y_ref = euler_ref + self._steps * ref_rates if self.preview else euler_ref

@@ -67,6 +67,21 @@ class CascadedPid:
         self._U_cmd_prev = np.zeros(3)
         self._M_cmd_prev = np.zeros(3)
         self._R_prev = np.eye(3)
+        self._last_valid: Measurement | None = None
+
+    def _hold_missing(self, meas: Measurement) -> Measurement:
+        """A missing (NaN) reading is replaced by the last valid one, as a simple flight
+        computer holds its last sample; the rate estimate then reads zero over the gap."""
+        fields = ("p_W", "v_W", "euler", "omega_B")
+        if all(np.isfinite(getattr(meas, f)).all() for f in fields):
+            self._last_valid = meas
+            return meas
+        last = self._last_valid
+        vals = {f: (getattr(meas, f) if np.isfinite(getattr(meas, f)).all() or last is None
+                    else getattr(last, f)) for f in fields}
+        vals = {f: np.nan_to_num(v) for f, v in vals.items()}
+        return Measurement(meas.t, vals["p_W"], vals["v_W"], vals["euler"], vals["omega_B"],
+                           meas.applied_F_B, meas.applied_M_B)
 
     def reset(self, measurement: Measurement) -> None:
         self.reset_state()
@@ -74,6 +89,7 @@ class CascadedPid:
         self.attitude_reference.reset(float(measurement.euler[2]))
 
     def update(self, t: float, measurement: Measurement, reference: Reference) -> Command:
+        measurement = self._hold_missing(measurement)
         ts = self.ts
         p = measurement.p_W
         if self._p_prev is None:
