@@ -78,7 +78,7 @@ def _tone(t: Array, x: Array, f: float) -> complex:
     return complex(2.0 / x.size * np.sum(x * np.exp(-2j * np.pi * f * t)))
 
 
-def _wingbeat(res: RunResult, win: Array) -> dict[str, Any] | None:
+def _wingbeat(res: RunResult, win: NDArray[np.bool_]) -> dict[str, Any] | None:
     """What the wingbeat does (MuJoCo plant): the fuselage's position and attitude amplitude at
     the flapping frequency, and the LESO's gain there (|z3| / |true disturbance| at f)."""
     f = res.scenario.aircraft.flap_frequency_hz
