@@ -6,6 +6,7 @@ Exit codes: 0 completed, 3 diverged, 2 bad input, 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
@@ -110,6 +111,9 @@ def summary_table(m: dict[str, Any]) -> str:
         rows.append(("MPC", f"{mp['solves']} solves, median {_fmt(mp['median_solve_us'], ' us', 3)}"
                             f", p99 {_fmt(mp['p99_solve_us'], ' us', 3)}, fallbacks "
                             f"{mp['fallbacks']}"))
+    if m.get("expectation"):
+        ex = m["expectation"]
+        rows.append(("expectation", "met" if ex["met"] else "NOT met: " + "; ".join(ex["misses"])))
     rows.append(("speed", f"{_fmt(m['wall_s'], ' s', 3)} wall, "
                           f"{_fmt(m['realtime_factor'], 'x', 3)} real time"))
     width = max(len(k) for k, _ in rows)
@@ -195,6 +199,114 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_BAD_INPUT if bad else EXIT_OK
 
 
+def _names(options: Sequence[str]) -> Any:
+    """argparse type: a comma-separated list of names from `options` (order kept, no repeats)."""
+
+    def parse(text: str) -> list[str]:
+        names = [n.strip() for n in text.split(",") if n.strip()]
+        bad = [n for n in names if n not in options]
+        if bad or not names:
+            raise argparse.ArgumentTypeError(f"expected a comma-separated list of "
+                                             f"{', '.join(options)}, got {text!r}")
+        return list(dict.fromkeys(names))
+
+    return parse
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
+    return value
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from fwa_mj.compare import run_compare
+    from fwa_mj.scenario import find_scenario
+
+    tty = sys.stderr.isatty() and not args.quiet
+    with _StopFlag() as stop:
+        result = run_compare(find_scenario(args.scenario), Path(args.out or "runs"),
+                             controllers=args.controllers, plants=args.plants,
+                             seeds=args.seeds, force=args.force, record=not args.no_record,
+                             create_out=args.out is None, stop=stop,
+                             progress=lambda label: _Progress(label, enabled=tty))
+    if not args.quiet or result.interrupted:
+        print(result.markdown)
+    if not args.quiet:
+        print("  wrote " + ", ".join(str(p) for p in result.files + result.run_files))
+    if result.interrupted:
+        print("fwa-mj: compare interrupted: the table was not written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_DIVERGED if result.any_diverged else EXIT_OK
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from fwa_mj.outputs import check_output_dir
+    from fwa_mj.sim import ExitStatus
+    from fwa_mj.sweep import ProgressBar, fly_sample, load_sweep, run_sweep, summary_markdown
+
+    study = load_sweep(Path(args.sweep))
+    out = check_output_dir(Path(args.out or "runs"), create=args.out is None)
+    if args.sample is not None:
+        if args.resume or args.scheduler:
+            raise OutputError("--sample flies one sample alone: drop --resume and --scheduler")
+        progress = _Progress(f"{study.name} sample {args.sample}",
+                             enabled=sys.stderr.isatty() and not args.quiet)
+        with _StopFlag() as stop:
+            res, metrics, files, values = fly_sample(
+                study, args.sample, out, force=args.force, record=not args.no_record,
+                progress=progress, stop=stop)
+        progress.done()
+        if not args.quiet:
+            print(summary_table(metrics))
+            print("  parameters: " + ", ".join(f"{k} = {v}" for k, v in values.items()))
+            print("  wrote " + ", ".join(str(p) for p in files.all()))
+        if res.status is ExitStatus.COMPLETED:
+            return EXIT_OK
+        return EXIT_INTERRUPTED if res.status is ExitStatus.INTERRUPTED else EXIT_DIVERGED
+    bar = ProgressBar(study.name, enabled=not args.quiet)
+    command = f"fwa-mj sweep {args.sweep}" + (f" --out {args.out}" if args.out else "")
+    with _StopFlag() as stop:
+        outcome = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler,
+                            resume=args.resume, force=args.force, progress=bar, stop=stop,
+                            command=command)
+    bar.done()
+    if not outcome.complete or outcome.summary is None:
+        print(f"fwa-mj: sweep interrupted: {len(outcome.rows)}/{study.total} samples kept in "
+              f"{outcome.files['journal']}; finish with: {command} --resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if not args.quiet:
+        print(summary_markdown(outcome.summary))
+        print("wrote " + ", ".join(str(outcome.files[k]) for k in
+                                   ("csv", "summary_json", "summary_md", "journal")))
+    return EXIT_OK  # failed samples are results, not errors
+
+
+def _speeds(text: str) -> list[float]:
+    try:
+        speeds = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated speeds in m/s, got "
+                                         f"{text!r}") from None
+    if not speeds or not all(math.isfinite(v) and v >= 0 for v in speeds):
+        raise argparse.ArgumentTypeError(f"expected finite speeds >= 0 m/s, got {text!r}")
+    return speeds
+
+
+def cmd_trim(args: argparse.Namespace) -> int:
+    from fwa_mj.scenario import find_scenario, load_scenario
+    from fwa_mj.trim import trim_report
+
+    sc = load_scenario(find_scenario(args.scenario), {"plant.kind": "mujoco"})
+    report = trim_report(sc, speed_mps=args.speed, sweep_mps=args.sweep or ())
+    print(report.format())
+    return EXIT_OK
+
+
 def cmd_view(args: argparse.Namespace) -> int:
     from fwa_mj.record import view_recording
 
@@ -231,6 +343,64 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--plant", choices=("reduced", "mujoco"), help="validate for this plant")
     v.add_argument("--controller", choices=("ladrc_mpc", "pid"))
     v.set_defaults(func=cmd_validate)
+
+    tr = sub.add_parser("trim", help="cycle-averaged wing forces in hover and level flight",
+                        description="Hold the MuJoCo aircraft of SCENARIO (default: the "
+                        "headline scenario) still while its wings flap, and print the "
+                        "aerodynamic force and moment averaged over one wingbeat in hover and "
+                        "in level flight at the reference's speed, and what is left for the "
+                        "actuators to supply against their limits.")
+    tr.add_argument("scenario", nargs="?", help="scenario file, or the name of a shipped one")
+    tr.add_argument("--speed", type=float, metavar="V",
+                    help="level-flight airspeed, m/s (default: the reference's mean speed)")
+    tr.add_argument("--sweep", type=_speeds, metavar="V1,V2,...",
+                    help="also report these airspeeds, m/s")
+    tr.set_defaults(func=cmd_trim)
+
+    c = sub.add_parser("compare", help="fly a scenario with every controller on every plant "
+                       "and tabulate", description="Fly SCENARIO for every combination of "
+                       "controller, plant and seed, each an ordinary run writing its own files "
+                       "(with --seeds N the file stems end in -seed<k>), then print the table "
+                       "and write it as DIR/<scenario>.compare.md and .json. Exit codes: 0 all "
+                       "completed, 3 some run diverged, 2 bad input, 130 interrupted.")
+    c.add_argument("scenario", nargs="?", help="scenario file, or the name of a shipped one "
+                   "(default: paper_spiral_disturbed)")
+    c.add_argument("--controllers", type=_names(("ladrc_mpc", "pid", "custom")),
+                   default=["ladrc_mpc", "pid"], help="comma-separated (default ladrc_mpc,pid)")
+    c.add_argument("--plants", type=_names(("reduced", "mujoco")),
+                   default=["reduced", "mujoco"], help="comma-separated (default reduced,mujoco)")
+    c.add_argument("--seeds", type=_positive, metavar="N",
+                   help="fly seeds 0..N-1 and report mean ± std (default: the scenario's seed)")
+    c.add_argument("--out", help="output folder (must exist; default runs/, created)")
+    c.add_argument("--force", action="store_true", help="overwrite existing results")
+    c.add_argument("--no-record", action="store_true", help="skip the Rerun recordings")
+    c.add_argument("--quiet", action="store_true", help="print nothing on success")
+    c.set_defaults(func=cmd_compare)
+
+    s = sub.add_parser("sweep", help="Monte-Carlo / grid study defined in a sweep file",
+                       description="Fly every sample of SWEEP.yaml in parallel and write "
+                       "DIR/<sweep>.csv (one row per sample), .summary.json/.md and the "
+                       "journal .rows.jsonl (kept on Ctrl-C; continue with --resume). "
+                       "Exit codes: 0 finished (failed samples are results), 2 bad input, "
+                       "130 interrupted.")
+    s.add_argument("sweep", metavar="SWEEP.yaml", help="sweep file")
+    s.add_argument("--workers", type=_positive, metavar="N",
+                   help="local worker processes (default: the number of CPUs; 1 flies "
+                   "in-process)")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="send the samples to this Dask "
+                   "distributed scheduler (tcp://host:8786) instead; needs fwa-mj[dask]")
+    s.add_argument("--out", help="output folder (must exist; default runs/, created)")
+    again = s.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="continue an interrupted sweep from its journal")
+    again.add_argument("--force", action="store_true",
+                       help="discard previous results and start over")
+    s.add_argument("--sample", type=_seed, metavar="K", help="fly sample K alone as a normal "
+                   "run with its files (the summary's refly command)")
+    s.add_argument("--no-record", action="store_true",
+                   help="with --sample: skip the Rerun recording")
+    s.add_argument("--quiet", action="store_true", help="print nothing on success")
+    s.set_defaults(func=cmd_sweep)
 
     w = sub.add_parser("view", help="open a run's .rrd recording in the Rerun viewer",
                        description="Open a recording in the Rerun viewer shipped with "

@@ -32,8 +32,9 @@ class RunFiles:
         return [p for p in (self.metrics, self.manifest, self.recording) if p is not None]
 
 
-def run_files(sc: Scenario, out: Path, record: bool) -> RunFiles:
-    stem = run_stem(sc.name, sc.plant.kind, sc.controller.kind)
+def run_files(sc: Scenario, out: Path, record: bool, stem: str | None = None) -> RunFiles:
+    """The files of a run of `sc` in `out`; `stem` replaces <scenario>-<plant>-<controller>."""
+    stem = stem or run_stem(sc.name, sc.plant.kind, sc.controller.kind)
     return RunFiles(out / f"{stem}.metrics.json", out / f"{stem}.manifest.json",
                     out / f"{stem}.rrd" if record else None)
 
@@ -42,13 +43,15 @@ def fly_and_write(sc: Scenario, out: Path, *, scenario_path: Path | None,
                   inputs: list[Path], force: bool, record: bool,
                   progress: Callable[[float, float], None] | None = None,
                   stop: Callable[[], bool] | None = None,
-                  check_only: bool = False) -> tuple[RunResult, dict[str, Any], RunFiles]:
+                  check_only: bool = False,
+                  stem: str | None = None) -> tuple[RunResult, dict[str, Any], RunFiles]:
     """Fly `sc` and write its files into `out` (which the caller has checked).
 
     Existing results are refused unless `force`; an input file is never overwritten.
-    Raises ConfigError for a controller that cannot be built (bad input).
+    Raises ConfigError for a controller that cannot be built (bad input). `stem`: file base
+    name when it is not the default <scenario>-<plant>-<controller> (several seeds).
     """
-    files = run_files(sc, out, record)
+    files = run_files(sc, out, record, stem)
     check_targets(files.all(), force, inputs)
     try:
         controller = make_controller(sc)
@@ -56,12 +59,14 @@ def fly_and_write(sc: Scenario, out: Path, *, scenario_path: Path | None,
         raise ConfigError(str(inputs[0]) if inputs else sc.name,
                           [Issue("controller", str(exc))]) from exc
     manifest = build_manifest(sc, scenario_path)
+    if files.recording is not None:
+        # imported before the flight: its cost (rerun, pyarrow) is paid up front, and a Ctrl-C
+        # during a lazy import after the flight can no longer lose the run's files
+        from fwa_mj.record import write_recording
     res = simulate(sc, progress=progress, stop=stop, controller=controller)
     metrics = compute_metrics(res)
     atomic_write_json(files.manifest, manifest)
     if files.recording is not None:
-        from fwa_mj.record import write_recording
-
         write_recording(res, metrics, files.recording)
     atomic_write_json(files.metrics, metrics)
     return res, metrics, files

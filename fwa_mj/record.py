@@ -60,6 +60,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+import mujoco  # at import time: a Ctrl-C while writing must not land in a lazy import
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -243,8 +244,6 @@ def load_aircraft_model(path: Path | None, aircraft: AircraftConfig) -> Aircraft
     """Bodies, flapping hinges and geoms of the MJCF at `path`; the built-in shapes of
     :func:`builtin_mjcf` when `path` is None, missing or not loadable (the reason is kept in
     `source`)."""
-    import mujoco
-
     source = "built-in shapes (no model file)"
     model = None
     if path is not None and Path(path).is_file():
@@ -261,8 +260,6 @@ def load_aircraft_model(path: Path | None, aircraft: AircraftConfig) -> Aircraft
 
 
 def _aircraft_from_mjmodel(m: Any, source: str) -> AircraftModel:
-    import mujoco
-
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
     tops = [i for i in range(1, m.nbody) if m.body_parentid[i] == 0]

@@ -13,6 +13,7 @@ import copy
 import dataclasses
 import hashlib
 import json
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,7 @@ from fwa_mj.schema import ConfigError, Issue, build
 
 __all__ = ["load_scenario", "scenario_from_dict", "scenario_to_dict", "ConfigError",
            "MAX_FILE_BYTES", "resolve_model_path", "REPO_ROOT", "SCENARIO_DIR",
-           "find_scenario"]
+           "find_scenario", "get_dotted", "split_dotted"]
 
 MAX_FILE_BYTES = 1_000_000
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -95,16 +96,70 @@ def read_yaml(path: Path) -> Any:
     return data
 
 
+_INDEX = re.compile(r"\[(\d+)\]")
+
+
+def split_dotted(dotted: str) -> list[str | int]:
+    """'disturbance.force[0].amplitude' -> ['disturbance', 'force', 0, 'amplitude'].
+
+    Raises KeyError (with a message) for an empty part or a malformed index."""
+    parts: list[str | int] = []
+    for piece in dotted.split("."):
+        name, _, rest = piece.partition("[")
+        rest = "[" + rest if rest else ""
+        if not name or _INDEX.sub("", rest):
+            raise KeyError(f"malformed key {dotted!r}: expected names joined by '.', each "
+                           f"optionally followed by [index]")
+        parts.append(name)
+        parts.extend(int(i) for i in _INDEX.findall(rest))
+    return parts
+
+
 def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
-    keys = dotted.split(".")
-    node = data
-    for k in keys[:-1]:
+    """Set a dotted key, creating missing mappings; a list index must name an existing item
+    (KeyError otherwise: there is no default to create a list item from)."""
+    keys = split_dotted(dotted)
+    node: Any = data
+    for i, k in enumerate(keys):
+        last = i == len(keys) - 1
+        if isinstance(k, int):
+            if not isinstance(node, list) or k >= len(node):
+                have = (f"a list of {len(node)}" if isinstance(node, list) else
+                        "nothing" if node is None else "a single value")
+                raise KeyError(f"index [{k}] names no item: the scenario has {have} there "
+                               f"(an index only reaches items the scenario writes out)")
+            if last:
+                node[k] = value
+            else:
+                node = node[k]
+            continue
+        if last:
+            node[k] = value
+            break
         nxt = node.get(k)
-        if not isinstance(nxt, dict):
+        if isinstance(keys[i + 1], int):
+            if isinstance(nxt, tuple):
+                nxt = list(nxt)
+                node[k] = nxt
+        elif not isinstance(nxt, dict):
             nxt = {}
             node[k] = nxt
         node = nxt
-    node[keys[-1]] = value
+
+
+def get_dotted(data: Any, dotted: str) -> Any:
+    """The value at a dotted key (list indices allowed); KeyError when there is none."""
+    node = data
+    for k in split_dotted(dotted):
+        if isinstance(k, int):
+            if not isinstance(node, (list, tuple)) or k >= len(node):
+                raise KeyError(dotted)
+            node = node[k]
+        elif isinstance(node, Mapping) and k in node:
+            node = node[k]
+        else:
+            raise KeyError(dotted)
+    return node
 
 
 def resolve_model_path(model: str, scenario_dir: Path | None) -> Path:
@@ -166,12 +221,20 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",
     raw = copy.deepcopy(dict(data))
     if "name" not in raw and source not in ("<scenario>",):
         raw["name"] = Path(source).stem
+    override_issues = []
     for key, value in (overrides or {}).items():
-        _set_dotted(raw, key, value)
+        try:
+            _set_dotted(raw, key, value)
+        except KeyError as exc:
+            override_issues.append(Issue(key, str(exc.args[0])))
+        except (AttributeError, TypeError):  # a dotted key walking into a number or string
+            override_issues.append(Issue(key, "expected a key inside a section, but the "
+                                              "scenario has a value there"))
     sc, issues = build(Scenario, raw)
     if sc is not None:
         issues = _cross_checks(sc, scenario_dir)
         sc = _resolve_entry(sc, scenario_dir)
+    issues = override_issues + issues
     if issues:
         raise ConfigError(source, issues)
     assert sc is not None

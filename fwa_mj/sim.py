@@ -78,7 +78,7 @@ class RunResult:
     U_W: Array
     eso_z: Array  # (n, 3, 3): channel x/y/z, state z1/z2/z3 (NaN when the controller has none)
     disturbance_true: Array  # total disturbance per channel: a_W - b0 U_applied (m/s^2)
-    o1: Array  # the external o1 at t_k, world frame (m/s^2)
+    o1: Array  # the external o1 at t_k (m/s^2), in disturbance.force_frame (world by default)
     o2: Array  # the external o2 at t_k, body frame (rad/s^2)
     mpc_solve_s: Array
     mpc_iter: NDArray[np.int64]

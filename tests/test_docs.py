@@ -25,5 +25,5 @@ def test_ci_runs_exactly_the_readme_test_command():
     assert "fwa-mj run" in first  # the first block installs and runs the headline scenario
     test_cmd = [ln for ln in first.splitlines() if "pytest" in ln]
     assert test_cmd, "the README's opening block shows no test command"
-    cmd = test_cmd[0].split("&&")[-1].strip()
+    cmd = test_cmd[0].split("#")[0].split("&&")[-1].strip()  # drop the trailing comment
     assert cmd in ci.splitlines(), f"{cmd!r} is not a line of .ci/run"

@@ -1,0 +1,282 @@
+"""`fwa-mj compare`: one scenario flown by every controller on every plant (and several seeds),
+side by side.
+
+Each combination is an ordinary run through :func:`fwa_mj.jobs.fly_and_write`, so it writes the
+same metrics, manifest and recording files as `fwa-mj run` (with one seed, under exactly the same
+names; with several, the stem gains ``-seed<k>``). The table's numbers are read from those runs'
+metrics dicts, never recomputed, so they equal the single runs' numbers.
+
+Table files, beside the runs' files: ``<scenario>.compare.json`` (every value, mean and std over
+seeds) and ``<scenario>.compare.md`` (the same table for people). With several seeds a cell is
+``mean ± std`` (sample standard deviation, ddof = 1) over the seeds whose value is not null; the
+status column counts the seeds per exit status, so a mean over diverged runs never hides.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+from fwa_mj.config import Scenario
+from fwa_mj.jobs import fly_and_write, run_files
+from fwa_mj.outputs import (
+    atomic_write_json,
+    atomic_write_text,
+    check_output_dir,
+    check_targets,
+    run_stem,
+)
+from fwa_mj.scenario import load_scenario
+from fwa_mj.schema import ConfigError, Issue
+from fwa_mj.sim import ExitStatus
+
+__all__ = ["COLUMNS", "CompareRun", "CompareResult", "plan_compare", "run_compare",
+           "compare_table", "table_markdown", "COMPARE_VERSION"]
+
+COMPARE_VERSION = 1
+CONTROLLERS = ("ladrc_mpc", "pid")
+PLANTS = ("reduced", "mujoco")
+
+#: (table key, Markdown header, path into the metrics dict, Markdown scale factor)
+COLUMNS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
+    ("position_rmse_x_m", "RMSE x (m)", ("position_rmse_m", "x"), 1.0),
+    ("position_rmse_y_m", "RMSE y (m)", ("position_rmse_m", "y"), 1.0),
+    ("position_rmse_z_m", "RMSE z (m)", ("position_rmse_m", "z"), 1.0),
+    ("position_rmse_norm_m", "RMSE norm (m)", ("position_rmse_m", "norm"), 1.0),
+    ("position_max_error_m", "max error (m)", ("position_max_error_m", "norm"), 1.0),
+    ("attitude_rmse_roll_rad", "roll RMSE (rad)", ("attitude_rmse_rad", "roll"), 1.0),
+    ("attitude_rmse_pitch_rad", "pitch RMSE (rad)", ("attitude_rmse_rad", "pitch"), 1.0),
+    ("attitude_rmse_yaw_rad", "yaw RMSE (rad)", ("attitude_rmse_rad", "yaw"), 1.0),
+    ("force_rms_N", "force RMS (N)", ("control", "force_rms_N"), 1.0),
+    ("torque_rms_Nm", "torque RMS (N m)", ("control", "torque_rms_Nm"), 1.0),
+    ("saturation_fraction", "saturated (%)", ("control", "saturation_fraction"), 100.0),
+    ("mpc_median_solve_us", "MPC median (us)", ("mpc", "median_solve_us"), 1.0),
+)
+
+
+class _Progress(Protocol):
+    def __call__(self, t: float, total: float) -> None: ...
+
+    def done(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class CompareRun:
+    """One combination to fly: its scenario (already validated) and its file stem."""
+
+    plant: str
+    controller: str
+    seed: int
+    scenario: Scenario
+    stem: str
+
+
+@dataclass(frozen=True)
+class CompareResult:
+    table: dict[str, Any]
+    markdown: str
+    files: list[Path]  # the table files written (empty when interrupted)
+    run_files: list[Path]
+    interrupted: bool
+    any_diverged: bool
+
+
+def plan_compare(scenario_path: Path, controllers: Sequence[str], plants: Sequence[str],
+                 seeds: int | None) -> list[CompareRun]:
+    """Every (plant, controller, seed) scenario, validated before anything flies.
+
+    seeds: None flies the scenario's own seed with `fwa-mj run`'s file names; N flies seeds
+    0..N-1 with ``-seed<k>`` stems. All loader problems of all combinations are reported at once.
+    """
+    load_scenario(scenario_path)  # the file's own problems once, not once per combination
+    plan: list[CompareRun] = []
+    problems: list[Issue] = []
+    source = str(scenario_path)
+    seed_list: list[int | None] = list(range(seeds)) if seeds is not None else [None]
+    for plant in plants:
+        for controller in controllers:
+            for seed in seed_list:
+                ov: dict[str, Any] = {"plant.kind": plant, "controller.kind": controller}
+                if seed is not None:
+                    ov["seed"] = seed
+                try:
+                    sc = load_scenario(scenario_path, ov)
+                except ConfigError as exc:
+                    tag = f"(plant {plant}, controller {controller}) "
+                    for issue in exc.issues:
+                        tagged = Issue(issue.path, tag + issue.message)
+                        if tagged not in problems:
+                            problems.append(tagged)
+                    continue
+                stem = run_stem(sc.name, plant, controller)
+                if seed is not None:
+                    stem += f"-seed{seed}"
+                plan.append(CompareRun(plant, controller, sc.seed, sc, stem))
+    if problems:
+        raise ConfigError(source, problems)
+    return plan
+
+
+def table_paths(name: str, out: Path) -> tuple[Path, Path]:
+    return out / f"{name}.compare.json", out / f"{name}.compare.md"
+
+
+def check_plants(plan: Sequence[CompareRun], source: str) -> None:
+    """Build each plant kind once before flying, so a plant that is not usable (e.g. the MuJoCo
+    plant missing a dependency or unfinished) is one clear error up front, not a crash after
+    the other runs have flown."""
+    from fwa_mj.disturbances import Disturbance
+    from fwa_mj.sim import make_plant
+
+    seen: set[str] = set()
+    for run in plan:
+        if run.plant in seen:
+            continue
+        seen.add(run.plant)
+        try:
+            make_plant(run.scenario, Disturbance(run.scenario.disturbance))
+        except Exception as exc:  # any failure to build it means: this plant cannot fly now
+            raise ConfigError(source, [Issue("plant.kind", (
+                f"the {run.plant} plant cannot be built ({type(exc).__name__}: {exc}); "
+                f"compare without it, e.g. --plants "
+                f"{','.join(p for p in PLANTS if p != run.plant)}"))]) from exc
+
+
+def _get(m: dict[str, Any] | None, path: tuple[str, ...]) -> float | None:
+    node: Any = m
+    for k in path:
+        if not isinstance(node, dict):
+            return None
+        node = node.get(k)
+    return None if node is None else float(node)
+
+
+def _stats(values: list[float | None]) -> dict[str, Any]:
+    xs = [v for v in values if v is not None]
+    if not xs:
+        return {"mean": None, "std": None, "n": 0, "values": values}
+    if all(x == xs[0] for x in xs):  # exactly the runs' number, no rounding through a sum
+        return {"mean": xs[0], "std": 0.0 if len(xs) > 1 else None, "n": len(xs),
+                "values": values}
+    mean = math.fsum(xs) / len(xs)
+    std = math.sqrt(math.fsum((x - mean) ** 2 for x in xs) / (len(xs) - 1))
+    return {"mean": mean, "std": std, "n": len(xs), "values": values}
+
+
+def compare_table(scenario_path: Path, plan: Sequence[CompareRun],
+                  metrics: Sequence[dict[str, Any]], files: Sequence[Path],
+                  several_seeds: bool) -> dict[str, Any]:
+    """The JSON table: one row per (plant, controller), columns of :data:`COLUMNS`."""
+    groups: dict[tuple[str, str], list[int]] = {}
+    for i, run in enumerate(plan[:len(metrics)]):
+        groups.setdefault((run.plant, run.controller), []).append(i)
+    rows = []
+    for (plant, controller), idx in groups.items():
+        statuses: dict[str, int] = {}
+        for i in idx:
+            statuses[metrics[i]["status"]] = statuses.get(metrics[i]["status"], 0) + 1
+        rows.append({
+            "plant": plant, "controller": controller,
+            "status": ", ".join(f"{n} {s}" for s, n in statuses.items()) if several_seeds
+            else metrics[idx[0]]["status"],
+            "statuses": statuses,
+            "runs": [{"seed": plan[i].seed, "status": metrics[i]["status"],
+                      "reason": metrics[i]["reason"], "metrics_file": str(files[i])}
+                     for i in idx],
+            "values": {key: _stats([_get(metrics[i], path) for i in idx])
+                       for key, _, path, _ in COLUMNS},
+        })
+    sc = plan[0].scenario
+    return {
+        "compare_version": COMPARE_VERSION,
+        "scenario": sc.name,
+        "scenario_file": str(scenario_path),
+        "seeds": sorted({r.seed for r in plan}),
+        "evaluation_start_s": sc.evaluation_start_s,
+        "duration_s": sc.duration_s,
+        "aggregation": "mean and sample std (ddof=1) over seeds with a non-null value"
+        if several_seeds else "single run per combination",
+        "columns": {key: ".".join(path) for key, _, path, _ in COLUMNS},
+        "rows": rows,
+    }
+
+
+def _cell(stats: dict[str, Any], scale: float) -> str:
+    if stats["mean"] is None:
+        return "-"
+    text = f"{stats['mean'] * scale:.4g}"
+    if stats["std"] is not None:
+        text += f" ± {stats['std'] * scale:.2g}"
+    return text
+
+
+def table_markdown(table: dict[str, Any]) -> str:
+    """The table as GitHub Markdown (4 significant digits)."""
+    heads = ["plant", "controller"] + [h for _, h, _, _ in COLUMNS] + ["status"]
+    lines = [f"### {table['scenario']}: compare "
+             f"(seeds {', '.join(str(s) for s in table['seeds'])}; metrics over "
+             f"t >= {table['evaluation_start_s']:g} s of {table['duration_s']:g} s)", "",
+             "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for row in table["rows"]:
+        cells = [row["plant"], row["controller"]]
+        cells += [_cell(row["values"][key], scale) for key, _, _, scale in COLUMNS]
+        reasons = sorted({r["reason"] for r in row["runs"] if r["reason"]})
+        cells.append(row["status"] + (f" ({'; '.join(reasons)})" if reasons else ""))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def run_compare(scenario_path: Path, out: Path, *, controllers: Sequence[str] = CONTROLLERS,
+                plants: Sequence[str] = PLANTS, seeds: int | None = None,
+                force: bool = False, record: bool = True, create_out: bool = False,
+                progress: Callable[[str], _Progress] | None = None,
+                stop: Callable[[], bool] | None = None) -> CompareResult:
+    """Fly every combination into `out` and write the table.
+
+    Raises ConfigError (bad scenario, unusable plant) or OutputError (output folder unusable,
+    results exist and not `force`) before anything flies; `out` is created only when
+    `create_out` and the scenario is valid. Interrupted (stop() true): the finished runs' files
+    stay, the table is returned but not written.
+    """
+    scenario_path = Path(scenario_path)
+    plan = plan_compare(scenario_path, controllers, plants, seeds)
+    out = check_output_dir(Path(out), create=create_out)
+    name = plan[0].scenario.name
+    json_path, md_path = table_paths(name, out)
+    targets = [json_path, md_path]
+    for run in plan:
+        targets += run_files(run.scenario, out, record, run.stem).all()
+    check_targets(targets, force, [scenario_path])
+    check_plants(plan, str(scenario_path))
+    metrics: list[dict[str, Any]] = []
+    metric_files: list[Path] = []
+    written: list[Path] = []
+    interrupted = False
+    for run in plan:
+        label = f"{name} ({run.plant}, {run.controller}, seed {run.seed})"
+        bar = progress(label) if progress is not None else None
+        try:
+            res, m, files = fly_and_write(
+                run.scenario, out, scenario_path=scenario_path, inputs=[scenario_path],
+                force=force, record=record, progress=bar, stop=stop, stem=run.stem)
+        finally:
+            if bar is not None:
+                bar.done()
+        metrics.append(m)
+        metric_files.append(files.metrics)
+        written += files.all()
+        if res.status is ExitStatus.INTERRUPTED:
+            interrupted = True
+            break
+    table = compare_table(scenario_path, plan, metrics, metric_files, seeds is not None)
+    md = table_markdown(table)
+    table_files: list[Path] = []
+    if not interrupted:
+        atomic_write_json(json_path, table)
+        atomic_write_text(md_path, md)
+        table_files = [json_path, md_path]
+    any_diverged = any(m["status"] == ExitStatus.DIVERGED.value for m in metrics)
+    return CompareResult(table, md, table_files, written, interrupted, any_diverged)

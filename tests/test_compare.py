@@ -1,0 +1,150 @@
+"""`fwa-mj compare` (issue #5 item 1): its table holds exactly the numbers of the single runs."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from fwa_mj.cli import main
+from fwa_mj.compare import COLUMNS
+
+SCEN = Path(__file__).resolve().parent.parent / "scenarios"
+TIMING_COLUMNS = {"mpc_median_solve_us"}  # wall-clock: differs between any two runs
+TIMING_KEYS = {"wall_s", "realtime_factor", "median_solve_us", "p99_solve_us"}
+
+
+def _short(tmp_path: Path, name: str, duration_s: float = 3.0) -> Path:
+    """A shipped scenario cut to `duration_s` (same name, so the same file names)."""
+    text = (SCEN / f"{name}.yaml").read_text()
+    assert "duration_s: 30.0" in text
+    f = tmp_path / f"{name}.yaml"
+    f.write_text(text.replace("duration_s: 30.0", f"duration_s: {duration_s}"))
+    return f
+
+
+def _deterministic(m: object) -> object:
+    if isinstance(m, dict):
+        return {k: _deterministic(v) for k, v in m.items() if k not in TIMING_KEYS}
+    return m
+
+
+def _dig(m: dict, path: tuple[str, ...]) -> float | None:
+    node: object = m
+    for k in path:
+        node = node.get(k) if isinstance(node, dict) else None
+    return None if node is None else float(node)  # type: ignore[arg-type]
+
+
+def test_compare_table_equals_the_four_single_runs(tmp_path: Path, capsys) -> None:
+    scen = _short(tmp_path, "paper_spiral_disturbed")
+    a, b = tmp_path / "compare", tmp_path / "single"
+    a.mkdir()
+    b.mkdir()
+    assert main(["compare", str(scen), "--out", str(a), "--no-record"]) == 0
+    printed = capsys.readouterr().out
+    table = json.loads((a / "paper_spiral_disturbed.compare.json").read_text())
+    assert (a / "paper_spiral_disturbed.compare.md").read_text() in printed
+    combos = [(r["plant"], r["controller"]) for r in table["rows"]]
+    assert combos == [("reduced", "ladrc_mpc"), ("reduced", "pid"), ("mujoco", "ladrc_mpc"),
+                      ("mujoco", "pid")]
+    for row in table["rows"]:
+        plant, ctrl = row["plant"], row["controller"]
+        assert main(["run", str(scen), "--plant", plant, "--controller", ctrl, "--out", str(b),
+                     "--no-record", "--quiet"]) == 0
+        stem = f"paper_spiral_disturbed-{plant}-{ctrl}"
+        single = json.loads((b / f"{stem}.metrics.json").read_text())
+        # compare wrote the run's own files under `fwa-mj run`'s names, with the same numbers
+        mine = json.loads((a / f"{stem}.metrics.json").read_text())
+        assert _deterministic(mine) == _deterministic(single)
+        assert row["runs"][0]["metrics_file"] == str(a / f"{stem}.metrics.json")
+        assert row["status"] == single["status"] == "completed"
+        checked = 0
+        for key, _, path, _ in COLUMNS:
+            cell = row["values"][key]
+            if key in TIMING_COLUMNS:
+                assert (cell["mean"] is None) == (ctrl == "pid")
+                continue
+            assert cell["mean"] == _dig(single, path), (plant, ctrl, key)
+            assert cell["std"] is None and cell["n"] == (0 if cell["mean"] is None else 1)
+            checked += cell["mean"] is not None
+        assert checked == len(COLUMNS) - 1
+        assert f"{single['position_rmse_m']['norm']:.4g}" in printed
+
+
+def test_several_seeds_give_seed_stems_and_mean_std(tmp_path: Path) -> None:
+    scen = _short(tmp_path, "paper_spiral_noise", duration_s=2.5)
+    out = tmp_path / "o"
+    out.mkdir()
+    assert main(["compare", str(scen), "--plants", "reduced", "--controllers", "pid",
+                 "--seeds", "3", "--out", str(out), "--no-record", "--quiet"]) == 0
+    table = json.loads((out / "paper_spiral_noise.compare.json").read_text())
+    (row,) = table["rows"]
+    assert table["seeds"] == [0, 1, 2] and row["status"] == "3 completed"
+    runs = [json.loads((out / f"paper_spiral_noise-reduced-pid-seed{k}.metrics.json")
+                       .read_text()) for k in range(3)]
+    assert [m["seed"] for m in runs] == [0, 1, 2]
+    xs = [m["position_rmse_m"]["norm"] for m in runs]
+    assert len(set(xs)) == 3  # the noise differs per seed
+    cell = row["values"]["position_rmse_norm_m"]
+    mean = sum(xs) / 3
+    std = math.sqrt(sum((x - mean) ** 2 for x in xs) / 2)
+    assert cell["values"] == xs
+    assert cell["mean"] == pytest.approx(mean, rel=1e-12)
+    assert cell["std"] == pytest.approx(std, rel=1e-12)
+    md = (out / "paper_spiral_noise.compare.md").read_text()
+    assert f"{mean:.4g} ± {std:.2g}" in md
+    assert not (out / "paper_spiral_noise-reduced-pid.metrics.json").exists()
+
+
+def test_existing_results_are_refused_before_flying(tmp_path: Path, capsys) -> None:
+    scen = _short(tmp_path, "paper_spiral_disturbed", duration_s=2.5)
+    out = tmp_path / "o"
+    out.mkdir()
+    args = ["compare", str(scen), "--plants", "reduced", "--controllers", "pid", "--out",
+            str(out), "--no-record", "--quiet"]
+    assert main(args) == 0
+    before = {p: p.stat().st_mtime_ns for p in out.iterdir()}
+    assert main(args) == 2
+    assert "--force" in capsys.readouterr().err
+    assert {p: p.stat().st_mtime_ns for p in out.iterdir()} == before
+    assert main([*args, "--force"]) == 0
+
+
+def test_an_unusable_plant_is_one_clear_error_before_any_run(tmp_path: Path, capsys,
+                                                               monkeypatch) -> None:
+    import fwa_mj.sim
+
+    real = fwa_mj.sim.make_plant
+
+    def make_plant(sc, disturbance):
+        if sc.plant.kind == "mujoco":
+            raise ImportError("the MuJoCo plant is not finished")
+        return real(sc, disturbance)
+
+    monkeypatch.setattr(fwa_mj.sim, "make_plant", make_plant)
+    scen = _short(tmp_path, "paper_spiral_disturbed", duration_s=2.5)
+    out = tmp_path / "o"
+    out.mkdir()
+    assert main(["compare", str(scen), "--out", str(out), "--no-record"]) == 2
+    err = capsys.readouterr().err
+    assert "plant.kind" in err and "mujoco plant cannot be built" in err
+    assert "--plants reduced" in err and str(scen) in err
+    assert list(out.iterdir()) == []
+
+
+def test_bad_scenario_and_bad_lists_exit_2(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("duration_s: 1.0\nreference: {kind: helix}\ncontroler: {kind: pid}\n")
+    out = tmp_path / "o"
+    out.mkdir()
+    assert main(["compare", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "did you mean 'controller'" in err
+    assert err.count("controler") == 1  # reported once, not once per combination
+    with pytest.raises(SystemExit) as exc:
+        main(["compare", str(bad), "--plants", "reduced,xplane"])
+    assert exc.value.code == 2
+    assert list(out.iterdir()) == []

@@ -1,0 +1,186 @@
+#!/usr/bin/env python3
+"""Benchmarks of the rig, medians over repeats, all figures from one run of this script.
+
+    python tools/bench.py                 # everything
+    python tools/bench.py --only reduced  # one section: reduced, mujoco, record, sweep
+    python tools/bench.py --repeats 7 --json bench.json
+
+Sections
+  reduced  real-time factor of paper_spiral_disturbed on the reduced plant (LADRC-MPC), and the
+           MPC solve time (median, p99) inside those runs. Target: >= 40x real time.
+  mujoco   the same scenario on the MuJoCo plant, and the same model stepped bare (mj_step in a
+           loop, no aerodynamics, no control) for as many physics steps; their ratio.
+           Targets: >= 15x real time, <= 4x the bare stepping time.
+  record   wall time of a MuJoCo run with and without writing its Rerun recording.
+           Target: recording <= 15 % of the run's wall time.
+  sweep    Monte-Carlo samples per minute with 1 and 2 worker processes, parallel efficiency
+           (throughput(2) / (2 throughput(1))). Target: >= 0.8.
+Each run is single-threaded (BLAS threads pinned to 1), so "one core" figures are what they
+say. The first run of each kind is a warm-up (numba JIT, OSQP, imports) and is not counted.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from fwa_mj import compute_metrics, load_scenario, simulate  # noqa: E402
+
+SCENARIO = ROOT / "scenarios" / "paper_spiral_disturbed.yaml"
+
+
+def _median(xs: list[float]) -> float:
+    return float(statistics.median(xs))
+
+
+def bench_reduced(repeats: int) -> dict[str, Any]:
+    sc = load_scenario(SCENARIO)
+    simulate(sc)  # warm-up
+    rtf, wall, med_us, p99_us = [], [], [], []
+    for _ in range(repeats):
+        res = simulate(sc)
+        m = compute_metrics(res)
+        wall.append(res.wall_s)
+        rtf.append(res.t_end_s / res.wall_s)
+        med_us.append(m["mpc"]["median_solve_us"])
+        p99_us.append(m["mpc"]["p99_solve_us"])
+    return {"scenario": sc.name, "sim_s": sc.duration_s, "wall_s_median": _median(wall),
+            "realtime_factor_median": _median(rtf), "mpc_median_solve_us": _median(med_us),
+            "mpc_p99_solve_us": _median(p99_us), "target_realtime_factor": 40.0}
+
+
+def _bare_step_seconds(sc: Any, n_steps: int) -> float:
+    import mujoco
+
+    from fwa_mj.plants.mujoco_plant import MujocoPlant
+
+    plant = MujocoPlant(sc)
+    model, data = plant.model, plant.data
+    mujoco.mj_forward(model, data)
+    t0 = time.perf_counter()
+    for _ in range(n_steps):
+        mujoco.mj_step(model, data)
+    return time.perf_counter() - t0
+
+
+def bench_mujoco(repeats: int) -> dict[str, Any]:
+    sc = load_scenario(SCENARIO, {"plant.kind": "mujoco"})
+    simulate(sc)  # warm-up (numba compile, model load)
+    n_phys = int(round(sc.duration_s / sc.plant.mujoco.timestep_s))
+    rtf, wall, bare = [], [], []
+    for _ in range(repeats):
+        res = simulate(sc)
+        wall.append(res.wall_s)
+        rtf.append(res.t_end_s / res.wall_s)
+        bare.append(_bare_step_seconds(sc, n_phys))
+    w, b = _median(wall), _median(bare)
+    return {"scenario": sc.name, "sim_s": sc.duration_s, "physics_steps": n_phys,
+            "wall_s_median": w, "realtime_factor_median": _median(rtf),
+            "bare_mj_step_s_median": b, "bare_us_per_step": b / n_phys * 1e6,
+            "plant_us_per_physics_step": w / n_phys * 1e6, "ratio_to_bare": w / b,
+            "target_realtime_factor": 15.0, "target_ratio_to_bare": 4.0}
+
+
+def bench_record(repeats: int, plant: str) -> dict[str, Any]:
+    from fwa_mj.record import write_recording
+
+    sc = load_scenario(SCENARIO, {"plant.kind": plant})
+    res = simulate(sc)
+    m = compute_metrics(res)
+    with tempfile.TemporaryDirectory() as tmp:
+        write_recording(res, m, Path(tmp) / "warm.rrd")
+        run_wall, rec_wall = [], []
+        for i in range(repeats):
+            res = simulate(sc)
+            m = compute_metrics(res)
+            t0 = time.perf_counter()
+            write_recording(res, m, Path(tmp) / f"r{i}.rrd")
+            rec_wall.append(time.perf_counter() - t0)
+            run_wall.append(res.wall_s)
+        size = (Path(tmp) / "r0.rrd").stat().st_size
+    r, w = _median(rec_wall), _median(run_wall)
+    return {"plant": plant, "run_wall_s_median": w, "record_wall_s_median": r,
+            "record_fraction_of_run": r / w, "rrd_bytes": size, "target_fraction": 0.15}
+
+
+def bench_sweep(samples: int) -> dict[str, Any]:
+    """paper_spiral_disturbed flown `samples` times (derived seeds) as a sweep: every sample
+    costs the same, so the throughput ratio is the parallel efficiency. Worker start-up is
+    included, as a user waits for it; one small sweep first warms the on-disk numba cache."""
+    from fwa_mj import sweep
+
+    out: dict[str, Any] = {}
+    for plant in ("reduced", "mujoco"):
+        n = samples if plant == "reduced" else max(4, samples // 2)
+        sweep.benchmark_throughput(SCENARIO, samples=2, workers=1, plant=plant)  # warm-up
+        per_workers = {}
+        for workers in (1, 2):
+            per_workers[workers] = sweep.benchmark_throughput(
+                SCENARIO, samples=n, workers=workers, plant=plant)
+        s1 = per_workers[1]["samples_per_minute"]
+        s2 = per_workers[2]["samples_per_minute"]
+        out[plant] = {"samples": n, "samples_per_minute_1_worker": s1,
+                      "samples_per_minute_2_workers": s2,
+                      "parallel_efficiency": s2 / (2 * s1), "target_efficiency": 0.8}
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--only", choices=("reduced", "mujoco", "record", "sweep"), action="append")
+    ap.add_argument("--sweep-samples", type=int, default=40,
+                    help="samples per sweep on the reduced plant (half on MuJoCo); start-up "
+                    "costs about 1 s per sweep, so small counts understate the efficiency")
+    ap.add_argument("--json", help="also write the figures to this file")
+    args = ap.parse_args()
+    sections = args.only or ["reduced", "mujoco", "record", "sweep"]
+    results: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0],
+                                           "numpy": np.__version__}}
+    if "reduced" in sections:
+        results["reduced"] = r = bench_reduced(args.repeats)
+        print(f"reduced  {r['scenario']}: {r['realtime_factor_median']:.1f}x real time "
+              f"({r['wall_s_median']:.3f} s for {r['sim_s']:g} s; target >= 40x); MPC solve "
+              f"median {r['mpc_median_solve_us']:.1f} us, p99 {r['mpc_p99_solve_us']:.0f} us")
+    if "mujoco" in sections:
+        results["mujoco"] = r = bench_mujoco(args.repeats)
+        print(f"mujoco   {r['scenario']}: {r['realtime_factor_median']:.1f}x real time "
+              f"({r['wall_s_median']:.3f} s; target >= 15x); bare mj_step "
+              f"{r['bare_us_per_step']:.2f} us/step, full plant "
+              f"{r['plant_us_per_physics_step']:.2f} us/step: {r['ratio_to_bare']:.2f}x bare "
+              f"(target <= 4x)")
+    if "record" in sections:
+        for plant in ("reduced", "mujoco"):
+            results[f"record_{plant}"] = r = bench_record(args.repeats, plant)
+            print(f"record   {plant}: recording {r['record_wall_s_median']:.3f} s vs run "
+                  f"{r['run_wall_s_median']:.3f} s = {100 * r['record_fraction_of_run']:.1f} % "
+                  f"(target <= 15 % on mujoco); {r['rrd_bytes'] / 1e6:.1f} MB")
+    if "sweep" in sections:
+        results["sweep"] = sw = bench_sweep(args.sweep_samples)
+        for plant, r in sw.items():
+            print(f"sweep    {plant}: {r['samples_per_minute_1_worker']:.1f} samples/min with 1 "
+                  f"worker, {r['samples_per_minute_2_workers']:.1f} with 2: efficiency "
+                  f"{r['parallel_efficiency']:.2f} (target >= 0.8)")
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
