@@ -72,10 +72,14 @@ OSQP_SETTINGS: dict[str, object] = {
     "warm_starting": True,
     # Residual check every this many ADMM iterations: OSQP's default 25 puts a floor of 25
     # iterations under every warm-started solve; a check costs about one iteration here.
-    "check_termination": 5,
+    "check_termination": 10,
     # rho adaptation after a fixed iteration count keeps runs deterministic (a time-based
     # interval, adaptive_rho_interval = 0, would make iterates depend on the machine's speed).
-    "adaptive_rho_interval": 25,
+    # Each adaptation refactors the KKT system; at 25 the wingbeat-shaken QPs of the MuJoCo
+    # plant kept refactoring: 100 (with checks every 10) cut their mean iterations from 56 to
+    # 37 and the mean solve from 141 to 86 us, with the same moves at the same eps (measured
+    # on paper_spiral_disturbed; the reduced plant's QPs are unchanged at ~19 iterations).
+    "adaptive_rho_interval": 100,
 }
 
 
