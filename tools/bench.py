@@ -14,7 +14,8 @@ Sections
   record   wall time of a MuJoCo run with and without writing its Rerun recording.
            Target: recording <= 15 % of the run's wall time.
   sweep    Monte-Carlo samples per minute with 1 and 2 worker processes, parallel efficiency
-           (throughput(2) / (2 throughput(1))). Target: >= 0.8.
+           (throughput(2) / (2 throughput(1))), each a fresh `fwa-mj sweep`-like process timed
+           from start to exit, medians of up to 3 alternating repeats. Target: >= 0.8.
 Each run is single-threaded (BLAS threads pinned to 1), so "one core" figures are what they
 say. The first run of each kind is a warm-up (numba JIT, OSQP, imports) and is not counted.
 """
@@ -119,23 +120,38 @@ def bench_record(repeats: int, plant: str) -> dict[str, Any]:
             "record_fraction_of_run": r / w, "rrd_bytes": size, "target_fraction": 0.15}
 
 
-def bench_sweep(samples: int) -> dict[str, Any]:
-    """paper_spiral_disturbed flown `samples` times (derived seeds) as a sweep: every sample
-    costs the same, so the throughput ratio is the parallel efficiency. Worker start-up is
-    included, as a user waits for it; one small sweep first warms the on-disk numba cache."""
-    from fwa_mj import sweep
+def _sweep_in_fresh_process(samples: int, workers: int, plant: str) -> dict[str, Any]:
+    """benchmark_throughput in a new interpreter, as `fwa-mj sweep` runs: every worker count
+    pays the same cold start (imports, numba cache loads), the in-process 1-worker case too."""
+    import subprocess
 
+    code = ("import json, sys; from fwa_mj import sweep; print(json.dumps("
+            f"sweep.benchmark_throughput({str(SCENARIO)!r}, samples={samples}, "
+            f"workers={workers}, plant={plant!r})))")
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT)
+    wall = time.perf_counter() - t0  # interpreter start to exit, as a user waits for it
+    result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    result["process_wall_s"] = wall
+    result["samples_per_minute"] = 60.0 * samples / wall
+    return result
+
+
+def bench_sweep(samples: int, repeats: int) -> dict[str, Any]:
+    """paper_spiral_disturbed flown `samples` times (derived seeds) as a sweep: every sample
+    costs the same, so the throughput ratio is the parallel efficiency. Each measurement runs
+    in a fresh interpreter and includes everything a user waits for (start-up included)."""
     out: dict[str, Any] = {}
     for plant in ("reduced", "mujoco"):
         n = samples if plant == "reduced" else max(4, samples // 2)
-        sweep.benchmark_throughput(SCENARIO, samples=2, workers=1, plant=plant)  # warm-up
-        per_workers = {}
-        for workers in (1, 2):
-            per_workers[workers] = sweep.benchmark_throughput(
-                SCENARIO, samples=n, workers=workers, plant=plant)
-        s1 = per_workers[1]["samples_per_minute"]
-        s2 = per_workers[2]["samples_per_minute"]
-        out[plant] = {"samples": n, "samples_per_minute_1_worker": s1,
+        _sweep_in_fresh_process(2, 1, plant)  # warm the on-disk numba cache once
+        rates: dict[int, list[float]] = {1: [], 2: []}
+        for _ in range(repeats):  # alternate, so a slow spell of the machine hits both
+            for w in (1, 2):
+                rates[w].append(_sweep_in_fresh_process(n, w, plant)["samples_per_minute"])
+        s1, s2 = _median(rates[1]), _median(rates[2])
+        out[plant] = {"samples": n, "repeats": repeats, "samples_per_minute_1_worker": s1,
                       "samples_per_minute_2_workers": s2,
                       "parallel_efficiency": s2 / (2 * s1), "target_efficiency": 0.8}
     return out
@@ -172,7 +188,7 @@ def main() -> int:
                   f"{r['run_wall_s_median']:.3f} s = {100 * r['record_fraction_of_run']:.1f} % "
                   f"(target <= 15 % on mujoco); {r['rrd_bytes'] / 1e6:.1f} MB")
     if "sweep" in sections:
-        results["sweep"] = sw = bench_sweep(args.sweep_samples)
+        results["sweep"] = sw = bench_sweep(args.sweep_samples, min(args.repeats, 3))
         for plant, r in sw.items():
             print(f"sweep    {plant}: {r['samples_per_minute_1_worker']:.1f} samples/min with 1 "
                   f"worker, {r['samples_per_minute_2_workers']:.1f} with 2: efficiency "
