@@ -197,6 +197,8 @@ def _cross_checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
         if not path.is_file():
             issues.append(Issue("plant.mujoco.model", f"expected an MJCF file, got {str(path)!r}"
                                                       f" which does not exist"))
+        else:
+            issues.extend(_check_model(path))
     return issues
 
 
@@ -212,6 +214,24 @@ def _resolve_entry(sc: Scenario, scenario_dir: Path | None) -> Scenario:
     base = scenario_dir if scenario_dir is not None else Path.cwd()
     resolved = f"{(base / file).resolve()}:{cls}"
     return dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, entry=resolved))
+
+
+def _check_model(path: Path) -> list[Issue]:
+    """Compile the MJCF once at load, so a broken model is bad input, not a crash mid-run."""
+    import mujoco
+
+    key = "plant.mujoco.model"
+    try:
+        model = mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        first = " ".join(str(exc).split())[:300]
+        return [Issue(key, f"expected a valid MJCF model, got {str(path)!r}, which MuJoCo "
+                           f"cannot load: {first}")]
+    if not model.opt.timestep > 0:
+        return [Issue(key, f"expected a model whose <option timestep> is > 0, got "
+                           f"{model.opt.timestep:g} in {str(path)!r} (the rig steps it at "
+                           f"plant.mujoco.timestep_s, but a model file this wrong is refused)")]
+    return []
 
 
 def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",

@@ -295,6 +295,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
     zero3 = np.zeros(3)
     status, reason = ExitStatus.COMPLETED, ""
     filled = 0  # rows of the histories written so far
+    s_next: PlantState | None = None
     yaw_prev = None
     over_attitude = 0
     next_progress = 1.0
@@ -305,7 +306,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             if stop is not None and stop():
                 status, reason = ExitStatus.INTERRUPTED, "interrupted by signal"
                 break
-            s = pl.state()
+            s = s_next if s_next is not None else pl.state()  # the state the last step left
             e_true = quat_to_euler(s.q_WB)
             if yaw_prev is not None:  # unwrap yaw for the histories
                 e_true[2] += 2 * math.pi * round((yaw_prev - e_true[2]) / (2 * math.pi))

@@ -77,3 +77,34 @@ def test_outliers_are_100_sigma_and_seeded():
     assert np.allclose(dev[big], 0.5, atol=0.03)  # 100 x 5 mm, plus the noise
     r2 = simulate(sc)
     assert np.array_equal(r.meas_p, r2.meas_p)
+
+
+@pytest.mark.parametrize("case", ["infeasible", "iteration limit 1"])
+def test_forced_mpc_failures_fall_back_are_counted_and_never_applied(case):
+    # An impossible terminal constraint (y(t+Nc+1) = y_ref with |du| <= 1e-6) or an
+    # iteration limit of 1: the QP fails, the fallback (plan shift, then hold) flies instead,
+    # every fallback is counted in the metrics, and no non-finite moment is ever applied.
+    ov = {"duration_s": 3.0,
+          "controller.mpc.max_failures": 10**6}
+    if case == "infeasible":
+        ov.update({"controller.mpc.terminal_constraint": True,
+                   "controller.mpc.du_max_Nm": 1e-6,
+                   "initial.euler_deg": [20.0, 0.0, 0.0]})
+    else:
+        ov["controller.mpc.max_iter"] = 1
+    r = simulate(load_scenario(FAULTS[0].parent.parent / "paper_spiral.yaml", ov))
+    m = compute_metrics(r)
+    assert m["mpc"]["fallbacks"] > 0.5 * m["mpc"]["solves"]
+    assert m["mpc"]["fallbacks"] == int(r.mpc_fallback.sum())
+    assert np.isfinite(r.M_applied).all() and np.isfinite(r.M_cmd).all()
+    assert np.all(np.abs(r.M_cmd) <= 0.5 + 1e-12)
+    json.dumps(m, allow_nan=False)
+
+
+def test_mpc_failure_streak_ends_the_run_with_its_reason():
+    sc = load_scenario(FAULTS[0].parent.parent / "paper_spiral.yaml",
+                       {"duration_s": 3.0, "controller.mpc.max_iter": 1,
+                        "controller.mpc.max_failures": 5})
+    r = simulate(sc)
+    assert r.status is ExitStatus.DIVERGED and "MPC failure streak" in r.reason
+    assert r.t_end_s < 0.2

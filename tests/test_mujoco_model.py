@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -391,3 +392,23 @@ def test_zoh_mean_of_a_held_signal() -> None:
     assert zoh_mean(x, 0.5, 0.25, 1.25) == pytest.approx((0.25 * 1 + 0.5 * 2 + 0.25 * 4) / 1.0)
     with pytest.raises(ValueError):
         zoh_mean(x, 0.5, 0.0, 3.0)
+
+
+def test_measurements_come_from_the_mjcf_sensors_and_are_current():
+    # state() reads framepos/framelinvel/framequat/gyro at the com site; after a period of
+    # flapping flight they must equal the free joint's current state (not the stale values
+    # mj_step leaves in sensordata from before its last integration).
+    from fwa_mj.scenario import load_scenario
+    from fwa_mj.sim import initial_state, make_plant
+
+    root = Path(__file__).resolve().parent.parent
+    sc = load_scenario(root / "scenarios" / "mujoco_hover.yaml")
+    plant = make_plant(sc, Disturbance(sc.disturbance))
+    plant.reset(initial_state(sc))
+    for k in range(7):
+        plant.step(k * 0.01, np.array([0.3, -0.2, 6.0]), np.array([0.01, 0.02, -0.01]))
+    s, true = plant.state(), plant.true_state()
+    for a, b in ((s.p_W, true.p_W), (s.v_W, true.v_W), (s.omega_B, true.omega_B)):
+        assert np.allclose(a, b, atol=1e-12)
+    assert np.allclose(np.abs(s.q_WB @ true.q_WB), 1.0, atol=1e-12)
+    assert np.linalg.norm(s.v_W) > 1e-3  # it moved: a stale read would differ

@@ -99,6 +99,26 @@ def test_bad_input_exit_2_names_key_and_writes_nothing(tmp_path, capsys, case):
     assert list(out.iterdir()) == []
 
 
+@pytest.mark.parametrize("kind", ["broken", "negative timestep"])
+def test_bad_model_file_is_bad_input(tmp_path, capsys, kind):
+    root = Path(__file__).resolve().parent.parent
+    xml = (root / "models" / "ornithopter.xml").read_text()
+    if kind == "broken":
+        xml = xml.replace("</worldbody>", "", 1)
+        words = ["cannot load"]
+    else:
+        xml = xml.replace('<option timestep="0.0005"', '<option timestep="-0.001"', 1)
+        words = ["timestep", "-0.001"]
+    model = tmp_path / "bad.xml"
+    model.write_text(xml)
+    code, err, out = _run(tmp_path, BASE + f"plant: {{kind: mujoco, mujoco: {{model: {model}}}}}\n",
+                          capsys)
+    assert code == 2 and "plant.mujoco.model" in err and "s.yaml" in err
+    for w in words:
+        assert w in err, err
+    assert list(out.iterdir()) == []
+
+
 def test_all_errors_in_a_file_are_reported_at_once(tmp_path, capsys):
     code, err, _ = _run(tmp_path, BASE + "seed: -1\nnoise: {position_sigma_m: -1}\ncontroler: 1\n",
                         capsys)

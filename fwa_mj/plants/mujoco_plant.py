@@ -78,6 +78,8 @@ _BODIES = ("fuselage", "wing_left", "wing_right", "tail")
 _WINGS = ("wing_left", "wing_right")
 _SERVO_JOINTS = ("flap_left", "flap_right", "pitch_left", "pitch_right")
 _MOTORS = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")
+#: MJCF sensors at the com site that the measurements come from, with their dimensions
+_SENSORS = {"com_pos": 3, "com_linvel": 3, "com_quat": 4, "com_gyro": 3}
 _INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
                 "RK4": mujoco.mjtIntegrator.mjINT_RK4,
                 "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -655,6 +657,13 @@ class MujocoPlant:
                 or np.any(m.site_quat[site.id] != [1, 0, 0, 0]):
             raise ValueError("the 'com' site must sit at the fuselage frame's origin, unrotated")
         self._ids = np.array([self._body["fuselage"], site.id], dtype=np.int64)
+        # the measurement path: MJCF sensors at the com site (SPEC §9), looked up once
+        self._sensor_adr = {}
+        for name, dim in _SENSORS.items():
+            sid = m.sensor(name).id
+            if int(m.sensor_dim[sid]) != dim:
+                raise ValueError(f"sensor {name!r} must have dimension {dim}")
+            self._sensor_adr[name] = int(m.sensor_adr[sid])
         self._motor_act = np.array([m.actuator(n).id for n in _MOTORS], dtype=np.int64)
         self._joint_qadr: dict[str, int] = {}
         self._joint_dadr: dict[str, int] = {}
@@ -755,7 +764,21 @@ class MujocoPlant:
             self._applied[:] = self._applied_sum / done
 
     def state(self) -> PlantState:
-        """True state of the com site: p_W, v_W (world), q_WB (wxyz), omega_B (body)."""
+        """State of the com site read from the MJCF sensors (framepos, framelinvel, framequat,
+        gyro): p_W, v_W (world), q_WB (wxyz), omega_B (body). mj_step leaves sensordata from
+        before its last integration, so the sensors are recomputed for the current state
+        first (mj_forward: one call per control period). The rig adds its seeded noise to
+        these; MuJoCo's own sensor noise attribute does nothing."""
+        d = self.data
+        mujoco.mj_forward(self.model, d)
+        sd, a = d.sensordata, self._sensor_adr
+        return PlantState(sd[a["com_pos"]:a["com_pos"] + 3].copy(),
+                          sd[a["com_linvel"]:a["com_linvel"] + 3].copy(),
+                          sd[a["com_quat"]:a["com_quat"] + 4].copy(),
+                          sd[a["com_gyro"]:a["com_gyro"] + 3].copy())
+
+    def true_state(self) -> PlantState:
+        """The free joint's own state (what the sensors measure), without recomputation."""
         qa, va = self._qadr, self._vadr
         d = self.data
         return PlantState(d.qpos[qa:qa + 3].copy(), d.qvel[va:va + 3].copy(),
