@@ -91,7 +91,17 @@ def bench_mujoco(repeats: int) -> dict[str, Any]:
         rtf.append(res.t_end_s / res.wall_s)
         bare.append(_bare_step_seconds(sc, n_phys))
     w, b = _median(wall), _median(bare)
-    return {"scenario": sc.name, "sim_s": sc.duration_s, "physics_steps": n_phys,
+    # the same closed loop with the plain-numpy aerodynamics (SPEC §11: ~14x a bare step),
+    # over 5 s: the compiled kernel's worth in one figure
+    sc_np = load_scenario(SCENARIO, {"plant.kind": "mujoco", "duration_s": 5.0,
+                                     "plant.mujoco.aero.backend": "numpy"})
+    simulate(sc_np)
+    np_wall = _median([simulate(sc_np).wall_s for _ in range(max(1, repeats // 2))])
+    n_np = int(round(5.0 / sc.plant.mujoco.timestep_s))
+    np_bare = _bare_step_seconds(sc_np, n_np)
+    return {"numpy_aero_realtime_factor": 5.0 / np_wall,
+            "numpy_aero_ratio_to_bare": np_wall / np_bare,
+            "scenario": sc.name, "sim_s": sc.duration_s, "physics_steps": n_phys,
             "wall_s_median": w, "realtime_factor_median": _median(rtf),
             "bare_mj_step_s_median": b, "bare_us_per_step": b / n_phys * 1e6,
             "plant_us_per_physics_step": w / n_phys * 1e6, "ratio_to_bare": w / b,
@@ -180,7 +190,9 @@ def main() -> int:
               f"({r['wall_s_median']:.3f} s; target >= 15x); bare mj_step "
               f"{r['bare_us_per_step']:.2f} us/step, full plant "
               f"{r['plant_us_per_physics_step']:.2f} us/step: {r['ratio_to_bare']:.2f}x bare "
-              f"(target <= 4x)")
+              f"(target <= 4x); with numpy aerodynamics instead of numba "
+              f"{r['numpy_aero_realtime_factor']:.1f}x real time, "
+              f"{r['numpy_aero_ratio_to_bare']:.1f}x bare")
     if "record" in sections:
         for plant in ("reduced", "mujoco"):
             results[f"record_{plant}"] = r = bench_record(args.repeats, plant)
