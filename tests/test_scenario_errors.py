@@ -198,3 +198,16 @@ def test_shipped_scenarios_validate():
     shipped = sorted((Path(__file__).parent.parent / "scenarios").glob("*.yaml"))
     assert len(shipped) >= 4
     assert main(["validate", *map(str, shipped)]) == 0
+
+
+def test_results_are_written_with_ordinary_permissions(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text(BASE.replace("1.0", "0.1"))
+    out = tmp_path / "o"
+    out.mkdir()
+    assert main(["run", str(f), "--out", str(out), "--no-record", "--quiet"]) == 0
+    mode = (out / "t-reduced-ladrc_mpc.metrics.json").stat().st_mode & 0o777
+    umask = os.umask(0)
+    os.umask(umask)
+    assert mode == 0o666 & ~umask
+    assert not list(out.glob(".*.tmp"))  # no temporary file left behind
