@@ -160,7 +160,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     from fwa_mj.manifest import scenario_from_manifest
     from fwa_mj.outputs import check_output_dir
     from fwa_mj.scenario import find_scenario, load_scenario, scenario_from_dict, scenario_to_dict
-    from fwa_mj.sim import ExitStatus
 
     scenario_path: Path | None
     if args.from_manifest:
@@ -185,10 +184,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(summary_table(metrics))
         print("  wrote " + ", ".join(str(p) for p in files.all()))
+    return _exit_code(res)
+
+
+def _exit_code(res: Any) -> int:
+    """0 completed, 130 interrupted, 2 invalid (its traceback on stderr), 3 diverged."""
+    from fwa_mj.sim import ExitStatus
+
     if res.status is ExitStatus.COMPLETED:
         return EXIT_OK
     if res.status is ExitStatus.INTERRUPTED:
         return EXIT_INTERRUPTED
+    if res.status is ExitStatus.INVALID:
+        tb = res.extra.get("traceback")
+        if tb:
+            sys.stderr.write(tb)
+        print(f"fwa-mj: {res.reason}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     return EXIT_DIVERGED
 
 
@@ -246,7 +258,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from fwa_mj.outputs import check_output_dir
-    from fwa_mj.sim import ExitStatus
     from fwa_mj.sweep import ProgressBar, fly_sample, load_sweep, run_sweep, summary_markdown
 
     study = load_sweep(Path(args.sweep))
@@ -265,9 +276,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             print(summary_table(metrics))
             print("  parameters: " + ", ".join(f"{k} = {v}" for k, v in values.items()))
             print("  wrote " + ", ".join(str(p) for p in files.all()))
-        if res.status is ExitStatus.COMPLETED:
-            return EXIT_OK
-        return EXIT_INTERRUPTED if res.status is ExitStatus.INTERRUPTED else EXIT_DIVERGED
+        return _exit_code(res)
     bar = ProgressBar(study.name, enabled=not args.quiet)
     command = f"fwa-mj sweep {args.sweep}" + (f" --out {args.out}" if args.out else "")
     with _StopFlag() as stop:

@@ -278,5 +278,5 @@ def run_compare(scenario_path: Path, out: Path, *, controllers: Sequence[str] = 
         atomic_write_json(json_path, table)
         atomic_write_text(md_path, md)
         table_files = [json_path, md_path]
-    any_diverged = any(m["status"] == ExitStatus.DIVERGED.value for m in metrics)
+    any_diverged = any(m["status"] != ExitStatus.COMPLETED.value for m in metrics)
     return CompareResult(table, md, table_files, written, interrupted, any_diverged)

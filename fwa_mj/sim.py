@@ -19,6 +19,7 @@ import importlib.util
 import math
 import sys
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +42,9 @@ __all__ = ["ExitStatus", "RunResult", "simulate", "make_controller", "make_plant
 
 
 class ExitStatus(enum.Enum):
+    """How a run ended. INVALID: the run could not go on for a reason in its input, such as
+    a controller that raised (the traceback is in RunResult.extra['traceback'])."""
+
     COMPLETED = "completed"
     DIVERGED = "diverged"
     INTERRUPTED = "interrupted"
@@ -295,6 +299,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
     zero3 = np.zeros(3)
     status, reason = ExitStatus.COMPLETED, ""
     filled = 0  # rows of the histories written so far
+    extra_info: dict[str, Any] = {}
     s_next: PlantState | None = None
     yaw_prev = None
     over_attitude = 0
@@ -313,10 +318,18 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             yaw_prev = float(e_true[2])
             F_app, M_app = pl.applied() if k > 0 else (zero3, zero3)
             meas = sensors.read(k, t, s, e_true, F_app, M_app)
-            if k == 0:
-                ctrl.reset(meas)
             ref = ref_fn.sample(t)
-            cmd: Command = ctrl.update(t, meas, ref)
+            try:
+                if k == 0:
+                    ctrl.reset(meas)
+                cmd: Command = ctrl.update(t, meas, ref)
+                if not isinstance(cmd, Command):
+                    raise TypeError(f"update() returned {type(cmd).__name__}, not a Command")
+            except Exception as exc:  # a bug in (a user's) controller: stop, keep what flew
+                status = ExitStatus.INVALID
+                reason = (f"the controller raised {type(exc).__name__}: {exc} at t = {t:.3f} s")
+                extra_info["traceback"] = traceback.format_exc()
+                break
             filled = k + 1
             H["p_W"][k], H["v_W"][k], H["q_WB"][k] = s.p_W, s.v_W, s.q_WB
             H["euler"][k], H["omega_B"][k] = e_true, s.omega_B
@@ -401,7 +414,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
         M_applied=H["M_applied"][:n], U_W=H["U_W"][:n], eso_z=eso[:n],
         disturbance_true=dist_true, o1=o1_h, o2=o2_h, mpc_solve_s=mpc_s[:n],
         mpc_iter=mpc_it[:n], mpc_fallback=mpc_fb[:n], wall_s=time.perf_counter() - wall0,
-        t_end_s=n * ts, extra=_plant_extra(pl, n))
+        t_end_s=n * ts, extra={**_plant_extra(pl, n), **extra_info})
 
 
 def _plant_extra(pl: Plant, n: int) -> dict[str, Any]:

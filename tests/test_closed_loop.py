@@ -191,3 +191,31 @@ def test_mpc_reference_preview_removes_the_heading_lag(spiral_disturbed):
         {"duration_s": 10.0, "controller.mpc.preview": False})))
     previewed = compute_metrics(spiral_disturbed)
     assert previewed["attitude_rmse_rad"]["yaw"] < 0.1 * held["attitude_rmse_rad"]["yaw"]
+
+
+def test_a_controller_that_raises_ends_the_run_as_invalid_with_its_traceback(tmp_path, capsys):
+    ctrl = tmp_path / "buggy.py"
+    ctrl.write_text(
+        "from fwa_mj.control.base import Command\n"
+        "import numpy as np\n"
+        "class Buggy:\n"
+        "    def __init__(self, params, ctx):\n"
+        "        self.m = ctx.mass_kg * ctx.gravity_mps2\n"
+        "    def reset(self, measurement):\n"
+        "        pass\n"
+        "    def update(self, t, measurement, reference):\n"
+        "        if t >= 0.5:\n"
+        "            raise ZeroDivisionError('my bug')\n"
+        "        return Command(F_B=np.array([0.0, 0.0, self.m]), M_B=np.zeros(3))\n")
+    f = tmp_path / "s.yaml"
+    f.write_text("name: buggy\nduration_s: 2.0\nevaluation_start_s: 0\n"
+                 "reference: {kind: step, target_m: [0, 0, 0]}\n"
+                 "controller: {kind: custom, entry: 'buggy.py:Buggy'}\n")
+    code = main(["run", str(f), "--out", str(tmp_path), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "ZeroDivisionError: my bug" in err and "buggy.py" in err  # the user's traceback
+    m = json.loads((tmp_path / "buggy-reduced-custom.metrics.json").read_text())
+    assert m["status"] == "invalid" and "t = 0.500 s" in m["reason"]
+    assert m["t_end_s"] == pytest.approx(0.5)
+    assert (tmp_path / "buggy-reduced-custom.rrd").exists()  # what flew is still recorded
