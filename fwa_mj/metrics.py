@@ -17,7 +17,8 @@ from fwa_mj.sim import RunResult
 
 Array = NDArray[np.float64]
 
-__all__ = ["compute_metrics", "step_metrics", "METRICS_VERSION"]
+__all__ = ["compute_metrics", "step_metrics", "saturation_axes", "SATURATION_TOL",
+           "METRICS_VERSION"]
 
 METRICS_VERSION = 1
 AXES = ("x", "y", "z")
@@ -120,6 +121,20 @@ def check_expectation(sc_expect: Any, m: dict[str, Any]) -> list[str]:
     return misses
 
 
+#: a command within this fraction of its limit counts as saturated: the MPC's moment meets
+#: its bound only to the QP tolerance (~1e-5), and whether 0.49999 N m "is" the limit must not
+#: depend on the solver's last iterate
+SATURATION_TOL = 1e-3
+
+
+def saturation_axes(res: RunResult) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """(n, 3) masks of the force and moment command axes at their limits, per period."""
+    lim = res.scenario.plant.limits
+    F_lim = np.asarray(lim.force_N, float) * (1 - SATURATION_TOL)
+    M_lim = np.asarray(lim.moment_Nm, float) * (1 - SATURATION_TOL)
+    return np.abs(res.F_cmd) >= F_lim, np.abs(res.M_cmd) >= M_lim
+
+
 def compute_metrics(res: RunResult) -> dict[str, Any]:
     """The metrics dict of a run (keys of SPEC §10, plus a few more)."""
     sc = res.scenario
@@ -129,11 +144,9 @@ def compute_metrics(res: RunResult) -> dict[str, Any]:
     att_err = res.euler - res.euler_ref
     finite_att = np.all(np.isfinite(att_err), axis=1)
     att_win = win & finite_att
-    lim = sc.plant.limits
-    F_lim, M_lim = np.asarray(lim.force_N), np.asarray(lim.moment_Nm)
     F_cmd = res.F_cmd
-    sat = (np.any(np.abs(F_cmd) >= F_lim * (1 - 1e-9), axis=1)
-           | np.any(np.abs(res.M_cmd) >= M_lim * (1 - 1e-9), axis=1)) if res.n else np.zeros(0)
+    F_sat, M_sat = saturation_axes(res)
+    sat = F_sat.any(axis=1) | M_sat.any(axis=1)
     ok_rows = np.all(np.isfinite(res.F_applied), axis=1)
     m: dict[str, Any] = {
         "metrics_version": METRICS_VERSION,

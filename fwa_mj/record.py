@@ -69,6 +69,7 @@ from numpy.typing import NDArray
 
 from fwa_mj.config import AircraftConfig, Scenario
 from fwa_mj.disturbances import Signal
+from fwa_mj.metrics import saturation_axes
 from fwa_mj.outputs import OutputError
 from fwa_mj.references import make_reference
 from fwa_mj.rotations import quat_wxyz_to_xyzw
@@ -585,10 +586,8 @@ class _Writer:
             self.series(f"plots/{what}/commanded", cmd, [f"{a} commanded" for a in _AXES],
                         _AXIS_COLORS, [1.5] * 3)
             self._limits(f"plots/{what}/limit", np.asarray(limit, float))
-        F_lim, M_lim = (np.asarray(lim.force_N, float) * (1 - 1e-9),
-                        np.asarray(lim.moment_Nm, float) * (1 - 1e-9))
-        sat = np.c_[np.sum(np.abs(res.F_cmd) >= F_lim, axis=1),
-                    np.sum(np.abs(res.M_cmd) >= M_lim, axis=1)]
+        F_sat, M_sat = saturation_axes(res)
+        sat = np.c_[F_sat.sum(axis=1), M_sat.sum(axis=1)]
         self.series("plots/saturation", sat, ["force axes at the limit",
                                               "moment axes at the limit"], [_RED, _BLUE],
                     aggregation=_MAX)

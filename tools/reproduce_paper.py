@@ -43,6 +43,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from fwa_mj import RunResult, compute_metrics, load_scenario, simulate  # noqa: E402
+from fwa_mj.metrics import saturation_axes  # noqa: E402
 
 Array = NDArray[np.float64]
 
@@ -188,13 +189,10 @@ def deviation(a: Flown, b: Flown, t0: float | None = None,
 def saturation_split(f: Flown) -> tuple[float, float]:
     """Share of control ticks with a commanded force at its limit, and with a torque at its
     limit (compute_metrics' saturation_fraction counts either)."""
-    lim = f.res.scenario.plant.limits
-    F_lim, M_lim = np.asarray(lim.force_N), np.asarray(lim.moment_Nm)
     if f.res.n == 0:
         return (math.nan, math.nan)
-    fs = np.any(np.abs(f.res.F_cmd) >= F_lim * (1 - 1e-9), axis=1)
-    ms = np.any(np.abs(f.res.M_cmd) >= M_lim * (1 - 1e-9), axis=1)
-    return float(np.mean(fs)), float(np.mean(ms))
+    F_sat, M_sat = saturation_axes(f.res)
+    return float(np.mean(F_sat.any(axis=1))), float(np.mean(M_sat.any(axis=1)))
 
 
 def max_tilt_deg(f: Flown) -> tuple[float, float]:
