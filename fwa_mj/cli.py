@@ -322,6 +322,15 @@ def cmd_view(args: argparse.Namespace) -> int:
     return view_recording(Path(args.file))
 
 
+def _output_options(p: argparse.ArgumentParser, *, force: bool, record_help: str) -> None:
+    """--out, --no-record, --quiet (and --force, unless the command groups it otherwise)."""
+    p.add_argument("--out", help="output folder (must exist; default runs/, created)")
+    if force:
+        p.add_argument("--force", action="store_true", help="overwrite existing results")
+    p.add_argument("--no-record", action="store_true", help=record_help)
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="fwa-mj", description="MuJoCo validation rig for flapping-wing aircraft "
@@ -338,12 +347,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--controller", choices=("ladrc_mpc", "pid"),
                    help="override controller.kind")
     r.add_argument("--seed", type=_seed, help="override the scenario's seed")
-    r.add_argument("--out", help="output folder (must exist; default runs/, created)")
-    r.add_argument("--force", action="store_true", help="overwrite existing results")
-    r.add_argument("--no-record", action="store_true", help="skip the Rerun recording")
+    _output_options(r, force=True, record_help="skip the Rerun recording")
     r.add_argument("--from-manifest", metavar="FILE",
                    help="fly the resolved scenario of a run's manifest again")
-    r.add_argument("--quiet", action="store_true", help="print nothing on success")
     r.set_defaults(func=cmd_run)
 
     v = sub.add_parser("validate", help="check scenario files without flying them",
@@ -380,10 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
                    default=["reduced", "mujoco"], help="comma-separated (default reduced,mujoco)")
     c.add_argument("--seeds", type=_positive, metavar="N",
                    help="fly seeds 0..N-1 and report mean ± std (default: the scenario's seed)")
-    c.add_argument("--out", help="output folder (must exist; default runs/, created)")
-    c.add_argument("--force", action="store_true", help="overwrite existing results")
-    c.add_argument("--no-record", action="store_true", help="skip the Rerun recordings")
-    c.add_argument("--quiet", action="store_true", help="print nothing on success")
+    _output_options(c, force=True, record_help="skip the Rerun recordings")
     c.set_defaults(func=cmd_compare)
 
     s = sub.add_parser("sweep", help="Monte-Carlo / grid study defined in a sweep file",
@@ -398,7 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "in-process)")
     s.add_argument("--scheduler", metavar="ADDRESS", help="send the samples to this Dask "
                    "distributed scheduler (tcp://host:8786) instead; needs fwa-mj[dask]")
-    s.add_argument("--out", help="output folder (must exist; default runs/, created)")
+    _output_options(s, force=False, record_help="with --sample: skip the Rerun recording")
     again = s.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true",
                        help="continue an interrupted sweep from its journal")
@@ -406,9 +409,6 @@ def build_parser() -> argparse.ArgumentParser:
                        help="discard previous results and start over")
     s.add_argument("--sample", type=_seed, metavar="K", help="fly sample K alone as a normal "
                    "run with its files (the summary's refly command)")
-    s.add_argument("--no-record", action="store_true",
-                   help="with --sample: skip the Rerun recording")
-    s.add_argument("--quiet", action="store_true", help="print nothing on success")
     s.set_defaults(func=cmd_sweep)
 
     w = sub.add_parser("view", help="open a run's .rrd recording in the Rerun viewer",

@@ -301,6 +301,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
     filled = 0  # rows of the histories written so far
     extra_info: dict[str, Any] = {}
     s_next: PlantState | None = None
+    F_done, M_done = zero3, zero3  # what the actuators delivered over the last period
     yaw_prev = None
     over_attitude = 0
     next_progress = 1.0
@@ -316,7 +317,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             if yaw_prev is not None:  # unwrap yaw for the histories
                 e_true[2] += 2 * math.pi * round((yaw_prev - e_true[2]) / (2 * math.pi))
             yaw_prev = float(e_true[2])
-            F_app, M_app = pl.applied() if k > 0 else (zero3, zero3)
+            F_app, M_app = (F_done, M_done) if k > 0 else (zero3, zero3)  # last period's
             meas = sensors.read(k, t, s, e_true, F_app, M_app)
             ref = ref_fn.sample(t)
             try:

@@ -467,6 +467,9 @@ class MujocoPlant:
     model_path: MJCF file (default plant.mujoco.model, relative to the repository).
     """
 
+    #: True while MuJoCo's derived kinematics match qpos (after mj_forward, before a step)
+    _kinematics_current = False
+
     def __init__(self, scenario: Scenario,
                  disturbance: TimeDisturbance | StateDisturbance | None = None,
                  wind: WindField | None = None,
@@ -744,6 +747,7 @@ class MujocoPlant:
         self._seen[:] = 0
         self._reason = None
         mujoco.mj_forward(m, d)
+        self._kinematics_current = True
 
     def step(self, t: float, F_B: Array, M_B: Array) -> None:
         """Advance one control period from t with the commanded (3,) F_B (N), (3,) M_B (N m)."""
@@ -771,6 +775,7 @@ class MujocoPlant:
         these; MuJoCo's own sensor noise attribute does nothing."""
         d = self.data
         mujoco.mj_forward(self.model, d)
+        self._kinematics_current = True  # _snapshot needs no mj_kinematics of its own
         sd, a = d.sensordata, self._sensor_adr
         return PlantState(sd[a["com_pos"]:a["com_pos"] + 3].copy(),
                           sd[a["com_linvel"]:a["com_linvel"] + 3].copy(),
@@ -797,7 +802,8 @@ class MujocoPlant:
     def _snapshot(self) -> None:
         """Body poses and wing angles at the start of the period (t_k), for log_step."""
         d = self.data
-        mujoco.mj_kinematics(self.model, d)
+        if not self._kinematics_current:
+            mujoco.mj_kinematics(self.model, d)
         for i, b in enumerate(self._body.values()):
             self._snap_pose[i, 0:3] = d.xpos[b]
             self._snap_pose[i, 3:7] = d.xquat[b]
@@ -928,6 +934,7 @@ class MujocoPlant:
         overriding the plant's wind for these steps.
         """
         m, d = self.model, self.data
+        self._kinematics_current = False  # the state moves on from here
         dt = self.timestep_s
         qa, va = self._qadr, self._vadr
         qpos, qvel, ctrl, xfrc = d.qpos, d.qvel, d.ctrl, d.xfrc_applied
@@ -960,7 +967,9 @@ class MujocoPlant:
                 if wind_fn is not None:
                     self._fill_wind(tk, wind_tab[k], wind_each)
                 if dist_state is not None:
-                    o1, o2 = dist_state(tk, self.state())
+                    # the joint state is current (kin above); state() would re-run
+                    # mj_forward inside the physics loop for the sensors' sake
+                    o1, o2 = dist_state(tk, self.true_state())
                     dist_tab[k, 0:3], dist_tab[k, 3:6] = o1, o2
                 code = sub(k, tk, fb, ib, dist_tab, wind_tab, ctrl, qpos, qvel, warn,
                            site_xpos, site_xmat, xipos, cvel, subtree_com, xfrc)
