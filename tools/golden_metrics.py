@@ -1,0 +1,112 @@
+"""Golden metrics: today's metrics of every shipped scenario on both plants, stored so that a
+refactor can show it changes nothing, to the last digit.
+
+    python tools/golden_metrics.py --check            # re-fly every case, list differences
+    python tools/golden_metrics.py --update           # rewrite tests/data/golden_metrics.json
+    python tools/golden_metrics.py --check --only faults/   # only cases whose key contains it
+
+A case is "<scenario path>|<plant>" for every scenarios/*.yaml and scenarios/faults/*.yaml
+(not the sweeps) on the reduced and the MuJoCo plant, flown with the scenario's own controller
+through the public API (load_scenario, simulate, compute_metrics). tests/test_golden_metrics.py
+checks the same table; the flattening and the exact comparison live in tests/golden.py.
+With --only, --update rewrites just the selected cases and keeps the others.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+
+from golden import case_keys, compare, fly_case, strip  # noqa: E402
+
+TABLE = ROOT / "tests" / "data" / "golden_metrics.json"
+
+#: metric key paths that depend on the wall clock, not on the flight, so are not stored:
+#: wall_s is the run's elapsed time, realtime_factor is sim_s / wall_s, and the MPC's
+#: median/p99 solve times are perf_counter() differences around each QP solve (sim.py and
+#: control/mpc.py). Every other key, the MPC's solves/max_iter/fallbacks included, comes from
+#: the simulated histories (OSQP has no time limit set) and repeats exactly between runs.
+EXCLUDED_KEYS = ["wall_s", "realtime_factor", "mpc.median_solve_us", "mpc.p99_solve_us"]
+
+
+def _commit() -> str:
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                         text=True)
+    return out.stdout.strip() or "unknown"
+
+
+def _fly(keys: list[str]) -> dict[str, dict[str, Any]]:
+    cases = {}
+    for key in keys:
+        t0 = time.perf_counter()
+        cases[key] = strip(fly_case(ROOT, key), EXCLUDED_KEYS)
+        print(f"  {key}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return cases
+
+
+def check(only: str | None) -> int:
+    table = json.loads(TABLE.read_text())
+    if table["excluded_keys"] != EXCLUDED_KEYS:
+        print(f"excluded keys of the table {table['excluded_keys']} are not the tool's "
+              f"{EXCLUDED_KEYS}: run --update")
+        return 1
+    shipped = case_keys(ROOT)
+    bad = 0
+    if only is None:
+        for key in sorted(set(shipped) ^ set(table["cases"])):
+            where = "shipped but not in the table" if key in shipped else "in the table only"
+            print(f"{key}: {where}")
+            bad += 1
+    keys = [k for k in shipped if k in table["cases"] and (only is None or only in k)]
+    for key, metrics in _fly(keys).items():
+        diffs = compare(table["cases"][key], metrics)
+        for d in diffs:
+            print(f"{key}: {d}")
+        bad += bool(diffs)
+    print(f"{len(keys)} cases checked, {bad} with differences")
+    return 1 if bad else 0
+
+
+def update(only: str | None) -> int:
+    keys = [k for k in case_keys(ROOT) if only is None or only in k]
+    old = json.loads(TABLE.read_text())["cases"] if only is not None and TABLE.exists() else {}
+    cases = {**old, **_fly(keys)}
+    order = {k: i for i, k in enumerate(case_keys(ROOT))}
+    table = {
+        "generated_by": "tools/golden_metrics.py --update",
+        "commit": _commit(),
+        "excluded_keys": EXCLUDED_KEYS,
+        "cases": {k: cases[k] for k in sorted(cases, key=lambda k: order.get(k, len(order)))},
+    }
+    TABLE.parent.mkdir(parents=True, exist_ok=True)
+    TABLE.write_text(json.dumps(table, indent=1) + "\n")
+    print(f"wrote {len(keys)} cases to {TABLE.relative_to(ROOT)} ({len(cases)} in all)")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--check", action="store_true", help="compare against the stored table")
+    mode.add_argument("--update", action="store_true", help="rewrite the stored table")
+    ap.add_argument("--only", metavar="SUBSTRING", help="only the cases whose key contains it")
+    args = ap.parse_args(argv)
+    if args.check:
+        return check(args.only)
+    if args.update:
+        return update(args.only)
+    ap.print_help()
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
