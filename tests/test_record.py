@@ -26,6 +26,7 @@ import rerun as rr
 from fwa_mj import cli, record
 from fwa_mj.config import AircraftConfig
 from fwa_mj.metrics import compute_metrics
+from fwa_mj.record import geometry, writer
 from fwa_mj.scenario import REPO_ROOT, scenario_from_dict
 from fwa_mj.sim import ExitStatus, RunResult, simulate
 
@@ -249,7 +250,7 @@ def test_ctrl_c_while_writing_keeps_a_verifiable_truncated_recording(
     def interrupted(self: Any, model: Any) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(record._Writer, "poses", interrupted)
+    monkeypatch.setattr(writer.Writer, "poses", interrupted)
     path = tmp_path / "cut.rrd"
     with pytest.raises(KeyboardInterrupt):
         record.write_recording(run, compute_metrics(run), path)
@@ -296,7 +297,7 @@ def test_other_errors_leave_no_file(run: RunResult, tmp_path: Path,
     def broken(self: Any) -> None:
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(record._Writer, "plots", broken)
+    monkeypatch.setattr(writer.Writer, "plots", broken)
     path = tmp_path / "broken.rrd"
     with pytest.raises(RuntimeError):
         record.write_recording(run, compute_metrics(run), path)
@@ -309,11 +310,12 @@ def test_killed_writer_never_leaves_a_broken_file_under_the_final_name(tmp_path:
         import os, signal
         from fwa_mj import record
         from fwa_mj.metrics import compute_metrics
+        from fwa_mj.record import writer
         from fwa_mj.scenario import scenario_from_dict
         from fwa_mj.sim import simulate
         sc = scenario_from_dict({SCENARIO!r}, "rec_test.yaml", {{"duration_s": 0.6}})
         res = simulate(sc)
-        record._Writer.poses = lambda self, model: os.kill(os.getpid(), signal.SIGKILL)
+        writer.Writer.poses = lambda self, model: os.kill(os.getpid(), signal.SIGKILL)
         record.write_recording(res, compute_metrics(res), {str(path)!r})
     """)
     proc = subprocess.run([sys.executable, "-c", script], timeout=300, cwd=REPO_ROOT,
@@ -401,12 +403,12 @@ def test_geoms_are_read_in_their_body_frames() -> None:
         </body>
       </worldbody>
     </mujoco>"""
-    am = record._aircraft_from_mjmodel(mujoco.MjModel.from_xml_string(xml), "inline")
+    am = geometry.aircraft_from_mjmodel(mujoco.MjModel.from_xml_string(xml), "inline")
     assert am.bodies == ("hull", "flap")
     hull = am.geoms["hull"]
     (base, q, length, radius, _), = hull.capsules
     # Rerun draws a capsule from its base along local +z: the base is one fromto end
-    tip = base + record._qrot(q, np.array([0.0, 0.0, length]))
+    tip = base + geometry.qrot(q, np.array([0.0, 0.0, length]))
     ends = sorted([tuple(np.round(base, 12)), tuple(np.round(tip, 12))])
     assert ends == [(0.0, 0.0, 0.0), (0.4, 0.0, 0.0)] and radius == 0.05
     assert len(hull.boxes) == 1  # the group-3 and the transparent boxes are left out

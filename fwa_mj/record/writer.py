@@ -1,0 +1,465 @@
+"""Writing a run's recording (:func:`write_recording`): every entity but the blueprint, the
+time columns, and the Ctrl-C handling that keeps the file verifiable (see the package
+docstring for the entity paths and the file's life as ``<file>.partial``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import threading
+import uuid
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+import rerun as rr  # at import time: a Ctrl-C while writing must not land in a lazy import
+import yaml
+from numpy.typing import NDArray
+
+from fwa_mj.config import Scenario
+from fwa_mj.disturbances import Signal
+from fwa_mj.metrics import saturation_axes
+from fwa_mj.outputs import OutputError
+from fwa_mj.record.blueprint import ANGLES, AXES, CHASE_CAMERA, MARKER, TIMELINE, build_blueprint
+from fwa_mj.record.geometry import (
+    AircraftModel,
+    GeomSet,
+    aircraft_poses,
+    load_aircraft_model,
+    qrot,
+    stroke_angle,
+)
+from fwa_mj.references import make_reference
+from fwa_mj.rotations import quat_wxyz_to_xyzw
+from fwa_mj.scenario import resolve_model_path, scenario_hash, scenario_to_dict
+from fwa_mj.sim import RunResult
+
+Array = NDArray[np.float64]
+
+__all__ = ["APPLICATION_ID", "DEFAULT_POSE_RATE_HZ", "FORCE_ARROW_M_PER_N",
+           "DISTURBANCE_ARROW_M_PER_MPS2", "WIND_ARROW_M_PER_MPS", "CHASE_CAMERA_OFFSET_M",
+           "CHASE_CAMERA_FOV_Y_RAD", "REFERENCE_PATH_POINTS", "recording_id", "Writer",
+           "write_recording"]
+
+APPLICATION_ID = "fwa-mj"
+DEFAULT_POSE_RATE_HZ = 60.0
+#: arrow lengths in the 3-D view: metres per newton, per m/s^2 and per m/s
+FORCE_ARROW_M_PER_N = 0.05
+DISTURBANCE_ARROW_M_PER_MPS2 = 1.0
+WIND_ARROW_M_PER_MPS = 0.1
+#: the chase camera of the close-up view: its offset from the aircraft in W (fixed in W, so
+#: the view turns with the path, not with the aircraft's yaw), m, and its vertical field of view
+CHASE_CAMERA_OFFSET_M = np.array([-1.2, -1.5, 0.7])
+CHASE_CAMERA_FOV_Y_RAD = math.radians(50.0)
+#: at most this many points on the static reference line
+REFERENCE_PATH_POINTS = 600
+_NS_PER_S = 1e9
+_MAX = rr.components.AggregationPolicy.Max
+
+_BLUE, _ORANGE, _GREEN, _GREY, _RED = ((31, 119, 180), (255, 127, 14), (44, 160, 44),
+                                       (150, 150, 150), (214, 39, 40))
+_AXIS_COLORS = ((214, 39, 40), (44, 160, 44), (31, 119, 180))  # x red, y green, z blue
+
+
+def _model_path(sc: Scenario) -> Path:
+    return resolve_model_path(sc.plant.mujoco.model, None)
+
+
+
+# ------------------------------------------------------------------------------ recording
+
+
+def recording_id(res: RunResult) -> str:
+    """A UUID derived from the run: the resolved scenario (seed, plant and controller
+    included), its exit status and length; the same run gives the same id."""
+    key = f"{scenario_hash(res.scenario)}:{res.status.value}:{res.n}"
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"fwa-mj:{key}"))
+
+
+def _time_column(t: Array) -> rr.TimeColumn:
+    ns = np.round(np.asarray(t, float) * _NS_PER_S).astype(np.int64)
+    return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
+
+
+def _pose_rows(t: Array, rate_hz: float, ts: float) -> NDArray[np.int64]:
+    """Control rows (period ts) nearest to the pose instants j / rate_hz; every row if the
+    rate is at least the control rate."""
+    n = t.size
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    if rate_hz * ts >= 1.0:
+        return np.arange(n, dtype=np.int64)
+    want = np.arange(0.0, float(t[-1]) + 0.5 / rate_hz, 1.0 / rate_hz)
+    return np.unique(np.clip(np.round(want / ts).astype(np.int64), 0, n - 1))
+
+
+def _rgba8(rgba: Sequence[float] | Array) -> list[int]:
+    return [int(round(255 * float(np.clip(c, 0.0, 1.0)))) for c in rgba]
+
+
+class Writer:
+    """Holds the stream and the run; one method per group of entities."""
+
+    def __init__(self, rec: rr.RecordingStream, res: RunResult, pose_rate_hz: float):
+        self.rec, self.res, self.sc = rec, res, res.scenario
+        self.time = _time_column(res.t)
+        self.pose_rows = _pose_rows(res.t, pose_rate_hz, self.sc.control_period_s)
+        self.pose_time = _time_column(res.t[self.pose_rows])
+
+    def series(self, path: str, values: Array, names: Sequence[str],
+               colors: Sequence[Sequence[int]], widths: Sequence[float] | None = None,
+               aggregation: rr.components.AggregationPolicy | None = None) -> bool:
+        """(n, k) values as k named lines at the control rate; rows with a non-finite value are
+        left out; nothing is logged when no row is finite. aggregation: how the viewer merges
+        samples when zoomed out ("max" keeps spikes and counts visible)."""
+        values = np.asarray(values, float).reshape(self.res.n, -1)
+        ok = np.all(np.isfinite(values), axis=1)
+        if not ok.any():
+            return False
+        self.rec.log(path, rr.SeriesLines(names=list(names), colors=[list(c) for c in colors],
+                                          widths=list(widths) if widths else None,
+                                          aggregation_policy=aggregation),
+                     static=True)
+        time = self.time if ok.all() else _time_column(self.res.t[ok])
+        self.rec.send_columns(path, indexes=[time],
+                              columns=rr.Scalars.columns(scalars=values[ok]))
+        return True
+
+    # ---- static scene
+    def scene(self, model: AircraftModel) -> None:
+        rec, sc, res = self.rec, self.sc, self.res
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        ref = make_reference(sc.reference)
+        n_ref = int(min(REFERENCE_PATH_POINTS, round(sc.duration_s / sc.control_period_s) + 1))
+        t_ref = np.linspace(0.0, sc.duration_s, max(n_ref, 2))
+        path = np.array([ref.sample(float(t)).p_W for t in t_ref])
+        rec.log("world/reference_path", rr.LineStrips3D([path], colors=[_GREY], radii=[-1.5],
+                                                        labels=["reference"],
+                                                        show_labels=False), static=True)
+        flown = res.p_W[np.all(np.isfinite(res.p_W), axis=1)]
+        if flown.shape[0]:
+            rec.log("world/flown_path", rr.LineStrips3D([flown], colors=[_BLUE],
+                                                        radii=[-2.0], labels=["flown"],
+                                                        show_labels=False),
+                    static=True)
+        for name, gs in model.geoms.items():
+            self._geometry(f"world/aircraft/{name}", gs)
+        rec.log(f"world/aircraft/{model.root}", rr.TransformAxes3D(0.15), static=True)
+
+    def _geometry(self, base: str, gs: GeomSet) -> None:
+        log = self.rec.log
+        xyzw = quat_wxyz_to_xyzw
+        if gs.boxes:
+            c, q, h, col = zip(*gs.boxes, strict=True)
+            log(f"{base}/boxes", rr.Boxes3D(centers=np.array(c), half_sizes=np.array(h),
+                                            quaternions=xyzw(np.array(q)),
+                                            colors=[_rgba8(x) for x in col],
+                                            fill_mode="solid"), static=True)
+        if gs.ellipsoids:
+            c, q, h, col = zip(*gs.ellipsoids, strict=True)
+            log(f"{base}/ellipsoids", rr.Ellipsoids3D(
+                centers=np.array(c), half_sizes=np.array(h), quaternions=xyzw(np.array(q)),
+                colors=[_rgba8(x) for x in col], fill_mode="solid"), static=True)
+        if gs.capsules:
+            c, q, L, r, col = zip(*gs.capsules, strict=True)
+            log(f"{base}/capsules", rr.Capsules3D(
+                translations=np.array(c), quaternions=xyzw(np.array(q)), lengths=list(L),
+                radii=list(r), colors=[_rgba8(x) for x in col], fill_mode="solid"),
+                static=True)
+        if gs.cylinders:
+            c, q, L, r, col = zip(*gs.cylinders, strict=True)
+            log(f"{base}/cylinders", rr.Cylinders3D(
+                centers=np.array(c), quaternions=xyzw(np.array(q)), lengths=list(L),
+                radii=list(r), colors=[_rgba8(x) for x in col], fill_mode="solid"),
+                static=True)
+        for i, (verts, faces, rgba) in enumerate(gs.meshes):
+            log(f"{base}/mesh{i}", rr.Mesh3D(vertex_positions=verts, triangle_indices=faces,
+                                             albedo_factor=_rgba8(rgba)), static=True)
+
+    # ---- poses and arrows at the pose rate
+    def poses(self, model: AircraftModel) -> None:
+        res, rows = self.res, self.pose_rows
+        if rows.size == 0:
+            return
+        t = res.t[rows]
+        pos, quat = aircraft_poses(model, res.p_W[rows], res.q_WB[rows],
+                                   stroke_angle(self.sc, t))
+        given: Mapping[str, Any] = res.extra.get("body_poses") or {}
+        for k, name in enumerate(model.bodies):
+            if name in given:  # the MuJoCo plant's own body poses [x y z qw qx qy qz]
+                pose = np.asarray(given[name], float)[rows]
+                p, q = pose[:, :3], pose[:, 3:7]
+            else:
+                p, q = pos[:, k], quat[:, k]
+            self.rec.send_columns(f"world/aircraft/{name}", indexes=[self.pose_time],
+                                  columns=rr.Transform3D.columns(
+                                      translation=p, quaternion=quat_wxyz_to_xyzw(q)))
+        self._chase_camera(res.p_W[rows])
+        self.rec.send_columns("world/reference_point", indexes=[self.pose_time],
+                              columns=rr.Points3D.columns(positions=res.p_ref[rows]))
+        self.rec.send_columns(MARKER, indexes=[self.pose_time],
+                              columns=rr.Points3D.columns(positions=res.p_W[rows]))
+        # negative radii are screen-space points: visible at any zoom
+        for path, col, label in (("world/reference_point", _GREY, "reference now"),
+                                 (MARKER, _BLUE, "aircraft now")):
+            self.rec.log(path, rr.Points3D.from_fields(colors=[col], radii=[-5.0],
+                                                       labels=[label], show_labels=False),
+                         static=True)
+        F_W = qrot(res.q_WB[rows], res.F_cmd[rows])
+        o1 = res.o1[rows]
+        if self.sc.disturbance.force_frame == "body":  # o1 is stored in the frame it acts in
+            o1 = qrot(res.q_WB[rows], o1)
+        wind = self._wind(rows)
+        for path, vec, col, label in (
+                ("force", F_W * FORCE_ARROW_M_PER_N, _RED,
+                 f"commanded force ({FORCE_ARROW_M_PER_N:g} m per N)"),
+                ("disturbance", o1 * DISTURBANCE_ARROW_M_PER_MPS2, _ORANGE,
+                 f"disturbance o1 ({DISTURBANCE_ARROW_M_PER_MPS2:g} m per m/s^2)"),
+                ("wind", wind * WIND_ARROW_M_PER_MPS, _GREEN,
+                 f"wind ({WIND_ARROW_M_PER_MPS:g} m per m/s)")):
+            ok = np.all(np.isfinite(vec), axis=1)
+            vec = np.where(ok[:, None], vec, 0.0)
+            self.rec.log(f"world/arrows/{path}", rr.Arrows3D.from_fields(
+                colors=[col], radii=[0.008], labels=[label], show_labels=False), static=True)
+            self.rec.send_columns(f"world/arrows/{path}", indexes=[self.pose_time],
+                                  columns=rr.Arrows3D.columns(vectors=vec,
+                                                              origins=res.p_W[rows]))
+
+    def _chase_camera(self, p_W: Array) -> None:
+        """A pinhole camera at a fixed W offset from the aircraft, looking at it: the close-up
+        view tracks it (the viewer tracks a camera's pose exactly; other entities it frames by
+        their own bounds, which for the fuselage is far too close)."""
+        eye = p_W + CHASE_CAMERA_OFFSET_M
+        f = -CHASE_CAMERA_OFFSET_M / np.linalg.norm(CHASE_CAMERA_OFFSET_M)
+        right = np.cross(f, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        R_W_cam = np.column_stack([right, np.cross(f, right), f])  # camera axes RDF in W
+        self.rec.log(CHASE_CAMERA, rr.Pinhole(fov_y=CHASE_CAMERA_FOV_Y_RAD, aspect_ratio=1.6,
+                                              camera_xyz=rr.ViewCoordinates.RDF,
+                                              image_plane_distance=0.05,
+                                              color=[0, 0, 0, 0], line_width=0.0),
+                     static=True)  # no frustum lines: the view looks through it
+        self.rec.send_columns(CHASE_CAMERA, indexes=[self.pose_time],
+                              columns=rr.Transform3D.columns(
+                                  translation=eye,
+                                  mat3x3=np.broadcast_to(R_W_cam, (eye.shape[0], 3, 3))))
+
+    def _wind(self, rows: NDArray[np.int64]) -> Array:
+        """Wind at the pose rows, W frame, m/s: the plant's own history when it keeps one, the
+        configured field on the MuJoCo plant, none on the reduced plant (it has no wind)."""
+        given = self.res.extra.get("wind_W")
+        if given is not None:
+            return np.asarray(given, float)[rows]
+        if self.sc.plant.kind == "mujoco":
+            return Signal(self.sc.plant.mujoco.wind.terms).at(self.res.t[rows])
+        return np.zeros((rows.size, 3))
+
+    # ---- time series at the control rate
+    def plots(self) -> None:
+        res, sc = self.res, self.sc
+        for i, a in enumerate(AXES):
+            self.series(f"plots/position/{a}", np.c_[res.p_W[:, i], res.p_ref[:, i]],
+                        [f"{a}", f"{a} reference"], [_BLUE, _GREY], [2.0, 1.5])
+        err = res.p_W - res.p_ref
+        self.series("plots/position_error", np.c_[err, np.linalg.norm(err, axis=1)],
+                    ["x", "y", "z", "norm"], [*_AXIS_COLORS, (0, 0, 0)], [1.5, 1.5, 1.5, 2.5])
+        deg_e, deg_r = np.degrees(res.euler), np.degrees(res.euler_ref)
+        for i, a in enumerate(ANGLES):
+            self.series(f"plots/attitude/{a}", np.c_[deg_e[:, i], deg_r[:, i]],
+                        [a, f"{a} reference"], [_BLUE, _GREY], [2.0, 1.5])
+        lim = sc.plant.limits
+        for what, cmd, limit in (("force", res.F_cmd, lim.force_N),
+                                 ("moment", res.M_cmd, lim.moment_Nm)):
+            self.series(f"plots/{what}/commanded", cmd, [f"{a} commanded" for a in AXES],
+                        _AXIS_COLORS, [1.5] * 3)
+            self._limits(f"plots/{what}/limit", np.asarray(limit, float))
+        F_sat, M_sat = saturation_axes(res)
+        sat = np.c_[F_sat.sum(axis=1), M_sat.sum(axis=1)]
+        self.series("plots/saturation", sat, ["force axes at the limit",
+                                              "moment axes at the limit"], [_RED, _BLUE],
+                    aggregation=_MAX)
+        for i, a in enumerate(AXES):
+            self.series(f"plots/eso/{a}", np.c_[res.eso_z[:, i, 2], res.disturbance_true[:, i]],
+                        [f"{a} LESO z3", f"{a} true"], [_ORANGE, _GREY], [2.0, 1.5])
+        if np.isfinite(res.mpc_solve_s).any():
+            has = np.isfinite(res.mpc_solve_s)
+            self.series("plots/mpc/solve_time_us", res.mpc_solve_s * 1e6, ["solve time (µs)"],
+                        [_BLUE], aggregation=_MAX)
+            self.series("plots/mpc/iterations", np.where(has, res.mpc_iter, np.nan),
+                        ["iterations"], [_GREEN], aggregation=_MAX)
+            self.series("plots/mpc/fallbacks", np.cumsum(res.mpc_fallback),
+                        ["fallbacks so far"], [_RED], aggregation=_MAX)
+
+    def _limits(self, path: str, limit: Array) -> None:
+        """+/- limit lines over the run (two rows: start and end); one pair when the axes share
+        a limit."""
+        res = self.res
+        if res.n == 0:
+            return
+        same = bool(np.all(limit == limit[0]))
+        vals = np.array([limit[0], -limit[0]]) if same else np.ravel(np.c_[limit, -limit])
+        names = (["limit", "-limit"] if same else
+                 [f"{s}{a} limit" for a in AXES for s in ("+", "-")])
+        colors = [_GREY] * 2 if same else [c for c in _AXIS_COLORS for _ in range(2)]
+        t = np.array([res.t[0], res.t[-1]])
+        self.rec.log(path, rr.SeriesLines(names=names, colors=[list(c) for c in colors],
+                                          widths=[1.0] * len(names)), static=True)
+        self.rec.send_columns(path, indexes=[_time_column(t)],
+                              columns=rr.Scalars.columns(scalars=np.tile(vals, (2, 1))))
+
+    # ---- documents
+    def scenario_doc(self, model: AircraftModel) -> None:
+        sc = self.sc
+        dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml when present: 10x
+        text = yaml.dump(scenario_to_dict(sc), Dumper=dumper, sort_keys=False,
+                         allow_unicode=True)
+        head = (f"# {sc.name}\n\n{sc.description}\n\nplant **{sc.plant.kind}**, controller "
+                f"**{sc.controller.kind}**, seed {sc.seed}; geometry: {model.source}")
+        if sc.plant.kind == "reduced" or "body_poses" not in self.res.extra:
+            head += ("; the wings are posed from the flapping schedule (on the reduced plant "
+                     "the flapping is drawn, not simulated)")
+        self.rec.log("scenario", rr.TextDocument(f"{head}\n\n```yaml\n{text}```\n",
+                                                 media_type="text/markdown"), static=True)
+
+
+def _log_metrics(rec: rr.RecordingStream, metrics: Mapping[str, Any], note: str = "") -> None:
+    """metrics.json under a short summary table of the numbers read first."""
+    m = metrics
+
+    def num(v: Any, unit: str = "", fmt: str = ".3g") -> str:
+        return f"{v:{fmt}}{unit}" if isinstance(v, (int, float)) else "n/a"
+
+    win = m.get("evaluation_start_s")
+    rmse, peak = m.get("position_rmse_m") or {}, m.get("position_max_error_m") or {}
+    att = m.get("attitude_rmse_rad") or {}
+    ctl, mpc = m.get("control") or {}, m.get("mpc") or {}
+    rows = [("position RMSE (norm)", num(rmse.get("norm"), " m")),
+            ("position max error (norm)", num(peak.get("norm"), " m")),
+            ("attitude RMSE roll / pitch / yaw", " / ".join(
+                num(math.degrees(v) if isinstance(v, float) else None, "°", ".2g")
+                for v in (att.get(k) for k in ANGLES))),
+            ("saturated steps", num(ctl.get("saturation_fraction"), "", ".1%")),
+            ("force / torque RMS", f"{num(ctl.get('force_rms_N'), ' N')} / "
+                                   f"{num(ctl.get('torque_rms_Nm'), ' N m')}")]
+    eso = (m.get("eso") or {}).get("z3_rmse_mps2")
+    if eso:
+        rows.append(("LESO z3 RMSE x / y / z", " / ".join(num(eso.get(a)) for a in AXES)
+                     + " m/s²"))
+    if mpc:
+        rows.append(("MPC median / p99 solve, fallbacks",
+                     f"{num(mpc.get('median_solve_us'), ' µs', '.0f')} / "
+                     f"{num(mpc.get('p99_solve_us'), ' µs', '.0f')}, "
+                     f"{mpc.get('fallbacks')}"))
+    rows.append(("wall time, real-time factor", f"{num(m.get('wall_s'), ' s')}, "
+                                               f"{num(m.get('realtime_factor'), '×')}"))
+    title = f"# {m.get('status', '?')}" + (f": {m['reason']}" if m.get("reason") else "")
+    table = "\n".join(["| | |", "|---|---|", *(f"| {k} | {v} |" for k, v in rows)])
+    head = (f"{title}\n\nt_end {num(m.get('t_end_s'), ' s')}; errors over t ≥ "
+            f"{num(win, ' s')}\n\n{table}")
+    if note:
+        head = f"**{note}**\n\n{head}"
+    body = json.dumps(m, indent=2, allow_nan=False)
+    rec.log("metrics", rr.TextDocument(f"{head}\n\n```json\n{body}\n```\n",
+                                            media_type="text/markdown"), static=True)
+
+
+
+class _HeldSigint:
+    """Holds a Ctrl-C back from hold() until release(), which raises it then (main thread
+    only: elsewhere Python delivers no signals anyway). Used where an interrupt would leave a
+    file without its footer, or no file at all."""
+
+    def __init__(self) -> None:
+        self.caught = False
+        self._old: Any = None
+        self._active = False
+
+    def hold(self) -> _HeldSigint:
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._catch)
+            self._active = True
+        return self
+
+    def _catch(self, signum: int, frame: FrameType | None) -> None:
+        self.caught = True
+
+    def release(self, raise_held: bool = True) -> None:
+        if self._active:
+            signal.signal(signal.SIGINT, self._old if self._old is not None
+                          else signal.default_int_handler)
+            self._active = False
+        if self.caught and raise_held:
+            self.caught = False
+            raise KeyboardInterrupt
+
+    def __enter__(self) -> _HeldSigint:
+        return self.hold()
+
+    def __exit__(self, exc_type: type[BaseException] | None, *rest: object) -> None:
+        self.release(raise_held=exc_type is None)
+
+
+def write_recording(res: RunResult, metrics: Mapping[str, Any], path: str | Path, *,
+                    pose_rate_hz: float = DEFAULT_POSE_RATE_HZ,
+                    model_path: Path | None = None) -> Path:
+    """Write the run's recording to `path` (an .rrd) atomically, headless; returns the path.
+
+    pose_rate_hz: aircraft poses and arrows per simulated second (series are at the control
+    rate). model_path: the MJCF whose geoms are drawn (default: the scenario's
+    plant.mujoco.model; built-in shapes if it is missing).
+
+    The file is written as `<path>.partial` and renamed once closed. A Ctrl-C is held back
+    until the file is open (a fraction of a second); after that it cuts the writing short:
+    what was written (always including the metrics document, marked truncated) is closed,
+    kept under `path`, and the interrupt re-raised. Any other error removes the partial file.
+    """
+    if not pose_rate_hz > 0 or not math.isfinite(pose_rate_hz):
+        raise ValueError(f"pose_rate_hz: expected a finite number > 0, got {pose_rate_hz!r}")
+    path = Path(path)
+    partial = path.with_name(path.name + ".partial")
+    sc = res.scenario
+    guard = _HeldSigint().hold()
+    try:
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id(res))
+        if not rr.is_enabled(rec):
+            raise OutputError(f"{path}: Rerun logging is disabled (RERUN environment "
+                              f"variable); unset it or pass --no-record")
+        partial.unlink(missing_ok=True)
+        rec.save(partial, default_blueprint=build_blueprint(res))
+    except BaseException:
+        guard.release(raise_held=False)
+        raise
+    keep = False
+    try:
+        guard.release()  # a Ctrl-C held until now is raised here, with the file open
+        _log_metrics(rec, metrics)  # first: every recording, even a truncated one, has them
+        rec.send_recording_name(f"{sc.name}-{sc.plant.kind}-{sc.controller.kind}")
+        model = load_aircraft_model(model_path if model_path is not None
+                                    else _model_path(sc), sc.aircraft)
+        w = Writer(rec, res, pose_rate_hz)
+        w.scene(model)
+        w.scenario_doc(model)
+        w.plots()
+        w.poses(model)
+        keep = True
+    except KeyboardInterrupt:
+        keep = True  # what was written is a valid, shorter recording: close it and keep it
+        with _HeldSigint():
+            _log_metrics(rec, metrics, note="recording truncated: interrupted while it was "
+                                            "written")
+        raise
+    finally:
+        with _HeldSigint():
+            rec.flush()
+            rec.disconnect()  # closes the file sink: writes the footer (SPEC §11)
+            if keep:
+                os.replace(partial, path)
+            else:
+                partial.unlink(missing_ok=True)
+    return path
+
