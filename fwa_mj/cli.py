@@ -17,6 +17,7 @@ from typing import Any
 
 from fwa_mj import __version__
 from fwa_mj.outputs import OutputError
+from fwa_mj.registry import controllers, plants
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
@@ -307,8 +308,8 @@ def _speeds(text: str) -> list[float]:
 
 
 def cmd_trim(args: argparse.Namespace) -> int:
+    from fwa_mj.plants.mujoco.trim import trim_report
     from fwa_mj.scenario import find_scenario, load_scenario
-    from fwa_mj.trim import trim_report
 
     sc = load_scenario(find_scenario(args.scenario), {"plant.kind": "mujoco"})
     report = trim_report(sc, speed_mps=args.speed, sweep_mps=args.sweep or ())
@@ -343,9 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
                        ".metrics.json, .manifest.json and .rrd. With no SCENARIO it flies the "
                        "headline scenario paper_spiral_disturbed.")
     r.add_argument("scenario", nargs="?", help="scenario file, or the name of a shipped one")
-    r.add_argument("--plant", choices=("reduced", "mujoco"), help="override plant.kind")
-    r.add_argument("--controller", choices=("ladrc_mpc", "pid"),
-                   help="override controller.kind")
+    r.add_argument("--plant", choices=plants(), help="override plant.kind")
+    r.add_argument("--controller", choices=controllers(), help="override controller.kind")
     r.add_argument("--seed", type=_seed, help="override the scenario's seed")
     _output_options(r, force=True, record_help="skip the Rerun recording")
     r.add_argument("--from-manifest", metavar="FILE",
@@ -355,8 +355,8 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check scenario files without flying them",
                        description="Check scenario files; every problem is listed.")
     v.add_argument("scenarios", nargs="+", metavar="SCENARIO")
-    v.add_argument("--plant", choices=("reduced", "mujoco"), help="validate for this plant")
-    v.add_argument("--controller", choices=("ladrc_mpc", "pid"))
+    v.add_argument("--plant", choices=plants(), help="validate for this plant")
+    v.add_argument("--controller", choices=controllers(), help="validate for this controller")
     v.set_defaults(func=cmd_validate)
 
     tr = sub.add_parser("trim", help="cycle-averaged wing forces in hover and level flight",
@@ -380,9 +380,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "completed, 3 some run diverged, 2 bad input, 130 interrupted.")
     c.add_argument("scenario", nargs="?", help="scenario file, or the name of a shipped one "
                    "(default: paper_spiral_disturbed)")
-    c.add_argument("--controllers", type=_names(("ladrc_mpc", "pid", "custom")),
+    c.add_argument("--controllers", type=_names(controllers()),
                    default=["ladrc_mpc", "pid"], help="comma-separated (default ladrc_mpc,pid)")
-    c.add_argument("--plants", type=_names(("reduced", "mujoco")),
+    c.add_argument("--plants", type=_names(plants()),
                    default=["reduced", "mujoco"], help="comma-separated (default reduced,mujoco)")
     c.add_argument("--seeds", type=_positive, metavar="N",
                    help="fly seeds 0..N-1 and report mean ± std (default: the scenario's seed)")

@@ -2,18 +2,24 @@
 
 Every field declares its range and meaning through :mod:`fwa_mj.schema`; the scenario loader
 (:mod:`fwa_mj.scenario`) builds these from YAML and nothing else constructs them from user input.
-Defaults are SPEC.md's (article Tables 1 and 2 where the article gives a value).
+Defaults are docs/design.md's (article Tables 1 and 2 where the article gives a value).
+The plant's and controller's own settings belong to their components (:mod:`fwa_mj.registry`):
+``fwa_mj/plants/<name>/config.py`` and ``fwa_mj/control/<name>/config.py``.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
+from fwa_mj.registry import CONTROLLERS, PLANTS
 from fwa_mj.schema import (
     choice,
-    flag,
+    component_kind,
+    component_settings,
     integer,
-    mapping,
     num,
     points,
     section,
@@ -28,7 +34,7 @@ from fwa_mj.schema import (
 
 @dataclass(frozen=True)
 class AircraftConfig:
-    """Article Table 1 (SPEC §2)."""
+    """Article Table 1 (docs/design.md §2)."""
 
     mass_kg: float = num(0.6, "total mass m", "kg", lo=0, lo_open=True)
     gravity_mps2: float = num(9.8, "gravitational acceleration g", "m/s^2", lo=0)
@@ -70,7 +76,8 @@ class StepRef:
 
 @dataclass(frozen=True)
 class HelixRef:
-    """x = cx + r cos(w t + phase), y = cy + r sin(w t + phase), z = cz + vz t (SPEC §8)."""
+    """x = cx + r cos(w t + phase), y = cy + r sin(w t + phase), z = cz + vz t
+    (docs/design.md §8)."""
 
     radius_m: float = num(1.0, "radius r", "m", lo=0, lo_open=True)
     omega_radps: float = num(0.5, "angular rate w (negative turns clockwise)", "rad/s")
@@ -129,7 +136,7 @@ REFERENCES = {
 
 @dataclass(frozen=True)
 class AttitudeRefConfig:
-    """Attitude reference law (SPEC §5; the article does not say)."""
+    """Attitude reference law (docs/design.md §5; the article does not say)."""
 
     mode: str = choice("heading", "heading: yaw follows the reference's horizontal velocity; "
                        "constant: fixed angles; coordinated_turn: heading plus bank "
@@ -186,13 +193,6 @@ class DisturbanceConfig:
 
 
 @dataclass(frozen=True)
-class WindConfig:
-    """Wind field read by the MuJoCo plant's aerodynamics (world frame, m/s). Terms summed."""
-
-    terms: tuple[object, ...] = tagged_list("wind velocity terms (m/s)", DISTURBANCES)
-
-
-@dataclass(frozen=True)
 class NoiseConfig:
     """Zero-mean Gaussian sensor noise, one generator per channel from the run's seed."""
 
@@ -225,12 +225,47 @@ class FaultsConfig:
                                           lo=0, hi=1000)
 
 
-# ---------------------------------------------------------------------------------- actuators
+# ---------------------------------------------------------------------------------- components
+
+
+class ComponentSlot:
+    """The ``plant:`` / ``controller:`` section: its own fields, plus the settings of every
+    registered component (:mod:`fwa_mj.registry`) in ``components``, keyed by component name.
+
+    A component's fields are read as attributes of the section, as they are written in YAML:
+    ``sc.plant.mujoco`` is the MuJoCo plant's ``mujoco`` settings, ``sc.controller.mpc`` the
+    LADRC-MPC's ``mpc`` section.
+    """
+
+    components: Mapping[str, Any]
+
+    def __getattr__(self, name: str) -> Any:  # only reached when normal lookup fails
+        if name.startswith("__"):
+            raise AttributeError(name)
+        try:
+            comps = object.__getattribute__(self, "components")
+        except AttributeError:
+            raise AttributeError(name) from None
+        for settings in comps.values():
+            if settings is not None and name in settings.__dataclass_fields__:
+                return getattr(settings, name)
+        raise AttributeError(f"{type(self).__name__} has no field or component setting "
+                             f"{name!r}")
+
+    def settings(self, component: str) -> Any:
+        """The settings dataclass of the named component."""
+        return self.components[component]
+
+    def with_settings(self, component: str, **changes: Any) -> Any:
+        """A copy with some fields of one component's settings replaced."""
+        comps = dict(self.components)
+        comps[component] = dataclasses.replace(comps[component], **changes)
+        return dataclasses.replace(self, components=comps)  # type: ignore[type-var]
 
 
 @dataclass(frozen=True)
 class LimitsConfig:
-    """Actuator limits per body axis (both plants; SPEC §9 defaults)."""
+    """Actuator limits per body axis (both plants; docs/design.md §9 defaults)."""
 
     force_N: tuple[float, float, float] = vec((15.0, 15.0, 15.0), "|F_B| limit per axis", "N",
                                               lo=0, lo_open=True)
@@ -239,60 +274,12 @@ class LimitsConfig:
     lag_s: float = num(0.0, "first-order actuator lag time constant (0: none)", "s", lo=0)
 
 
-# ---------------------------------------------------------------------------------- plants
-
-
 @dataclass(frozen=True)
-class ReducedPlantConfig:
-    """The article's 6-DOF rigid body (SPEC §3)."""
+class PlantConfig(ComponentSlot):
+    """Which plant flies, the model mismatch and limits every plant applies, and each
+    registered plant's own settings (``plant.reduced``, ``plant.mujoco``, ...)."""
 
-    substeps: int = integer(10, "RK4 sub-steps per control period", lo=1, hi=10000)
-
-
-@dataclass(frozen=True)
-class FlappingConfig:
-    """Flapping schedule phi_w(t) = amplitude sin(2 pi f t) + bias (f from aircraft)."""
-
-    amplitude_deg: float = num(30.0, "stroke amplitude A", "deg", lo=0, hi=80)
-    bias_deg: float = num(5.0, "stroke bias (dihedral) about the body x axis", "deg",
-                          lo=-45, hi=45)
-    pitch_down_deg: float = num(0.0, "wing pitch on the downstroke (flat)", "deg", lo=-90, hi=90)
-    pitch_up_deg: float = num(45.0, "wing pitch on the upstroke (feathered)", "deg",
-                              lo=-90, hi=90)
-    hold: bool = flag(False, "hold the wings at mid-stroke (no flapping)")
-
-
-@dataclass(frozen=True)
-class AeroConfig:
-    """Article Eqs. 4-7 aerodynamics on the MuJoCo plant (SPEC §9)."""
-
-    wings: bool = flag(True, "blade-element wing forces (Eq. 4)")
-    fuselage: bool = flag(True, "fuselage drag (Eq. 5)")
-    tail: bool = flag(True, "tail lift (Eq. 6)")
-    strips: int = integer(10, "spanwise blade-element strips per wing", lo=1, hi=200)
-    coefficients: str = choice("flat_plate", "C_L(alpha), C_D(alpha) set",
-                               ("flat_plate", "dickinson1999", "wang2004"))
-    backend: str = choice("auto", "aerodynamics kernel: numba if installed, else numpy",
-                          ("auto", "numba", "numpy"))
-
-
-@dataclass(frozen=True)
-class MujocoPlantConfig:
-    """The MJCF ornithopter (SPEC §9)."""
-
-    model: str = text("models/ornithopter.xml", "MJCF file, relative to the repository or "
-                      "scenario folder")
-    timestep_s: float = num(0.0005, "physics timestep", "s", lo=0, lo_open=True, hi=0.01)
-    integrator: str = choice("RK4", "MuJoCo integrator", ("Euler", "RK4", "implicit",
-                                                          "implicitfast"))
-    flapping: FlappingConfig = section(FlappingConfig, "wing schedule")
-    aero: AeroConfig = section(AeroConfig, "aerodynamics switches and settings")
-    wind: WindConfig = section(WindConfig, "wind field")
-
-
-@dataclass(frozen=True)
-class PlantConfig:
-    kind: str = choice("reduced", "which plant flies the scenario", ("reduced", "mujoco"))
+    kind: str = component_kind("reduced", "which plant flies the scenario", PLANTS)
     mass_scale: float = num(1.0, "true mass / nominal mass: the plant flies m * mass_scale "
                             "while the controller keeps the nominal aircraft (model mismatch)",
                             lo=0, lo_open=True, hi=100)
@@ -300,100 +287,18 @@ class PlantConfig:
         (1.0, 1.0, 1.0), "true inertia / nominal inertia per axis (model mismatch)", lo=0,
         lo_open=True)
     limits: LimitsConfig = section(LimitsConfig, "actuator limits, both plants")
-    reduced: ReducedPlantConfig = section(ReducedPlantConfig, "reduced-plant settings")
-    mujoco: MujocoPlantConfig = section(MujocoPlantConfig, "MuJoCo-plant settings")
-
-
-# ------------------------------------------------------------------------------- controllers
+    components: Mapping[str, Any] = component_settings(PLANTS, "each plant's own settings")
 
 
 @dataclass(frozen=True)
-class LadrcConfig:
-    """Second-order LADRC per position channel (article §3.1, SPEC §4)."""
+class ControllerConfig(ComponentSlot):
+    """Which controller flies, the attitude reference law, and each registered controller's
+    own settings (``controller.ladrc``, ``controller.mpc``, ``controller.pid``, ...)."""
 
-    w0_radps: float = num(60.0, "observer bandwidth w0 (Table 2)", "rad/s", lo=0, lo_open=True)
-    wc_ratio: float = num(0.25, "controller bandwidth wc = wc_ratio * w0 (article §3.1.1)",
-                          lo=0, lo_open=True)
-    b0: float = num(1.0, "input gain b0 of y'' = f + b0 U", lo=0, lo_open=True)
-    td_r_mps2: float | None = num(None, "TD speed factor r; null derives it from the force "
-                                  "limits (half the authority left after gravity)", "m/s^2",
-                                  lo=0, lo_open=True, nullable=True)
-    td_h_s: float | None = num(None, "TD filter factor h; null means the control period", "s",
-                               lo=0, lo_open=True, nullable=True)
-    discretization: str = choice("euler", "LESO discretisation", ("euler", "zoh"))
-    force_mapping: str = choice("exact", "U -> F_B mapping: exact inverse or corrected "
-                                "article Eq. 14", ("exact", "small_angle"))
-
-
-@dataclass(frozen=True)
-class MpcConfig:
-    """Δu-augmented condensed MPC for attitude (article §3.2, SPEC §6)."""
-
-    Np: int = integer(50, "prediction horizon (Table 2 swaps Np and N: see README)", lo=1,
-                      hi=500)
-    Nc: int = integer(10, "control horizon, <= Np", lo=1, hi=500)
-    Q: tuple[float, float, float] = vec((10.0, 10.0, 10.0), "output weights (Table 2)", lo=0)
-    R: tuple[float, float, float] = vec((10.0, 10.0, 10.0), "input-increment weights", lo=0,
-                                        lo_open=True)
-    S: tuple[float, float, float] = vec((20.0, 20.0, 20.0), "terminal output weights", lo=0)
-    du_max_Nm: tuple[float, float, float] = vec((0.1, 0.1, 0.1), "|du| limit per step", "N m",
-                                                lo=0, lo_open=True)
-    terminal_constraint: bool = flag(False, "impose y(t+Nc+1) = y_ref (article Eq. 28)")
-    discretization: str = choice("euler", "Ad = I + A ts (article Eq. 22) or exact ZOH",
-                                 ("euler", "zoh"))
-    linearize_about: str = choice(
-        "reference", "operating point of Eq. 20: the reference's Euler rates (article: "
-        "'expand near the expected value') or the measured ones", ("reference", "state"))
-    preview: bool = flag(True, "predict the reference over the horizon from its rates "
-                         "(y_d(t+j|t) of Eq. 27); false holds it constant")
-    relinearize_radps: float = num(0.02, "re-linearise (and refactor the QP) when the body "
-                                   "rates moved this far from the last linearisation point; "
-                                   "0 re-linearises every step", "rad/s", lo=0)
-    eps_abs: float = num(1e-5, "OSQP absolute tolerance (SPEC §11: <= 1e-5 for accurate moves)",
-                         lo=0, lo_open=True, hi=1)
-    eps_rel: float = num(1e-5, "OSQP relative tolerance", lo=0, hi=1)
-    max_iter: int = integer(4000, "OSQP iteration limit", lo=1, hi=10**7)
-    max_failures: int = integer(20, "consecutive QP failures that end the run as diverged",
-                                lo=1, hi=10**6)
-
-
-@dataclass(frozen=True)
-class PidConfig:
-    """Cascaded PID baseline (SPEC §7). Null gains are derived from the bandwidths below."""
-
-    position_bandwidth_radps: float = num(
-        15.0, "closed-loop bandwidth of the position loop (same class as LADRC's wc)", "rad/s",
-        lo=0, lo_open=True)
-    attitude_bandwidth_radps: float = num(40.0, "closed-loop bandwidth of the attitude loop",
-                                          "rad/s", lo=0, lo_open=True)
-    damping: float = num(1.0, "damping ratio of each loop", lo=0, lo_open=True)
-    integral_ratio: float = num(0.2, "integral corner as a fraction of the bandwidth", lo=0)
-    derivative_filter_s: float = num(0.0, "first-order filter on the measured-rate derivative "
-                                     "(0: none)", "s", lo=0)
-    velocity_feedforward: bool = flag(False, "add Kd * v_ref (the reference's analytic "
-                                      "velocity) to the derivative-on-measurement term; "
-                                      "LADRC-MPC gets no such signal")
-
-
-@dataclass(frozen=True)
-class ControllerConfig:
-    kind: str = choice("ladrc_mpc", "which controller flies", ("ladrc_mpc", "pid", "custom"))
-    ladrc: LadrcConfig = section(LadrcConfig, "LADRC position loop")
-    mpc: MpcConfig = section(MpcConfig, "MPC attitude loop")
-    pid: PidConfig = section(PidConfig, "PID baseline")
+    kind: str = component_kind("ladrc_mpc", "which controller flies", CONTROLLERS)
     attitude_reference: AttitudeRefConfig = section(AttitudeRefConfig, "attitude reference law")
-    entry: str | None = text(None, "custom controller 'package.module:Class'", nullable=True)
-    params: dict[str, object] = mapping("custom controller parameters, passed as given")
-
-    def check(self) -> list[tuple[str, str]]:
-        out = []
-        if self.kind == "custom" and not self.entry:
-            out.append(("entry", "expected 'package.module:Class' for kind custom, got nothing"))
-        if self.mpc.Nc > self.mpc.Np:
-            out.append(("mpc.Nc", f"expected Nc <= Np = {self.mpc.Np}, got {self.mpc.Nc} (the "
-                        "control horizon cannot exceed the prediction horizon; article Table 2 "
-                        "prints the two swapped)"))
-        return out
+    components: Mapping[str, Any] = component_settings(CONTROLLERS,
+                                                       "each controller's own settings")
 
 
 # ---------------------------------------------------------------------------------- run
@@ -401,7 +306,7 @@ class ControllerConfig:
 
 @dataclass(frozen=True)
 class DivergenceConfig:
-    """When a run is declared diverged (SPEC §10, issue: reliability)."""
+    """When a run is declared diverged (docs/design.md §10, issue: reliability)."""
 
     max_tilt_deg: float = num(85.0, "roll or pitch magnitude bound", "deg", lo=0, lo_open=True,
                               hi=180)
@@ -466,10 +371,16 @@ class Scenario:
                                      nz.attitude_sigma_rad, nz.body_rate_sigma_radps)):
             out.append(("faults.outlier_probability", "outliers are multiples of a sensor's "
                         "noise sigma, but every noise sigma is 0: set one under noise"))
-        dt = self.plant.mujoco.timestep_s
-        ratio = ts / dt
-        if self.plant.kind == "mujoco" and abs(ratio - round(ratio)) > 1e-9 * ratio:
-            out.append(("plant.mujoco.timestep_s", f"expected a timestep that divides "
-                        f"control_period_s = {ts:g} s a whole number of times, got {dt:g} s "
-                        f"(ratio {ratio:.6g})"))
         return out
+
+
+def resolved_aircraft(sc: Scenario) -> AircraftConfig:
+    """The aircraft the plant flies: the nominal one scaled by plant.mass_scale and
+    plant.inertia_scale (model mismatch; the controller keeps the nominal values)."""
+    p = sc.plant
+    if p.mass_scale == 1.0 and p.inertia_scale == (1.0, 1.0, 1.0):
+        return sc.aircraft
+    ix, iy, iz = (float(i * s) for i, s in zip(sc.aircraft.inertia_kgm2, p.inertia_scale,
+                                                strict=True))
+    return dataclasses.replace(sc.aircraft, mass_kg=sc.aircraft.mass_kg * p.mass_scale,
+                               inertia_kgm2=(ix, iy, iz))

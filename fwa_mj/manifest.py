@@ -11,14 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from fwa_mj.config import Scenario
-from fwa_mj.scenario import (
-    REPO_ROOT,
-    read_yaml,
-    resolve_model_path,
-    scenario_from_dict,
-    scenario_hash,
-    scenario_to_dict,
-)
+from fwa_mj.paths import repo_root
+from fwa_mj.registry import plant_component
+from fwa_mj.scenario import read_yaml, scenario_from_dict, scenario_hash, scenario_to_dict
 
 __all__ = ["build_manifest", "scenario_from_manifest", "MANIFEST_VERSION"]
 
@@ -34,14 +29,17 @@ def _sha256(path: Path) -> str | None:
 
 
 def _git_commit() -> str | None:
+    root = repo_root()
+    if root is None:  # an installed wheel: the version says what flew
+        return None
     try:
-        out = subprocess.run(["git", "-C", str(REPO_ROOT), "rev-parse", "HEAD"],
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"],
                              capture_output=True, text=True, timeout=5, check=False)
     except (OSError, subprocess.SubprocessError):
         return None
     if out.returncode != 0:
         return None
-    dirty = subprocess.run(["git", "-C", str(REPO_ROOT), "status", "--porcelain",
+    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
                             "--untracked-files=no"], capture_output=True, text=True, timeout=5,
                            check=False)
     return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
@@ -62,10 +60,9 @@ def build_manifest(sc: Scenario, scenario_path: Path | None) -> dict[str, Any]:
     files: dict[str, str | None] = {}
     if scenario_path is not None:
         files[str(scenario_path)] = _sha256(Path(scenario_path))
-    if sc.plant.kind == "mujoco":
-        model = resolve_model_path(sc.plant.mujoco.model,
-                                   Path(scenario_path).resolve().parent if scenario_path else None)
-        files[str(model)] = _sha256(model)
+    inputs = plant_component(sc).input_files
+    for path in inputs(sc) if inputs is not None else ():
+        files[str(path)] = _sha256(path)
     return {
         "manifest_version": MANIFEST_VERSION,
         "scenario_resolved": scenario_to_dict(sc),
@@ -91,4 +88,4 @@ def scenario_from_manifest(path: Path) -> Scenario:
         raise ConfigError(str(path), [Issue("scenario_resolved",
                                             "expected the resolved scenario mapping of a "
                                             "fwa-mj manifest, got nothing")])
-    return scenario_from_dict(resolved, str(path), scenario_dir=REPO_ROOT)
+    return scenario_from_dict(resolved, str(path))

@@ -1,4 +1,9 @@
-"""Run metrics (SPEC §10): one JSON-serialisable dict per run.
+"""Run metrics (docs/design.md §10): one JSON-serialisable dict per run.
+
+The core metrics are the same for every run; each component adds its own through the hook it
+registers (:mod:`fwa_mj.registry`): the LADRC-MPC its LESO and MPC figures (``eso``, ``mpc``),
+the MuJoCo plant what the wingbeat does (``wingbeat``). Those keys are always present, null
+where the run has none, so sweeps and comparisons have one set of columns.
 
 Every number is finite or null: a metric that cannot be computed (an empty window, a run that
 ended before the window) is null, never NaN, so metrics.json always parses as strict JSON.
@@ -13,18 +18,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj.config import StepRef
+from fwa_mj.registry import controller_component, plant_component
 from fwa_mj.sim import RunResult
 
 Array = NDArray[np.float64]
 
 __all__ = ["compute_metrics", "step_metrics", "saturation_axes", "SATURATION_TOL",
-           "METRICS_VERSION"]
+           "METRICS_VERSION", "COMPONENT_KEYS", "finite", "tone", "AXES"]
 
 METRICS_VERSION = 1
 AXES = ("x", "y", "z")
+#: metrics that components fill in (null in a run whose components have none)
+COMPONENT_KEYS = ("eso", "wingbeat", "mpc")
 
 
-def _f(x: float | np.floating[Any] | None) -> float | None:
+def finite(x: float | np.floating[Any] | None) -> float | None:
     if x is None:
         return None
     x = float(x)
@@ -34,17 +42,18 @@ def _f(x: float | np.floating[Any] | None) -> float | None:
 def _rmse_axes(err: Array) -> dict[str, float | None]:
     if err.shape[0] == 0:
         return {**{a: None for a in AXES}, "norm": None}
-    out: dict[str, float | None] = {a: _f(np.sqrt(np.mean(err[:, i] ** 2)))
+    out: dict[str, float | None] = {a: finite(np.sqrt(np.mean(err[:, i] ** 2)))
                                     for i, a in enumerate(AXES)}
-    out["norm"] = _f(np.sqrt(np.mean(np.sum(err ** 2, axis=1))))
+    out["norm"] = finite(np.sqrt(np.mean(np.sum(err ** 2, axis=1))))
     return out
 
 
 def _max_axes(err: Array) -> dict[str, float | None]:
     if err.shape[0] == 0:
         return {**{a: None for a in AXES}, "norm": None}
-    out: dict[str, float | None] = {a: _f(np.max(np.abs(err[:, i]))) for i, a in enumerate(AXES)}
-    out["norm"] = _f(np.max(np.linalg.norm(err, axis=1)))
+    out: dict[str, float | None] = {a: finite(np.max(np.abs(err[:, i])))
+                                    for i, a in enumerate(AXES)}
+    out["norm"] = finite(np.max(np.linalg.norm(err, axis=1)))
     return out
 
 
@@ -68,43 +77,15 @@ def step_metrics(t: Array, y: Array, y0: float, y1: float, t_step: float,
         settle = float(ta[last_out[-1] + 1]) if last_out.size else 0.0
     else:
         settle = None  # never settled within the run
-    return {"overshoot_pct": _f(overshoot), "rise_time_s": _f(rise),
-            "settling_time_s": _f(settle)}
+    return {"overshoot_pct": finite(overshoot), "rise_time_s": finite(rise),
+            "settling_time_s": finite(settle)}
 
 
-def _tone(t: Array, x: Array, f: float) -> complex:
+def tone(t: Array, x: Array, f: float) -> complex:
     """Complex amplitude of x at frequency f (Hz) over the samples (single-bin DFT, mean
     removed), so that x ~ |A| cos(2 pi f t + arg A)."""
     x = x - np.mean(x)
     return complex(2.0 / x.size * np.sum(x * np.exp(-2j * np.pi * f * t)))
-
-
-def _wingbeat(res: RunResult, win: NDArray[np.bool_]) -> dict[str, Any] | None:
-    """What the wingbeat does (MuJoCo plant): the fuselage's position and attitude amplitude at
-    the flapping frequency, and the LESO's gain there (|z3| / |true disturbance| at f)."""
-    f = res.scenario.aircraft.flap_frequency_hz
-    ok = win & np.all(np.isfinite(res.p_W), axis=1)
-    if ok.sum() < 16 or f >= 0.5 / res.scenario.control_period_s:
-        return None
-    t = res.t[ok]
-    out: dict[str, Any] = {"frequency_hz": f}
-    out["position_amplitude_m"] = {a: _f(abs(_tone(t, res.p_W[ok, i], f)))
-                                   for i, a in enumerate(AXES)}
-    out["attitude_amplitude_rad"] = {n: _f(abs(_tone(t, res.euler[ok, i], f)))
-                                     for i, n in enumerate(("roll", "pitch", "yaw"))}
-    eso_ok = ok & np.all(np.isfinite(res.eso_z[:, :, 2]), axis=1) & np.all(
-        np.isfinite(res.disturbance_true), axis=1)
-    if eso_ok.sum() >= 16:
-        te = res.t[eso_ok]
-        gains = {}
-        for i, a in enumerate(AXES):
-            d = abs(_tone(te, res.disturbance_true[eso_ok, i], f))
-            z = abs(_tone(te, res.eso_z[eso_ok, i, 2], f))
-            gains[a] = _f(z / d) if d > 1e-9 else None
-        out["disturbance_amplitude_mps2"] = {
-            a: _f(abs(_tone(te, res.disturbance_true[eso_ok, i], f))) for i, a in enumerate(AXES)}
-        out["eso_gain_at_wingbeat"] = gains
-    return out
 
 
 def check_expectation(sc_expect: Any, m: dict[str, Any]) -> list[str]:
@@ -136,7 +117,7 @@ def saturation_axes(res: RunResult) -> tuple[NDArray[np.bool_], NDArray[np.bool_
 
 
 def compute_metrics(res: RunResult) -> dict[str, Any]:
-    """The metrics dict of a run (keys of SPEC §10, plus a few more)."""
+    """The metrics dict of a run (keys of docs/design.md §10, plus a few more)."""
     sc = res.scenario
     t = res.t
     win = t >= sc.evaluation_start_s
@@ -156,7 +137,7 @@ def compute_metrics(res: RunResult) -> dict[str, Any]:
         "seed": sc.seed,
         "status": res.status.value,
         "reason": res.reason,
-        "t_end_s": _f(res.t_end_s),
+        "t_end_s": finite(res.t_end_s),
         "duration_s": sc.duration_s,
         "evaluation_start_s": sc.evaluation_start_s,
         "position_rmse_m": _rmse_axes(err[win]),
@@ -164,14 +145,14 @@ def compute_metrics(res: RunResult) -> dict[str, Any]:
         "position_rmse_whole_run_m": _rmse_axes(err),
         "position_max_error_whole_run_m": _max_axes(err),
         "attitude_rmse_rad": {
-            name: (_f(np.sqrt(np.mean(att_err[att_win, i] ** 2))) if att_win.any() else None)
+            name: (finite(np.sqrt(np.mean(att_err[att_win, i] ** 2))) if att_win.any() else None)
             for i, name in enumerate(("roll", "pitch", "yaw"))},
         "control": {
-            "force_rms_N": _f(np.sqrt(np.mean(np.sum(F_cmd[ok_rows] ** 2, axis=1))))
+            "force_rms_N": finite(np.sqrt(np.mean(np.sum(F_cmd[ok_rows] ** 2, axis=1))))
             if ok_rows.any() else None,
-            "torque_rms_Nm": _f(np.sqrt(np.mean(np.sum(res.M_cmd[ok_rows] ** 2, axis=1))))
+            "torque_rms_Nm": finite(np.sqrt(np.mean(np.sum(res.M_cmd[ok_rows] ** 2, axis=1))))
             if ok_rows.any() else None,
-            "saturation_fraction": _f(np.mean(sat)) if res.n else None,
+            "saturation_fraction": finite(np.mean(sat)) if res.n else None,
         },
     }
     if isinstance(sc.reference, StepRef):
@@ -180,32 +161,15 @@ def compute_metrics(res: RunResult) -> dict[str, Any]:
         axis = int(np.argmax(np.abs(d)))
         m["step"] = {"axis": AXES[axis], **step_metrics(t, res.p_W[:, axis], ref.start_m[axis],
                                                         ref.target_m[axis], ref.time_s)}
-    eso_ok = win & np.all(np.isfinite(res.eso_z[:, :, 2]), axis=1) & np.all(
-        np.isfinite(res.disturbance_true), axis=1)
-    if eso_ok.any():
-        de = res.eso_z[eso_ok, :, 2] - res.disturbance_true[eso_ok]
-        m["eso"] = {
-            "z3_rmse_mps2": {a: _f(np.sqrt(np.mean(de[:, i] ** 2))) for i, a in enumerate(AXES)},
-            "disturbance_rms_mps2": {a: _f(np.sqrt(np.mean(res.disturbance_true[eso_ok, i] ** 2)))
-                                     for i, a in enumerate(AXES)},
-        }
-    else:
-        m["eso"] = None
-    m["wingbeat"] = _wingbeat(res, win) if sc.plant.kind == "mujoco" else None
-    solved = np.isfinite(res.mpc_solve_s)
-    if solved.any():
-        us = res.mpc_solve_s[solved] * 1e6
-        m["mpc"] = {"solves": int(solved.sum()), "median_solve_us": _f(np.median(us)),
-                    "p99_solve_us": _f(np.percentile(us, 99)),
-                    "max_iter": int(res.mpc_iter.max()),
-                    "fallbacks": int(res.mpc_fallback.sum())}
-    else:
-        m["mpc"] = None
+    m.update(dict.fromkeys(COMPONENT_KEYS))
+    for hook in (controller_component(sc).metrics, plant_component(sc).metrics):
+        if hook is not None:
+            m.update(hook(res, win))
     exp = sc.expect
     if exp.status != "any" or exp.reason_contains or exp.max_position_rmse_m is not None:
         misses = check_expectation(exp, m)
         m["expectation"] = {"met": not misses, "misses": misses}
-    m["wall_s"] = _f(res.wall_s)
-    m["sim_s"] = _f(res.t_end_s)
-    m["realtime_factor"] = _f(res.t_end_s / res.wall_s) if res.wall_s > 0 else None
+    m["wall_s"] = finite(res.wall_s)
+    m["sim_s"] = finite(res.t_end_s)
+    m["realtime_factor"] = finite(res.t_end_s / res.wall_s) if res.wall_s > 0 else None
     return m

@@ -1,7 +1,7 @@
 """Position references: each answers ``sample(t) -> Reference`` (p, v, a in the world frame).
 
-Kinds: step, helix (SPEC §8 spiral), lissajous (circle, ellipse, figure-8 as special cases),
-figure8, waypoints (minimum-jerk segments, at rest at each waypoint).
+Kinds: step, helix (docs/design.md §8 spiral), lissajous (circle, ellipse, figure-8 as special
+cases), figure8, waypoints (minimum-jerk segments, at rest at each waypoint).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ class StepTrajectory:
 
 
 class HelixTrajectory:
-    """x = cx + r cos(w t + ph), y = cy + r sin(w t + ph), z = cz + vz t (SPEC §8)."""
+    """x = cx + r cos(w t + ph), y = cy + r sin(w t + ph), z = cz + vz t (docs/design.md §8)."""
 
     def __init__(self, cfg: HelixRef):
         self._r, self._w, self._vz = cfg.radius_m, cfg.omega_radps, cfg.climb_mps

@@ -1,4 +1,4 @@
-"""Frames and rotations (SPEC §1).
+"""Frames and rotations (docs/design.md §1).
 
 World W: z up. Body B: x forward, y left, z up (FLU). Euler angles Z-Y-X:
 ``R_WB = Rz(psi) Ry(theta) Rx(phi)``. Quaternions are scalar-first (w, x, y, z), as MuJoCo

@@ -20,16 +20,16 @@ from typing import Any
 
 import yaml
 
-from fwa_mj.config import Scenario
+from fwa_mj.config import ComponentSlot, Scenario
+from fwa_mj.paths import scenarios_dir
+from fwa_mj.registry import CONTROLLERS, PLANTS, controller_component, plant_component
 from fwa_mj.schema import ConfigError, Issue, build
 
 __all__ = ["load_scenario", "scenario_from_dict", "scenario_to_dict", "ConfigError",
-           "MAX_FILE_BYTES", "resolve_model_path", "REPO_ROOT", "SCENARIO_DIR",
-           "find_scenario", "get_dotted", "split_dotted"]
+           "MAX_FILE_BYTES", "resolve_model_path", "find_scenario", "get_dotted",
+           "split_dotted", "HEADLINE"]
 
 MAX_FILE_BYTES = 1_000_000
-REPO_ROOT = Path(__file__).resolve().parent.parent
-SCENARIO_DIR = REPO_ROOT / "scenarios"
 HEADLINE = "paper_spiral_disturbed"
 
 
@@ -163,75 +163,30 @@ def get_dotted(data: Any, dotted: str) -> Any:
 
 
 def resolve_model_path(model: str, scenario_dir: Path | None) -> Path:
-    """A model path as written in a scenario: absolute, or relative to the scenario's folder,
-    or relative to the repository (where `models/` lives)."""
-    p = Path(model)
-    if p.is_absolute():
-        return p
-    candidates = ([scenario_dir / p] if scenario_dir is not None else []) + [REPO_ROOT / p]
-    for c in candidates:
-        if c.exists():
-            return c
-    return candidates[-1]
+    """The MJCF file a ``plant.mujoco.model`` value names (see
+    :func:`fwa_mj.plants.mujoco.files.model_file`)."""
+    from fwa_mj.plants.mujoco.files import model_file
+
+    return model_file(model, scenario_dir)
 
 
-def _cross_checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
+def _component_checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
+    """The load-time checks of the scenario's own plant and controller."""
     issues: list[Issue] = []
-    ctrl = sc.controller
-    if ctrl.kind == "ladrc_mpc":
-        from fwa_mj.control.ladrc import closed_loop_spectral_radius
-
-        lc = ctrl.ladrc
-        wc = lc.wc_ratio * lc.w0_radps
-        ts = sc.control_period_s
-        rho = closed_loop_spectral_radius(lc.w0_radps, wc, lc.b0, ts, lc.discretization,
-                                         td_h=lc.td_h_s)
-        if not rho < 1.0:
-            issues.append(Issue("controller.ladrc.w0_radps", (
-                f"expected a nominal discrete closed loop with spectral radius < 1, got "
-                f"{rho:.3f} at w0 = {lc.w0_radps:g} rad/s, wc = {wc:g} rad/s, ts = {ts:g} s "
-                f"({lc.discretization} LESO): lower w0 or wc_ratio, or shorten "
-                f"control_period_s")))
-    if sc.plant.kind == "mujoco":
-        path = resolve_model_path(sc.plant.mujoco.model, scenario_dir)
-        if not path.is_file():
-            issues.append(Issue("plant.mujoco.model", f"expected an MJCF file, got {str(path)!r}"
-                                                      f" which does not exist"))
-        else:
-            issues.extend(_check_model(path))
+    for comp in (controller_component(sc), plant_component(sc)):
+        if comp.checks is not None:
+            issues.extend(comp.checks(sc, scenario_dir))
     return issues
 
 
-def _resolve_entry(sc: Scenario, scenario_dir: Path | None) -> Scenario:
-    """A custom controller given as 'file.py:Class' relative to the scenario: make it absolute,
-    so the resolved scenario (and its manifest) fly from anywhere."""
-    entry = sc.controller.entry
-    if not entry or ":" not in entry:
-        return sc
-    file, _, cls = entry.rpartition(":")
-    if not file.endswith(".py") or Path(file).is_absolute():
-        return sc
-    base = scenario_dir if scenario_dir is not None else Path.cwd()
-    resolved = f"{(base / file).resolve()}:{cls}"
-    return dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, entry=resolved))
-
-
-def _check_model(path: Path) -> list[Issue]:
-    """Compile the MJCF once at load, so a broken model is bad input, not a crash mid-run."""
-    import mujoco
-
-    key = "plant.mujoco.model"
-    try:
-        model = mujoco.MjModel.from_xml_path(str(path))
-    except ValueError as exc:
-        first = " ".join(str(exc).split())[:300]
-        return [Issue(key, f"expected a valid MJCF model, got {str(path)!r}, which MuJoCo "
-                           f"cannot load: {first}")]
-    if not model.opt.timestep > 0:
-        return [Issue(key, f"expected a model whose <option timestep> is > 0, got "
-                           f"{model.opt.timestep:g} in {str(path)!r} (the rig steps it at "
-                           f"plant.mujoco.timestep_s, but a model file this wrong is refused)")]
-    return []
+def _resolve(sc: Scenario, scenario_dir: Path | None) -> Scenario:
+    """Every component's paths made absolute (all of them, not only the selected ones: a
+    resolved scenario may be flown with another kind, as compare and sweeps do)."""
+    for registry in (PLANTS, CONTROLLERS):
+        for comp in registry:
+            if comp.resolve is not None:
+                sc = comp.resolve(sc, scenario_dir)
+    return sc
 
 
 def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",
@@ -252,8 +207,8 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",
                                               "scenario has a value there"))
     sc, issues = build(Scenario, raw)
     if sc is not None:
-        issues = _cross_checks(sc, scenario_dir)
-        sc = _resolve_entry(sc, scenario_dir)
+        issues = _component_checks(sc, scenario_dir)
+        sc = _resolve(sc, scenario_dir)
     issues = override_issues + issues
     if issues:
         raise ConfigError(source, issues)
@@ -262,22 +217,24 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",
 
 
 def find_scenario(name_or_path: str | Path | None) -> Path:
-    """A scenario argument as a path: an existing file, or a shipped scenario's name."""
+    """A scenario argument as a path: an existing file, or a shipped scenario's name
+    (``paper_spiral``, ``faults/outliers``); None is the headline scenario."""
     if name_or_path is None:
-        return SCENARIO_DIR / f"{HEADLINE}.yaml"
+        return scenarios_dir() / f"{HEADLINE}.yaml"
     p = Path(name_or_path)
     if p.exists() or p.suffix in (".yaml", ".yml"):
         return p
-    shipped = SCENARIO_DIR / f"{name_or_path}.yaml"
+    shipped = scenarios_dir() / f"{name_or_path}.yaml"
     return shipped if shipped.exists() else p
 
 
 def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
-    """Load and validate a scenario file; raises ConfigError listing every problem.
+    """Load and validate a scenario file, or a shipped scenario by name (as the CLI takes
+    it); raises ConfigError listing every problem.
 
     overrides: dotted keys set before validation, e.g. ``{"plant.kind": "mujoco", "seed": 3}``.
     """
-    p = Path(path)
+    p = find_scenario(path)
     data = read_yaml(p)
     return scenario_from_dict(data, str(p), overrides, scenario_dir=p.resolve().parent)
 
@@ -286,16 +243,20 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
     """A plain, YAML/JSON-serialisable dict of the resolved scenario (tagged sections keep
     their `kind`)."""
 
+    from fwa_mj.config import DISTURBANCES, REFERENCES
+
     def conv(obj: Any) -> Any:
         if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
             out: dict[str, Any] = {}
-            from fwa_mj.config import DISTURBANCES, REFERENCES
-
             for table in (REFERENCES, DISTURBANCES):
                 for kind, cls in table.items():
                     if type(obj) is cls:
                         out["kind"] = kind
             for f in dataclasses.fields(obj):
+                if isinstance(obj, ComponentSlot) and f.name == "components":
+                    for settings in obj.components.values():  # inline, as written in YAML
+                        out.update(conv(settings))
+                    continue
                 out[f.name] = conv(getattr(obj, f.name))
             return out
         if isinstance(obj, (list, tuple)):

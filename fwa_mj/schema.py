@@ -31,6 +31,8 @@ __all__ = [
     "tagged",
     "tagged_list",
     "mapping",
+    "component_kind",
+    "component_settings",
     "build",
     "describe",
 ]
@@ -62,8 +64,10 @@ class Spec:
     """What one field accepts.
 
     kind: 'float', 'int', 'vec', 'bool', 'choice', 'str', 'section', 'tagged', 'tagged_list',
-    'mapping'. lo/hi bound numbers (and every vector element); lo_open/hi_open make the bound
-    strict. nullable admits YAML null (meaning "derive it", documented per field).
+    'mapping', 'components'. lo/hi bound numbers (and every vector element); lo_open/hi_open
+    make the bound strict. nullable admits YAML null (meaning "derive it", documented per
+    field). registry: for a 'choice' whose options are the names registered there, and for
+    'components' (the registered components' settings, whose fields sit inline in the section).
     """
 
     kind: str
@@ -79,6 +83,11 @@ class Spec:
     nullable: bool = False
     cls: Any = None
     variants: Mapping[str, Any] | None = None
+    registry: Any = None
+
+    def choices(self) -> tuple[str, ...]:
+        """The names a 'choice' accepts (a registry's names are read when asked)."""
+        return tuple(self.registry.names()) if self.registry is not None else self.options
 
 
 def _f(default: Any, spec: Spec) -> Any:
@@ -151,6 +160,23 @@ def tagged_list(doc: str, variants: Mapping[str, Any]) -> Any:
 def mapping(doc: str) -> Any:
     """A free-form mapping passed through (a custom controller's own parameters)."""
     return field(default_factory=dict, metadata={"spec": Spec("mapping", doc)})
+
+
+def component_kind(default: str, doc: str, registry: Any) -> Any:
+    """The name of a registered component (:mod:`fwa_mj.registry`): the options are whatever
+    is registered when the scenario is read."""
+    return _f(default, Spec("choice", doc, registry=registry))
+
+
+def component_settings(registry: Any, doc: str) -> Any:
+    """Every registered component's settings, keyed by component name. Their fields are
+    written inline in the enclosing section (``controller.mpc``, ``plant.mujoco``): the
+    builder gives each component the keys its settings declare."""
+    def defaults() -> dict[str, Any]:
+        return {comp.name: comp.settings() for comp in registry}
+
+    return field(default_factory=defaults,
+                 metadata={"spec": Spec("components", doc, registry=registry)})
 
 
 # --------------------------------------------------------------------------------------------
@@ -285,9 +311,10 @@ def _value(value: Any, spec: Spec, path: str, issues: list[Issue]) -> Any:
             return None
         return value
     if kind == "choice":
-        if not isinstance(value, str) or value not in spec.options:
-            hint = _suggest(str(value), spec.options)
-            issues.append(Issue(path, f"expected one of {', '.join(spec.options)}, got "
+        options = spec.choices()
+        if not isinstance(value, str) or value not in options:
+            hint = _suggest(str(value), options)
+            issues.append(Issue(path, f"expected one of {', '.join(options)}, got "
                                       f"{_typename(value)}{hint}"))
             return None
         return value
@@ -339,6 +366,18 @@ def _tagged(value: Any, spec: Spec, path: str, issues: list[Issue]) -> Any:
     return _build(variants[kind], rest, path, issues, extra_keys=("kind",))
 
 
+def _inline_components(cls: Any) -> tuple[str | None, Any, dict[str, str]]:
+    """(field name, registry, {key: component name}) of cls's 'components' field, or
+    (None, None, {}) when it has none."""
+    for f in dataclasses.fields(cls):
+        spec = f.metadata.get("spec")
+        if spec is not None and spec.kind == "components":
+            owner = {k.name: comp.name for comp in spec.registry
+                     for k in dataclasses.fields(comp.settings) if "spec" in k.metadata}
+            return f.name, spec.registry, owner
+    return None, None, {}
+
+
 def _build(cls: Any, data: Any, path: str, issues: list[Issue],
            extra_keys: Sequence[str] = ()) -> Any:
     if data is None:
@@ -346,14 +385,17 @@ def _build(cls: Any, data: Any, path: str, issues: list[Issue],
     if not isinstance(data, Mapping):
         issues.append(Issue(path, f"expected a mapping, got {_typename(data)}"))
         return None
-    fields = {f.name: f for f in dataclasses.fields(cls) if "spec" in f.metadata}
+    inline, registry, owner = _inline_components(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)
+              if "spec" in f.metadata and f.name != inline}
+    valid = list(fields) + list(owner)
     for key in data:
         if not isinstance(key, str):
             issues.append(Issue(_join(path, str(key)), "keys must be strings"))
-        elif key not in fields:
-            hint = _suggest(key, list(fields) + list(extra_keys))
+        elif key not in fields and key not in owner:
+            hint = _suggest(key, valid + list(extra_keys))
             issues.append(Issue(_join(path, key), f"unknown key{hint}; valid keys: "
-                                                  f"{', '.join(fields)}"))
+                                                  f"{', '.join(valid)}"))
     kwargs: dict[str, Any] = {}
     ok = True
     for name, f in fields.items():
@@ -365,6 +407,15 @@ def _build(cls: Any, data: Any, path: str, issues: list[Issue],
             ok = False
         else:
             kwargs[name] = v
+    if inline is not None:
+        settings: dict[str, Any] = {}
+        for component in registry:
+            mine = {k: v for k, v in data.items() if owner.get(k) == component.name}
+            n_before = len(issues)
+            built = _build(component.settings, mine, path, issues)
+            ok = ok and len(issues) == n_before
+            settings[component.name] = built
+        kwargs[inline] = settings
     if not ok:
         return None
     try:
@@ -399,21 +450,26 @@ def _yaml_default(value: Any) -> str:
     return str(value)
 
 
-def describe(cls: Any, prefix: str = "") -> list[tuple[str, str, str, str]]:
-    """Rows (key path, default, unit/range, description) for the docs, recursively."""
+def describe(cls: Any, prefix: str = "", note: str = "") -> list[tuple[str, str, str, str]]:
+    """Rows (key path, default, unit/range, description) for the docs, recursively. A
+    component's inline settings are described with the component's name in front."""
     rows: list[tuple[str, str, str, str]] = []
     for f in dataclasses.fields(cls):
         spec: Spec | None = f.metadata.get("spec")
         if spec is None:
             continue
         key = _join(prefix, f.name)
+        doc = note + spec.doc
+        if spec.kind == "components":
+            for comp in spec.registry:
+                rows.extend(describe(comp.settings, prefix, f"({comp.name}) "))
+            continue
         if spec.kind == "section":
-            rows.append((key, "", "section", spec.doc))
+            rows.append((key, "", "section", doc))
             rows.extend(describe(spec.cls, key))
             continue
         if spec.kind in ("tagged", "tagged_list"):
-            rows.append((key, "", "section, `kind:` " + " / ".join(spec.variants or {}),
-                         spec.doc))
+            rows.append((key, "", "section, `kind:` " + " / ".join(spec.variants or {}), doc))
             for name, vcls in (spec.variants or {}).items():
                 sub = f"{key}[kind={name}]" if spec.kind == "tagged" else f"{key}[].{name}"
                 rows.extend(describe(vcls, sub))
@@ -422,8 +478,8 @@ def describe(cls: Any, prefix: str = "") -> list[tuple[str, str, str, str]]:
         unit = spec.unit
         rng = _range_text(spec)
         if spec.kind == "choice":
-            unit = " / ".join(spec.options)
+            unit = " / ".join(spec.choices())
         elif rng:
             unit = f"{unit}, {rng}" if unit else rng
-        rows.append((key, _yaml_default(default), unit, spec.doc))
+        rows.append((key, _yaml_default(default), unit, doc))
     return rows

@@ -1,4 +1,4 @@
-# The article's helix (SPEC §8) flown on the flapping MuJoCo ornithopter, with a gust.
+# The article's helix (docs/design.md §8) flown on the flapping MuJoCo ornithopter, with a gust.
 # The controller is designed on the rigid-body model; here the wings really flap, their lift is
 # physics (not a command), and a 1 s, 2 m/s side gust hits at t = 12 s.
 name: mujoco_spiral

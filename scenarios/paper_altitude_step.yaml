@@ -28,7 +28,7 @@ reference:
 plant:
   kind: reduced               # or mujoco (the flapping MJCF ornithopter)
   limits:
-    force_N: [15.0, 15.0, 15.0]   # the article gives none: SPEC §9 defaults
+    force_N: [15.0, 15.0, 15.0]   # the article gives none: docs/design.md §9 defaults
     moment_Nm: [0.5, 0.5, 0.5]
   reduced:
     substeps: 10              # RK4 sub-steps per control period
@@ -39,7 +39,7 @@ controller:
     w0_radps: 60.0            # article Table 2
     wc_ratio: 0.25            # wc = 0.25 w0 (article §3.1.1)
     b0: 1.0
-    td_r_mps2: null           # null: derived from the force limits (SPEC §4)
+    td_r_mps2: null           # null: derived from the force limits (docs/design.md §4)
     discretization: euler     # as the article; zoh is the exact form
     force_mapping: exact      # exact inverse; small_angle is the corrected Eq. 14
   mpc:

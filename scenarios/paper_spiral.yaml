@@ -1,5 +1,5 @@
 # Article §4.2, Figs. 4-7: 3-D spiral (helix) tracking without disturbance.
-# The article gives no helix numbers: r = 1 m, w = 0.5 rad/s, vz = 0.25 m/s are the rig's (SPEC §8).
+# The article gives no helix numbers: r = 1 m, w = 0.5 rad/s, vz = 0.25 m/s are the rig's (docs/design.md §8).
 # The aircraft starts at (0, 1, 0) while the helix starts at (1, 0, 0): the run opens with a transient.
 name: paper_spiral
 description: "Helix r = 1 m, w = 0.5 rad/s, vz = 0.25 m/s from (0, 1, 0), no disturbance (article §4.2)"

@@ -1,4 +1,4 @@
-"""Blade-element aerodynamics (article Eqs. 4-7, SPEC §9): oracles and reference loops."""
+"""Blade-element aerodynamics (article Eqs. 4-7, docs/design.md §9): oracles and reference loops."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from fwa_mj import aero
 from fwa_mj.config import Scenario
 from fwa_mj.plants.base import PlantState
-from fwa_mj.plants.mujoco_plant import MujocoPlant
+from fwa_mj.plants.mujoco import aero
+from fwa_mj.plants.mujoco.plant import MujocoPlant
 from fwa_mj.rotations import euler_to_quat
 
 RHO = 1.225
@@ -30,7 +30,7 @@ def _scenario(**aero_kw: Any) -> Scenario:
 
 
 def _textbook(alpha: float, name: str) -> tuple[float, float]:
-    """C_L, C_D written straight from the sources (SPEC §9), alpha in rad."""
+    """C_L, C_D written straight from the sources (docs/design.md §9), alpha in rad."""
     if name == "flat_plate":
         return 2 * math.sin(alpha) * math.cos(alpha), 2 * math.sin(alpha) ** 2
     if name == "wang2004":

@@ -58,7 +58,7 @@ def test_leso_estimates_the_article_disturbance(spiral_disturbed):
     # After the transient the LESO's z3 tracks o1 (the only disturbance besides coupling).
     r = spiral_disturbed
     win = r.t > 5.0
-    z3 = r.eso_z[win, :, 2]
+    z3 = r.telemetry["eso_z"][win, :, 2]
     corr = [np.corrcoef(z3[:, i], r.disturbance_true[win, i])[0, 1] for i in range(3)]
     assert min(corr) > 0.9, corr
 
@@ -115,7 +115,7 @@ def test_feeding_the_leso_the_raw_command_winds_up():
     # observer absorbs the shortfall into z3 and the loop winds up. This is the failure the
     # applied-control feedback exists to prevent; if both behaved alike the test above
     # would prove nothing.
-    from fwa_mj.control.ladrc_mpc import LadrcMpc
+    from fwa_mj.control.ladrc_mpc.controller import LadrcMpc
     from fwa_mj.sim import controller_context
 
     sc = _step_scenario(7.0)
@@ -129,7 +129,7 @@ def test_feeding_the_leso_the_raw_command_winds_up():
             return cmd
 
         def raw_force(self, cmd):
-            from fwa_mj.control.ladrc import force_exact
+            from fwa_mj.control.ladrc_mpc.ladrc import force_exact
             return force_exact(cmd.U_W, self._R_prev, self.m, self.g)
 
     c = sc.controller

@@ -1,10 +1,10 @@
-"""MuJoCo plant vs the article's reduced plant (SPEC §9 cross-check).
+"""MuJoCo plant vs the article's reduced plant (docs/design.md §9 cross-check).
 
 With the aerodynamics off and the wings held, the MuJoCo ornithopter is one rigid body with
 Table 1's mass and inertia about the com site, driven by the six site motors at the com: the
-reduced plant's equations (SPEC §3) exactly. Both integrate with RK4 (MuJoCo at 0.5 ms, the
-reduced plant at 10 sub-steps of 10 ms), so the same open-loop wrench sequence must give the same
-trajectory to within 1e-4 m over 5 s.
+reduced plant's equations (docs/design.md §3) exactly. Both integrate with RK4 (MuJoCo at 0.5 ms,
+the reduced plant at 10 sub-steps of 10 ms), so the same open-loop wrench sequence must give the
+same trajectory to within 1e-4 m over 5 s.
 
 "Wings held" means welded: ``flapping.hold`` removes the wing joints at load and fixes the wings
 at mid-stroke, rather than holding them with stiff position servos. Servo-held wings still move a
@@ -23,7 +23,7 @@ import pytest
 
 from fwa_mj.config import Scenario
 from fwa_mj.plants.base import PlantState
-from fwa_mj.plants.mujoco_plant import MujocoPlant
+from fwa_mj.plants.mujoco.plant import MujocoPlant
 from fwa_mj.rotations import euler_to_quat
 
 reduced = pytest.importorskip("fwa_mj.plants.reduced")

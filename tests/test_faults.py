@@ -56,7 +56,8 @@ def test_dropout_hold_repeats_and_missing_blanks_the_readings():
                                       "controller.mpc.max_failures": 1000}))
     assert np.isnan(r.meas_p[k0:k0 + 20]).all() and np.isfinite(r.meas_p[k0 + 20]).all()
     assert r.status is ExitStatus.COMPLETED  # with a larger failure budget it rides it out
-    assert r.mpc_fallback[k0:k0 + 20].all() and not r.mpc_fallback[k0 + 21:].any()
+    fb = r.telemetry["mpc_fallback"]
+    assert fb[k0:k0 + 20].all() and not fb[k0 + 21:].any()
 
 
 def test_delays_shift_the_signals_by_whole_periods():

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from fwa_mj.config import LadrcConfig
 from fwa_mj.control.base import ControllerContext
-from fwa_mj.control.ladrc import (
+from fwa_mj.control.ladrc_mpc.config import LadrcConfig
+from fwa_mj.control.ladrc_mpc.ladrc import (
     LadrcPosition,
     Leso,
     TrackingDifferentiator,
@@ -383,7 +383,8 @@ def fly_saturated(feed: str, r: float, u_max: float, step: float = 5.0, t_end: f
 
 @pytest.mark.parametrize("r", [50.0, 5.0])
 def test_saturation_applied_control_settles_raw_command_winds_up(r):
-    """SPEC §4, §11: the LESO must see the saturated control, or z3 absorbs the shortfall."""
+    """docs/design.md §4, §11: the LESO must see the saturated control, or z3 absorbs the
+    shortfall."""
     u_max, step = 5.0, 5.0
     x, z3, n_sat = fly_saturated("applied", r, u_max, step)
     assert n_sat > 100  # the limit really binds

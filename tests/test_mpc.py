@@ -1,4 +1,5 @@
-"""Attitude MPC (article §3.2, SPEC §6): oracles, constraints, failure policy, closed loop."""
+"""Attitude MPC (article §3.2, docs/design.md §6): oracles, constraints, failure policy, closed
+loop."""
 
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-import fwa_mj.control.mpc as mpc_mod
-from fwa_mj.config import MpcConfig
-from fwa_mj.control.mpc import AttitudeMpc
+import fwa_mj.control.ladrc_mpc.mpc as mpc_mod
+from fwa_mj.control.ladrc_mpc.config import MpcConfig
+from fwa_mj.control.ladrc_mpc.mpc import AttitudeMpc
 
 # Distinct principal moments so that every gyroscopic coupling is non-zero.
 INERTIA = (0.015, 0.02, 0.03)

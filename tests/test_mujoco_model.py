@@ -1,4 +1,5 @@
-"""The MuJoCo ornithopter model and plant (SPEC §9): mass properties, conventions, safety."""
+"""The MuJoCo ornithopter model and plant (docs/design.md §9): mass properties, conventions,
+safety."""
 
 from __future__ import annotations
 
@@ -11,13 +12,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from fwa_mj import aero
 from fwa_mj.config import ConstantDist, DisturbanceConfig, Scenario
 from fwa_mj.disturbances import Disturbance
 from fwa_mj.plants.base import PlantState
-from fwa_mj.plants.mujoco_plant import MujocoPlant, flap_schedule
+from fwa_mj.plants.mujoco import aero
+from fwa_mj.plants.mujoco.plant import MujocoPlant, flap_schedule
+from fwa_mj.plants.mujoco.trim import trim_report, zoh_mean
 from fwa_mj.rotations import euler_to_quat, quat_to_rotmat
-from fwa_mj.trim import trim_report, zoh_mean
 
 TABLE1_I = np.diag([0.015, 0.015, 0.030])
 
@@ -84,7 +85,7 @@ def test_mass_and_inertia_equal_table1_with_a_planar_mid_stroke() -> None:
     np.testing.assert_allclose(M[:3, 3:6], 0.0, atol=1e-15)  # com at the joint origin
     np.testing.assert_allclose(M[3:6, 3:6], TABLE1_I, rtol=0, atol=1e-15)
     assert plant.mass_properties.deficit_kgm2 < 1e-15
-    # the wings weigh 0.02 kg each (SPEC §11)
+    # the wings weigh 0.02 kg each (docs/design.md §11)
     for wing in ("wing_left", "wing_right"):
         assert m.body(wing).mass[0] == pytest.approx(0.02)
 
@@ -359,7 +360,7 @@ def test_held_flapping_force_is_periodic_at_the_wingbeat_and_matches_trim() -> N
 
 def test_symmetric_strokes_give_no_mean_force_in_hover() -> None:
     """No feathering: down- and upstroke mirror each other, the mean force vanishes; the
-    feathered upstroke gives thrust and a net upward drag asymmetry (SPEC §9).
+    feathered upstroke gives thrust and a net upward drag asymmetry (docs/design.md §9).
 
     Not exactly zero: the strip forces act at the quarter chord, ahead of the feathering hinge
     (mid-chord), so the finite-stiffness pitch servo gives a little (nose up on the downstroke,

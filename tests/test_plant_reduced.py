@@ -7,7 +7,7 @@ import pytest
 
 from fwa_mj.config import AircraftConfig, LimitsConfig
 from fwa_mj.plants.base import PlantState
-from fwa_mj.plants.reduced import ReducedPlant
+from fwa_mj.plants.reduced.plant import ReducedPlant
 from fwa_mj.rotations import euler_to_quat, quat_to_rotmat
 
 BIG = LimitsConfig(force_N=(1e6, 1e6, 1e6), moment_Nm=(1e6, 1e6, 1e6))

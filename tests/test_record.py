@@ -27,9 +27,10 @@ from fwa_mj import cli, record
 from fwa_mj.config import AircraftConfig
 from fwa_mj.metrics import compute_metrics
 from fwa_mj.record import geometry, writer
-from fwa_mj.scenario import REPO_ROOT, scenario_from_dict
+from fwa_mj.scenario import scenario_from_dict
 from fwa_mj.sim import ExitStatus, RunResult, simulate
 
+REPO_ROOT = Path(__file__).resolve().parent.parent
 MODEL = REPO_ROOT / "models" / "ornithopter.xml"
 SCENARIO: dict[str, Any] = {
     "name": "rec_test",
@@ -110,7 +111,7 @@ def recorded(run: RunResult, tmp_path_factory: pytest.TempPathFactory) -> tuple[
 
 
 def test_verify_rejects_a_file_whose_writer_was_killed(tmp_path: Path) -> None:
-    """The oracle can fail: an .rrd whose writer died has no footer (SPEC §11)."""
+    """The oracle can fail: an .rrd whose writer died has no footer (docs/design.md §11)."""
     path = tmp_path / "killed.rrd"
     script = textwrap.dedent(f"""
         import os, signal, rerun as rr
@@ -162,7 +163,7 @@ def test_logged_series_equal_the_run(run: RunResult, recorded: tuple[Path, Readb
     t, vals = rb.column("/plots/eso/z:Scalars:scalars")
     k = run.n // 3
     j = int(np.searchsorted(t, round(run.t[k] * NS)))
-    assert vals[j] == [run.eso_z[k, 2, 2], run.disturbance_true[k, 2]]
+    assert vals[j] == [run.telemetry["eso_z"][k, 2, 2], run.disturbance_true[k, 2]]
     _, vals = rb.column("/plots/attitude/yaw:Scalars:scalars")
     assert vals[-1] == pytest.approx([math.degrees(run.euler[-1, 2]),
                                       math.degrees(run.euler_ref[-1, 2])], rel=1e-12)
@@ -192,7 +193,9 @@ def test_wings_flap_with_the_schedule(run: RunResult, recorded: tuple[Path, Read
     qf, qw = np.array(q_f)[:, 0].astype(float), np.array(q_w)[:, 0].astype(float)
     cos_half = np.abs(np.sum(qf * qw, axis=1))  # |<q_f, q_w>| = cos(relative angle / 2)
     angle = 2 * np.arccos(np.clip(cos_half, -1, 1))
-    phi = record.stroke_angle(run.scenario, t / NS)
+    fl = run.scenario.plant.mujoco.flapping  # phi_w = A sin(2 pi f t) + bias, docs/design.md §9
+    f_hz = run.scenario.aircraft.flap_frequency_hz
+    phi = np.radians(fl.amplitude_deg) * np.sin(2 * np.pi * f_hz * t / NS) + np.radians(fl.bias_deg)
     np.testing.assert_allclose(angle, np.abs(phi), atol=2e-3)
     assert np.ptp(phi) > math.radians(50)  # a 30 deg amplitude: the flapping shows
 
@@ -200,7 +203,7 @@ def test_wings_flap_with_the_schedule(run: RunResult, recorded: tuple[Path, Read
 def test_mujoco_plant_bodies_are_posed_by_the_plant(tmp_path: Path) -> None:
     """On the MuJoCo plant the bodies carry the plant's own poses (flapping and feathering
     as simulated), not the schedule."""
-    pytest.importorskip("fwa_mj.plants.mujoco_plant")
+    pytest.importorskip("fwa_mj.plants.mujoco.plant")
     if not MODEL.is_file():
         pytest.skip("models/ornithopter.xml not written yet")
     res = simulate(_scenario(**{"plant.kind": "mujoco", "duration_s": 1.0}))

@@ -69,7 +69,7 @@ def bench_reduced(repeats: int) -> dict[str, Any]:
 def _bare_step_seconds(sc: Any, n_steps: int) -> float:
     import mujoco
 
-    from fwa_mj.plants.mujoco_plant import MujocoPlant
+    from fwa_mj.plants.mujoco.plant import MujocoPlant
 
     plant = MujocoPlant(sc)
     model, data = plant.model, plant.data
@@ -91,7 +91,7 @@ def bench_mujoco(repeats: int) -> dict[str, Any]:
         rtf.append(res.t_end_s / res.wall_s)
         bare.append(_bare_step_seconds(sc, n_phys))
     w, b = _median(wall), _median(bare)
-    # the same closed loop with the plain-numpy aerodynamics (SPEC §11: ~14x a bare step),
+    # the same closed loop with the plain-numpy aerodynamics (docs/design.md §11: ~14x a bare step),
     # over 5 s: the compiled kernel's worth in one figure
     sc_np = load_scenario(SCENARIO, {"plant.kind": "mujoco", "duration_s": 5.0,
                                      "plant.mujoco.aero.backend": "numpy"})

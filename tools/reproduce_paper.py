@@ -627,7 +627,7 @@ def fig_leso(runs: dict, out: Path) -> Path:
                              gridspec_kw={"width_ratios": [1.6, 1.0]})
     for row, i in enumerate(chans):
         a = "xyz"[i]
-        d, z3 = r.disturbance_true[:, i], r.eso_z[:, i, 2]
+        d, z3 = r.disturbance_true[:, i], r.telemetry["eso_z"][:, i, 2]
         ax = axes[row, 0]
         ax.plot(r.t, d, color="0.65", lw=0.8, label="true total disturbance (per period)")
         ax.plot(r.t, z3, color=COLOR["ladrc_mpc"], lw=0.8, alpha=0.6, label="LESO $z_3$")
@@ -678,9 +678,9 @@ def fig_noise_diagnosis(runs: dict, out: Path) -> Path:
     ax.set_ylabel("z [m]")
     ax.legend(loc="upper right", fontsize=9, framealpha=0.95)
     ax = axes[1]
-    ax.plot(r.t[sel], r.eso_z[sel, 2, 2], color=COLOR["ladrc_mpc"], lw=0.8,
+    ax.plot(r.t[sel], r.telemetry["eso_z"][sel, 2, 2], color=COLOR["ladrc_mpc"], lw=0.8,
             label="LESO $z_3$ (z channel), with noise")
-    ax.plot(g.res.t[selg], g.res.eso_z[selg, 2, 2], color="k", lw=1.2,
+    ax.plot(g.res.t[selg], g.res.telemetry["eso_z"][selg, 2, 2], color="k", lw=1.2,
             label="LESO $z_3$, without noise")
     ax.set_ylabel("$z_3$ [m/s²]")
     ax.legend(loc="upper left", fontsize=9)
@@ -1140,7 +1140,7 @@ def findings(runs: dict) -> list[str]:
 
 def interpretation(runs: dict) -> str:
     """The interpretation choices (fixed wording), with the values the runs actually used."""
-    from fwa_mj.control.ladrc import default_td_r
+    from fwa_mj.control.ladrc_mpc.ladrc import default_td_r
     from fwa_mj.sim import controller_context
 
     sc = runs[("paper_spiral", "reduced", "ladrc_mpc")].res.scenario
@@ -1164,7 +1164,7 @@ def interpretation(runs: dict) -> str:
     return f"""\
 ## Interpretation choices that matter
 
-The article leaves several things open or prints them inconsistently; SPEC.md fixes them, and
+The article leaves several things open or prints them inconsistently; docs/design.md fixes them, and
 these runs use those choices (the values quoted are read from the scenarios flown):
 
 - **Horizons swapped.** Table 2 prints Np = 10 and N = 50, but the control horizon cannot exceed

@@ -1,4 +1,5 @@
-"""Attitude reference law (SPEC §5; the article does not say how it picks its Euler references).
+"""Attitude reference law (docs/design.md §5; the article does not say how it picks its Euler
+references).
 
 heading: yaw follows the heading of the reference's horizontal velocity, held while that speed
 is below `min_speed_mps`, unwrapped next to the current yaw; roll and pitch from

@@ -8,6 +8,7 @@ computer would know (nominal aircraft, actuator limits, control period).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -45,32 +46,23 @@ class Reference:
 
 
 @dataclass
-class MpcStats:
-    """One attitude-QP solve: status name, iterations, wall time and whether it fell back."""
-
-    status: str
-    iterations: int
-    solve_s: float
-    fallback: bool
-
-
-@dataclass
 class Command:
     """A controller's output for one control period.
 
     F_B (3,) N and M_B (3,) N m: body force and moment asked of the actuators.
-    The optional fields are telemetry the runner records when present: eso_z (3, 3) LESO
-    states [z1, z2, z3] per channel x/y/z; U_W (3,) virtual control, m/s^2; euler_ref (3,) rad;
-    mpc: the attitude solve's statistics.
+    Optional, recorded when present: euler_ref (3,) rad, the attitude the controller aims at
+    (the attitude error metrics need it); U_W (3,) m/s^2, a cascaded controller's virtual
+    acceleration; telemetry: the controller's own signals by name (its component declares
+    them, :class:`fwa_mj.registry.Telemetry`; an undeclared numeric one is recorded too).
+    failed: set when the controller cannot go on (e.g. an MPC failure streak).
     """
 
     F_B: Array
     M_B: Array
     euler_ref: Array | None = None
     U_W: Array | None = None
-    eso_z: Array | None = None
-    mpc: MpcStats | None = None
-    failed: str | None = None  # set when the controller cannot go on (e.g. MPC failure streak)
+    telemetry: Mapping[str, Any] | None = None
+    failed: str | None = None
 
 
 @dataclass(frozen=True)

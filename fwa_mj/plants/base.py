@@ -3,17 +3,23 @@
 A plant is stepped one control period at a time with a body wrench held constant over the period
 (zero-order hold). It applies its own actuator limits (and lag, where it has one), reports what
 the actuators actually delivered, and reports the true state. Disturbances reach it as callables.
+
+:class:`Plant` is the protocol the runner uses, every hook of it declared; :class:`PlantBase`
+gives the optional hooks their no-op defaults, so a new plant writes only what it has.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
+
+__all__ = ["PlantState", "Plant", "PlantBase", "stroke_angle"]
 
 
 @dataclass
@@ -33,7 +39,7 @@ class PlantState:
 
 
 class Plant(Protocol):
-    """The runner's view of a plant."""
+    """The runner's view of a plant: every call the runner makes."""
 
     #: control period ts the plant is stepped with, s
     control_period_s: float
@@ -52,3 +58,36 @@ class Plant(Protocol):
 
     def warnings(self) -> str | None:
         """A reason to stop (non-finite state, simulator warning), or None."""
+
+    def log_step(self, k: int) -> None:
+        """Keep row k of the plant's own telemetry (called after each period is flown)."""
+
+    def history(self, n: int) -> dict[str, Any]:
+        """The plant's own histories, n rows each (merged into RunResult.extra)."""
+
+
+class PlantBase:
+    """No-op defaults for the optional hooks of :class:`Plant`."""
+
+    control_period_s: float
+
+    def warnings(self) -> str | None:
+        """Nothing to report by default."""
+        return None
+
+    def log_step(self, k: int) -> None:
+        """No per-period telemetry by default."""
+
+    def history(self, n: int) -> dict[str, Any]:
+        """No histories of its own by default."""
+        return {}
+
+
+def stroke_angle(t: Array, *, amplitude_rad: float, bias_rad: float, frequency_hz: float,
+                 hold: bool) -> Array:
+    """(n,) scheduled stroke angle phi_w(t) = A sin(2 pi f t) + bias, rad
+    (docs/design.md §9); the bias alone when the wings are held."""
+    t = np.asarray(t, float)
+    if hold:
+        return np.full(t.shape, bias_rad)
+    return amplitude_rad * np.sin(2.0 * math.pi * frequency_hz * t) + bias_rad

@@ -1,17 +1,17 @@
-"""Rerun recordings of a run: the one package that imports rerun (issue #4; SPEC §1, §11).
+"""Rerun recordings of a run: the one package that imports rerun (issue #4; docs/design.md §1, §11).
 
 A passive sink, like ``mujoco.viewer.launch_passive`` where the caller owns the loop: the run is
 over when :func:`write_recording` sees it, and the recording is built from the
 :class:`~fwa_mj.sim.RunResult` histories alone. Every time series goes in one
-``send_columns`` call per entity (SPEC §11: ~10 µs per frame against 270-720 µs for ``log``
-per frame); the aircraft geometry, the reference path and the flown path are logged once as
+``send_columns`` call per entity (docs/design.md §11: ~10 µs per frame against 270-720 µs for
+``log`` per frame); the aircraft geometry, the reference path and the flown path are logged once as
 static; the aircraft is posed at ``pose_rate_hz`` per simulated second.
 
 Entity paths (timeline ``sim_time``, a duration from the start of the run):
 
-    world                          ViewCoordinates RIGHT_HAND_Z_UP (static; SPEC §1: W is z up)
-    world/reference_path           LineStrips3D, the whole reference over the scenario (static)
-    world/flown_path               LineStrips3D, the true position over the run (static)
+    world                          ViewCoordinates RIGHT_HAND_Z_UP (static; docs/design.md §1: W is
+    z up) world/reference_path           LineStrips3D, the whole reference over the scenario
+    (static) world/flown_path               LineStrips3D, the true position over the run (static)
     world/reference_point          Points3D, the reference now (pose rate)
     world/aircraft_now             Points3D, the aircraft's position now (pose rate)
     world/aircraft/<body>          Transform3D of each MJCF body in W (pose rate): the MuJoCo
@@ -37,7 +37,7 @@ Entity paths (timeline ``sim_time``, a duration from the start of the run):
     metrics                        TextDocument: a summary and metrics.json (static)
 
 The file is written to ``<file>.partial`` and renamed into place once the writer is closed
-(an ``.rrd`` whose writer was killed has no footer, SPEC §11), so the final name only ever
+(an ``.rrd`` whose writer was killed has no footer, docs/design.md §11), so the final name only ever
 holds a recording that ``rerun rrd verify`` accepts. A Ctrl-C while writing closes the stream
 and keeps what was written (the metrics document, logged first, marked truncated) before the
 interrupt propagates.
@@ -54,7 +54,6 @@ from fwa_mj.record.geometry import (
     aircraft_poses,
     builtin_mjcf,
     load_aircraft_model,
-    stroke_angle,
 )
 from fwa_mj.record.viewer import rerun_command, view_recording
 from fwa_mj.record.writer import (
@@ -65,6 +64,6 @@ from fwa_mj.record.writer import (
 )
 
 __all__ = ["APPLICATION_ID", "TIMELINE", "DEFAULT_POSE_RATE_HZ", "AircraftModel",
-           "GeomSet", "load_aircraft_model", "builtin_mjcf", "aircraft_poses", "stroke_angle",
+           "GeomSet", "load_aircraft_model", "builtin_mjcf", "aircraft_poses",
            "write_recording", "build_blueprint", "recording_id", "rerun_command",
            "view_recording"]

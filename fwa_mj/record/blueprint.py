@@ -11,7 +11,6 @@ import numpy as np
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
-from fwa_mj.references import make_reference
 from fwa_mj.sim import RunResult
 
 Array = NDArray[np.float64]
@@ -47,10 +46,10 @@ def _fit_range(values: Array) -> tuple[float, float] | None:
 def _overview_eye(res: RunResult) -> rrb.EyeControls3D | None:
     """A camera that frames the reference and the flown path (the viewer's default frames the
     scene bounds from too close and cuts a tall helix off)."""
-    sc = res.scenario
-    ref = make_reference(sc.reference)
-    on_ref = [ref.sample(float(t)).p_W for t in np.linspace(0.0, sc.duration_s, 50)]
-    pts = np.vstack([np.array(on_ref), res.p_W[np.all(np.isfinite(res.p_W), axis=1)]])
+    pts = np.vstack([res.p_ref[np.all(np.isfinite(res.p_ref), axis=1)],
+                     res.p_W[np.all(np.isfinite(res.p_W), axis=1)]])
+    if pts.shape[0] == 0:
+        return None
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     size = float(np.max(hi - lo))
     if not math.isfinite(size):
@@ -96,15 +95,17 @@ def build_blueprint(res: RunResult, active_tab: str = "Position") -> rrb.Bluepri
                     corner=rrb.Corner2D.RightTop),
                  grid_columns=3, name="Force & moment"),
     ]
-    if np.isfinite(res.eso_z[:, :, 2]).any():
+    eso_z = res.telemetry.get("eso_z")
+    if eso_z is not None and np.isfinite(eso_z[:, :, 2]).any():
         views = []
         for i, a in enumerate(AXES):
-            rng = _fit_range(np.c_[res.eso_z[:, i, 2], res.disturbance_true[:, i]][win])
+            rng = _fit_range(np.c_[eso_z[:, i, 2], res.disturbance_true[:, i]][win])
             views.append(ts(f"plots/eso/{a}", f"{a} (m/s²): LESO z3 orange, true total "
                             "disturbance grey" + (fitted if rng else ""), legend=False,
                             y_range=rng))
         tabs.append(rrb.Grid(*views, grid_columns=3, name="LESO"))
-    if np.isfinite(res.mpc_solve_s).any():
+    solve_s = res.telemetry.get("mpc_solve_s")
+    if solve_s is not None and np.isfinite(solve_s).any():
         tabs.append(rrb.Grid(ts("plots/mpc/solve_time_us", "MPC solve time (µs)", False),
                              ts("plots/mpc/iterations", "MPC iterations", False),
                              ts("plots/mpc/fallbacks", "MPC fallbacks so far", False),

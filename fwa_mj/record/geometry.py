@@ -1,6 +1,6 @@
 """The aircraft as the recording draws it, taken from the MJCF: bodies, flapping hinges and
 visual geoms (:func:`load_aircraft_model`), and the bodies posed over a run
-(:func:`aircraft_poses`, :func:`stroke_angle`).
+(:func:`aircraft_poses`).
 
 Imports MuJoCo but not rerun: usable without a recording being written.
 """
@@ -16,12 +16,12 @@ import mujoco  # at import time: a Ctrl-C while writing must not land in a lazy 
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj.config import AircraftConfig, Scenario
+from fwa_mj.config import AircraftConfig
 
 Array = NDArray[np.float64]
 
 __all__ = ["FLAP_AXIS_TOLERANCE_RAD", "GeomSet", "FlapHinge", "AircraftModel", "builtin_mjcf",
-           "load_aircraft_model", "aircraft_from_mjmodel", "stroke_angle", "aircraft_poses",
+           "load_aircraft_model", "aircraft_from_mjmodel", "aircraft_poses",
            "qrot"]
 
 #: a hinge whose axis lies within this angle of the body x axis is a flapping hinge
@@ -254,16 +254,6 @@ def aircraft_from_mjmodel(m: Any, source: str) -> AircraftModel:
             gs.meshes.append((verts, m.mesh_face[f0:f0 + nf].astype(np.int32), rgba))
     return AircraftModel(source, names, rel_p, rel_q,
                          tuple(sorted(hinges, key=lambda h: -h.depth)), geoms)
-
-
-def stroke_angle(sc: Scenario, t: Array) -> Array:
-    """(n,) scheduled stroke angle phi_w(t) = A sin(2 pi f t) + bias, rad (SPEC §9)."""
-    fl = sc.plant.mujoco.flapping
-    bias = math.radians(fl.bias_deg)
-    if fl.hold:
-        return np.full(np.shape(t), bias)
-    w = 2.0 * math.pi * sc.aircraft.flap_frequency_hz
-    return math.radians(fl.amplitude_deg) * np.sin(w * np.asarray(t, float)) + bias
 
 
 def aircraft_poses(model: AircraftModel, p_W: Array, q_WB: Array,

@@ -22,9 +22,9 @@ import yaml
 from numpy.typing import NDArray
 
 from fwa_mj.config import Scenario
-from fwa_mj.disturbances import Signal
 from fwa_mj.metrics import saturation_axes
 from fwa_mj.outputs import OutputError
+from fwa_mj.plants.mujoco.files import model_file
 from fwa_mj.record.blueprint import ANGLES, AXES, CHASE_CAMERA, MARKER, TIMELINE, build_blueprint
 from fwa_mj.record.geometry import (
     AircraftModel,
@@ -32,11 +32,9 @@ from fwa_mj.record.geometry import (
     aircraft_poses,
     load_aircraft_model,
     qrot,
-    stroke_angle,
 )
-from fwa_mj.references import make_reference
 from fwa_mj.rotations import quat_wxyz_to_xyzw
-from fwa_mj.scenario import resolve_model_path, scenario_hash, scenario_to_dict
+from fwa_mj.scenario import scenario_hash, scenario_to_dict
 from fwa_mj.sim import RunResult
 
 Array = NDArray[np.float64]
@@ -66,8 +64,19 @@ _BLUE, _ORANGE, _GREEN, _GREY, _RED = ((31, 119, 180), (255, 127, 14), (44, 160,
 _AXIS_COLORS = ((214, 39, 40), (44, 160, 44), (31, 119, 180))  # x red, y green, z blue
 
 
+def reference_path(res: RunResult) -> Array:
+    """(m, 3) the recorded reference, decimated to at most REFERENCE_PATH_POINTS points."""
+    ok = np.all(np.isfinite(res.p_ref), axis=1)
+    pts = res.p_ref[ok]
+    if pts.shape[0] > REFERENCE_PATH_POINTS:
+        pts = pts[np.linspace(0, pts.shape[0] - 1, REFERENCE_PATH_POINTS).round().astype(int)]
+    return pts
+
+
 def _model_path(sc: Scenario) -> Path:
-    return resolve_model_path(sc.plant.mujoco.model, None)
+    """The MJCF file whose geometry draws the aircraft (the MuJoCo plant's model, on either
+    plant)."""
+    return model_file(sc.plant.mujoco.model)
 
 
 
@@ -132,12 +141,9 @@ class Writer:
 
     # ---- static scene
     def scene(self, model: AircraftModel) -> None:
-        rec, sc, res = self.rec, self.sc, self.res
+        rec, res = self.rec, self.res
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        ref = make_reference(sc.reference)
-        n_ref = int(min(REFERENCE_PATH_POINTS, round(sc.duration_s / sc.control_period_s) + 1))
-        t_ref = np.linspace(0.0, sc.duration_s, max(n_ref, 2))
-        path = np.array([ref.sample(float(t)).p_W for t in t_ref])
+        path = reference_path(res)
         rec.log("world/reference_path", rr.LineStrips3D([path], colors=[_GREY], radii=[-1.5],
                                                         labels=["reference"],
                                                         show_labels=False), static=True)
@@ -187,8 +193,9 @@ class Writer:
         if rows.size == 0:
             return
         t = res.t[rows]
+        stroke = res.extra.get("stroke_angle_rad")  # the wing schedule, if the plant drew one
         pos, quat = aircraft_poses(model, res.p_W[rows], res.q_WB[rows],
-                                   stroke_angle(self.sc, t))
+                                   np.zeros(t.size) if stroke is None else stroke[rows])
         given: Mapping[str, Any] = res.extra.get("body_poses") or {}
         for k, name in enumerate(model.bodies):
             if name in given:  # the MuJoCo plant's own body poses [x y z qw qx qy qz]
@@ -250,13 +257,11 @@ class Writer:
                                   mat3x3=np.broadcast_to(R_W_cam, (eye.shape[0], 3, 3))))
 
     def _wind(self, rows: NDArray[np.int64]) -> Array:
-        """Wind at the pose rows, W frame, m/s: the plant's own history when it keeps one, the
-        configured field on the MuJoCo plant, none on the reduced plant (it has no wind)."""
+        """Wind at the pose rows, W frame, m/s, as the plant recorded it (none when the plant
+        has no wind)."""
         given = self.res.extra.get("wind_W")
         if given is not None:
             return np.asarray(given, float)[rows]
-        if self.sc.plant.kind == "mujoco":
-            return Signal(self.sc.plant.mujoco.wind.terms).at(self.res.t[rows])
         return np.zeros((rows.size, 3))
 
     # ---- time series at the control rate
@@ -283,16 +288,20 @@ class Writer:
         self.series("plots/saturation", sat, ["force axes at the limit",
                                               "moment axes at the limit"], [_RED, _BLUE],
                     aggregation=_MAX)
-        for i, a in enumerate(AXES):
-            self.series(f"plots/eso/{a}", np.c_[res.eso_z[:, i, 2], res.disturbance_true[:, i]],
-                        [f"{a} LESO z3", f"{a} true"], [_ORANGE, _GREY], [2.0, 1.5])
-        if np.isfinite(res.mpc_solve_s).any():
-            has = np.isfinite(res.mpc_solve_s)
-            self.series("plots/mpc/solve_time_us", res.mpc_solve_s * 1e6, ["solve time (µs)"],
+        eso_z = res.telemetry.get("eso_z")  # the LADRC's LESO states, when it flew
+        if eso_z is not None:
+            for i, a in enumerate(AXES):
+                self.series(f"plots/eso/{a}", np.c_[eso_z[:, i, 2], res.disturbance_true[:, i]],
+                            [f"{a} LESO z3", f"{a} true"], [_ORANGE, _GREY], [2.0, 1.5])
+        solve_s = res.telemetry.get("mpc_solve_s")
+        if solve_s is not None and np.isfinite(solve_s).any():
+            has = np.isfinite(solve_s)
+            self.series("plots/mpc/solve_time_us", solve_s * 1e6, ["solve time (µs)"],
                         [_BLUE], aggregation=_MAX)
-            self.series("plots/mpc/iterations", np.where(has, res.mpc_iter, np.nan),
+            iters = res.telemetry["mpc_iterations"]
+            self.series("plots/mpc/iterations", np.where(has, iters, np.nan),
                         ["iterations"], [_GREEN], aggregation=_MAX)
-            self.series("plots/mpc/fallbacks", np.cumsum(res.mpc_fallback),
+            self.series("plots/mpc/fallbacks", np.cumsum(res.telemetry["mpc_fallback"]),
                         ["fallbacks so far"], [_RED], aggregation=_MAX)
 
     def _limits(self, path: str, limit: Array) -> None:
@@ -320,7 +329,7 @@ class Writer:
                          allow_unicode=True)
         head = (f"# {sc.name}\n\n{sc.description}\n\nplant **{sc.plant.kind}**, controller "
                 f"**{sc.controller.kind}**, seed {sc.seed}; geometry: {model.source}")
-        if sc.plant.kind == "reduced" or "body_poses" not in self.res.extra:
+        if "body_poses" not in self.res.extra:
             head += ("; the wings are posed from the flapping schedule (on the reduced plant "
                      "the flapping is drawn, not simulated)")
         self.rec.log("scenario", rr.TextDocument(f"{head}\n\n```yaml\n{text}```\n",
@@ -456,7 +465,7 @@ def write_recording(res: RunResult, metrics: Mapping[str, Any], path: str | Path
     finally:
         with _HeldSigint():
             rec.flush()
-            rec.disconnect()  # closes the file sink: writes the footer (SPEC §11)
+            rec.disconnect()  # closes the file sink: writes the footer (docs/design.md §11)
             if keep:
                 os.replace(partial, path)
             else:

@@ -1,4 +1,5 @@
-"""Second-order LADRC position loop, one channel per world axis x, y, z (article §3.1, SPEC §4).
+"""Second-order LADRC position loop, one channel per world axis x, y, z (article §3.1,
+docs/design.md §4).
 
 Each channel is ``y'' = f + b0 U`` with U the virtual control (commanded acceleration, m/s^2),
 f the total disturbance (everything the nominal double integrator leaves out) and b0 = 1 nominal.
@@ -22,13 +23,13 @@ Timing convention (one control tick k at time t_k = k ts), shared by :class:`Lad
 3. ``u_k`` is computed from ``z_k`` and held by the actuators over ``[t_k, t_{k+1}]``.
 
 The estimate used for ``u_k`` thus already contains ``y_k``. This is the convention that reproduces
-SPEC §4's prototype figures (ts = 0.01 s, wc = 15 rad/s, Euler: spectral radius 0.897 at
+docs/design.md §4's prototype figures (ts = 0.01 s, wc = 15 rad/s, Euler: spectral radius 0.897 at
 w0 = 60 rad/s, unstable from w0 = 68.7 rad/s). The textbook predictor form
 ``z_{k+1} = f(z_k, y_k, u_k)``, where ``u_k`` is computed from ``z_k`` (built from ``y_{k-1}``),
 gives 0.884 and 85.9 rad/s instead, and an Euler predictor-corrector 1.60 and 51 rad/s.
 
 Arrays: a LESO state is (3, 3) with rows = channels (x, y, z) and columns = (z1, z2, z3), i.e.
-(position m, velocity m/s, total disturbance m/s^2), the layout of ``Command.eso_z``.
+(position m, velocity m/s, total disturbance m/s^2), the layout of the ``eso_z`` telemetry.
 """
 
 from __future__ import annotations
@@ -40,8 +41,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from fwa_mj.config import LadrcConfig
 from fwa_mj.control.base import ControllerContext
+from fwa_mj.control.ladrc_mpc.config import LadrcConfig
 
 Array = NDArray[np.float64]
 
@@ -69,7 +70,7 @@ _R_LIMIT_FRACTION = 0.5  # share of the actuator authority the TD may ask for (s
 
 
 def fhan(x1: float, x2: float, r: float, h: float) -> float:
-    """Han's optimal synthesis function (article Eq. 15, written out in SPEC §4).
+    """Han's optimal synthesis function (article Eq. 15, written out in docs/design.md §4).
 
     The time-optimal feedback, for the double integrator discretised with step h, that brings
     (x1, x2) to rest at the origin with |control| <= r and no chattering.
@@ -296,18 +297,18 @@ def ladrc_gains(w0: float, wc_ratio: float) -> tuple[float, float]:
 
 
 def default_td_r(ctx: ControllerContext, fraction: float = _R_LIMIT_FRACTION) -> Array:
-    """(3,) m/s^2 TD speed factors derived from the actuator limits (SPEC §4, §11).
+    """(3,) m/s^2 TD speed factors derived from the actuator limits (docs/design.md §4, §11).
 
     Per axis, ``fraction`` (default 1/2) of the acceleration the force limit leaves:
     horizontal ``r = fraction F_lim / m``; vertical ``r = fraction (F_lim / m - g)``, the body z
-    axis carrying the weight first (climbing is the binding direction). With SPEC's defaults
+    axis carrying the weight first (climbing is the binding direction). With the design defaults
     (15 N, 0.6 kg) that is (12.5, 12.5, 7.6) m/s^2.
 
     Why one half: the TD's profile asks for +-r at the start and end of every large move; the PD
     correction and the disturbance compensation -z3 need the rest. A horizontal demand of r on
     both world axes at once lands on one body axis as up to sqrt(2) r at 45 deg of yaw, i.e. 71 %
-    of the limit at one half. r = 50 with |F| <= 15 N diverged in the prototype (SPEC §11).
-    When the vertical limit cannot even hold the weight there is no climb authority to share;
+    of the limit at one half. r = 50 with |F| <= 15 N diverged in the prototype (docs/design.md
+    §11). When the vertical limit cannot even hold the weight there is no climb authority to share;
     the vertical r then falls back to the horizontal rule (fraction F_lim / m) so the run
     still flies and shows what such an aircraft does (it sinks; the divergence checks say so).
     """
@@ -362,8 +363,8 @@ def closed_loop_spectral_radius(w0: float, wc: float, b0: float, ts: float,
                                 plant_gain: float = 1.0) -> float:
     """Spectral radius of :func:`closed_loop_matrix` (stable iff < 1).
 
-    w0, wc rad/s; ts s; td_h s (None: ts). SPEC §4's figures, reproduced with this module's
-    timing (ts = 0.01, wc = 15): Euler 0.897 at w0 = 60, unstable from w0 = 68.7. The ZOH
+    w0, wc rad/s; ts s; td_h s (None: ts). docs/design.md §4's figures, reproduced with this
+    module's timing (ts = 0.01, wc = 15): Euler 0.897 at w0 = 60, unstable from w0 = 68.7. The ZOH
     observer is consistent with the sampled plant, so the separation principle holds exactly:
     the spectrum is the sampled PD loop's (0.886 at wc = 15, whatever w0) plus exp(-w0 ts)
     and the TD's; with wc = w0 / 4 it is stable up to w0 = 400 (wc ts = 1).
@@ -438,7 +439,7 @@ def virtual_from_force(F_B: ArrayLike, R_WB: Array, m: float, g: float) -> Array
 
 
 class LadrcPosition:
-    """Per-channel second-order LADRC position loop (article §3.1, Eqs. 15-17; SPEC §4).
+    """Per-channel second-order LADRC position loop (article §3.1, Eqs. 15-17; docs/design.md §4).
 
     ``update(p_meas, p_ref, U_applied_prev) -> U_W``, the virtual control (3,) m/s^2 in W; the
     caller maps it to a body force (:func:`force_exact` or :func:`force_small_angle`), saturates

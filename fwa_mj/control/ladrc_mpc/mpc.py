@@ -1,10 +1,10 @@
 """Attitude MPC: the article's Δu-augmented, condensed model predictive controller (§3.2).
 
-Model (article Eqs. 18-22, SPEC §6). State ``x = [phi, phi', theta, theta', psi, psi']`` (rad,
-rad/s; Euler angles and Euler-angle rates), input ``u = M_B`` (N m), output
-``y = [phi, theta, psi]``. The article writes Euler's rotation equations with the Euler rates in
-place of the body rates (Eq. 18, exact only near level attitude) and factors each gyroscopic
-product into the state matrix, half on each factor (Eq. 20), so that ``A(x0) x0`` reproduces the
+Model (article Eqs. 18-22, docs/design.md §6). State
+``x = [phi, phi', theta, theta', psi, psi']`` (rad, rad/s; Euler angles and Euler-angle rates),
+input ``u = M_B`` (N m), output ``y = [phi, theta, psi]``. The article writes Euler's rotation
+equations with the Euler rates in place of the body rates (Eq. 18, exact only near level
+attitude) and factors each gyroscopic product into the state matrix, half on each factor (Eq. 20), so that ``A(x0) x0`` reproduces the
 nonlinear term exactly at the operating point and no affine offset is needed. ``B`` carries
 ``1/Ix, 1/Iy, 1/Iz`` (the article prints ``1/Ix`` three times, a typo). Discretisation:
 ``Ad = I + A ts``, ``Bd = B ts`` (Eq. 22) or, optionally, the exact zero-order hold.
@@ -22,7 +22,7 @@ each step updates q, l, u with one matrix-vector product ``[q; l; u] = G [xi; Yr
 warm-starts OSQP. P (and the terminal rows of A) are refreshed only when the Euler rates move
 more than ``relinearize_radps`` away from the last linearisation point.
 
-Failure policy (SPEC §6). A step is accepted when OSQP reports ``solved``, or ``solved
+Failure policy (docs/design.md §6). A step is accepted when OSQP reports ``solved``, or ``solved
 inaccurate`` (stopped by the iteration limit with residuals inside OSQP's relaxed tolerances)
 with a finite solution: that fresh, nearly optimal move beats replaying a stale open-loop plan,
 and the status is reported so a run can count it (``accept_inaccurate=False`` treats it as a
@@ -31,13 +31,15 @@ falls back: the next move of the last accepted plan is applied, and once that pl
 the previous input is held (du = 0). ``interrupted`` (Ctrl-C inside OSQP) raises
 :class:`KeyboardInterrupt`. The returned moment is always finite and within the limits.
 
-The yaw reference is used as given: unwrap it next to the current yaw before calling (SPEC §5).
+The yaw reference is used as given: unwrap it next to the current yaw before calling (docs/design.md
+§5).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -45,10 +47,10 @@ import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
-from fwa_mj.config import MpcConfig
-from fwa_mj.control.base import Array, MpcStats
+from fwa_mj.control.base import Array
+from fwa_mj.control.ladrc_mpc.config import MpcConfig
 
-__all__ = ["AttitudeMpc", "N_X", "N_U", "N_Y", "N_XI"]
+__all__ = ["AttitudeMpc", "MpcStats", "N_X", "N_U", "N_Y", "N_XI"]
 
 N_X = 6  #: model state [phi, phi', theta, theta', psi, psi']
 N_U = 3  #: input M_B
@@ -59,6 +61,16 @@ N_XI = N_X + N_U  #: augmented state [x; u_{k-1}] (article Eq. 23)
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 _SOLVED_INACCURATE = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _INTERRUPTED = int(osqp.SolverStatus.OSQP_SIGINT)
+
+@dataclass
+class MpcStats:
+    """One attitude-QP solve: status name, iterations, wall time and whether it fell back."""
+
+    status: str
+    iterations: int
+    solve_s: float
+    fallback: bool
+
 
 #: MpcStats.status of failures the rig detects itself (OSQP's own status strings otherwise)
 STATUS_NONFINITE_INPUT = "non-finite input"
@@ -254,7 +266,7 @@ class AttitudeMpc:
 
     @property
     def diverged(self) -> bool:
-        """True once ``cfg.max_failures`` solves in a row have fallen back (SPEC §6)."""
+        """True once ``cfg.max_failures`` solves in a row have fallen back (docs/design.md §6)."""
         return self.consecutive_failures >= self.cfg.max_failures
 
     # ------------------------------------------------------------------------------- control

@@ -1,4 +1,5 @@
-"""The MuJoCo ornithopter plant (SPEC §9): wings that really flap, aerodynamics every step.
+"""The MuJoCo ornithopter plant (docs/design.md §9): wings that really flap, aerodynamics every
+step.
 
 The plant owns MuJoCo. It loads ``models/ornithopter.xml`` through :class:`mujoco.MjSpec`, sets
 it up from the scenario (timestep, integrator, gravity, actuator limits, wing strips, held
@@ -14,9 +15,9 @@ whole number of physics steps dt (default 0.5 ms). Within the period, before eve
 2. the wing servos get the flapping and feathering schedule with velocity and acceleration
    feedforward; the six body-wrench motors get the command, clipped to the limits and passed
    through the optional first-order lag (exact interval mean of the continuous lag);
-3. the aerodynamics (article Eqs. 4-7, :mod:`fwa_mj.aero`) are computed from those arrays and
-   written to ``xfrc_applied`` (world frame, every row overwritten: MuJoCo never clears it), and
-   the disturbance o1, o2 is added on the fuselage at the com site;
+3. the aerodynamics (article Eqs. 4-7, :mod:`fwa_mj.plants.mujoco.aero`) are computed from those
+   arrays and written to ``xfrc_applied`` (world frame, every row overwritten: MuJoCo never
+   clears it), and the disturbance o1, o2 is added on the fuselage at the com site;
 4. ``mj_step``.
 
 Steps 2-3 are one compiled numba call on the fast path. MuJoCo's warning counters and the
@@ -24,9 +25,9 @@ state's finiteness are read every step: a NaN ends the run with a reason (``warn
 a silent reset (auto-reset is disabled in the model and enforced here).
 
 Numba's on-disk cache (``cache=True``) keys a kernel on its own file only: the fused kernel here
-compiles :func:`fwa_mj.aero.wrench_compiled` into itself, so after editing the aero loop delete
-``fwa_mj/plants/__pycache__/mujoco_plant.*.nb[ic]`` (``test_plant_backends_fly_identically``
-catches a stale kernel).
+compiles :func:`fwa_mj.plants.mujoco.aero.wrench_compiled` into itself, so after editing the aero
+loop delete ``fwa_mj/plants/mujoco/__pycache__/plant.*.nb[ic]``
+(``test_plant_backends_fly_identically`` catches a stale kernel).
 """
 
 from __future__ import annotations
@@ -42,11 +43,12 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj import aero
 from fwa_mj._jit import jit
-from fwa_mj.aero import wrench_compiled as _wrench_c
-from fwa_mj.config import Scenario
-from fwa_mj.plants.base import PlantState
+from fwa_mj.config import AircraftConfig, Scenario, resolved_aircraft
+from fwa_mj.plants.base import PlantBase, PlantState
+from fwa_mj.plants.mujoco import aero
+from fwa_mj.plants.mujoco.aero import wrench_compiled as _wrench_c
+from fwa_mj.plants.mujoco.files import model_file
 from fwa_mj.rotations import rotmat_to_quat
 
 Array = NDArray[np.float64]
@@ -60,9 +62,7 @@ TimeDisturbance = Callable[[Array], tuple[Array, Array]]
 WindField = Callable[[float, Array], Array]
 
 __all__ = ["MujocoPlant", "MassProperties", "flap_schedule", "FUSELAGE_DRAG_AREA_M2",
-           "PITCH_TRANSITION_SHARPNESS", "REPO_ROOT"]
-
-REPO_ROOT = Path(__file__).resolve().parents[2]
+           "PITCH_TRANSITION_SHARPNESS"]
 
 #: Fuselage drag areas (C_D S) along body x, y, z, m^2 (article Eq. 5 gives no values).
 #: x: C_D 0.4 (blunt nose, exposed battery and motor) on the frontal area pi 0.025^2;
@@ -116,7 +116,7 @@ class MassProperties:
 def flap_schedule(t: float, sp: Array, out: Array) -> None:
     """Wing schedule at time t (s) into out (6,): phi, phi', phi'', theta, theta', theta''.
 
-    phi_w(t) = A sin(2 pi f t) + bias (SPEC §9), rad; positive = wing tip up. Feathering
+    phi_w(t) = A sin(2 pi f t) + bias (docs/design.md §9), rad; positive = wing tip up. Feathering
     theta(t) = mid + half tanh(kappa cos(2 pi f t)) / tanh(kappa), rad, positive = leading edge
     up: cos > 0 is the upstroke (phi' > 0), pitched to FlappingConfig.pitch_up_deg (feathered);
     cos < 0 the downstroke, pitched to pitch_down_deg (flat). sp: packed (A, bias, 2 pi f, mid,
@@ -216,7 +216,8 @@ _actuate_nb = jit(_actuate)
 _add_disturbance_nb = jit(_add_disturbance)
 
 # The per-step kernel's work arrays live in one float and one int buffer: every argument costs
-# numba ~60 ns of dispatch per call, i.e. per physics step (SPEC §11). Float buffer layout:
+# numba ~60 ns of dispatch per call, i.e. per physics step (docs/design.md §11).
+# Float buffer layout:
 _FB_SP = 0            # (8,) schedule parameters, see flap_schedule
 _FB_CMD = 8           # (6,) clipped command F_B, M_B
 _FB_LAG = 14          # (2,) lag coefficients a, b (see _actuate)
@@ -312,17 +313,6 @@ _substep_nb = jit(_substep_numba)
 
 
 # ------------------------------------------------------------------------------ model set-up
-
-
-def _resolve_model_path(path: str | Path) -> Path:
-    p = Path(path)
-    if p.is_absolute():
-        return p
-    for base in (REPO_ROOT, Path.cwd()):
-        if (base / p).exists():
-            return base / p
-    raise FileNotFoundError(f"MJCF model {str(path)!r} not found relative to the repository "
-                            f"({REPO_ROOT}) or the working directory")
 
 
 def _rot_x(angle: float) -> Array:
@@ -450,10 +440,13 @@ def _composite(model: mujoco.MjModel, qpos_mid: Array) -> MassProperties:
 # ------------------------------------------------------------------------------ the plant
 
 
-class MujocoPlant:
-    """The MJCF ornithopter as a :class:`~fwa_mj.plants.base.Plant` (SPEC §9).
+class MujocoPlant(PlantBase):
+    """The MJCF ornithopter as a :class:`~fwa_mj.plants.base.Plant` (docs/design.md §9).
 
-    scenario: the resolved scenario (aircraft, plant.limits, plant.mujoco, control period).
+    scenario: the resolved scenario (plant.limits, plant.mujoco, control period).
+    aircraft: the aircraft the model is fitted to; default: the scenario's nominal aircraft
+    scaled by plant.mass_scale and plant.inertia_scale (the plant flies the true aircraft, the
+    controller keeps the nominal one).
     disturbance: article Eq. 29's o1 (m/s^2) and o2 (rad/s^2, body frame), applied on the
     fuselage at the com site as the force m o1 (world) and the torque R_WB (I o2). Two forms:
     a :class:`fwa_mj.disturbances.Disturbance`-like object (callable on an (n,) time array
@@ -464,7 +457,8 @@ class MujocoPlant:
     wind is taken uniform over the 1.1 m span; ``wind_at_elements=True`` evaluates it at each
     aerodynamic element instead, slower). None: the scenario's plant.mujoco.wind terms
     (uniform in space).
-    model_path: MJCF file (default plant.mujoco.model, relative to the repository).
+    model_path: MJCF file (default plant.mujoco.model, found by
+    :func:`fwa_mj.plants.mujoco.files.model_file`).
     """
 
     #: True while MuJoCo's derived kinematics match qpos (after mj_forward, before a step)
@@ -474,9 +468,10 @@ class MujocoPlant:
                  disturbance: TimeDisturbance | StateDisturbance | None = None,
                  wind: WindField | None = None,
                  model_path: str | Path | None = None,
-                 *, wind_at_elements: bool = False):
+                 *, wind_at_elements: bool = False, aircraft: AircraftConfig | None = None):
         cfg = scenario.plant.mujoco
-        ac = scenario.aircraft
+        ac = aircraft if aircraft is not None else resolved_aircraft(scenario)
+        self.aircraft = ac
         lim = scenario.plant.limits
         self.scenario = scenario
         self.control_period_s = float(scenario.control_period_s)
@@ -499,7 +494,7 @@ class MujocoPlant:
         self._bias = math.radians(fl.bias_deg)
         self.aero_backend = aero.resolve_backend(cfg.aero.backend)
 
-        path = _resolve_model_path(model_path if model_path is not None else cfg.model)
+        path = model_file(model_path if model_path is not None else cfg.model)
         self.model_path = path
         spec = mujoco.MjSpec.from_file(str(path))
         geom = self._configure(spec, scenario)
@@ -581,6 +576,8 @@ class MujocoPlant:
         self._snap_pose = np.zeros((len(_BODIES), 7))
         self._snap_angles = np.zeros(4)
         self._snap_aero = np.zeros((len(aero.PART_NAMES), 6))
+        self._snap_wind = np.zeros(3)
+        self._log_wind = np.zeros((1024, 3))
         self._log_pose = np.zeros((1024, len(_BODIES), 7))
         self._log_angles = np.zeros((1024, 4))
         self._log_aero = np.zeros((1024, len(aero.PART_NAMES), 6))
@@ -595,7 +592,7 @@ class MujocoPlant:
         opt = spec.option
         opt.timestep = cfg.timestep_s
         opt.integrator = _INTEGRATORS[cfg.integrator]
-        opt.gravity = np.array([0.0, 0.0, -sc.aircraft.gravity_mps2])
+        opt.gravity = np.array([0.0, 0.0, -self.aircraft.gravity_mps2])
         opt.density = 0.0  # MuJoCo's fluid model stays off: the rig computes the aerodynamics
         opt.viscosity = 0.0
         opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
@@ -609,14 +606,14 @@ class MujocoPlant:
             act.ctrlrange = np.array([-value, value])
             act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
 
-        # wing planform from the membrane geoms, checked against AircraftConfig (SPEC §2)
+        # wing planform from the membrane geoms, checked against AircraftConfig (docs/design.md §2)
         g = spec.geom("wing_left_membrane")
         chord = 2.0 * float(g.size[0])
         root = abs(float(g.pos[1])) - float(g.size[1])
         tip = abs(float(g.pos[1])) + float(g.size[1])
         x_le = float(g.pos[0]) + float(g.size[0])
         area = 2.0 * (tip - root) * chord
-        ac = sc.aircraft
+        ac = self.aircraft
         if abs(tip - ac.half_span_m) > _REL_TOL * ac.half_span_m or \
                 abs(area - ac.wing_area_m2) > _REL_TOL * ac.wing_area_m2:
             raise ValueError(f"{spec.modelname or 'model'}: wing half-span {tip:.6g} m and area "
@@ -632,7 +629,7 @@ class MujocoPlant:
                 y = side * (root + (j + 0.5) * (tip - root) / n)
                 body.add_site(name=f"{wing}_strip{j:02d}", pos=[x_le - 0.25 * chord, y, 0.0],
                               group=4, size=[0.004, 0.004, 0.004])
-        if self.hold:  # weld the wings at mid-stroke: one rigid body (SPEC §9 cross-check)
+        if self.hold:  # wings welded at mid-stroke: one rigid body (docs/design.md §9 cross-check)
             for name in _SERVO_JOINTS:
                 spec.delete(spec.actuator(f"{name}_servo"))
                 spec.delete(spec.joint(name))
@@ -660,7 +657,7 @@ class MujocoPlant:
                 or np.any(m.site_quat[site.id] != [1, 0, 0, 0]):
             raise ValueError("the 'com' site must sit at the fuselage frame's origin, unrotated")
         self._ids = np.array([self._body["fuselage"], site.id], dtype=np.int64)
-        # the measurement path: MJCF sensors at the com site (SPEC §9), looked up once
+        # the measurement path: MJCF sensors at the com site (docs/design.md §9), looked up once
         self._sensor_adr = {}
         for name, dim in _SENSORS.items():
             sid = m.sensor(name).id
@@ -816,26 +813,31 @@ class MujocoPlant:
         """Keep row k of the telemetry (called by the runner after each step).
 
         Row k holds the values at the start of the period that was just flown (t_k, as the
-        runner's other histories): body poses and wing angles, and the aerodynamic wrench of
-        that period's first physics step.
+        runner's other histories): body poses and wing angles, and the aerodynamic wrench and
+        the wind (at the com) of that period's first physics step.
         """
         if k >= self._log_pose.shape[0]:
             n = max(2 * self._log_pose.shape[0], k + 1)
             self._log_pose = np.resize(self._log_pose, (n,) + self._log_pose.shape[1:])
             self._log_angles = np.resize(self._log_angles, (n, 4))
             self._log_aero = np.resize(self._log_aero, (n,) + self._log_aero.shape[1:])
+            self._log_wind = np.resize(self._log_wind, (n, 3))
         self._log_pose[k] = self._snap_pose
         self._log_angles[k] = self._snap_angles
         self._log_aero[k] = self._snap_aero
+        self._log_wind[k] = self._snap_wind
 
     def history(self, n: int) -> dict[str, Any]:
         """The first n rows of the telemetry kept by :meth:`log_step`.
 
         body_poses: {body: (n, 7) [x y z qw qx qy qz] world}; wing_angles: {joint: (n,) rad};
-        aero_wrench_W: {part: (n, 6) force N, moment N m about the com site, world}.
+        aero_wrench_W: {part: (n, 6) force N, moment N m about the com site, world};
+        wind_W: (n, 3) m/s, the wind at the com, world (only when the plant has wind).
         """
         n = min(n, self._log_pose.shape[0])
-        return {
+        wind = ({"wind_W": self._log_wind[:n].copy()}
+                if self._wind_signal is not None or self._wind_fn is not None else {})
+        return {**wind,
             "body_poses": {name: self._log_pose[:n, i].copy()
                            for i, name in enumerate(self._body)},
             "wing_angles": {name: self._log_angles[:n, i].copy()
@@ -980,6 +982,7 @@ class MujocoPlant:
                     record[k] = parts
                 if k == 0:
                     self._snap_aero[:] = parts
+                    self._snap_wind[:] = wind_tab[0]
                 mj_step(m, d)
         finally:
             ib[_IB_WIND_EACH] = int(wind_each)

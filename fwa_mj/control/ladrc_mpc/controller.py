@@ -1,11 +1,11 @@
 """The article's controller: LADRC position loop over an MPC attitude loop (article Fig. 2).
 
 Per control period: the LESO is fed the virtual control the actuators actually delivered over
-the previous period (actuator feedback through the inverse force mapping; SPEC §4), the LADRC
-law gives the virtual acceleration U (article Eq. 17 with -z3/b0), the force mapping turns it
-into the body force F_B (SPEC §4: exact inverse by default, corrected Eq. 14 optionally), the
-attitude reference law (SPEC §5) gives the Euler references and the MPC (article §3.2) the body
-moment M_B.
+the previous period (actuator feedback through the inverse force mapping; docs/design.md §4), the
+LADRC law gives the virtual acceleration U (article Eq. 17 with -z3/b0), the force mapping turns it
+into the body force F_B (docs/design.md §4: exact inverse by default, corrected Eq. 14 optionally),
+the attitude reference law (docs/design.md §5) gives the Euler references and the MPC (article §3.2)
+the body moment M_B.
 """
 
 from __future__ import annotations
@@ -13,16 +13,17 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj.config import AttitudeRefConfig, LadrcConfig, MpcConfig
+from fwa_mj.config import AttitudeRefConfig
 from fwa_mj.control.attitude_ref import AttitudeReference
 from fwa_mj.control.base import Command, ControllerContext, Measurement, Reference
-from fwa_mj.control.ladrc import (
+from fwa_mj.control.ladrc_mpc.config import LadrcConfig, MpcConfig
+from fwa_mj.control.ladrc_mpc.ladrc import (
     LadrcPosition,
     force_exact,
     force_small_angle,
     virtual_from_force,
 )
-from fwa_mj.control.mpc import AttitudeMpc
+from fwa_mj.control.ladrc_mpc.mpc import AttitudeMpc
 from fwa_mj.rotations import euler_rates_matrix, euler_to_rotmat
 
 Array = NDArray[np.float64]
@@ -60,13 +61,13 @@ class LadrcMpc:
 
     def update(self, t: float, measurement: Measurement, reference: Reference) -> Command:
         # A missing attitude reading (NaN, sensor dropout): the force mapping keeps the last
-        # valid attitude; the MPC is handed the NaN and falls back on its plan (SPEC §6); the
-        # LESO runs open loop on a missing position.
+        # valid attitude; the MPC is handed the NaN and falls back on its plan (docs/design.md §6);
+        # the LESO runs open loop on a missing position.
         euler = measurement.euler
         if np.isfinite(euler).all():
             self._euler_ok = euler
         phi, theta, psi = (float(a) for a in self._euler_ok)
-        # What the actuators delivered last period, as a virtual acceleration (SPEC §4).
+        # What the actuators delivered last period, as a virtual acceleration (docs/design.md §4).
         U_applied = virtual_from_force(measurement.applied_F_B, self._R_prev, self.m, self.g)
         U = self.position.update(measurement.p_W, reference.p_W, U_applied)
         R = euler_to_rotmat(phi, theta, psi)
@@ -89,5 +90,7 @@ class LadrcMpc:
         if self.attitude.consecutive_failures >= self.max_failures:
             failed = (f"MPC failure streak: {self.attitude.consecutive_failures} consecutive "
                       f"QP failures (last status '{stats.status}')")
-        return Command(F_B=F_B, M_B=M_B, euler_ref=euler_ref, U_W=U,
-                       eso_z=self.position.z.copy(), mpc=stats, failed=failed)
+        telemetry = {"eso_z": self.position.z.copy(), "mpc_solve_s": stats.solve_s,
+                     "mpc_iterations": stats.iterations, "mpc_fallback": stats.fallback}
+        return Command(F_B=F_B, M_B=M_B, euler_ref=euler_ref, U_W=U, telemetry=telemetry,
+                       failed=failed)

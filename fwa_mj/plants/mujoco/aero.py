@@ -1,4 +1,4 @@
-"""Quasi-steady aerodynamics of the ornithopter (article Eqs. 4-7, SPEC §9).
+"""Quasi-steady aerodynamics of the ornithopter (article Eqs. 4-7, docs/design.md §9).
 
 The aircraft's aerodynamic surfaces are a list of *elements*, each attached to a MuJoCo site
 whose frame gives the element's axes (site x = chord, pointing to the leading edge; site z =
@@ -37,7 +37,7 @@ Coefficient sets for the wing strips (alpha in degrees where the source says so)
   purely normal to the plate, ``C_N = 2 sin(a)``: the post-stall flat plate of the quasi-steady
   flapping literature (Newtonian cross-flow; ``C_N(90 deg) = 2`` is Hoerner's value for a flat
   plate broadside to the flow). No leading-edge suction, no skin friction, no rotational or
-  added-mass force (SPEC §9 names this set the default).
+  added-mass force (docs/design.md §9 names this set the default).
 - ``dickinson1999``: Dickinson, Lehmann & Sane (1999), robotic *Drosophila* wing,
   ``C_L = 0.225 + 1.58 sin(2.13 a - 7.20)``, ``C_D = 1.92 - 1.55 cos(2.04 a - 9.82)``, a in deg,
   fitted for a in [0, 90] deg. Extended to the full circle by the plate's symmetries: with
@@ -57,19 +57,19 @@ Fuselage drag (article Eq. 5): the article projects body-axis coefficients ``c_x
 relative wind through the angles of attack and sideslip. Written per body axis that is the
 cross-flow model ``F_i = 0.5 rho |u| (C_D S)_i u_i`` (site axes, i = x, y, z), which reproduces
 Eq. 5's ``cos(alpha) cos(beta)``-type projections. The article gives no values; the drag areas
-``(C_D S)_i`` live in the plant (``mujoco_plant.FUSELAGE_DRAG_AREA_M2``, with their derivation).
+``(C_D S)_i`` live in the plant (``plant.FUSELAGE_DRAG_AREA_M2``, with their derivation).
 The fuselage damping torque ``M_b`` of article Eq. 7 is the moment of this force about the centre
 of mass; the fuselage's rotary damping is left out (a 0.4 m x 0.05 m body turning at 1 rad/s
 produces ~3e-5 N m, negligible next to the wings' and tail's).
 
 Every element's force is applied to its body through ``xfrc_applied`` (world frame, at the body's
-centre of mass ``xipos``): force ``F`` and torque ``(p - xipos) x F`` (SPEC §9). The per-part totals
-(wings, fuselage, tail) are also returned with their moment about a reference point (the
-aircraft's centre of mass), article Eq. 7's ``M_w``, ``M_b``, ``M_t``.
+centre of mass ``xipos``): force ``F`` and torque ``(p - xipos) x F`` (docs/design.md §9). The
+per-part totals (wings, fuselage, tail) are also returned with their moment about a reference point
+(the aircraft's centre of mass), article Eq. 7's ``M_w``, ``M_b``, ``M_t``.
 
 Two implementations with the same arguments: :func:`wrench_numpy` (vectorised) and
-:func:`wrench_numba` (a compiled loop, the per-physics-step path; SPEC §11). ``numba`` is optional
-(:mod:`fwa_mj._jit`): without it :func:`resolve_backend` falls back to numpy for 'auto' and
+:func:`wrench_numba` (a compiled loop, the per-physics-step path; docs/design.md §11). ``numba`` is
+optional (:mod:`fwa_mj._jit`): without it :func:`resolve_backend` falls back to numpy for 'auto' and
 refuses 'numba'.
 """
 
@@ -323,7 +323,7 @@ def _wrench_loop(site_xpos: Array, site_xmat: Array, xipos: Array, cvel: Array,
         elem_out[e, 0] = Fx
         elem_out[e, 1] = Fy
         elem_out[e, 2] = Fz
-        # force at the body's centre of mass plus the moment of its offset (SPEC §9)
+        # force at the body's centre of mass plus the moment of its offset (docs/design.md §9)
         rx, ry, rz = px - xipos[b, 0], py - xipos[b, 1], pz - xipos[b, 2]
         xfrc_out[b, 0] += Fx
         xfrc_out[b, 1] += Fy

@@ -13,11 +13,11 @@ beat, as the zero-order-hold mean of the per-physics-step forces MuJoCo actually
 What the actuators must then supply to hold the aircraft still (body axes) is
 ``F_act = m g R_WB^T e_z - F_aero`` and ``M_act = -M_aero``, compared with the limits.
 
-Physics to expect (SPEC §9): the stroke plane is vertical (flapping about the body x axis), so in
-hover a strip moves up and down, its lift is horizontal (thrust, from the feathered upstroke) and
-the only vertical force is the drag asymmetry between the flat downstroke and the feathered
-upstroke. Forward speed tilts the relative wind and with it the lift upward. The report shows the
-numbers whatever they are; nothing here is tuned to make them look good.
+Physics to expect (docs/design.md §9): the stroke plane is vertical (flapping about the body x
+axis), so in hover a strip moves up and down, its lift is horizontal (thrust, from the feathered
+upstroke) and the only vertical force is the drag asymmetry between the flat downstroke and the
+feathered upstroke. Forward speed tilts the relative wind and with it the lift upward. The report
+shows the numbers whatever they are; nothing here is tuned to make them look good.
 """
 
 from __future__ import annotations
@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj.aero import PART_NAMES
-from fwa_mj.config import Scenario
+from fwa_mj.config import Scenario, resolved_aircraft
 from fwa_mj.plants.base import PlantState
-from fwa_mj.plants.mujoco_plant import MujocoPlant
+from fwa_mj.plants.mujoco.aero import PART_NAMES
+from fwa_mj.plants.mujoco.plant import MujocoPlant
 from fwa_mj.references import make_reference
 from fwa_mj.rotations import euler_to_quat, quat_to_rotmat
 
@@ -67,7 +67,8 @@ class TrimCase:
 
 @dataclass(frozen=True)
 class TrimReport:
-    """Cycle-averaged aerodynamics of the held aircraft and the actuator margin (SPEC §9)."""
+    """Cycle-averaged aerodynamics of the held aircraft and the actuator margin
+    (docs/design.md §9)."""
 
     scenario: str
     coefficients: str
@@ -168,7 +169,7 @@ def trim_report(scenario: Scenario, speed_mps: float | None = None,
     q = euler_to_quat(float(e[0]), float(e[1]), float(e[2]))
     R = quat_to_rotmat(q)
     heading = np.array([math.cos(e[2]), math.sin(e[2]), 0.0])
-    ac = scenario.aircraft
+    ac = resolved_aircraft(scenario)  # what the plant flies (plant.mass_scale included)
     weight = ac.mass_kg * ac.gravity_mps2
     F_lim = np.asarray(scenario.plant.limits.force_N, dtype=float)
     M_lim = np.asarray(scenario.plant.limits.moment_Nm, dtype=float)
@@ -179,7 +180,7 @@ def trim_report(scenario: Scenario, speed_mps: float | None = None,
         speeds.append((f"level {v_ref:.2f} m/s", v_ref))
     else:
         notes.append("the reference has no horizontal speed: no level-flight case (pass "
-                     "speed_mps)")
+                     "--speed, or speed_mps in Python)")
     speeds += [(f"level {v:.2f} m/s", float(v)) for v in sweep_mps]
 
     dt = plant.timestep_s

@@ -1,4 +1,4 @@
-"""Cascaded PID baseline (SPEC §7), tuned to be a fair opponent for LADRC-MPC.
+"""Cascaded PID baseline (docs/design.md §7), tuned to be a fair opponent for LADRC-MPC.
 
 Tuning rationale
 ----------------
@@ -25,9 +25,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj.config import AttitudeRefConfig, PidConfig
+from fwa_mj.config import AttitudeRefConfig
 from fwa_mj.control.attitude_ref import AttitudeReference
 from fwa_mj.control.base import Command, ControllerContext, Measurement, Reference
+from fwa_mj.control.pid.config import PidConfig
 from fwa_mj.rotations import euler_rates_matrix, euler_to_rotmat
 
 Array = NDArray[np.float64]

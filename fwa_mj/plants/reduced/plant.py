@@ -1,4 +1,4 @@
-"""The article's reduced 6-DOF rigid-body plant (SPEC §3; article Eqs. 1-3, 9-11).
+"""The article's reduced 6-DOF rigid-body plant (docs/design.md §3; article Eqs. 1-3, 9-11).
 
     m p_W'' = R_WB F_B - m g e_z + m o1          (o1 in W, or in B when configured)
     I omega_B' = M_B - omega_B x (I omega_B) + I o2
@@ -13,13 +13,14 @@ article's Euler kinematics (Eq. 8) are singular at pitch ±90°, which a tumblin
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj._jit import jit
 from fwa_mj.config import AircraftConfig, LimitsConfig
-from fwa_mj.plants.base import PlantState
+from fwa_mj.plants.base import PlantBase, PlantState, stroke_angle
 
 Array = NDArray[np.float64]
 
@@ -105,17 +106,20 @@ def rk4_substeps(x: Array, F_B: Array, M_B: Array, o1: Array, o2: Array, o1_body
             x[c] /= nq
 
 
-class ReducedPlant:
+class ReducedPlant(PlantBase):
     """The article's rigid-body model as a :class:`~fwa_mj.plants.base.Plant`.
 
     Actuator limits clip the commanded wrench per body axis (so saturation shows here too);
     an optional first-order lag (LimitsConfig.lag_s) filters it, discretised exactly per
     sub-step. disturbance(t_array) gives o1 (frame per `o1_body`) and o2 (body frame).
+    drawn_stroke: keyword arguments of :func:`fwa_mj.plants.base.stroke_angle`; this plant has
+    no wings, but its history then carries the stroke angle the wing schedule gives at each
+    period, so a recording can draw them flapping (None: no such history).
     """
 
     def __init__(self, aircraft: AircraftConfig, limits: LimitsConfig, control_period_s: float,
                  substeps: int = 10, disturbance: DisturbanceFn | None = None,
-                 o1_body: bool = False):
+                 o1_body: bool = False, *, drawn_stroke: dict[str, Any] | None = None):
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
         if not control_period_s > 0:
@@ -142,6 +146,7 @@ class ReducedPlant:
         self._M_act = np.zeros(3)
         self._F_avg = np.zeros(3)
         self._M_avg = np.zeros(3)
+        self._drawn_stroke = drawn_stroke
 
     def reset(self, state: PlantState) -> None:
         self._x[0:3] = state.p_W
@@ -208,3 +213,10 @@ class ReducedPlant:
         if not np.all(np.isfinite(self._x)):
             return "non-finite state"
         return None
+
+    def history(self, n: int) -> dict[str, Any]:
+        """stroke_angle_rad (n,): the wing schedule at t_k, for drawing (see drawn_stroke)."""
+        if self._drawn_stroke is None:
+            return {}
+        t = np.arange(n, dtype=np.float64) * self.control_period_s
+        return {"stroke_angle_rad": stroke_angle(t, **self._drawn_stroke)}

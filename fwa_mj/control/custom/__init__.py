@@ -1,0 +1,126 @@
+"""A user's own controller as a component (``controller.kind: custom``).
+
+``controller.entry`` names the class, as ``package.module:Class`` (an importable module) or
+``path/to/file.py:Class`` (a file, relative to the scenario's folder); ``controller.params`` is
+passed to it as given. The class is built as ``Class(params, context)`` and must implement the
+controller protocol (:class:`fwa_mj.control.base.Controller`). A scenario that names code makes
+the rig import and run it: scenario files from others are like scripts.
+
+A controller that is meant to stay can instead register a component of its own
+(:func:`fwa_mj.registry.register_controller`, or the ``fwa_mj.controllers`` entry point of an
+installed package) and be flown by name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.util
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from fwa_mj.control.ladrc_mpc.metrics import eso_metrics
+from fwa_mj.registry import ControllerComponent, register_controller
+from fwa_mj.schema import Issue, mapping, text
+
+if TYPE_CHECKING:
+    from fwa_mj.config import Scenario
+    from fwa_mj.control.base import Controller, ControllerContext
+
+__all__ = ["CustomSettings", "load_custom_controller", "build"]
+
+
+@dataclass(frozen=True)
+class CustomSettings:
+    """The keys a custom controller owns under ``controller:``."""
+
+    entry: str | None = text(None, "custom controller 'package.module:Class' or "
+                             "'file.py:Class'", nullable=True)
+    params: dict[str, object] = mapping("custom controller parameters, passed as given")
+
+
+def load_custom_controller(entry: str, params: dict[str, Any],
+                           ctx: ControllerContext) -> Controller:
+    """Import 'package.module:Class' (or 'file.py:Class') and build it as Class(params, ctx).
+
+    Raises ValueError, naming the entry, for anything that stops it being built."""
+    from fwa_mj.control.base import Controller
+
+    if ":" not in entry:
+        raise ValueError(f"controller.entry: expected 'package.module:Class', got {entry!r}")
+    mod_name, _, attr = entry.rpartition(":")
+    if mod_name.endswith(".py"):
+        module = _import_file(Path(mod_name))
+    else:
+        try:
+            module = importlib.import_module(mod_name)
+        except ImportError as exc:
+            raise ValueError(f"controller.entry: cannot import module {mod_name!r}: "
+                             f"{exc}") from exc
+    cls = getattr(module, attr, None)
+    if cls is None:
+        raise ValueError(f"controller.entry: module {mod_name!r} has no {attr!r}")
+    try:
+        ctrl = cls(params, ctx)
+    except Exception as exc:  # the user's constructor refused its params: bad input
+        raise ValueError(f"controller.entry: {entry} could not be built with params "
+                         f"{params}: {type(exc).__name__}: {exc}") from exc
+    if not isinstance(ctrl, Controller):
+        raise ValueError(f"controller.entry: {entry} does not implement the controller "
+                         f"protocol (reset(measurement), update(t, measurement, reference))")
+    return ctrl
+
+
+def _import_file(path: Path) -> Any:
+    """Import a controller from a .py file (the scenario loader made the path absolute)."""
+    if not path.is_file():
+        raise ValueError(f"controller.entry: no such file {str(path)!r}")
+    name = f"fwa_mj_user_{abs(hash(str(path.resolve())))}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise ValueError(f"controller.entry: cannot import {str(path)!r}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:  # the user's file failed to import: say so, with its error
+        del sys.modules[name]
+        raise ValueError(f"controller.entry: importing {str(path)!r} failed: "
+                         f"{type(exc).__name__}: {exc}") from exc
+    return module
+
+
+def build(sc: Scenario, ctx: ControllerContext) -> Controller:
+    c = sc.controller
+    return load_custom_controller(str(c.entry), dict(c.params), ctx)
+
+
+def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
+    if not sc.controller.entry:
+        return [Issue("controller.entry",
+                      "expected 'package.module:Class' for kind custom, got nothing")]
+    return []
+
+
+def resolve(sc: Scenario, scenario_dir: Path | None) -> Scenario:
+    """'file.py:Class' relative to the scenario: made absolute, so the resolved scenario (and
+    its manifest) fly from anywhere."""
+    entry = sc.controller.entry
+    if not entry or ":" not in entry:
+        return sc
+    file, _, cls = entry.rpartition(":")
+    if not file.endswith(".py") or Path(file).is_absolute():
+        return sc
+    base = scenario_dir if scenario_dir is not None else Path.cwd()
+    resolved = f"{(base / file).resolve()}:{cls}"
+    return dataclasses.replace(sc, controller=sc.controller.with_settings("custom",
+                                                                          entry=resolved))
+
+
+register_controller(ControllerComponent(
+    name="custom", doc="your own controller class, named by controller.entry",
+    settings=CustomSettings, build=build, checks=checks, resolve=resolve,
+    metrics=lambda res, win: {"eso": eso_metrics(res, win)},
+    code=lambda sc: sc.controller.entry))

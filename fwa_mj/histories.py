@@ -1,0 +1,61 @@
+"""Time histories of a run: the buffers the runner fills and what is derived after the flight.
+
+:class:`TelemetryLog` keeps the controller's telemetry channels, the declared ones allocated up
+front and any other numeric one the first time it appears. :func:`true_disturbance` is the total
+disturbance an extended state observer should see, from the plant's truth.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fwa_mj.registry import Telemetry
+from fwa_mj.rotations import quat_to_rotmat
+
+Array = NDArray[np.float64]
+
+__all__ = ["TelemetryLog", "true_disturbance"]
+
+
+class TelemetryLog:
+    """One array of n rows per telemetry channel."""
+
+    def __init__(self, declared: Sequence[Telemetry], n: int):
+        self.n = n
+        self.arrays: dict[str, NDArray[Any]] = {c.name: c.allocate(n) for c in declared}
+
+    def put(self, k: int, values: Mapping[str, Any]) -> None:
+        """Row k of every channel in `values`. Raises TypeError/ValueError for a value that is
+        not numeric or does not fit its channel's shape (the runner ends the run as invalid)."""
+        arrays = self.arrays
+        for name, v in values.items():
+            arr = arrays.get(name)
+            if arr is None:
+                first = np.asarray(v)
+                if first.dtype.kind not in "biuf":
+                    raise TypeError(f"telemetry {name!r}: expected numbers, got "
+                                    f"{type(v).__name__}")
+                arr = np.full((self.n, *first.shape), np.nan)
+                arrays[name] = arr
+            arr[k] = v
+
+    def trimmed(self, n: int) -> dict[str, NDArray[Any]]:
+        return {name: a[:n] for name, a in self.arrays.items()}
+
+
+def true_disturbance(q_WB: Array, v_W: Array, v_next: Array, F_applied: Array, *, mass_kg: float,
+                     gravity_mps2: float, b0: float, ts: float) -> Array:
+    """(n, 3) total disturbance per channel over each period, m/s^2 (docs/design.md §4):
+    f = a_W - b0 U_applied, with a_W the period-mean acceleration (v_{k+1} - v_k) / ts and
+    U_applied the virtual control the delivered force gives through the attitude held at the
+    period's start, U = R_WB F_B / m - g e_z."""
+    n = q_WB.shape[0]
+    R = np.array([quat_to_rotmat(q) for q in q_WB]) if n else np.zeros((0, 3, 3))
+    U_app = np.einsum("nij,nj->ni", R, F_applied) / mass_kg - np.array([0.0, 0.0, gravity_mps2])
+    a_mean = (v_next - v_W) / ts
+    out: Array = a_mean - b0 * U_app
+    return out

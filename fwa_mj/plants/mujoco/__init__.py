@@ -1,0 +1,111 @@
+"""The MuJoCo ornithopter plant as a component (``plant.kind: mujoco``): an MJCF aircraft whose
+wings flap on hinges, with the article's aerodynamics written to ``xfrc_applied`` every
+physics step (docs/design.md §9).
+
+This module registers the component and holds its load-time checks; the plant itself
+(:mod:`fwa_mj.plants.mujoco.plant`) is imported only when a plant is built, so reading a
+scenario never pays MuJoCo's or numba's start-up.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from fwa_mj.paths import data_root
+from fwa_mj.plants.mujoco.config import (
+    DEFAULT_MODEL,
+    AeroConfig,
+    FlappingConfig,
+    MujocoPlantConfig,
+    MujocoSettings,
+    WindConfig,
+)
+from fwa_mj.plants.mujoco.files import model_file
+from fwa_mj.registry import PlantBuild, PlantComponent, register_plant
+from fwa_mj.schema import Issue
+
+if TYPE_CHECKING:
+    from fwa_mj.config import Scenario
+    from fwa_mj.plants.mujoco.plant import MujocoPlant
+
+__all__ = ["AeroConfig", "FlappingConfig", "MujocoPlantConfig", "MujocoSettings", "WindConfig",
+           "DEFAULT_MODEL", "model_file", "build", "checks", "resolve"]
+
+_KEY = "plant.mujoco.model"
+
+
+def build(b: PlantBuild) -> MujocoPlant:
+    """The MuJoCo plant of a scenario, fitted to the resolved (mismatched) aircraft."""
+    from fwa_mj.plants.mujoco.plant import MujocoPlant
+
+    return MujocoPlant(b.scenario, disturbance=b.disturbance, wind=None, aircraft=b.aircraft)
+
+
+def resolve(sc: Scenario, scenario_dir: Path | None) -> Scenario:
+    """Make a model path that is relative to the scenario's folder (or the working directory)
+    absolute, so the resolved scenario flies the same file from anywhere; a shipped model
+    keeps its short name."""
+    written = Path(sc.plant.mujoco.model)
+    path = model_file(written, scenario_dir)
+    if written.is_absolute() or path == data_root() / written or not path.exists():
+        return sc
+    mj = dataclasses.replace(sc.plant.mujoco, model=str(path.resolve()))
+    return dataclasses.replace(sc, plant=sc.plant.with_settings("mujoco", mujoco=mj))
+
+
+def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
+    """The physics step divides the control period; the model exists and MuJoCo loads it."""
+    issues: list[Issue] = []
+    cfg = sc.plant.mujoco
+    ts, dt = sc.control_period_s, cfg.timestep_s
+    ratio = ts / dt
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        issues.append(Issue("plant.mujoco.timestep_s", (
+            f"expected a timestep that divides control_period_s = {ts:g} s a whole number of "
+            f"times, got {dt:g} s (ratio {ratio:.6g})")))
+    path = model_file(cfg.model, scenario_dir)
+    if not path.is_file():
+        issues.append(Issue(_KEY, f"expected an MJCF file, got {str(path)!r} which does not "
+                                  f"exist"))
+    else:
+        issues.extend(_check_model(path))
+    return issues
+
+
+def _check_model(path: Path) -> list[Issue]:
+    """Compile the MJCF once at load, so a broken model is bad input, not a crash mid-run."""
+    import mujoco
+
+    try:
+        model = mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        first = " ".join(str(exc).split())[:300]
+        return [Issue(_KEY, f"expected a valid MJCF model, got {str(path)!r}, which MuJoCo "
+                            f"cannot load: {first}")]
+    if not model.opt.timestep > 0:
+        return [Issue(_KEY, f"expected a model whose <option timestep> is > 0, got "
+                            f"{model.opt.timestep:g} in {str(path)!r} (the rig steps it at "
+                            f"plant.mujoco.timestep_s, but a model file this wrong is refused)")]
+    return []
+
+
+def _input_files(sc: Scenario) -> list[Path]:
+    return [model_file(sc.plant.mujoco.model)]
+
+
+def _metrics(res: Any, window: Any) -> dict[str, Any]:
+    from fwa_mj.plants.mujoco.metrics import wingbeat
+
+    return {"wingbeat": wingbeat(res, window)}
+
+
+def _warm_up() -> None:
+    import fwa_mj.plants.mujoco.plant  # noqa: F401  (MuJoCo, numba kernels from the cache)
+
+
+register_plant(PlantComponent(
+    name="mujoco", doc="the MJCF ornithopter: flapping wings, blade-element aerodynamics",
+    settings=MujocoSettings, build=build, checks=checks, resolve=resolve,
+    input_files=_input_files, metrics=_metrics, warm_up=_warm_up))

@@ -1,0 +1,239 @@
+"""The component registry: every plant and controller the rig can fly, by name.
+
+A component is one folder and one registration (docs/design.md, "Components"): it declares its
+settings (a frozen dataclass read by the scenario schema, whose fields become keys of the
+``plant:`` or ``controller:`` section), its factory, its load-time checks, the telemetry it
+records and the metrics it adds. The core (runner, CLI, compare, sweep, manifest, metrics,
+recording) asks this module; it never tests a ``kind`` string.
+
+Built-in components register themselves when their package is imported; this module imports
+them on first use (:func:`plants`, :func:`controllers`), so importing the registry is cheap and
+free of cycles. Installed packages can add components through the entry-point groups
+``fwa_mj.plants`` and ``fwa_mj.controllers`` (each entry point names a zero-argument callable
+that registers, or a module whose import registers). A test or a script registers its own with
+:func:`register_plant` / :func:`register_controller`::
+
+    register_plant(PlantComponent(name="point_mass", doc="...", settings=PointMassSettings,
+                                  build=lambda b: PointMass(b)))
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.metadata
+import threading
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:  # the registry is imported by config.py: no runtime import of the core here
+    from fwa_mj.config import AircraftConfig, Scenario
+    from fwa_mj.control.base import Controller, ControllerContext
+    from fwa_mj.plants.base import Plant
+    from fwa_mj.schema import Issue
+    from fwa_mj.sim import RunResult
+
+__all__ = ["Telemetry", "PlantBuild", "PlantComponent", "ControllerComponent", "Registry",
+           "PLANTS", "CONTROLLERS", "register_plant", "register_controller", "plant_component",
+           "controller_component", "plants", "controllers"]
+
+Window = NDArray[np.bool_]
+#: metrics(result, window) -> entries merged into metrics.json (window: rows after
+#: evaluation_start_s)
+MetricsHook = Callable[["RunResult", Window], Mapping[str, Any]]
+#: checks(scenario, scenario_dir) -> problems found at load time (bad input, never a crash)
+ChecksHook = Callable[["Scenario", "Path | None"], "list[Issue]"]
+#: resolve(scenario, scenario_dir) -> the scenario with relative paths made absolute etc.
+ResolveHook = Callable[["Scenario", "Path | None"], "Scenario"]
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """One declared telemetry channel: a value per control period, recorded by the runner.
+
+    shape: of one period's value, () for a scalar; dtype: 'float' (filled with NaN where a
+    period has none), 'int' (0) or 'bool' (False).
+    """
+
+    name: str
+    shape: tuple[int, ...] = ()
+    dtype: str = "float"
+    unit: str = ""
+    doc: str = ""
+
+    def allocate(self, n: int) -> NDArray[Any]:
+        fill: Any = {"float": np.nan, "int": 0, "bool": False}[self.dtype]
+        dt: Any = {"float": np.float64, "int": np.int64, "bool": np.bool_}[self.dtype]
+        return np.full((n, *self.shape), fill, dtype=dt)
+
+
+@dataclass(frozen=True)
+class PlantBuild:
+    """What a plant factory gets.
+
+    scenario: the resolved scenario. aircraft: the aircraft the plant must fly, i.e. the
+    nominal one scaled by plant.mass_scale and plant.inertia_scale (model mismatch: the
+    controller keeps the nominal). disturbance: the article's o1/o2 as a
+    :class:`fwa_mj.disturbances.Disturbance` (None when zero).
+    """
+
+    scenario: Scenario
+    aircraft: AircraftConfig
+    disturbance: Any = None
+
+
+@dataclass(frozen=True)
+class PlantComponent:
+    """A plant: its settings (fields inlined into ``plant:``), factory and hooks."""
+
+    name: str
+    doc: str
+    settings: type
+    build: Callable[[PlantBuild], Plant]
+    checks: ChecksHook | None = None
+    resolve: ResolveHook | None = None
+    #: the files a run of this plant reads (hashed into the manifest)
+    input_files: Callable[[Scenario], list[Path]] | None = None
+    metrics: MetricsHook | None = None
+    #: a module whose import pays the plant's one-off start-up costs (sweep workers warm up)
+    warm_up: Callable[[], None] | None = None
+
+
+@dataclass(frozen=True)
+class ControllerComponent:
+    """A controller: its settings (fields inlined into ``controller:``), factory and hooks."""
+
+    name: str
+    doc: str
+    settings: type
+    build: Callable[[Scenario, ControllerContext], Controller]
+    telemetry: tuple[Telemetry, ...] = ()
+    checks: ChecksHook | None = None
+    resolve: ResolveHook | None = None
+    metrics: MetricsHook | None = None
+    #: b0 of the position channels y'' = f + b0 U: the runner's true total disturbance
+    #: f = a - b0 U_applied is what an extended state observer with this gain should see
+    input_gain: Callable[[Scenario], float] = field(default=lambda sc: 1.0)
+    #: the Python code a scenario makes this component import, for the user to see (None: none)
+    code: Callable[[Scenario], str | None] | None = None
+    warm_up: Callable[[], None] | None = None
+
+
+C = TypeVar("C", PlantComponent, ControllerComponent)
+
+
+class Registry(Generic[C]):
+    """Components of one slot ('plant' or 'controller'), in registration order."""
+
+    def __init__(self, slot: str, builtins: tuple[str, ...], group: str):
+        self.slot = slot
+        self._builtins = builtins
+        self._group = group
+        self._items: dict[str, C] = {}
+        self._loaded = False
+        self._lock = threading.RLock()
+
+    def _load(self) -> None:
+        if self._loaded:
+            return
+        with self._lock:
+            if self._loaded:
+                return
+            self._loaded = True  # set first: a built-in's import registers through add()
+            for module in self._builtins:
+                importlib.import_module(module)
+            for ep in importlib.metadata.entry_points(group=self._group):
+                target = ep.load()
+                if callable(target):
+                    target()
+
+    def add(self, component: C, *, replace: bool = False) -> C:
+        """Register `component`; a second component of the same name is refused unless
+        `replace` (tests re-register freely with replace=True)."""
+        name = component.name
+        if not name.isidentifier():
+            raise ValueError(f"{self.slot} component name {name!r}: expected an identifier "
+                             f"(letters, digits, underscores)")
+        if not dataclasses.is_dataclass(component.settings):
+            raise TypeError(f"{self.slot} {name!r}: settings must be a dataclass")
+        with self._lock:
+            self._load()
+            if name in self._items and not replace:
+                raise ValueError(f"a {self.slot} named {name!r} is registered already")
+            mine = {f.name for f in dataclasses.fields(component.settings)}
+            for other in self._items.values():
+                if other.name == name:
+                    continue
+                clash = mine & {f.name for f in dataclasses.fields(other.settings)}
+                if clash:
+                    raise ValueError(f"{self.slot} {name!r}: settings keys {sorted(clash)} are "
+                                     f"taken by the {self.slot} {other.name!r}")
+            self._items[name] = component
+        return component
+
+    def remove(self, name: str) -> None:
+        with self._lock:
+            self._items.pop(name, None)
+
+    def get(self, name: str) -> C:
+        self._load()
+        try:
+            return self._items[name]
+        except KeyError:
+            raise KeyError(f"no {self.slot} named {name!r}; registered: "
+                           f"{', '.join(self.names())}") from None
+
+    def names(self) -> tuple[str, ...]:
+        self._load()
+        return tuple(self._items)
+
+    def __iter__(self) -> Iterator[C]:
+        self._load()
+        return iter(list(self._items.values()))
+
+    def __contains__(self, name: object) -> bool:
+        self._load()
+        return name in self._items
+
+
+PLANTS: Registry[PlantComponent] = Registry(
+    "plant", ("fwa_mj.plants.reduced", "fwa_mj.plants.mujoco"), "fwa_mj.plants")
+CONTROLLERS: Registry[ControllerComponent] = Registry(
+    "controller", ("fwa_mj.control.ladrc_mpc", "fwa_mj.control.pid", "fwa_mj.control.custom"),
+    "fwa_mj.controllers")
+
+
+def register_plant(component: PlantComponent, *, replace: bool = False) -> PlantComponent:
+    """Make `component` flyable as ``plant.kind: <component.name>``."""
+    return PLANTS.add(component, replace=replace)
+
+
+def register_controller(component: ControllerComponent, *,
+                        replace: bool = False) -> ControllerComponent:
+    """Make `component` flyable as ``controller.kind: <component.name>``."""
+    return CONTROLLERS.add(component, replace=replace)
+
+
+def plant_component(sc: Scenario) -> PlantComponent:
+    """The component of the scenario's plant."""
+    return PLANTS.get(sc.plant.kind)
+
+
+def controller_component(sc: Scenario) -> ControllerComponent:
+    """The component of the scenario's controller."""
+    return CONTROLLERS.get(sc.controller.kind)
+
+
+def plants() -> tuple[str, ...]:
+    """Names of the registered plants."""
+    return PLANTS.names()
+
+
+def controllers() -> tuple[str, ...]:
+    """Names of the registered controllers."""
+    return CONTROLLERS.names()
