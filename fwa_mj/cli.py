@@ -70,47 +70,42 @@ class _Progress:
             sys.stderr.flush()
 
 
-def _fmt(x: Any, unit: str = "", digits: int = 4) -> str:
-    if x is None:
-        return "-"
-    if isinstance(x, float):
-        return f"{x:.{digits}g}{unit}"
-    return f"{x}{unit}"
-
-
 def summary_table(m: dict[str, Any]) -> str:
-    """A short human summary of a metrics dict."""
+    """A short human summary of a metrics dict (its numbers as :mod:`fwa_mj.columns` writes
+    them wherever they appear)."""
+    from fwa_mj.columns import METRICS
+    from fwa_mj.columns import format_value as _fmt
+
+    def col(name: str, unit: bool = True) -> str:
+        return METRICS[name].text(m, unit=unit)
+
     rows = [
         ("status", m["status"] + (f" ({m['reason']})" if m.get("reason") else "")),
-        ("simulated", f"{_fmt(m['t_end_s'], ' s')} of {_fmt(m['duration_s'], ' s')}"),
+        ("simulated", f"{col('t_end_s')} of {_fmt(m['duration_s'], ' s')}"),
     ]
-    pr = m["position_rmse_m"]
     rows.append((f"position RMSE (t >= {m['evaluation_start_s']:g} s)",
-                 f"{_fmt(pr['norm'], ' m')}  [x {_fmt(pr['x'])}, y {_fmt(pr['y'])}, "
-                 f"z {_fmt(pr['z'])}]"))
-    rows.append(("position max error", _fmt(m["position_max_error_m"]["norm"], " m")))
-    ar = m["attitude_rmse_rad"]
-    rows.append(("attitude RMSE (rad)", f"roll {_fmt(ar['roll'])}, pitch {_fmt(ar['pitch'])}, "
-                                        f"yaw {_fmt(ar['yaw'])}"))
+                 f"{col('position_rmse_norm_m')}  [x {col('position_rmse_x_m', False)}, "
+                 f"y {col('position_rmse_y_m', False)}, z {col('position_rmse_z_m', False)}]"))
+    rows.append(("position max error", col("position_max_error_m")))
+    rows.append(("attitude RMSE (rad)", f"roll {col('attitude_rmse_roll_rad', False)}, pitch "
+                                        f"{col('attitude_rmse_pitch_rad', False)}, yaw "
+                                        f"{col('attitude_rmse_yaw_rad', False)}"))
     if m.get("step"):
         st = m["step"]
         rows.append(("step (" + st["axis"] + ")", f"overshoot {_fmt(st['overshoot_pct'], ' %')}, "
                      f"rise {_fmt(st['rise_time_s'], ' s')}, settling "
                      f"{_fmt(st['settling_time_s'], ' s')}"))
-    c = m["control"]
-    sat = c["saturation_fraction"]
-    rows.append(("control", f"force RMS {_fmt(c['force_rms_N'], ' N')}, torque RMS "
-                            f"{_fmt(c['torque_rms_Nm'], ' N m')}, saturated "
-                            f"{_fmt(None if sat is None else 100 * sat, ' %', 3)} of periods"))
+    rows.append(("control", f"force RMS {col('force_rms_N')}, torque RMS "
+                            f"{col('torque_rms_Nm')}, saturated "
+                            f"{col('saturation_fraction')} of periods"))
     if m.get("eso"):
         e = m["eso"]["z3_rmse_mps2"]
         rows.append(("LESO z3 error RMS (m/s^2)", f"x {_fmt(e['x'])}, y {_fmt(e['y'])}, "
                                                   f"z {_fmt(e['z'])}"))
     if m.get("mpc"):
-        mp = m["mpc"]
-        rows.append(("MPC", f"{mp['solves']} solves, median {_fmt(mp['median_solve_us'], ' us', 3)}"
-                            f", p99 {_fmt(mp['p99_solve_us'], ' us', 3)}, fallbacks "
-                            f"{mp['fallbacks']}"))
+        rows.append(("MPC", f"{m['mpc']['solves']} solves, median "
+                            f"{col('mpc_median_solve_us')}, p99 {col('mpc_p99_solve_us')}, "
+                            f"fallbacks {col('mpc_fallbacks')}"))
     if m.get("expectation"):
         ex = m["expectation"]
         rows.append(("expectation", "met" if ex["met"] else "NOT met: " + "; ".join(ex["misses"])))

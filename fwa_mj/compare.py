@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
+from fwa_mj.columns import METRICS, Column
 from fwa_mj.config import Scenario
 from fwa_mj.jobs import fly_and_write, run_files
 from fwa_mj.outputs import (
@@ -40,21 +41,13 @@ COMPARE_VERSION = 1
 CONTROLLERS = ("ladrc_mpc", "pid")
 PLANTS = ("reduced", "mujoco")
 
-#: (table key, Markdown header, path into the metrics dict, Markdown scale factor)
-COLUMNS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
-    ("position_rmse_x_m", "RMSE x (m)", ("position_rmse_m", "x"), 1.0),
-    ("position_rmse_y_m", "RMSE y (m)", ("position_rmse_m", "y"), 1.0),
-    ("position_rmse_z_m", "RMSE z (m)", ("position_rmse_m", "z"), 1.0),
-    ("position_rmse_norm_m", "RMSE norm (m)", ("position_rmse_m", "norm"), 1.0),
-    ("position_max_error_m", "max error (m)", ("position_max_error_m", "norm"), 1.0),
-    ("attitude_rmse_roll_rad", "roll RMSE (rad)", ("attitude_rmse_rad", "roll"), 1.0),
-    ("attitude_rmse_pitch_rad", "pitch RMSE (rad)", ("attitude_rmse_rad", "pitch"), 1.0),
-    ("attitude_rmse_yaw_rad", "yaw RMSE (rad)", ("attitude_rmse_rad", "yaw"), 1.0),
-    ("force_rms_N", "force RMS (N)", ("control", "force_rms_N"), 1.0),
-    ("torque_rms_Nm", "torque RMS (N m)", ("control", "torque_rms_Nm"), 1.0),
-    ("saturation_fraction", "saturated (%)", ("control", "saturation_fraction"), 100.0),
-    ("mpc_median_solve_us", "MPC median (us)", ("mpc", "median_solve_us"), 1.0),
-)
+#: The table's columns (:mod:`fwa_mj.columns`): key, Markdown header, path into the metrics
+#: dict and number format.
+COLUMNS: tuple[Column, ...] = tuple(METRICS[name] for name in (
+    "position_rmse_x_m", "position_rmse_y_m", "position_rmse_z_m", "position_rmse_norm_m",
+    "position_max_error_m", "attitude_rmse_roll_rad", "attitude_rmse_pitch_rad",
+    "attitude_rmse_yaw_rad", "force_rms_N", "torque_rms_Nm", "saturation_fraction",
+    "mpc_median_solve_us"))
 
 
 class _Progress(Protocol):
@@ -145,13 +138,9 @@ def check_plants(plan: Sequence[CompareRun], source: str) -> None:
                 f"{','.join(p for p in PLANTS if p != run.plant)}"))]) from exc
 
 
-def _get(m: dict[str, Any] | None, path: tuple[str, ...]) -> float | None:
-    node: Any = m
-    for k in path:
-        if not isinstance(node, dict):
-            return None
-        node = node.get(k)
-    return None if node is None else float(node)
+def _get(m: dict[str, Any] | None, col: Column) -> float | None:
+    value = col.get(m)
+    return None if value is None else float(value)
 
 
 def _stats(values: list[float | None]) -> dict[str, Any]:
@@ -186,8 +175,8 @@ def compare_table(scenario_path: Path, plan: Sequence[CompareRun],
             "runs": [{"seed": plan[i].seed, "status": metrics[i]["status"],
                       "reason": metrics[i]["reason"], "metrics_file": str(files[i])}
                      for i in idx],
-            "values": {key: _stats([_get(metrics[i], path) for i in idx])
-                       for key, _, path, _ in COLUMNS},
+            "values": {col.name: _stats([_get(metrics[i], col) for i in idx])
+                       for col in COLUMNS},
         })
     sc = plan[0].scenario
     return {
@@ -199,30 +188,28 @@ def compare_table(scenario_path: Path, plan: Sequence[CompareRun],
         "duration_s": sc.duration_s,
         "aggregation": "mean and sample std (ddof=1) over seeds with a non-null value"
         if several_seeds else "single run per combination",
-        "columns": {key: ".".join(path) for key, _, path, _ in COLUMNS},
+        "columns": {col.name: ".".join(col.path) for col in COLUMNS},
         "rows": rows,
     }
 
 
-def _cell(stats: dict[str, Any], scale: float) -> str:
-    if stats["mean"] is None:
-        return "-"
-    text = f"{stats['mean'] * scale:.4g}"
-    if stats["std"] is not None:
-        text += f" ± {stats['std'] * scale:.2g}"
+def _cell(stats: dict[str, Any], col: Column) -> str:
+    text = col.format(stats["mean"], unit=False)
+    if stats["mean"] is not None and stats["std"] is not None:
+        text += f" ± {col.format(stats['std'], unit=False, digits=2)}"
     return text
 
 
 def table_markdown(table: dict[str, Any]) -> str:
-    """The table as GitHub Markdown (4 significant digits)."""
-    heads = ["plant", "controller"] + [h for _, h, _, _ in COLUMNS] + ["status"]
+    """The table as GitHub Markdown (each column's significant digits; a std to 2)."""
+    heads = ["plant", "controller"] + [col.header for col in COLUMNS] + ["status"]
     lines = [f"### {table['scenario']}: compare "
              f"(seeds {', '.join(str(s) for s in table['seeds'])}; metrics over "
              f"t >= {table['evaluation_start_s']:g} s of {table['duration_s']:g} s)", "",
              "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for row in table["rows"]:
         cells = [row["plant"], row["controller"]]
-        cells += [_cell(row["values"][key], scale) for key, _, _, scale in COLUMNS]
+        cells += [_cell(row["values"][col.name], col) for col in COLUMNS]
         reasons = sorted({r["reason"] for r in row["runs"] if r["reason"]})
         cells.append(row["status"] + (f" ({'; '.join(reasons)})" if reasons else ""))
         lines.append("| " + " | ".join(cells) + " |")

@@ -33,6 +33,8 @@ __all__ = [
     "mapping",
     "build",
     "describe",
+    "typename",
+    "as_number",
 ]
 
 
@@ -163,7 +165,8 @@ def _join(path: str, key: str | int) -> str:
     return f"{path}.{key}" if path else key
 
 
-def _typename(value: Any) -> str:
+def typename(value: Any) -> str:
+    """How an error message names a value it got: null, the string 'x', a list of 3, ..."""
     if value is None:
         return "null"
     if isinstance(value, bool):
@@ -185,7 +188,7 @@ def _typename(value: Any) -> str:
     return type(value).__name__
 
 
-def _as_number(value: Any) -> float | None:
+def as_number(value: Any) -> float | None:
     """A YAML number, or a string YAML 1.1 failed to read as one ('1e-3' without a dot)."""
     if isinstance(value, bool):
         return None
@@ -220,15 +223,15 @@ def _check_range(x: float, spec: Spec) -> bool:
 
 
 def _number(value: Any, spec: Spec, path: str, issues: list[Issue], what: str) -> float | None:
-    x = _as_number(value)
+    x = as_number(value)
     rng = _range_text(spec)
     expected = f"expected {what}" + (f" {rng}" if rng else "") + (
         f" ({spec.unit})" if spec.unit else "")
     if x is None:
-        issues.append(Issue(path, f"{expected}, got {_typename(value)}"))
+        issues.append(Issue(path, f"{expected}, got {typename(value)}"))
         return None
     if not math.isfinite(x):
-        issues.append(Issue(path, f"{expected}, got {_typename(x)}"))
+        issues.append(Issue(path, f"{expected}, got {typename(x)}"))
         return None
     if not _check_range(x, spec):
         issues.append(Issue(path, f"{expected}, got {x:g}"))
@@ -251,18 +254,18 @@ def _value(value: Any, spec: Spec, path: str, issues: list[Issue]) -> Any:
             return None
         if isinstance(value, float) or (isinstance(value, str) and not value.strip().lstrip(
                 "+-").isdigit()) or x != int(x):
-            issues.append(Issue(path, f"expected a whole number, got {_typename(value)}"))
+            issues.append(Issue(path, f"expected a whole number, got {typename(value)}"))
             return None
         return int(x)
     if kind == "vec":
         size = spec.size or 3
         if not isinstance(value, (list, tuple)):
-            if spec.broadcast and _as_number(value) is not None:
+            if spec.broadcast and as_number(value) is not None:
                 x = _number(value, spec, path, issues, "a finite number")
                 return None if x is None else (x,) * size
             issues.append(Issue(path, f"expected a list of {size} finite numbers"
                                       f"{' or one number' if spec.broadcast else ''}, "
-                                      f"got {_typename(value)}"))
+                                      f"got {typename(value)}"))
             return None
         if len(value) != size:
             issues.append(Issue(path, f"expected a list of {size} numbers, got {len(value)}"))
@@ -274,31 +277,31 @@ def _value(value: Any, spec: Spec, path: str, issues: list[Issue]) -> Any:
         n_min = int(spec.lo or 0)
         if not isinstance(value, (list, tuple)) or len(value) < n_min:
             issues.append(Issue(path, f"expected a list of at least {n_min} points, got "
-                                      f"{_typename(value)}"))
+                                      f"{typename(value)}"))
             return None
         elem = Spec("vec", size=spec.size, broadcast=False)
         pts = [_value(v, elem, _join(path, i), issues) for i, v in enumerate(value)]
         return None if any(p is None for p in pts) else tuple(pts)
     if kind == "bool":
         if not isinstance(value, bool):
-            issues.append(Issue(path, f"expected true or false, got {_typename(value)}"))
+            issues.append(Issue(path, f"expected true or false, got {typename(value)}"))
             return None
         return value
     if kind == "choice":
         if not isinstance(value, str) or value not in spec.options:
             hint = _suggest(str(value), spec.options)
             issues.append(Issue(path, f"expected one of {', '.join(spec.options)}, got "
-                                      f"{_typename(value)}{hint}"))
+                                      f"{typename(value)}{hint}"))
             return None
         return value
     if kind == "str":
         if not isinstance(value, str) or not value.strip():
-            issues.append(Issue(path, f"expected a non-empty string, got {_typename(value)}"))
+            issues.append(Issue(path, f"expected a non-empty string, got {typename(value)}"))
             return None
         return value
     if kind == "mapping":
         if not isinstance(value, Mapping):
-            issues.append(Issue(path, f"expected a mapping, got {_typename(value)}"))
+            issues.append(Issue(path, f"expected a mapping, got {typename(value)}"))
             return None
         return dict(value)
     if kind == "section":
@@ -311,7 +314,7 @@ def _value(value: Any, spec: Spec, path: str, issues: list[Issue]) -> Any:
             if isinstance(value, Mapping):
                 items = [value]  # a single term may be written without the list
             else:
-                issues.append(Issue(path, f"expected a list of sections, got {_typename(value)}"))
+                issues.append(Issue(path, f"expected a list of sections, got {typename(value)}"))
                 return None
         built = [_tagged(v, spec, _join(path, i), issues) for i, v in enumerate(items)]
         return None if any(b is None for b in built) else tuple(built)
@@ -326,11 +329,11 @@ def _suggest(word: str, options: Sequence[str]) -> str:
 def _tagged(value: Any, spec: Spec, path: str, issues: list[Issue]) -> Any:
     variants = spec.variants or {}
     if not isinstance(value, Mapping):
-        issues.append(Issue(path, f"expected a mapping with a 'kind' key, got {_typename(value)}"))
+        issues.append(Issue(path, f"expected a mapping with a 'kind' key, got {typename(value)}"))
         return None
     kind = value.get("kind")
     if not isinstance(kind, str) or kind not in variants:
-        found = "nothing" if kind is None else _typename(kind)
+        found = "nothing" if kind is None else typename(kind)
         hint = _suggest(str(kind), list(variants))
         issues.append(Issue(_join(path, "kind"),
                             f"expected one of {', '.join(variants)}, got {found}{hint}"))
@@ -344,7 +347,7 @@ def _build(cls: Any, data: Any, path: str, issues: list[Issue],
     if data is None:
         data = {}
     if not isinstance(data, Mapping):
-        issues.append(Issue(path, f"expected a mapping, got {_typename(data)}"))
+        issues.append(Issue(path, f"expected a mapping, got {typename(data)}"))
         return None
     fields = {f.name: f for f in dataclasses.fields(cls) if "spec" in f.metadata}
     for key in data:

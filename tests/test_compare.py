@@ -62,7 +62,8 @@ def test_compare_table_equals_the_four_single_runs(tmp_path: Path, capsys) -> No
         assert row["runs"][0]["metrics_file"] == str(a / f"{stem}.metrics.json")
         assert row["status"] == single["status"] == "completed"
         checked = 0
-        for key, _, path, _ in COLUMNS:
+        for col in COLUMNS:
+            key, path = col.name, col.path
             cell = row["values"][key]
             if key in TIMING_COLUMNS:
                 assert (cell["mean"] is None) == (ctrl == "pid")

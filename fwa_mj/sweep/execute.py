@@ -1,0 +1,559 @@
+"""Flying a sweep: tasks, worker processes, Dask, the journal and --resume, one sample alone
+and the throughput benchmark.
+
+Workers run :func:`_run_task` of this module (process pools and Dask pickle it by module
+path), so everything a task needs is importable from here.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import dataclasses
+import itertools
+import json
+import multiprocessing
+import os
+import signal
+import sys
+import time
+from collections import deque
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+from fwa_mj.config import Scenario
+from fwa_mj.outputs import OutputError, atomic_write_json, atomic_write_text, check_targets
+from fwa_mj.scenario import read_yaml
+from fwa_mj.schema import ConfigError, Issue
+from fwa_mj.sweep.study import Study, load_sweep, sample_overrides, sample_scenario, sample_values
+from fwa_mj.sweep.summary import STATUSES, csv_text, sample_row, summarize, summary_markdown
+
+__all__ = ["run_sweep", "SweepOutcome", "fly_sample", "benchmark_throughput", "ProgressBar",
+           "sweep_paths", "default_workers", "SweepRunError", "SchedulerError",
+           "JOURNAL_VERSION"]
+
+JOURNAL_VERSION = 1
+#: BLAS/OpenMP pools pinned to one thread in worker processes: one sample per core, no
+#: oversubscription (the models' matrices are tiny; threads only cost).
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                "NUMBA_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+
+
+# ------------------------------------------------------------------------------ workers
+
+
+@dataclass(frozen=True)
+class _Task:
+    index: int
+    scenario: Scenario
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    index: int
+    status: str
+    reason: str
+    metrics: dict[str, Any] | None
+    wall_s: float = 0.0  # of the flight, where it flew
+    cpu_s: float = 0.0  # process CPU time of the flight (load-independent cost)
+
+
+_STOP_EVENT: Any = None  # a multiprocessing Event in pool workers, None elsewhere
+
+
+def _worker_init(stop_event: Any) -> None:
+    """Pool worker start-up: Ctrl-C is the parent's business (it sets `stop_event`)."""
+    global _STOP_EVENT
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _STOP_EVENT = stop_event
+    with contextlib.suppress(ImportError):
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+
+
+def _run_task(task: _Task, stop: Callable[[], bool] | None = None) -> _Outcome:
+    """Fly one sample (in a worker, a Dask task or in-process). Never raises."""
+    from fwa_mj.metrics import compute_metrics
+    from fwa_mj.sim import simulate
+
+    if stop is None and _STOP_EVENT is not None:
+        stop = _STOP_EVENT.is_set
+    t0, c0 = time.perf_counter(), time.process_time()
+    status, reason, m = "error", "", None
+    try:
+        res = simulate(task.scenario, stop=stop)
+        m = compute_metrics(res)
+        status, reason = res.status.value, res.reason
+    except ValueError as exc:  # a plant or controller refusing its parameters
+        status, reason = "invalid", f"{type(exc).__name__}: {exc}"
+    except Exception as exc:  # a bug or an unusable plant: a row, never a crashed sweep
+        status, reason = "error", f"{type(exc).__name__}: {exc}"
+    return _Outcome(task.index, status, reason, m, time.perf_counter() - t0,
+                    time.process_time() - c0)
+
+
+@contextlib.contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Child processes started inside see BLAS/OpenMP/numba pools of one thread."""
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: "1" for k in _THREAD_VARS})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def default_workers() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class SweepRunError(OutputError):
+    """The sweep cannot run in this environment (exit 2, like bad input)."""
+
+
+class SchedulerError(SweepRunError):
+    """The Dask scheduler cannot be used (missing dependency or unreachable)."""
+
+
+def _dask_client(address: str) -> Any:
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise SchedulerError("--scheduler needs Dask distributed, which is not installed: "
+                             "pip install 'fwa-mj[dask]'") from exc
+    try:
+        return Client(address, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SchedulerError(f"cannot connect to the Dask scheduler at {address}: "
+                             f"{type(exc).__name__}: {exc}") from exc
+
+
+# ------------------------------------------------------------------------------ journal
+
+
+def sweep_paths(name: str, out: Path) -> dict[str, Path]:
+    return {"journal": out / f"{name}.rows.jsonl", "csv": out / f"{name}.csv",
+            "summary_json": out / f"{name}.summary.json",
+            "summary_md": out / f"{name}.summary.md"}
+
+
+def _journal_header(study: Study) -> dict[str, Any]:
+    return {"fwa_mj_sweep_journal": JOURNAL_VERSION, "sweep": study.name,
+            "definition_sha256": study.definition_sha256, "samples": study.total}
+
+
+def _read_journal(study: Study, path: Path) -> tuple[dict[int, dict[str, Any]], list[str]]:
+    """Rows already finished (by index) and the journal's intact lines."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    try:
+        header = json.loads(lines[0]) if lines else None
+    except json.JSONDecodeError:
+        header = None
+    if not isinstance(header, dict) or "fwa_mj_sweep_journal" not in header:
+        raise OutputError(f"{path}: not a fwa-mj sweep journal; use --force to start over")
+    if header.get("definition_sha256") != study.definition_sha256:
+        raise OutputError(f"{path}: the journal belongs to another definition of this sweep "
+                          f"(the sweep or its base scenario changed since it was started); "
+                          f"use --force to start over")
+    rows: dict[int, dict[str, Any]] = {}
+    good = [lines[0]]
+    for line in lines[1:]:
+        try:
+            entry = json.loads(line)
+            row = entry["row"]
+            index = int(row["sample"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            continue  # a line cut short by a kill: that sample flies again
+        if 0 <= index < study.total and index not in rows:
+            rows[index] = entry
+            good.append(line)
+    return rows, good
+
+
+class _Journal:
+    def __init__(self, path: Path, lines: Sequence[str]):
+        self.path = path
+        atomic_write_text(path, "".join(line + "\n" for line in lines))
+        self._fh: TextIO = open(path, "a", encoding="utf-8")  # noqa: SIM115 - long-lived
+
+    def append(self, row: Mapping[str, Any], wall_s: float) -> None:
+        self._fh.write(json.dumps({"row": row, "wall_s": wall_s}, allow_nan=False) + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+# ------------------------------------------------------------------------------ running
+
+
+class ProgressBar:
+    """done/total, failures and time left on stderr: redrawn in place on a terminal, one line
+    per 10 % (or half-minute) otherwise, so logs stay readable."""
+
+    def __init__(self, label: str, stream: TextIO | None = None, enabled: bool = True):
+        self.label, self.enabled = label, enabled
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last_step, self._last_t = -1, 0.0
+
+    def __call__(self, done: int, total: int, failed: int, eta_s: float | None) -> None:
+        if not self.enabled:
+            return
+        frac = done / total if total else 1.0
+        width = 24
+        bar = "#" * int(round(width * frac))
+        left = "estimating" if eta_s is None else _duration(eta_s) + " left"
+        text = (f"{self.label} [{bar:<{width}}] {done}/{total} ({100 * frac:.0f} %), "
+                f"{failed} failed, {left}")
+        if self.tty:
+            self.stream.write("\r" + text + " " * 4)
+        else:
+            step, now = int(frac * 10), time.monotonic()
+            if step == self._last_step and now - self._last_t < 30 and done < total:
+                return
+            self._last_step, self._last_t = step, now
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def done(self) -> None:
+        if self.enabled and self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _duration(s: float) -> str:
+    s = max(0.0, s)
+    if s < 60:
+        return f"{s:.0f} s"
+    if s < 3600:
+        return f"{int(s // 60)} min {int(s % 60):02d} s"
+    return f"{int(s // 3600)} h {int(s % 3600 // 60):02d} min"
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    """What run_sweep did: every known row (sorted), whether it finished, files, timing."""
+
+    study: Study
+    rows: list[dict[str, Any]]
+    complete: bool
+    files: dict[str, Path]
+    summary: dict[str, Any] | None
+    timing: dict[str, Any]
+
+
+def run_sweep(study: Study, out: Path, *, workers: int | None = None,
+              scheduler: str | None = None, resume: bool = False, force: bool = False,
+              progress: Callable[[int, int, int, float | None], None] | None = None,
+              stop: Callable[[], bool] | None = None,
+              command: str | None = None) -> SweepOutcome:
+    """Fly every sample of `study` not yet in the journal and write CSV and summary.
+
+    workers: local processes (default: the CPUs; 1 flies in this process). scheduler: a Dask
+    scheduler address (tcp://host:8786) to send the same tasks to instead. resume: continue
+    the journal of an interrupted run; force: start over. Without either, existing results are
+    refused (OutputError). stop() true ends the sweep early: finished rows stay in the journal,
+    samples in flight are dropped (they fly again on --resume); the outcome is not complete.
+    progress(done, total, failed, eta_s) after every row. command: how the summary's refly
+    commands start (default ``fwa-mj sweep <sweep file>``).
+    The returned timing dict holds wall_s, samples_flown, samples_per_minute, workers, backend.
+    """
+    files = sweep_paths(study.name, out)
+    if resume and force:
+        raise OutputError("--resume and --force contradict each other: choose one")
+    # --resume may rewrite the CSV and summary; nothing ever overwrites an input file
+    check_targets(files.values(), force or resume, [study.path, study.scenario_path])
+    done_entries: dict[int, dict[str, Any]] = {}
+    lines = [json.dumps(_journal_header(study))]
+    if resume and files["journal"].exists():
+        done_entries, lines = _read_journal(study, files["journal"])
+    rows: dict[int, dict[str, Any]] = {i: e["row"] for i, e in done_entries.items()}
+    resumed = len(rows)
+    stop_fn: Callable[[], bool] = stop if stop is not None else (lambda: False)
+
+    journal = _Journal(files["journal"], lines)
+    t0 = time.perf_counter()
+    flown = 0  # samples flown by this call (invalid ones land without flying)
+    cpu_s = 0.0
+    meta: dict[int, tuple[int, dict[str, Any]]] = {}
+
+    def report() -> None:
+        if progress is None:
+            return
+        remaining = study.total - len(rows)
+        eta = (time.perf_counter() - t0) / flown * remaining if flown else None
+        progress(len(rows), study.total, sum(not r["success"] for r in rows.values()), eta)
+
+    def land(o: _Outcome, flew: bool = True) -> None:
+        nonlocal flown, cpu_s
+        seed, values = meta[o.index]
+        row = sample_row(study, o.index, seed, values, o.status, o.reason, o.metrics)
+        journal.append(row, o.wall_s)
+        rows[o.index] = row
+        flown += flew
+        cpu_s += o.cpu_s
+        report()
+
+    def tasks() -> Iterator[_Task]:
+        """Sample after sample (the workers start meanwhile); invalid ones land at once."""
+        for i in range(study.total):
+            if i in rows:
+                continue
+            seed, values, _ = sample_overrides(study, i)
+            meta[i] = (seed, values)
+            try:
+                sc = sample_scenario(study, i)
+            except ConfigError as exc:
+                land(_Outcome(i, "invalid", "; ".join(str(x) for x in exc.issues), None),
+                     flew=False)
+                continue
+            yield _Task(i, sc)
+
+    todo = study.total - len(rows)
+    n_workers = min(workers or default_workers(), max(1, todo))
+    backend = "in-process"
+    try:
+        report()
+        if scheduler is not None:
+            backend = f"dask {scheduler}"
+            n_workers = _run_dask(scheduler, tasks(), land, stop_fn)
+        elif n_workers <= 1:
+            for task in tasks():
+                if stop_fn():
+                    break
+                o = _run_task(task, stop_fn)
+                if o.status == "interrupted":
+                    break
+                land(o)
+        else:
+            backend = "processes"
+            _run_pool(n_workers, tasks(), land, stop_fn)
+    finally:
+        journal.close()
+    wall = time.perf_counter() - t0
+    timing = {"wall_s": wall, "samples_flown": flown,
+              "samples_per_minute": 60.0 * flown / wall if wall > 0 and flown else None,
+              "workers": n_workers, "backend": backend, "resumed_rows": resumed,
+              "sample_cpu_s_mean": cpu_s / flown if flown else None}
+    all_rows = [rows[i] for i in sorted(rows)]
+    complete = len(rows) == study.total
+    summary = None
+    if complete:
+        atomic_write_text(files["csv"], csv_text(study, all_rows))
+        summary = summarize(study, all_rows, timing,
+                            {k: str(v) for k, v in files.items()},
+                            command or f"fwa-mj sweep {study.path}")
+        atomic_write_json(files["summary_json"], summary)
+        atomic_write_text(files["summary_md"], summary_markdown(summary))
+    return SweepOutcome(study, all_rows, complete, files, summary, timing)
+
+
+_Land = Callable[[_Outcome], None]
+
+
+def _warm_up() -> int:
+    """First call in a new worker: import the flight modules while the parent is still
+    sampling, and prove the worker started."""
+    import fwa_mj.control.ladrc_mpc  # noqa: F401
+    import fwa_mj.control.pid  # noqa: F401
+    import fwa_mj.metrics  # noqa: F401
+    import fwa_mj.plants.reduced  # noqa: F401
+    import fwa_mj.sim  # noqa: F401
+
+    return os.getpid()
+
+
+def _drive(executor: cf.Executor, tasks: Iterator[_Task], land: _Land,
+           stop: Callable[[], bool], max_inflight: int,
+           on_stop: Callable[[], None]) -> tuple[list[_Task], list[_Task]]:
+    """Keep up to `max_inflight` tasks submitted and land results as they come.
+
+    Returns the tasks a broken process pool lost: (in flight when it broke, taken from
+    `tasks` but not sent); `tasks` holds the rest. Outcomes 'interrupted' are dropped (those
+    samples fly again on --resume).
+    """
+    pending: deque[_Task] = deque()
+    source = iter(tasks)
+    exhausted = False
+    inflight: dict[cf.Future[_Outcome], _Task] = {}
+    crashed: list[_Task] = []
+    stopping = False
+    while True:
+        if not stopping and stop():
+            stopping = True
+            on_stop()
+            for f in list(inflight):
+                if f.cancel():
+                    del inflight[f]
+            pending.clear()
+        try:
+            while len(inflight) < max_inflight and not stopping:
+                if not pending:
+                    nxt = None if exhausted else next(source, None)
+                    if nxt is None:
+                        exhausted = True
+                        break
+                    pending.append(nxt)
+                task = pending.popleft()
+                inflight[executor.submit(_run_task, task)] = task
+        except BrokenProcessPool:
+            pending.appendleft(task)
+            break
+        if not inflight:
+            break
+        finished, _ = cf.wait(list(inflight), timeout=0.2, return_when=cf.FIRST_COMPLETED)
+        for f in finished:
+            task = inflight.pop(f)
+            if f.cancelled():
+                continue
+            try:
+                o = f.result()
+            except BrokenProcessPool:
+                crashed.append(task)
+                continue
+            except Exception as exc:  # the executor could not run it (e.g. a lost worker)
+                if stopping:
+                    continue
+                o = _Outcome(task.index, "error", f"{type(exc).__name__}: {exc}", None)
+            if o.status != "interrupted":
+                land(o)
+        if crashed:
+            break
+    if stopping:
+        return [], []
+    return crashed + list(inflight.values()), list(pending)
+
+
+def _run_pool(n_workers: int, tasks: Iterator[_Task], land: _Land,
+              stop: Callable[[], bool]) -> None:
+    """Spawned worker processes (safe beside threads, MuJoCo and numba), all started at once
+    while the parent still samples.
+
+    A worker that dies (a crash in native code) breaks the pool: it is rebuilt, the samples
+    that were in flight are flown again one at a time, and the one that kills its worker a
+    second time becomes an error row; the sweep goes on.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    event = ctx.Event()
+    normal: Iterator[_Task] = iter(tasks)
+    normal_done = False
+    suspects: list[_Task] = []
+    with _single_threaded_children():
+        while suspects or not normal_done:
+            isolate = bool(suspects)
+            batch = iter(suspects) if isolate else normal
+            size = 1 if isolate else n_workers
+            pool = cf.ProcessPoolExecutor(max_workers=size, mp_context=ctx,
+                                          initializer=_worker_init, initargs=(event,))
+            try:
+                pings = [pool.submit(_warm_up) for _ in range(size)]
+                crashed, unsent = _drive(pool, batch, land, stop,
+                                         1 if isolate else 2 * size, event.set)
+                if crashed and not any(f.done() and not f.cancelled() and f.exception() is None
+                                       for f in pings):
+                    raise SweepRunError(
+                        "the worker processes die before flying any sample (their error is "
+                        "printed above; usual causes: a main script without the "
+                        "`if __name__ == \"__main__\":` guard that spawned processes need, or "
+                        "code read from stdin); --workers 1 flies the sweep in this process")
+            except BaseException:
+                event.set()
+                pool.shutdown(wait=False, cancel_futures=True)
+                procs = getattr(pool, "_processes", None) or {}  # no public way before 3.14
+                for proc in list(procs.values()):
+                    proc.terminate()
+                raise
+            pool.shutdown(wait=True, cancel_futures=True)
+            if stop():
+                return
+            if isolate:
+                for task in crashed:  # alone in its worker, and it died again
+                    land(_Outcome(task.index, "error", "the worker process died flying this "
+                                  "sample, twice (a crash in native code?)", None))
+                suspects = unsent + list(batch)
+            else:
+                normal_done = not crashed
+                suspects = crashed
+                normal = itertools.chain(unsent, normal)
+
+
+def _run_dask(address: str, tasks: Iterator[_Task], land: _Land,
+              stop: Callable[[], bool]) -> int:
+    client = _dask_client(address)
+    try:
+        n = max(1, sum(client.nthreads().values()))
+        executor = client.get_executor(pure=False)
+        _drive(executor, tasks, land, stop, 2 * n, lambda: None)
+        executor.shutdown(wait=False)
+        return n
+    finally:
+        client.close()
+
+
+# ------------------------------------------------------------------------------ one sample
+
+
+def fly_sample(study: Study, index: int, out: Path, *, force: bool = False,
+               record: bool = True, progress: Callable[[float, float], None] | None = None,
+               stop: Callable[[], bool] | None = None) -> tuple[Any, dict[str, Any], Any,
+                                                                 dict[str, Any]]:
+    """Fly sample `index` alone as a normal run with its files (`fwa-mj sweep --sample K`):
+    returns (RunResult, metrics, RunFiles, parameter values). ConfigError when its parameters
+    make an invalid scenario."""
+    from fwa_mj.jobs import fly_and_write
+
+    if not 0 <= index < study.total:
+        raise ConfigError(str(study.path), [Issue("", (
+            f"--sample {index}: expected a sample index in 0..{study.total - 1}"))])
+    _, values = sample_values(study, index)
+    sc = sample_scenario(study, index)
+    res, metrics, files = fly_and_write(sc, out, scenario_path=study.scenario_path,
+                                        inputs=[study.path, study.scenario_path], force=force,
+                                        record=record, progress=progress, stop=stop)
+    return res, metrics, files, values
+
+
+# ------------------------------------------------------------------------------ benchmark
+
+
+def benchmark_throughput(path: str | Path, *, samples: int, workers: int,
+                         plant: str | None = None, duration_s: float | None = None,
+                         seed: int = 0) -> dict[str, Any]:
+    """Samples per minute of the first `samples` samples of a sweep (or of a scenario flown
+    `samples` times) with `workers` local workers, in a throw-away folder.
+
+    The wall time includes everything a user waits for: worker start-up (imports, numba cache
+    loads), sampling, flying, journal, CSV and summary.
+    """
+    import tempfile
+
+    p = Path(path)
+    data = read_yaml(p)
+    if "parameters" in data or "samples" in data:
+        study = load_sweep(p, plant=plant, duration_s=duration_s)
+    else:  # a scenario: the same one `samples` times (different derived seeds)
+        with tempfile.TemporaryDirectory() as tmp:
+            f = Path(tmp) / "bench.yaml"
+            f.write_text(json.dumps({"scenario": str(p.resolve()), "samples": samples,
+                                     "seed": seed, "plant": plant, "duration_s": duration_s}))
+            study = load_sweep(f)
+    study = dataclasses.replace(study, total=min(samples, study.total))  # the first ones
+    with tempfile.TemporaryDirectory() as tmp:
+        outcome = run_sweep(study, Path(tmp), workers=workers)
+    counts = {s: sum(r["status"] == s for r in outcome.rows) for s in STATUSES}
+    return {**outcome.timing, "samples": len(outcome.rows), "statuses": counts,
+            "sweep": study.name, "plant": study.base.plant.kind,
+            "duration_s": study.base.duration_s}
