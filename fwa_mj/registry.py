@@ -122,6 +122,9 @@ class ControllerComponent:
     #: the Python code a scenario makes this component import, for the user to see (None: none)
     code: Callable[[Scenario], str | None] | None = None
     warm_up: Callable[[], None] | None = None
+    #: flown by `fwa-mj compare` when no --controllers are given (False for a controller that
+    #: needs settings of the user's, such as `custom`)
+    compare_by_default: bool = True
 
 
 C = TypeVar("C", PlantComponent, ControllerComponent)

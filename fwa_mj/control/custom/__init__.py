@@ -123,4 +123,4 @@ register_controller(ControllerComponent(
     name="custom", doc="your own controller class, named by controller.entry",
     settings=CustomSettings, build=build, checks=checks, resolve=resolve,
     metrics=lambda res, win: {"eso": eso_metrics(res, win)},
-    code=lambda sc: sc.controller.entry))
+    code=lambda sc: sc.controller.entry, compare_by_default=False))
