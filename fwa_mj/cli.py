@@ -377,7 +377,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: paper_spiral_disturbed)")
     c.add_argument("--controllers", type=_names(controllers()),
                    help="comma-separated (default: every registered controller that needs no "
-                   "settings of yours: " + ",".join(c.name for c in CONTROLLERS if c.compare_by_default) + ")")
+                   "settings of yours: "
+                   + ",".join(c.name for c in CONTROLLERS if c.compare_by_default) + ")")
     c.add_argument("--plants", type=_names(plants()),
                    help="comma-separated (default: every registered plant, "
                    + ",".join(plants()) + ")")

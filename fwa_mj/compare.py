@@ -238,7 +238,8 @@ def run_compare(scenario_path: Path, out: Path, *, controllers: Sequence[str] | 
     stay, the table is returned but not written.
     """
     scenario_path = Path(scenario_path)
-    plan = plan_compare(scenario_path, default_controllers() if controllers is None else controllers,
+    plan = plan_compare(scenario_path,
+                        default_controllers() if controllers is None else controllers,
                         default_plants() if plants is None else plants, seeds)
     out = check_output_dir(Path(out), create=create_out)
     name = plan[0].scenario.name

@@ -262,6 +262,24 @@ class ComponentSlot:
         comps[component] = dataclasses.replace(comps[component], **changes)
         return dataclasses.replace(self, components=comps)  # type: ignore[type-var]
 
+    def replace(self, **changes: Any) -> Any:
+        """dataclasses.replace for the section, component settings included: a change to a
+        component's field (``mujoco=...``) goes to that component. No validation: user
+        input goes through the scenario loader."""
+        own = {f.name for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+        out = dataclasses.replace(self, **{k: v for k, v in changes.items()  # type: ignore
+                                           if k in own})
+        for name, settings in self.components.items():
+            mine = {k: v for k, v in changes.items()
+                    if k not in own and k in settings.__dataclass_fields__}
+            if mine:
+                out = out.with_settings(name, **mine)
+        unknown = set(changes) - own - {k for s in self.components.values()
+                                         for k in s.__dataclass_fields__}
+        if unknown:
+            raise TypeError(f"{type(self).__name__}.replace: unknown fields {sorted(unknown)}")
+        return out
+
 
 @dataclass(frozen=True)
 class LimitsConfig:

@@ -131,9 +131,13 @@ C = TypeVar("C", PlantComponent, ControllerComponent)
 
 
 class Registry(Generic[C]):
-    """Components of one slot ('plant' or 'controller'), in registration order."""
+    """Components of one slot ('plant' or 'controller'): the built-ins in their fixed order,
+    then the others in registration order (whichever module happens to be imported first).
 
-    def __init__(self, slot: str, builtins: tuple[str, ...], group: str):
+    builtins: (component name, module that registers it) pairs.
+    """
+
+    def __init__(self, slot: str, builtins: tuple[tuple[str, str], ...], group: str):
         self.slot = slot
         self._builtins = builtins
         self._group = group
@@ -148,7 +152,7 @@ class Registry(Generic[C]):
             if self._loaded:
                 return
             self._loaded = True  # set first: a built-in's import registers through add()
-            for module in self._builtins:
+            for _, module in self._builtins:
                 importlib.import_module(module)
             for ep in importlib.metadata.entry_points(group=self._group):
                 target = ep.load()
@@ -193,11 +197,11 @@ class Registry(Generic[C]):
 
     def names(self) -> tuple[str, ...]:
         self._load()
-        return tuple(self._items)
+        first = [name for name, _ in self._builtins if name in self._items]
+        return tuple(first + [name for name in self._items if name not in first])
 
     def __iter__(self) -> Iterator[C]:
-        self._load()
-        return iter(list(self._items.values()))
+        return iter([self._items[name] for name in self.names()])
 
     def __contains__(self, name: object) -> bool:
         self._load()
@@ -205,10 +209,11 @@ class Registry(Generic[C]):
 
 
 PLANTS: Registry[PlantComponent] = Registry(
-    "plant", ("fwa_mj.plants.reduced", "fwa_mj.plants.mujoco"), "fwa_mj.plants")
+    "plant", (("reduced", "fwa_mj.plants.reduced"), ("mujoco", "fwa_mj.plants.mujoco")),
+    "fwa_mj.plants")
 CONTROLLERS: Registry[ControllerComponent] = Registry(
-    "controller", ("fwa_mj.control.ladrc_mpc", "fwa_mj.control.pid", "fwa_mj.control.custom"),
-    "fwa_mj.controllers")
+    "controller", (("ladrc_mpc", "fwa_mj.control.ladrc_mpc"), ("pid", "fwa_mj.control.pid"),
+                   ("custom", "fwa_mj.control.custom")), "fwa_mj.controllers")
 
 
 def register_plant(component: PlantComponent, *, replace: bool = False) -> PlantComponent:

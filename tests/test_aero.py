@@ -23,7 +23,7 @@ def _scenario(**aero_kw: Any) -> Scenario:
     sc = Scenario()
     mj = sc.plant.mujoco
     mj = dataclasses.replace(mj, aero=dataclasses.replace(mj.aero, **aero_kw))
-    return dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, kind="mujoco", mujoco=mj))
+    return dataclasses.replace(sc, plant=sc.plant.replace(kind="mujoco", mujoco=mj))
 
 
 # ------------------------------------------------------------------ textbook coefficient sets

@@ -26,7 +26,7 @@ from fwa_mj.plants.base import PlantState
 from fwa_mj.plants.mujoco.plant import MujocoPlant
 from fwa_mj.rotations import euler_to_quat
 
-reduced = pytest.importorskip("fwa_mj.plants.reduced")
+reduced = pytest.importorskip("fwa_mj.plants.reduced.plant")
 
 
 def _held_scenario() -> Scenario:
@@ -36,8 +36,7 @@ def _held_scenario() -> Scenario:
         mj, integrator="RK4",
         flapping=dataclasses.replace(mj.flapping, hold=True, bias_deg=0.0),
         aero=dataclasses.replace(mj.aero, wings=False, fuselage=False, tail=False))
-    return dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, kind="mujoco",
-                                                             mujoco=mj))
+    return dataclasses.replace(sc, plant=sc.plant.replace(kind="mujoco", mujoco=mj))
 
 
 def _wrench(t: float, mg: float) -> tuple[np.ndarray, np.ndarray]:

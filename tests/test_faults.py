@@ -96,7 +96,7 @@ def test_forced_mpc_failures_fall_back_are_counted_and_never_applied(case):
     r = simulate(load_scenario(FAULTS[0].parent.parent / "paper_spiral.yaml", ov))
     m = compute_metrics(r)
     assert m["mpc"]["fallbacks"] > 0.5 * m["mpc"]["solves"]
-    assert m["mpc"]["fallbacks"] == int(r.mpc_fallback.sum())
+    assert m["mpc"]["fallbacks"] == int(r.telemetry["mpc_fallback"].sum())
     assert np.isfinite(r.M_applied).all() and np.isfinite(r.M_cmd).all()
     assert np.all(np.abs(r.M_cmd) <= 0.5 + 1e-12)
     json.dumps(m, allow_nan=False)

@@ -31,8 +31,8 @@ def _scenario(*, limits: dict[str, Any] | None = None, flapping: dict[str, Any] 
     cfg = dataclasses.replace(
         cfg, flapping=dataclasses.replace(cfg.flapping, **(flapping or {})),
         aero=dataclasses.replace(cfg.aero, **(aero_kw or {})), **mj)
-    plant = dataclasses.replace(p, kind="mujoco", mujoco=cfg,
-                                limits=dataclasses.replace(p.limits, **(limits or {})))
+    plant = p.replace(kind="mujoco", mujoco=cfg,
+                      limits=dataclasses.replace(p.limits, **(limits or {})))
     return dataclasses.replace(sc, plant=plant)
 
 

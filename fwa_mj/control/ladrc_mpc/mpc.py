@@ -4,9 +4,9 @@ Model (article Eqs. 18-22, docs/design.md §6). State
 ``x = [phi, phi', theta, theta', psi, psi']`` (rad, rad/s; Euler angles and Euler-angle rates),
 input ``u = M_B`` (N m), output ``y = [phi, theta, psi]``. The article writes Euler's rotation
 equations with the Euler rates in place of the body rates (Eq. 18, exact only near level
-attitude) and factors each gyroscopic product into the state matrix, half on each factor (Eq. 20), so that ``A(x0) x0`` reproduces the
-nonlinear term exactly at the operating point and no affine offset is needed. ``B`` carries
-``1/Ix, 1/Iy, 1/Iz`` (the article prints ``1/Ix`` three times, a typo). Discretisation:
+attitude) and factors each gyroscopic product into the state matrix, half on each factor
+(Eq. 20), so that ``A(x0) x0`` reproduces the nonlinear term exactly at the operating point and
+no affine offset is needed. ``B`` carries ``1/Ix, 1/Iy, 1/Iz`` (the article prints ``1/Ix`` three times, a typo). Discretisation:
 ``Ad = I + A ts``, ``Bd = B ts`` (Eq. 22) or, optionally, the exact zero-order hold.
 
 Controller (Eqs. 23-28). Augmented state ``xi = [x_k; u_{k-1}]`` (9,), decision variable the

@@ -65,6 +65,7 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
         issues.append(Issue("plant.mujoco.timestep_s", (
             f"expected a timestep that divides control_period_s = {ts:g} s a whole number of "
             f"times, got {dt:g} s (ratio {ratio:.6g})")))
+    issues.extend(_check_inertia(sc))
     path = model_file(cfg.model, scenario_dir)
     if not path.is_file():
         issues.append(Issue(_KEY, f"expected an MJCF file, got {str(path)!r} which does not "
@@ -72,6 +73,23 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
     else:
         issues.extend(_check_model(path))
     return issues
+
+
+def _check_inertia(sc: Scenario) -> list[Issue]:
+    """The aircraft the plant is fitted to must be one a rigid body can be: every principal
+    moment at most the sum of the other two (Table 1 sits on the limit, Iz = Ix + Iy)."""
+    from fwa_mj.config import resolved_aircraft
+
+    ix, iy, iz = resolved_aircraft(sc).inertia_kgm2
+    tol = 1e-9 * (ix + iy + iz)
+    for name, a, b, c in (("Ix", ix, iy, iz), ("Iy", iy, iz, ix), ("Iz", iz, ix, iy)):
+        if a > b + c + tol:
+            return [Issue("plant.inertia_scale", (
+                f"expected an inertia a rigid body can have, got {name} = {a:.4g} kg m^2 > "
+                f"the sum of the other two ({b + c:.4g}) after aircraft.inertia_kgm2 x "
+                f"plant.inertia_scale; the MuJoCo plant cannot be fitted to it (Table 1 is "
+                f"planar: scale Ix and Iy with Iz, or keep Iz <= Ix + Iy)"))]
+    return []
 
 
 def _check_model(path: Path) -> list[Issue]:
