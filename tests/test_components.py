@@ -264,7 +264,8 @@ def test_mismatch_changes_the_flight(plant: str) -> None:
 def test_load_scenario_takes_a_shipped_name() -> None:
     sc = make_scenario("paper_spiral")
     assert sc.name == "paper_spiral"
-    assert make_scenario("faults/outliers") == make_scenario(ROOT / "scenarios/faults/outliers.yaml")
+    by_path = make_scenario(ROOT / "scenarios" / "faults" / "outliers.yaml")
+    assert make_scenario("faults/outliers") == by_path
 
 
 @pytest.mark.slow

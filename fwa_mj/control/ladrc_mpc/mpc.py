@@ -6,8 +6,9 @@ input ``u = M_B`` (N m), output ``y = [phi, theta, psi]``. The article writes Eu
 equations with the Euler rates in place of the body rates (Eq. 18, exact only near level
 attitude) and factors each gyroscopic product into the state matrix, half on each factor
 (Eq. 20), so that ``A(x0) x0`` reproduces the nonlinear term exactly at the operating point and
-no affine offset is needed. ``B`` carries ``1/Ix, 1/Iy, 1/Iz`` (the article prints ``1/Ix`` three times, a typo). Discretisation:
-``Ad = I + A ts``, ``Bd = B ts`` (Eq. 22) or, optionally, the exact zero-order hold.
+no affine offset is needed. ``B`` carries ``1/Ix, 1/Iy, 1/Iz`` (the article prints ``1/Ix``
+three times, a typo). Discretisation: ``Ad = I + A ts``, ``Bd = B ts`` (Eq. 22) or, optionally,
+the exact zero-order hold.
 
 Controller (Eqs. 23-28). Augmented state ``xi = [x_k; u_{k-1}]`` (9,), decision variable the
 input increments ``dU = [du_0 ... du_{Nc-1}]`` (3 Nc,), condensed prediction
