@@ -159,7 +159,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     scenario_path: Path | None
     if args.from_manifest:
-        sc = scenario_from_manifest(Path(args.from_manifest))
+        sc = scenario_from_manifest(Path(args.from_manifest), verify=not args.ignore_hashes)
         ov = _overrides(args)
         if ov:
             sc = scenario_from_dict(scenario_to_dict(sc), args.from_manifest, ov)
@@ -169,6 +169,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         scenario_path = find_scenario(args.scenario)
         sc = load_scenario(scenario_path, _overrides(args))
         inputs = [scenario_path]
+    _guard(args, [sc], str(inputs[0]))
     out = check_output_dir(Path(args.out or "runs"), create=args.out is None)
     progress = _Progress(f"{sc.name} ({sc.plant.kind}, {sc.controller.kind})",
                          enabled=sys.stderr.isatty() and not args.quiet)
@@ -181,6 +182,27 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(summary_table(metrics))
         print("  wrote " + ", ".join(str(p) for p in files.all()))
     return _exit_code(res)
+
+
+def _guard(args: argparse.Namespace, scenarios: Sequence[Any], source: str, *,
+           at_once: int = 1) -> None:
+    """Before anything flies (README "Security"): code named by a scenario needs
+    --allow-code; the runs' histories must fit the memory limit unless --no-limits."""
+    from fwa_mj.security import check_memory, default_memory_limit, require_code_allowed
+
+    require_code_allowed(scenarios, source, allow_code=args.allow_code)
+    check_memory(scenarios, source, at_once=at_once,
+                 limit_bytes=None if args.no_limits else default_memory_limit())
+
+
+def _security_options(p: argparse.ArgumentParser) -> None:
+    """--allow-code and --no-limits: the command line's say over what a file may do."""
+    p.add_argument("--allow-code", action="store_true",
+                   help="let the scenario import and run the Python code it names "
+                   "(controller.entry); a scenario file from someone else is like a script")
+    p.add_argument("--no-limits", action="store_true",
+                   help="lift the resource limits: history memory (half the RAM, at most "
+                   "8 GB), workers <= CPUs, --seeds <= 1000, sweep samples <= 100000")
 
 
 def _exit_code(res: Any) -> int:
@@ -214,7 +236,28 @@ def cmd_validate(args: argparse.Namespace) -> int:
             continue
         print(f"{path}: ok ({sc.name}: {sc.reference.__class__.__name__}, "
               f"{sc.duration_s:g} s, plant {sc.plant.kind}, controller {sc.controller.kind})")
+        bad += _validate_code(args, path, sc)
     return EXIT_BAD_INPUT if bad else EXIT_OK
+
+
+def _validate_code(args: argparse.Namespace, path: Path, sc: Any) -> int:
+    """Say which code a file would run; with --allow-code import it (without flying) and
+    check the class. Returns 1 when that check fails."""
+    from fwa_mj.security import ALLOW_FLAG, inspect_code, scenario_code
+
+    refs = scenario_code(sc)
+    for ref in refs:
+        print(f"  {ref.key}: runs Python code {ref.code!r}"
+              + ("" if args.allow_code else f" (not imported; `run` needs {ALLOW_FLAG}, "
+                 f"`validate {ALLOW_FLAG}` imports and checks it)"))
+    if not refs or not args.allow_code:
+        return 0
+    issues = inspect_code(sc)
+    for issue in issues:
+        print(f"{path}: {issue}", file=sys.stderr)
+    if not issues:
+        print("  imported: the class exists and implements the controller protocol")
+    return 1 if issues else 0
 
 
 def _names(options: Sequence[str]) -> Any:
@@ -232,12 +275,19 @@ def _names(options: Sequence[str]) -> Any:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from fwa_mj.compare import run_compare
+    from fwa_mj.compare import default_controllers, default_plants, plan_compare, run_compare
     from fwa_mj.scenario import find_scenario
+    from fwa_mj.security import MAX_SEEDS, check_count
 
+    if args.seeds is not None and not args.no_limits:
+        check_count(args.seeds, MAX_SEEDS, "seeds", "--seeds")
+    path = find_scenario(args.scenario)
+    plan = plan_compare(path, args.controllers or default_controllers(),
+                        args.plants or default_plants(), args.seeds)
+    _guard(args, [run.scenario for run in plan], str(path))
     tty = sys.stderr.isatty() and not args.quiet
     with _StopFlag() as stop:
-        result = run_compare(find_scenario(args.scenario), Path(args.out or "runs"),
+        result = run_compare(path, Path(args.out or "runs"),
                              controllers=args.controllers, plants=args.plants,
                              seeds=args.seeds, force=args.force, record=not args.no_record,
                              create_out=args.out is None, stop=stop,
@@ -254,9 +304,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from fwa_mj.outputs import check_output_dir
+    from fwa_mj.security import MAX_SWEEP_SAMPLES, check_count, check_workers, study_scenarios
     from fwa_mj.sweep import ProgressBar, fly_sample, load_sweep, run_sweep, summary_markdown
 
     study = load_sweep(Path(args.sweep))
+    if not args.no_limits:
+        check_workers(args.workers)
+        check_count(study.total, MAX_SWEEP_SAMPLES, "samples in a sweep", str(args.sweep))
+    _guard(args, study_scenarios(study), str(args.sweep),
+           at_once=1 if args.sample is not None else (args.workers or 1))
     out = check_output_dir(Path(args.out or "runs"), create=args.out is None)
     if args.sample is not None:
         if args.resume or args.scheduler:
@@ -344,7 +400,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=_seed, help="override the scenario's seed")
     _output_options(r, force=True, record_help="skip the Rerun recording")
     r.add_argument("--from-manifest", metavar="FILE",
-                   help="fly the resolved scenario of a run's manifest again")
+                   help="fly the resolved scenario of a run's manifest again (its version, "
+                   "scenario hash and file hashes checked first)")
+    r.add_argument("--ignore-hashes", action="store_true",
+                   help="with --from-manifest: fly even when the manifest's version or the "
+                   "hashes of the files it flew do not match")
+    _security_options(r)
     r.set_defaults(func=cmd_run)
 
     v = sub.add_parser("validate", help="check scenario files without flying them",
@@ -352,6 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("scenarios", nargs="+", metavar="SCENARIO")
     v.add_argument("--plant", choices=plants(), help="validate for this plant")
     v.add_argument("--controller", choices=controllers(), help="validate for this controller")
+    v.add_argument("--allow-code", action="store_true",
+                   help="import (without flying) the Python code a file names and check that "
+                   "its class implements the controller protocol")
     v.set_defaults(func=cmd_validate)
 
     tr = sub.add_parser("trim", help="cycle-averaged wing forces in hover and level flight",
@@ -385,6 +449,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--seeds", type=_positive, metavar="N",
                    help="fly seeds 0..N-1 and report mean ± std (default: the scenario's seed)")
     _output_options(c, force=True, record_help="skip the Rerun recordings")
+    _security_options(c)
     c.set_defaults(func=cmd_compare)
 
     s = sub.add_parser("sweep", help="Monte-Carlo / grid study defined in a sweep file",
@@ -407,6 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="discard previous results and start over")
     s.add_argument("--sample", type=_seed, metavar="K", help="fly sample K alone as a normal "
                    "run with its files (the summary's refly command)")
+    _security_options(s)
     s.set_defaults(func=cmd_sweep)
 
     w = sub.add_parser("view", help="open a run's .rrd recording in the Rerun viewer",

@@ -18,7 +18,13 @@ from fwa_mj.rotations import quat_to_rotmat
 
 Array = NDArray[np.float64]
 
-__all__ = ["TelemetryLog", "true_disturbance"]
+__all__ = ["TelemetryLog", "true_disturbance", "MAX_CHANNELS", "MAX_CHANNEL_SIZE"]
+
+
+#: at most this many telemetry channels, each at most this many numbers per period, are
+#: recorded (a controller's output must not exhaust memory: n periods x channels x size)
+MAX_CHANNELS = 64
+MAX_CHANNEL_SIZE = 64
 
 
 class TelemetryLog:
@@ -29,19 +35,39 @@ class TelemetryLog:
         self.arrays: dict[str, NDArray[Any]] = {c.name: c.allocate(n) for c in declared}
 
     def put(self, k: int, values: Mapping[str, Any]) -> None:
-        """Row k of every channel in `values`. Raises TypeError/ValueError for a value that is
-        not numeric or does not fit its channel's shape (the runner ends the run as invalid)."""
+        """Row k of every channel in `values`. Raises TypeError/ValueError, naming the channel,
+        for a value that is not numeric, does not fit its channel's shape and type, or would
+        open a channel beyond the limits (the runner ends the run as invalid); nothing of a
+        refused value is written."""
         arrays = self.arrays
         for name, v in values.items():
+            if not isinstance(name, str):
+                raise TypeError(f"telemetry: expected channel names that are strings, got "
+                                f"{name!r}")
+            try:
+                value = np.asarray(v)
+            except (TypeError, ValueError) as exc:  # ragged lists, objects numpy refuses
+                raise TypeError(f"telemetry {name!r}: expected numbers, got "
+                                f"{type(v).__name__} ({exc})") from None
+            if value.dtype.kind not in "biuf":
+                raise TypeError(f"telemetry {name!r}: expected numbers, got "
+                                f"{type(v).__name__} of {value.dtype}")
             arr = arrays.get(name)
             if arr is None:
-                first = np.asarray(v)
-                if first.dtype.kind not in "biuf":
-                    raise TypeError(f"telemetry {name!r}: expected numbers, got "
-                                    f"{type(v).__name__}")
-                arr = np.full((self.n, *first.shape), np.nan)
+                if len(arrays) >= MAX_CHANNELS or value.size > MAX_CHANNEL_SIZE:
+                    raise ValueError(f"telemetry {name!r}: at most {MAX_CHANNELS} channels of "
+                                     f"at most {MAX_CHANNEL_SIZE} numbers each are recorded, "
+                                     f"got channel {len(arrays) + 1} of shape {value.shape}")
+                arr = np.full((self.n, *value.shape), np.nan)
                 arrays[name] = arr
-            arr[k] = v
+            if value.shape != arr.shape[1:]:
+                raise ValueError(f"telemetry {name!r}: expected shape {arr.shape[1:]} as in "
+                                 f"earlier periods, got {value.shape}")
+            if arr.dtype.kind in "biu" and value.dtype.kind == "f":
+                if not np.all(np.isfinite(value)) or np.any(value != np.round(value)):
+                    raise ValueError(f"telemetry {name!r}: expected whole numbers "
+                                     f"({arr.dtype}), got {value.tolist()}")
+            arr[k] = value
 
     def trimmed(self, n: int) -> dict[str, NDArray[Any]]:
         return {name: a[:n] for name, a in self.arrays.items()}

@@ -100,6 +100,9 @@ class PlantComponent:
     #: the files a run of this plant reads (hashed into the manifest)
     input_files: Callable[[Scenario], list[Path]] | None = None
     metrics: MetricsHook | None = None
+    #: the Python code a scenario makes this plant import, for the user to see and allow
+    #: (None: none; see fwa_mj/security.py)
+    code: Callable[[Scenario], str | None] | None = None
     #: a module whose import pays the plant's one-off start-up costs (sweep workers warm up)
     warm_up: Callable[[], None] | None = None
 
@@ -121,6 +124,8 @@ class ControllerComponent:
     input_gain: Callable[[Scenario], float] = field(default=lambda sc: 1.0)
     #: the Python code a scenario makes this component import, for the user to see (None: none)
     code: Callable[[Scenario], str | None] | None = None
+    #: the files a run of this controller reads (hashed into the manifest; none by default)
+    input_files: Callable[[Scenario], list[Path]] | None = None
     warm_up: Callable[[], None] | None = None
     #: flown by `fwa-mj compare` when no --controllers are given (False for a controller that
     #: needs settings of the user's, such as `custom`)

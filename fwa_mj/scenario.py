@@ -13,6 +13,7 @@ import copy
 import dataclasses
 import hashlib
 import json
+import math
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -27,27 +28,66 @@ from fwa_mj.schema import ConfigError, Issue, build
 
 __all__ = ["load_scenario", "scenario_from_dict", "scenario_to_dict", "ConfigError",
            "MAX_FILE_BYTES", "resolve_model_path", "find_scenario", "get_dotted",
-           "split_dotted", "HEADLINE"]
+           "split_dotted", "HEADLINE", "json_issues", "MAX_DEPTH"]
 
 MAX_FILE_BYTES = 1_000_000
 HEADLINE = "paper_spiral_disturbed"
 
 
+#: deepest nesting of mappings and lists a scenario file may have (the schema's deepest key
+#: is 5 levels down; PyYAML's composer recurses, so a file of 10^5 brackets would overflow)
+MAX_DEPTH = 32
+_TAG_PREFIX = "tag:yaml.org,2002:"
+
+
+def _refuse(problem: str, mark: Any) -> yaml.constructor.ConstructorError:
+    return yaml.constructor.ConstructorError(None, None, problem, mark)
+
+
 class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that refuses aliases (alias bombs) and duplicate keys."""
+    """SafeLoader with the rules of README "Scenario files" (docs/design.md, "Hostile input"):
+    aliases, explicit tags (``!!float``, ``!!binary``, ``!x``...), merge keys (``<<``),
+    duplicate keys, keys that are not strings, nesting deeper than :data:`MAX_DEPTH`,
+    sexagesimal numbers (YAML 1.1 ``1:30`` = 90) and YAML 1.1 octal (``010`` = 8) are refused;
+    YAML 1.1 dates (``2024-01-01``) are read as the plain strings they look like."""
+
+    _depth = 0
 
     def compose_node(self, parent: Any, index: Any) -> Any:  # type: ignore[override]
+        event = self.peek_event()
         if self.check_event(yaml.AliasEvent):
-            event = self.peek_event()
-            raise yaml.constructor.ConstructorError(
-                None, None, "aliases (*name) are not allowed in scenario files",
-                event.start_mark)
-        return super().compose_node(parent, index)
+            raise _refuse("aliases (*name) are not allowed in scenario files", event.start_mark)
+        tag = getattr(event, "tag", None)
+        if tag is not None:
+            raise _refuse(f"YAML tags ({tag}) are not allowed in scenario files: write the "
+                          f"value plainly (a number, a quoted string, a list)", event.start_mark)
+        nested = self.check_event(yaml.MappingStartEvent, yaml.SequenceStartEvent)
+        if nested:
+            self._depth += 1
+            if self._depth > MAX_DEPTH:
+                raise _refuse(f"nesting deeper than {MAX_DEPTH} levels is not allowed in "
+                              f"scenario files", event.start_mark)
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            if nested:
+                self._depth -= 1
 
     def construct_mapping(self, node: Any, deep: bool = False) -> dict[Any, Any]:
         seen: dict[Any, Any] = {}
         for key_node, _ in node.value:
+            if key_node.tag == _TAG_PREFIX + "merge":
+                raise _refuse("merge keys (<<) are not allowed in scenario files: write the "
+                              "keys out", key_node.start_mark)
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise _refuse(f"expected a key that is a string, got a "
+                              f"{'mapping' if isinstance(key_node, yaml.MappingNode) else 'list'}"
+                              f"", key_node.start_mark)
             key = self.construct_object(key_node, deep=deep)
+            if not isinstance(key, str):
+                raise _refuse(f"expected a key that is a string, got {key_node.value!r}, which "
+                              f"YAML reads as the {type(key).__name__} {key!r}; quote it",
+                              key_node.start_mark)
             if key in seen:
                 raise yaml.constructor.ConstructorError(
                     "while reading a mapping", node.start_mark,
@@ -55,6 +95,27 @@ class _StrictLoader(yaml.SafeLoader):
                     key_node.start_mark)
             seen[key] = key_node.start_mark
         return super().construct_mapping(node, deep=deep)
+
+    def construct_yaml_int(self, node: Any) -> int:
+        text = str(node.value).replace("_", "").lstrip("+-")
+        if ":" in text:
+            raise _refuse(f"sexagesimal numbers ({node.value}, YAML 1.1 base 60) are not "
+                          f"allowed: write the value in decimal, or quote it", node.start_mark)
+        if len(text) > 1 and text[0] == "0" and text[1].isdigit():
+            raise _refuse(f"{node.value}: a number with a leading zero is octal in YAML 1.1; "
+                          f"write it without the zero (or 0o... for octal)", node.start_mark)
+        return int(super().construct_yaml_int(node))
+
+    def construct_yaml_float(self, node: Any) -> float:
+        if ":" in str(node.value):
+            raise _refuse(f"sexagesimal numbers ({node.value}, YAML 1.1 base 60) are not "
+                          f"allowed: write the value in decimal, or quote it", node.start_mark)
+        return float(super().construct_yaml_float(node))
+
+
+_StrictLoader.add_constructor(_TAG_PREFIX + "int", _StrictLoader.construct_yaml_int)
+_StrictLoader.add_constructor(_TAG_PREFIX + "float", _StrictLoader.construct_yaml_float)
+_StrictLoader.add_constructor(_TAG_PREFIX + "timestamp", yaml.SafeLoader.construct_yaml_str)
 
 
 def _yaml_error(source: str, exc: yaml.YAMLError) -> ConfigError:
@@ -87,6 +148,9 @@ def read_yaml(path: Path) -> Any:
         data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - strict SafeLoader subclass
     except yaml.YAMLError as exc:
         raise _yaml_error(source, exc) from exc
+    except (RecursionError, MemoryError) as exc:  # the depth limit should stop both first
+        raise ConfigError(source, [Issue("", f"not valid scenario YAML: too deeply nested or "
+                                             f"too large ({type(exc).__name__})")]) from exc
     if data is None:
         raise ConfigError(source, [Issue("", "the file is empty: expected a mapping of "
                                              "scenario keys")])
@@ -189,6 +253,29 @@ def _resolve(sc: Scenario, scenario_dir: Path | None) -> Scenario:
     return sc
 
 
+def json_issues(node: Any, path: str = "") -> list[Issue]:
+    """Values the manifest (strict JSON) could not hold: NaN and infinities, and anything but
+    strings, numbers, booleans, null, lists and string-keyed mappings (free mappings such as
+    ``controller.params`` take what YAML gives; the typed keys are checked by the schema)."""
+    if isinstance(node, float) and not math.isfinite(node):
+        return [Issue(path, f"expected a finite number (manifests are strict JSON), got "
+                            f"{node!r}")]
+    if node is None or isinstance(node, (str, bool, int, float)):
+        return []
+    if isinstance(node, (list, tuple)):
+        return [i for k, v in enumerate(node) for i in json_issues(v, f"{path}[{k}]")]
+    if isinstance(node, Mapping):
+        out: list[Issue] = []
+        for k, v in node.items():
+            sub = f"{path}.{k}" if path else str(k)
+            if not isinstance(k, str):
+                out.append(Issue(sub, f"expected a string key, got {k!r}"))
+            out.extend(json_issues(v, sub))
+        return out
+    return [Issue(path, f"expected a number, string, boolean, list or mapping, got a "
+                        f"{type(node).__name__}")]
+
+
 def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",
                        overrides: Mapping[str, Any] | None = None,
                        scenario_dir: Path | None = None) -> Scenario:
@@ -207,7 +294,8 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",
                                               "scenario has a value there"))
     sc, issues = build(Scenario, raw)
     if sc is not None:
-        issues = _component_checks(sc, scenario_dir)
+        issues = json_issues(scenario_to_dict(sc))
+        issues += _component_checks(sc, scenario_dir)
         sc = _resolve(sc, scenario_dir)
     issues = override_issues + issues
     if issues:

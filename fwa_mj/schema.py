@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -221,12 +222,17 @@ def as_number(value: Any) -> float | None:
     if isinstance(value, (int, float)):
         return float(value)
     if isinstance(value, str):
-        try:
-            parsed = float(value.strip())
-        except ValueError:
+        text = value.strip()
+        if not _NUMBER_TEXT.fullmatch(text):  # no '١٢', '1_0', 'nan': float() would take them
             return None
-        return parsed  # 'nan'/'inf' spellings come back non-finite and are refused later
+        return float(text)
     return None
+
+
+#: a number written as a string (quoted, or '1e-3' that YAML 1.1 leaves a string): ASCII
+#: decimal digits with an optional sign, point and exponent, nothing else (README "Scenario
+#: files")
+_NUMBER_TEXT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?", re.ASCII)
 
 
 def _num_text(x: float) -> str:

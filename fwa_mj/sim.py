@@ -37,7 +37,7 @@ from fwa_mj.sensors import MeasurementChain
 
 Array = NDArray[np.float64]
 
-__all__ = ["ExitStatus", "RunResult", "simulate", "make_controller", "make_plant",
+__all__ = ["ExitStatus", "RunResult", "BadCommand", "simulate", "make_controller", "make_plant",
            "controller_context", "initial_state", "true_aircraft", "Signal"]
 
 
@@ -130,15 +130,55 @@ def initial_state(sc: Scenario) -> PlantState:
                       np.array(ini.body_rates_radps, float))
 
 
+class BadCommand(ValueError):
+    """A controller's output the runner cannot use (wrong type or shape, not numbers)."""
+
+
+def _vector(cmd: Any, name: str, *, optional: bool) -> Array | None:
+    value = getattr(cmd, name)
+    if value is None and optional:
+        return None
+    try:
+        v = np.array(value, dtype=np.float64)  # a copy: the controller may reuse its buffers
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise BadCommand(f"Command.{name}: expected 3 numbers, got {type(value).__name__} "
+                         f"({exc})") from None
+    if v.shape != (3,):
+        raise BadCommand(f"Command.{name}: expected 3 numbers, got shape {v.shape}")
+    return v
+
+
 def _checked(cmd: Any) -> Command:
-    """The controller's output as a Command of finite-shaped (3,) float vectors; TypeError or
-    ValueError for anything else (a broken controller ends the run as invalid)."""
+    """The controller's output as a Command of (3,) float vectors (copies; NaN is left for the
+    divergence check, docs/design.md §10); BadCommand for anything else: a broken controller
+    ends the run as invalid."""
     if not isinstance(cmd, Command):
-        raise TypeError(f"update() returned {type(cmd).__name__}, not a Command")
-    for name in ("F_B", "M_B"):
-        v = np.asarray(getattr(cmd, name), dtype=float)
-        if v.shape != (3,):
-            raise ValueError(f"Command.{name}: expected 3 numbers, got shape {v.shape}")
+        raise BadCommand(f"update() returned {type(cmd).__name__}, not a Command")
+    F_B, M_B = _vector(cmd, "F_B", optional=False), _vector(cmd, "M_B", optional=False)
+    assert F_B is not None and M_B is not None
+    telemetry = cmd.telemetry
+    if telemetry is not None and not isinstance(telemetry, Mapping):
+        raise BadCommand(f"Command.telemetry: expected a mapping of name to value, got "
+                         f"{type(telemetry).__name__}")
+    if cmd.failed is not None and not isinstance(cmd.failed, str):
+        raise BadCommand(f"Command.failed: expected a reason string or None, got "
+                         f"{type(cmd.failed).__name__}")
+    return Command(F_B, M_B, euler_ref=_vector(cmd, "euler_ref", optional=True),
+                   U_W=_vector(cmd, "U_W", optional=True), telemetry=telemetry,
+                   failed=cmd.failed)
+
+
+def _controller_step(ctrl: Controller, k: int, t: float, meas: Any, ref: Any,
+                     tel: TelemetryLog) -> Command:
+    """reset (at k = 0) and update, the output checked and its telemetry logged."""
+    if k == 0:
+        ctrl.reset(meas)
+    cmd = _checked(ctrl.update(t, meas, ref))
+    if cmd.telemetry:
+        try:
+            tel.put(k, cmd.telemetry)
+        except (TypeError, ValueError) as exc:
+            raise BadCommand(str(exc)) from None
     return cmd
 
 
@@ -198,12 +238,21 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             meas = sensors.read(k, t, s, e_true, F_app, M_app)
             ref = ref_fn.sample(t)
             try:
-                if k == 0:
-                    ctrl.reset(meas)
-                cmd = _checked(ctrl.update(t, meas, ref))
-                if cmd.telemetry:
-                    tel.put(k, cmd.telemetry)
-            except Exception as exc:  # a bug in (a user's) controller: stop, keep what flew
+                cmd = _controller_step(ctrl, k, t, meas, ref, tel)
+            except BadCommand as exc:  # the controller's output is unusable: keep what flew
+                status = ExitStatus.INVALID
+                reason = f"the controller returned a bad command at t = {t:.3f} s: {exc}"
+                break
+            except KeyboardInterrupt:
+                if stop is None or stop():  # a real Ctrl-C (the CLI's stop flag is set)
+                    raise
+                status, reason = ExitStatus.INVALID, (
+                    f"the controller raised KeyboardInterrupt at t = {t:.3f} s (no signal "
+                    f"arrived)")
+                extra_info["traceback"] = traceback.format_exc()
+                break
+            except BaseException as exc:  # noqa: B036 - SystemExit, GeneratorExit too: a bug
+                # in (a user's) controller stops the run, never the rig; keep what flew
                 status = ExitStatus.INVALID
                 reason = (f"the controller raised {type(exc).__name__}: {exc} at t = {t:.3f} s")
                 extra_info["traceback"] = traceback.format_exc()

@@ -119,8 +119,18 @@ def resolve(sc: Scenario, scenario_dir: Path | None) -> Scenario:
                                                                           entry=resolved))
 
 
+def input_files(sc: Scenario) -> list[Path]:
+    """The controller's .py file when the entry names one (an importable module is recorded by
+    its name in the resolved scenario; its files belong to an installed package)."""
+    entry = sc.controller.entry
+    if not entry or ":" not in entry:
+        return []
+    file = entry.rpartition(":")[0]
+    return [Path(file)] if file.endswith(".py") else []
+
+
 register_controller(ControllerComponent(
     name="custom", doc="your own controller class, named by controller.entry",
     settings=CustomSettings, build=build, checks=checks, resolve=resolve,
     metrics=lambda res, win: {"eso": eso_metrics(res, win)},
-    code=lambda sc: sc.controller.entry, compare_by_default=False))
+    code=lambda sc: sc.controller.entry, input_files=input_files, compare_by_default=False))

@@ -23,6 +23,7 @@ from fwa_mj.plants.mujoco.config import (
     WindConfig,
 )
 from fwa_mj.plants.mujoco.files import model_file
+from fwa_mj.plants.mujoco.model_check import check_files, check_names, model_files
 from fwa_mj.registry import PlantBuild, PlantComponent, register_plant
 from fwa_mj.schema import Issue
 
@@ -71,7 +72,8 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
         issues.append(Issue(_KEY, f"expected an MJCF file, got {str(path)!r} which does not "
                                   f"exist"))
     else:
-        issues.extend(_check_model(path))
+        files = check_files(path)  # before MuJoCo opens anything: a FIFO would hang it
+        issues.extend(files or _check_model(path, cfg.aero))
     return issues
 
 
@@ -92,8 +94,9 @@ def _check_inertia(sc: Scenario) -> list[Issue]:
     return []
 
 
-def _check_model(path: Path) -> list[Issue]:
-    """Compile the MJCF once at load, so a broken model is bad input, not a crash mid-run."""
+def _check_model(path: Path, aero: AeroConfig) -> list[Issue]:
+    """Compile the MJCF once at load, so a broken model is bad input, not a crash mid-run; a
+    model that lacks the rig's names is refused with them listed (model_check)."""
     import mujoco
 
     try:
@@ -106,11 +109,13 @@ def _check_model(path: Path) -> list[Issue]:
         return [Issue(_KEY, f"expected a model whose <option timestep> is > 0, got "
                             f"{model.opt.timestep:g} in {str(path)!r} (the rig steps it at "
                             f"plant.mujoco.timestep_s, but a model file this wrong is refused)")]
-    return []
+    return check_names(model, path, aero)
 
 
 def _input_files(sc: Scenario) -> list[Path]:
-    return [model_file(sc.plant.mujoco.model)]
+    """The MJCF, its includes and its assets: what a run reads (hashed into the manifest)."""
+    path = model_file(sc.plant.mujoco.model)
+    return model_files(path) if path.is_file() else [path]
 
 
 def _metrics(res: Any, window: Any) -> dict[str, Any]:

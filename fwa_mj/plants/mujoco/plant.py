@@ -49,6 +49,7 @@ from fwa_mj.plants.base import PlantBase, PlantState
 from fwa_mj.plants.mujoco import aero
 from fwa_mj.plants.mujoco.aero import wrench_compiled as _wrench_c
 from fwa_mj.plants.mujoco.files import model_file
+from fwa_mj.plants.mujoco.model_check import BODIES, MOTORS, SENSORS, SERVO_JOINTS
 from fwa_mj.rotations import rotmat_to_quat
 
 Array = NDArray[np.float64]
@@ -74,12 +75,9 @@ FUSELAGE_DRAG_AREA_M2 = (0.4 * math.pi * 0.025**2, 1.2 * 0.40 * 0.05, 1.2 * 0.40
 #: feathering and 5.5 Hz near 3e3 rad/s^2 (a 0.4 N m peak servo torque per wing).
 PITCH_TRANSITION_SHARPNESS = 3.0
 
-_BODIES = ("fuselage", "wing_left", "wing_right", "tail")
+# the names the plant looks up, shared with the load-time check (model_check.py)
+_BODIES, _SERVO_JOINTS, _MOTORS, _SENSORS = BODIES, SERVO_JOINTS, MOTORS, SENSORS
 _WINGS = ("wing_left", "wing_right")
-_SERVO_JOINTS = ("flap_left", "flap_right", "pitch_left", "pitch_right")
-_MOTORS = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")
-#: MJCF sensors at the com site that the measurements come from, with their dimensions
-_SENSORS = {"com_pos": 3, "com_linvel": 3, "com_quat": 4, "com_gyro": 3}
 _INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
                 "RK4": mujoco.mjtIntegrator.mjINT_RK4,
                 "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
