@@ -334,7 +334,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     with _StopFlag() as stop:
         outcome = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler,
                             resume=args.resume, force=args.force, progress=bar, stop=stop,
-                            command=command)
+                            command=command, repair=args.repair)
     bar.done()
     if not outcome.complete or outcome.summary is None:
         print(f"fwa-mj: sweep interrupted: {len(outcome.rows)}/{study.total} samples kept in "
@@ -470,6 +470,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="continue an interrupted sweep from its journal")
     again.add_argument("--force", action="store_true",
                        help="discard previous results and start over")
+    s.add_argument("--repair", action="store_true",
+                   help="with --resume: drop the journal's damaged rows (named by line) and "
+                   "fly their samples again")
     s.add_argument("--sample", type=_seed, metavar="K", help="fly sample K alone as a normal "
                    "run with its files (the summary's refly command)")
     _security_options(s)

@@ -112,10 +112,13 @@ class _StrictLoader(yaml.SafeLoader):
                           f"allowed: write the value in decimal, or quote it", node.start_mark)
         return float(super().construct_yaml_float(node))
 
+    def construct_timestamp_as_str(self, node: Any) -> str:
+        return str(self.construct_scalar(node))
+
 
 _StrictLoader.add_constructor(_TAG_PREFIX + "int", _StrictLoader.construct_yaml_int)
 _StrictLoader.add_constructor(_TAG_PREFIX + "float", _StrictLoader.construct_yaml_float)
-_StrictLoader.add_constructor(_TAG_PREFIX + "timestamp", yaml.SafeLoader.construct_yaml_str)
+_StrictLoader.add_constructor(_TAG_PREFIX + "timestamp", _StrictLoader.construct_timestamp_as_str)
 
 
 def _yaml_error(source: str, exc: yaml.YAMLError) -> ConfigError:

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from fwa_mj import divergence
 from fwa_mj.config import Scenario, resolved_aircraft
-from fwa_mj.control.base import Command, Controller, ControllerContext
+from fwa_mj.control.base import Command, Controller, ControllerContext, SignalInterrupt
 from fwa_mj.disturbances import Disturbance, Signal
 from fwa_mj.histories import TelemetryLog, true_disturbance
 from fwa_mj.plants.base import Plant, PlantState
@@ -243,8 +243,9 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
                 status = ExitStatus.INVALID
                 reason = f"the controller returned a bad command at t = {t:.3f} s: {exc}"
                 break
-            except KeyboardInterrupt:
-                if stop is None or stop():  # a real Ctrl-C (the CLI's stop flag is set)
+            except KeyboardInterrupt as exc:
+                # a real Ctrl-C: the CLI's stop flag is set, or OSQP caught it (SignalInterrupt)
+                if stop is None or stop() or isinstance(exc, SignalInterrupt):
                     raise
                 status, reason = ExitStatus.INVALID, (
                     f"the controller raised KeyboardInterrupt at t = {t:.3f} s (no signal "

@@ -143,7 +143,7 @@ def test_feeding_the_leso_the_raw_command_winds_up():
 
 def test_custom_controller_worked_example_flies(tmp_path):
     code = main(["run", str(SCEN / "custom_controller.yaml"), "--out", str(tmp_path),
-                 "--no-record", "--quiet"])
+                 "--no-record", "--quiet", "--allow-code"])
     m = json.loads((tmp_path / "custom_controller-reduced-custom.metrics.json").read_text())
     assert code == 0 and m["status"] == "completed"
     assert m["position_rmse_m"]["norm"] < 0.05
@@ -155,7 +155,8 @@ def test_custom_controller_with_bad_params_is_bad_input(tmp_path, capsys):
         "../examples/simple_pd.py", str(SCEN.parent / "examples" / "simple_pd.py")).replace(
         "zeta: 0.9", "zeta: 0.9\n    wrong: 1")
     f.write_text(text)
-    assert main(["run", str(f), "--out", str(tmp_path), "--no-record", "--quiet"]) == 2
+    assert main(["run", str(f), "--out", str(tmp_path), "--no-record", "--quiet",
+                 "--allow-code"]) == 2
     assert "unknown params" in capsys.readouterr().err
 
 
@@ -211,7 +212,7 @@ def test_a_controller_that_raises_ends_the_run_as_invalid_with_its_traceback(tmp
     f.write_text("name: buggy\nduration_s: 2.0\nevaluation_start_s: 0\n"
                  "reference: {kind: step, target_m: [0, 0, 0]}\n"
                  "controller: {kind: custom, entry: 'buggy.py:Buggy'}\n")
-    code = main(["run", str(f), "--out", str(tmp_path), "--quiet"])
+    code = main(["run", str(f), "--out", str(tmp_path), "--quiet", "--allow-code"])
     err = capsys.readouterr().err
     assert code == 2
     assert "ZeroDivisionError: my bug" in err and "buggy.py" in err  # the user's traceback

@@ -45,6 +45,13 @@ class Reference:
     a_W: Array
 
 
+class SignalInterrupt(KeyboardInterrupt):
+    """Raise from a controller whose code caught a real SIGINT itself (OSQP installs its own
+    handler during a solve, so the rig's stop flag never sees that Ctrl-C): the run ends as
+    interrupted. Any other KeyboardInterrupt a controller raises while no signal arrived is a
+    bug in the controller and ends the run as invalid (fwa_mj/sim.py)."""
+
+
 @dataclass
 class Command:
     """A controller's output for one control period.

@@ -35,8 +35,9 @@ Nothing depends on the global RNG, the order in which samples finish or the numb
 the CSV is byte-identical whatever runs it.
 
 Files in the output folder, for a sweep named S:
-  S.rows.jsonl     journal: a header line, then one finished row per line, flushed as it lands
-                   (an interrupted sweep resumes from it with --resume)
+  S.rows.jsonl     journal: a header line, then one finished row per line with its sha256,
+                   flushed as it lands (an interrupted sweep resumes from it with --resume; a
+                   damaged one is refused naming the lines, --resume --repair re-flies them)
   S.csv            one row per sample, sorted by index, no wall-clock columns
   S.summary.json   success rate, RMSE percentiles, worst cases with the command that reflies
                    each, failure dependence per parameter, timing
@@ -51,6 +52,7 @@ from __future__ import annotations
 
 from fwa_mj.sweep.execute import (
     JOURNAL_VERSION,
+    JournalDamaged,
     ProgressBar,
     SchedulerError,
     SweepOutcome,
@@ -94,7 +96,7 @@ __all__ = ["SweepConfig", "UniformParam", "NormalParam", "GridParam", "Study", "
            # the rest of the package's public names
            "PARAMETER_KINDS", "Parameter", "MAX_SAMPLES", "sample_seqs", "sample_overrides",
            "METRIC_COLUMNS", "sample_row", "csv_text", "summarize", "summary_markdown",
-           "default_workers", "JOURNAL_VERSION"]
+           "default_workers", "JOURNAL_VERSION", "JournalDamaged"]
 
 #: The name sample_seqs had before the split (tests import it).
 _sample_seqs = sample_seqs

@@ -10,6 +10,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import dataclasses
+import hashlib
 import itertools
 import json
 import multiprocessing
@@ -33,9 +34,9 @@ from fwa_mj.sweep.summary import STATUSES, csv_text, sample_row, summarize, summ
 
 __all__ = ["run_sweep", "SweepOutcome", "fly_sample", "benchmark_throughput", "ProgressBar",
            "sweep_paths", "default_workers", "SweepRunError", "SchedulerError",
-           "JOURNAL_VERSION"]
+           "JOURNAL_VERSION", "JournalDamaged"]
 
-JOURNAL_VERSION = 1
+JOURNAL_VERSION = 2  # 2: every row carries its sha256
 #: BLAS/OpenMP pools pinned to one thread in worker processes: one sample per core, no
 #: oversubscription (the models' matrices are tiny; threads only cost).
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
@@ -153,31 +154,72 @@ def _journal_header(study: Study) -> dict[str, Any]:
             "definition_sha256": study.definition_sha256, "samples": study.total}
 
 
-def _read_journal(study: Study, path: Path) -> tuple[dict[int, dict[str, Any]], list[str]]:
-    """Rows already finished (by index) and the journal's intact lines."""
-    lines = path.read_text(encoding="utf-8").splitlines()
+def _row_checksum(row: Mapping[str, Any], wall_s: Any) -> str:
+    """sha256 of a journal row's canonical JSON (with its wall time): a hand-edited or
+    damaged row no longer matches it."""
+    blob = json.dumps({"row": row, "wall_s": wall_s}, sort_keys=True, allow_nan=False)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+class JournalDamaged(OutputError):
+    """A journal with lines that are not rows it wrote (bad JSON, bad checksum, edited)."""
+
+
+def _read_journal(study: Study, path: Path, *, repair: bool = False) -> tuple[
+        dict[int, dict[str, Any]], list[str]]:
+    """Rows already finished (by index) and the journal's intact lines.
+
+    A last line without its newline is a write cut short by a kill: that sample flies again.
+    Any other damaged line (bad JSON, a checksum that does not match, a sample index out of
+    range or repeated) raises JournalDamaged naming the line numbers, unless `repair`: then
+    the damaged rows are dropped and their samples fly again."""
+    text = path.read_text(encoding="utf-8", errors="replace")
+    lines = text.splitlines()
     try:
         header = json.loads(lines[0]) if lines else None
     except json.JSONDecodeError:
         header = None
     if not isinstance(header, dict) or "fwa_mj_sweep_journal" not in header:
         raise OutputError(f"{path}: not a fwa-mj sweep journal; use --force to start over")
+    if header.get("fwa_mj_sweep_journal") != JOURNAL_VERSION:
+        raise OutputError(f"{path}: a journal of version "
+                          f"{header.get('fwa_mj_sweep_journal')!r}, this fwa-mj writes "
+                          f"{JOURNAL_VERSION}; use --force to start over")
     if header.get("definition_sha256") != study.definition_sha256:
         raise OutputError(f"{path}: the journal belongs to another definition of this sweep "
                           f"(the sweep or its base scenario changed since it was started); "
                           f"use --force to start over")
     rows: dict[int, dict[str, Any]] = {}
     good = [lines[0]]
-    for line in lines[1:]:
+    damaged: list[str] = []
+    cut_short = not text.endswith("\n")
+    for number, line in enumerate(lines[1:], start=2):
+        why = None
         try:
             entry = json.loads(line)
             row = entry["row"]
             index = int(row["sample"])
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-            continue  # a line cut short by a kill: that sample flies again
-        if 0 <= index < study.total and index not in rows:
-            rows[index] = entry
-            good.append(line)
+            if entry.get("sha256") != _row_checksum(row, entry.get("wall_s")):
+                why = "checksum does not match (edited?)"
+            elif not 0 <= index < study.total:
+                why = f"sample {index} is not in this sweep of {study.total}"
+            elif index in rows:
+                why = f"sample {index} appears twice"
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError):
+            if number == len(lines) and cut_short:
+                continue  # a line cut short by a kill: that sample flies again
+            why = "not a journal row (bad JSON or missing fields)"
+        if why is not None:
+            damaged.append(f"line {number}: {why}")
+            continue
+        rows[index] = entry
+        good.append(line)
+    if damaged and not repair:
+        shown = "; ".join(damaged[:10]) + (f"; and {len(damaged) - 10} more"
+                                            if len(damaged) > 10 else "")
+        raise JournalDamaged(f"{path}: damaged journal: {shown}. Resume with --repair to drop "
+                             f"those rows and fly their samples again, or --force to start "
+                             f"over")
     return rows, good
 
 
@@ -188,7 +230,8 @@ class _Journal:
         self._fh: TextIO = open(path, "a", encoding="utf-8")  # noqa: SIM115 - long-lived
 
     def append(self, row: Mapping[str, Any], wall_s: float) -> None:
-        self._fh.write(json.dumps({"row": row, "wall_s": wall_s}, allow_nan=False) + "\n")
+        entry = {"row": row, "wall_s": wall_s, "sha256": _row_checksum(row, wall_s)}
+        self._fh.write(json.dumps(entry, allow_nan=False) + "\n")
         self._fh.flush()
         os.fsync(self._fh.fileno())
 
@@ -259,7 +302,7 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, force: bool = False,
               progress: Callable[[int, int, int, float | None], None] | None = None,
               stop: Callable[[], bool] | None = None,
-              command: str | None = None) -> SweepOutcome:
+              command: str | None = None, repair: bool = False) -> SweepOutcome:
     """Fly every sample of `study` not yet in the journal and write CSV and summary.
 
     workers: local processes (default: the CPUs; 1 flies in this process). scheduler: a Dask
@@ -268,18 +311,22 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None,
     refused (OutputError). stop() true ends the sweep early: finished rows stay in the journal,
     samples in flight are dropped (they fly again on --resume); the outcome is not complete.
     progress(done, total, failed, eta_s) after every row. command: how the summary's refly
-    commands start (default ``fwa-mj sweep <sweep file>``).
+    commands start (default ``fwa-mj sweep <sweep file>``). repair: with resume, drop the
+    journal's damaged rows and fly those samples again (without it a damaged journal is
+    refused, JournalDamaged, naming the lines).
     The returned timing dict holds wall_s, samples_flown, samples_per_minute, workers, backend.
     """
     files = sweep_paths(study.name, out)
     if resume and force:
         raise OutputError("--resume and --force contradict each other: choose one")
+    if repair and not resume:
+        raise OutputError("--repair mends a journal on --resume: add --resume")
     # --resume may rewrite the CSV and summary; nothing ever overwrites an input file
     check_targets(files.values(), force or resume, [study.path, study.scenario_path])
     done_entries: dict[int, dict[str, Any]] = {}
     lines = [json.dumps(_journal_header(study))]
     if resume and files["journal"].exists():
-        done_entries, lines = _read_journal(study, files["journal"])
+        done_entries, lines = _read_journal(study, files["journal"], repair=repair)
     rows: dict[int, dict[str, Any]] = {i: e["row"] for i, e in done_entries.items()}
     resumed = len(rows)
     stop_fn: Callable[[], bool] = stop if stop is not None else (lambda: False)

@@ -48,7 +48,7 @@ import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
-from fwa_mj.control.base import Array
+from fwa_mj.control.base import Array, SignalInterrupt
 from fwa_mj.control.ladrc_mpc.config import MpcConfig
 
 __all__ = ["AttitudeMpc", "MpcStats", "N_X", "N_U", "N_Y", "N_XI"]
@@ -347,7 +347,7 @@ class AttitudeMpc:
         status, status_name, iters, z, y = self._qp.solve(self._q, self._l, self._u)
         if status == _INTERRUPTED:
             self._arm_warm_start_from_plan()
-            raise KeyboardInterrupt("OSQP was interrupted (SIGINT) during the attitude QP")
+            raise SignalInterrupt("OSQP was interrupted (SIGINT) during the attitude QP")
         accepted = status == _SOLVED or (self.accept_inaccurate and status == _SOLVED_INACCURATE)
         if not accepted or not np.isfinite(z).all():
             name = status_name if not accepted else STATUS_NONFINITE_SOLUTION

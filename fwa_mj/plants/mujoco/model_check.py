@@ -116,7 +116,7 @@ def _parse(path: Path) -> tuple[ET.Element | None, str | None]:
     try:
         return ET.fromstring(text), None
     except ET.ParseError as exc:
-        return None, f"{str(path)!r} is not valid XML: {exc}"
+        return None, f"{str(path)!r} is not valid XML, so MuJoCo cannot load it: {exc}"
 
 
 def _walk(path: Path, root_dir: Path, depth: int, seen: set[Path]) -> Iterator[
@@ -208,9 +208,9 @@ def _scan(model: Path) -> tuple[list[Path], list[str]]:
                 continue
             files.append(path)
             if el.tag in ("hfield", "texture"):
-                cells = _png_cells(path)
-                if cells is not None and cells > MAX_GRID_CELLS:
-                    problems.append(f"<{el.tag}> file {str(path)!r} is a PNG of {cells} "
+                png = _png_cells(path)
+                if png is not None and png > MAX_GRID_CELLS:
+                    problems.append(f"<{el.tag}> file {str(path)!r} is a PNG of {png} "
                                     f"pixels; at most {MAX_GRID_CELLS} are allowed")
     return files, problems
 
