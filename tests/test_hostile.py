@@ -213,6 +213,38 @@ def test_any_controller_output_ends_the_run_as_invalid_keeping_what_flew(
     assert set(_files(out)) == expected
 
 
+def test_a_controller_that_fails_before_the_first_period_keeps_an_empty_complete_set(
+        tmp_path: Path, capsys) -> None:
+    (tmp_path / "ctl.py").write_text(
+        "class C:\n"
+        "    def __init__(self, params, ctx):\n        pass\n"
+        "    def reset(self, measurement):\n        raise RuntimeError('boom at reset')\n"
+        "    def update(self, t, measurement, reference):\n        pass\n")
+    f = tmp_path / "s.yaml"
+    f.write_text(BASE + "controller: {kind: custom, entry: 'ctl.py:C'}\n")
+    out = _out(tmp_path)
+    assert main(["run", str(f), "--out", str(out), "--quiet", "--allow-code"]) == 2
+    assert "boom at reset" in capsys.readouterr().err
+    m = json.loads((out / "t-reduced-custom.metrics.json").read_text())
+    assert m["status"] == "invalid" and m["t_end_s"] == 0
+    assert _files(out) == ["t-reduced-custom.manifest.json", "t-reduced-custom.metrics.json",
+                           "t-reduced-custom.rrd"]
+
+
+@pytest.mark.parametrize("where", ["import", "constructor"])
+def test_a_controller_that_calls_sys_exit_while_being_built_is_bad_input(
+        tmp_path: Path, capsys, where: str) -> None:
+    at_import = "import sys\nsys.exit(0)\n" if where == "import" else ""
+    in_init = "        import sys; sys.exit(0)\n" if where == "constructor" else "        pass\n"
+    (tmp_path / "ctl.py").write_text(at_import + "class C:\n    def __init__(self, p, c):\n"
+                                     + in_init)
+    f = tmp_path / "s.yaml"
+    f.write_text(BASE + "controller: {kind: custom, entry: 'ctl.py:C'}\n")
+    out = _out(tmp_path)
+    assert main(["run", str(f), "--out", str(out), "--quiet", "--allow-code"]) == 2
+    assert "SystemExit" in capsys.readouterr().err and _files(out) == []
+
+
 def test_a_nan_command_is_a_divergence(tmp_path: Path, capsys) -> None:
     f = _controller(tmp_path, "return Command(F_B=self.f * np.nan, M_B=np.zeros(3))")
     out = _out(tmp_path)

@@ -56,7 +56,9 @@ def load_custom_controller(entry: str, params: dict[str, Any],
     else:
         try:
             module = importlib.import_module(mod_name)
-        except ImportError as exc:
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # noqa: B036 - ImportError, or the module's own error
             raise ValueError(f"controller.entry: cannot import module {mod_name!r}: "
                              f"{exc}") from exc
     cls = getattr(module, attr, None)
@@ -64,7 +66,10 @@ def load_custom_controller(entry: str, params: dict[str, Any],
         raise ValueError(f"controller.entry: module {mod_name!r} has no {attr!r}")
     try:
         ctrl = cls(params, ctx)
-    except Exception as exc:  # the user's constructor refused its params: bad input
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # noqa: B036 - the user's constructor refused its params
+        # (or called sys.exit): bad input, never the end of the rig
         raise ValueError(f"controller.entry: {entry} could not be built with params "
                          f"{params}: {type(exc).__name__}: {exc}") from exc
     if not isinstance(ctrl, Controller):
@@ -85,7 +90,11 @@ def _import_file(path: Path) -> Any:
     sys.modules[name] = module
     try:
         spec.loader.exec_module(module)
-    except Exception as exc:  # the user's file failed to import: say so, with its error
+    except KeyboardInterrupt:
+        del sys.modules[name]
+        raise
+    except BaseException as exc:  # noqa: B036 - the user's file failed to import (or called
+        # sys.exit): say so, with its error
         del sys.modules[name]
         raise ValueError(f"controller.entry: importing {str(path)!r} failed: "
                          f"{type(exc).__name__}: {exc}") from exc

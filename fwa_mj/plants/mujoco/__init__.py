@@ -35,6 +35,8 @@ __all__ = ["AeroConfig", "FlappingConfig", "MujocoPlantConfig", "MujocoSettings"
            "DEFAULT_MODEL", "model_file", "build", "checks", "resolve"]
 
 _KEY = "plant.mujoco.model"
+#: physics steps per control period, at most (the reduced plant's substeps have the same cap)
+MAX_STEPS_PER_PERIOD = 10_000
 
 
 def build(b: PlantBuild) -> MujocoPlant:
@@ -66,6 +68,10 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
         issues.append(Issue("plant.mujoco.timestep_s", (
             f"expected a timestep that divides control_period_s = {ts:g} s a whole number of "
             f"times, got {dt:g} s (ratio {ratio:.6g})")))
+    elif ratio > MAX_STEPS_PER_PERIOD:  # a resource limit (docs/design.md, "Hostile input")
+        issues.append(Issue("plant.mujoco.timestep_s", (
+            f"expected at most {MAX_STEPS_PER_PERIOD} physics steps per control period, got "
+            f"{ratio:.6g} (control_period_s = {ts:g} s / timestep_s = {dt:g} s)")))
     issues.extend(_check_inertia(sc))
     path = model_file(cfg.model, scenario_dir)
     if not path.is_file():
