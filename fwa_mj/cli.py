@@ -304,7 +304,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from fwa_mj.outputs import check_output_dir
-    from fwa_mj.security import MAX_SWEEP_SAMPLES, check_count, check_workers, study_scenarios
+    from fwa_mj.security import (
+        MAX_SWEEP_SAMPLES,
+        check_count,
+        check_workers,
+        default_memory_limit,
+        study_scenarios,
+    )
     from fwa_mj.sweep import ProgressBar, fly_sample, load_sweep, run_sweep, summary_markdown
 
     study = load_sweep(Path(args.sweep))
@@ -334,7 +340,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     with _StopFlag() as stop:
         outcome = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler,
                             resume=args.resume, force=args.force, progress=bar, stop=stop,
-                            command=command, repair=args.repair)
+                            command=command, repair=args.repair,
+                            memory_limit_bytes=None if args.no_limits else
+                            default_memory_limit() // max(1, args.workers or 1))
     bar.done()
     if not outcome.complete or outcome.summary is None:
         print(f"fwa-mj: sweep interrupted: {len(outcome.rows)}/{study.total} samples kept in "

@@ -369,6 +369,23 @@ def test_workers_seeds_and_samples_are_capped(tmp_path: Path, capsys) -> None:
     assert _files(out) == []
 
 
+def test_a_sweep_sample_too_big_for_memory_lands_as_invalid_without_flying(
+        tmp_path: Path) -> None:
+    (tmp_path / "s.yaml").write_text(BASE.replace("duration_s: 1.0", "duration_s: 0.3"))
+    sweep = tmp_path / "study.yaml"
+    sweep.write_text("scenario: s.yaml\nsamples: 2\nseed: 3\nparameters:\n"
+                     "  - {kind: grid, key: duration_s, values: [0.1, 0.2, 0.3]}\n")
+    study = load_sweep(sweep)
+    limit = history_bytes(load_scenario(tmp_path / "s.yaml", {"duration_s": 0.2}))
+    done = run_sweep(study, _out(tmp_path), workers=1, memory_limit_bytes=limit)
+    assert done.complete
+    for row in done.rows:
+        big = row["params"]["duration_s"] > 0.2 + 1e-9
+        assert (row["status"] == "invalid") == big, row
+        assert ("fit in memory" in row["reason"]) == big
+    assert sum(r["status"] == "invalid" for r in done.rows) == 2
+
+
 def _model(tmp_path: Path, asset: str = "", compiler: str = "", edit=lambda x: x) -> Path:
     xml = MODEL.read_text()
     if compiler:
@@ -387,6 +404,37 @@ def _validate_model(tmp_path: Path, model: Path, capsys) -> tuple[int, str]:
     return code, capsys.readouterr().err
 
 
+def test_a_model_that_is_a_fifo_is_refused(tmp_path: Path, capsys) -> None:
+    os.mkfifo(tmp_path / "m.xml")
+    code, err = _validate_model(tmp_path, tmp_path / "m.xml", capsys)
+    assert code == 2 and "m.xml' is not a regular file" in err
+
+
+def test_files_of_an_included_file_are_found_beside_it_as_mujoco_finds_them(
+        tmp_path: Path, capsys) -> None:
+    (tmp_path / "parts").mkdir()
+    (tmp_path / "parts" / "inner.xml").write_text(
+        '<mujoco><asset><mesh name="w" file="wing.stl"/></asset></mujoco>')
+    os.mkfifo(tmp_path / "parts" / "wing.stl")
+    model = _model(tmp_path, edit=lambda x: x.replace(
+        "<worldbody>", '<include file="parts/inner.xml"/>\n<worldbody>', 1))
+    code, err = _validate_model(tmp_path, model, capsys)
+    assert code == 2 and "parts/wing.stl" in err and "not a regular file" in err
+
+
+def test_a_model_with_includes_flies_and_its_manifest_hashes_every_file(tmp_path: Path) -> None:
+    from fwa_mj.manifest import build_manifest
+
+    xml = MODEL.read_text()
+    start, end = xml.index("<actuator>"), xml.index("</actuator>") + len("</actuator>")
+    (tmp_path / "actuators.xml").write_text(f"<mujoco>{xml[start:end]}</mujoco>")
+    (tmp_path / "m.xml").write_text(xml[:start] + '<include file="actuators.xml"/>' + xml[end:])
+    sc = load_scenario(ROOT / "scenarios" / "mujoco_hover.yaml",
+                       {"plant.mujoco.model": str(tmp_path / "m.xml")})
+    files = build_manifest(sc, None)["flown_file_sha256"]
+    assert set(files) == {str(tmp_path / "m.xml"), str(tmp_path / "actuators.xml")}
+
+
 def test_a_mesh_that_is_a_fifo_is_refused_before_mujoco_opens_it(tmp_path: Path,
                                                                   capsys) -> None:
     (tmp_path / "meshes").mkdir()
@@ -400,7 +448,9 @@ def test_a_mesh_that_is_a_fifo_is_refused_before_mujoco_opens_it(tmp_path: Path,
 def test_included_and_texture_files_are_checked_through_the_compiler_folders(
         tmp_path: Path, capsys) -> None:
     (tmp_path / "tex").mkdir()
+    (tmp_path / "assets").mkdir()
     os.mkfifo(tmp_path / "tex" / "skin.png")
+    os.mkfifo(tmp_path / "assets" / "h.png")
     (tmp_path / "part.xml").write_text('<mujoco><asset><hfield name="h" file="h.png"/>'
                                        '</asset></mujoco>')
     model = _model(tmp_path, '<texture name="t" type="2d" file="skin.png"/>',
@@ -410,7 +460,7 @@ def test_included_and_texture_files_are_checked_through_the_compiler_folders(
     code, err = _validate_model(tmp_path, model, capsys)
     assert code == 2
     assert "tex/skin.png" in err and "not a regular file" in err
-    assert "assets/h.png" in err and "cannot be read" in err  # hfields follow meshdir=assetdir
+    assert "<hfield> file" in err and "assets/h.png" in err  # hfields follow meshdir=assetdir
 
 
 @pytest.mark.parametrize("asset, words", [
@@ -519,7 +569,7 @@ def test_a_damaged_journal_is_named_by_line_and_repaired_by_reflying(tmp_path: P
     journal = out / "study.rows.jsonl"
     lines = journal.read_text().splitlines()
     entry = json.loads(lines[2])
-    entry["row"]["position_rmse_norm_m"] = 0.0  # hand-edited: looks like a perfect sample
+    entry["row"]["position_rmse_m"] = 0.0  # hand-edited: looks like a perfect sample
     lines[2] = json.dumps(entry)
     lines[3] = lines[3][:30] + "}"  # bad JSON in the middle
     journal.write_text("\n".join(lines) + "\n")

@@ -29,6 +29,7 @@ from fwa_mj.config import Scenario
 from fwa_mj.outputs import OutputError, atomic_write_json, atomic_write_text, check_targets
 from fwa_mj.scenario import read_yaml
 from fwa_mj.schema import ConfigError, Issue
+from fwa_mj.security import check_memory
 from fwa_mj.sweep.study import Study, load_sweep, sample_overrides, sample_scenario, sample_values
 from fwa_mj.sweep.summary import STATUSES, csv_text, sample_row, summarize, summary_markdown
 
@@ -302,7 +303,8 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, force: bool = False,
               progress: Callable[[int, int, int, float | None], None] | None = None,
               stop: Callable[[], bool] | None = None,
-              command: str | None = None, repair: bool = False) -> SweepOutcome:
+              command: str | None = None, repair: bool = False,
+              memory_limit_bytes: int | None = None) -> SweepOutcome:
     """Fly every sample of `study` not yet in the journal and write CSV and summary.
 
     workers: local processes (default: the CPUs; 1 flies in this process). scheduler: a Dask
@@ -313,7 +315,8 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None,
     progress(done, total, failed, eta_s) after every row. command: how the summary's refly
     commands start (default ``fwa-mj sweep <sweep file>``). repair: with resume, drop the
     journal's damaged rows and fly those samples again (without it a damaged journal is
-    refused, JournalDamaged, naming the lines).
+    refused, JournalDamaged, naming the lines). memory_limit_bytes: a sample whose histories
+    would take more (fwa_mj.security.history_bytes) lands as invalid without flying.
     The returned timing dict holds wall_s, samples_flown, samples_per_minute, workers, backend.
     """
     files = sweep_paths(study.name, out)
@@ -363,6 +366,7 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None,
             meta[i] = (seed, values)
             try:
                 sc = sample_scenario(study, i)
+                check_memory([sc], study.name, limit_bytes=memory_limit_bytes)
             except ConfigError as exc:
                 land(_Outcome(i, "invalid", "; ".join(str(x) for x in exc.issues), None),
                      flew=False)

@@ -74,7 +74,7 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
             f"{ratio:.6g} (control_period_s = {ts:g} s / timestep_s = {dt:g} s)")))
     issues.extend(_check_inertia(sc))
     path = model_file(cfg.model, scenario_dir)
-    if not path.is_file():
+    if not path.exists():
         issues.append(Issue(_KEY, f"expected an MJCF file, got {str(path)!r} which does not "
                                   f"exist"))
     else:

@@ -17,6 +17,8 @@ No MuJoCo import at module level: reading a scenario stays cheap.
 
 from __future__ import annotations
 
+import os
+import stat
 import struct
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
@@ -77,8 +79,6 @@ def _regular(path: Path, what: str, limit: int) -> str | None:
         st = path.stat()
     except OSError as exc:
         return f"{what} {str(path)!r} cannot be read: {exc.strerror or exc}"
-    import stat
-
     if not stat.S_ISREG(st.st_mode):
         return f"{what} {str(path)!r} is not a regular file (a FIFO, device or folder)"
     if st.st_size > limit:
@@ -119,10 +119,23 @@ def _parse(path: Path) -> tuple[ET.Element | None, str | None]:
         return None, f"{str(path)!r} is not valid XML, so MuJoCo cannot load it: {exc}"
 
 
+def _candidates(name: str, folder: str, here: Path, root_dir: Path) -> list[Path]:
+    """Where MuJoCo may look for a file named in an MJCF file in folder `here`: relative to
+    that file's folder, then to the main model's, each under the <compiler> `folder` (MuJoCo
+    3.x tries both for includes and for assets named in included files)."""
+    if Path(name).is_absolute():
+        return [Path(name)]
+    sub = Path(folder) / name if folder else Path(name)
+    if sub.is_absolute():
+        return [sub]
+    out = [here / sub, root_dir / sub]
+    return list(dict.fromkeys(out))
+
+
 def _walk(path: Path, root_dir: Path, depth: int, seen: set[Path]) -> Iterator[
-        tuple[str, Path | None, ET.Element | None, str | None]]:
-    """(element tag, file, element, problem) for the model file, its includes and every
-    element that names a file, depth first."""
+        tuple[str, Path, ET.Element | None, str | None]]:
+    """(element tag, the MJCF file it is in, element, problem) for the model file, its
+    includes and every element in them, depth first."""
     problem = _regular(path, "model file" if depth == 0 else "included file", MAX_MODEL_BYTES)
     if problem:
         yield "include", path, None, problem
@@ -143,76 +156,85 @@ def _walk(path: Path, root_dir: Path, depth: int, seen: set[Path]) -> Iterator[
                 yield "include", path, el, f"includes nested deeper than {_MAX_INCLUDE_DEPTH}"
                 continue
             file = el.get("file")
-            if file:
-                yield from _walk(root_dir / file, root_dir, depth + 1, seen)
+            found = [c for c in _candidates(file, "", path.parent, root_dir) if c.exists()] \
+                if file else []
+            if found:  # none: MuJoCo says which include it cannot find
+                yield from _walk(found[0], root_dir, depth + 1, seen)
         else:
-            yield el.tag, None, el, None
+            yield el.tag, path, el, None
 
 
-def _folders(elements: list[ET.Element], root_dir: Path) -> dict[str, Path]:
+def _folders(elements: list[tuple[Path, ET.Element]]) -> dict[str, str]:
     """meshdir / texturedir of the model's <compiler> elements (assetdir sets both)."""
-    mesh = tex = root_dir
-    for el in elements:
+    mesh = tex = ""
+    for _, el in elements:
         if el.tag != "compiler":
             continue
         if el.get("assetdir") is not None:
-            mesh = tex = root_dir / str(el.get("assetdir"))
+            mesh = tex = str(el.get("assetdir"))
         if el.get("meshdir") is not None:
-            mesh = root_dir / str(el.get("meshdir"))
+            mesh = str(el.get("meshdir"))
         if el.get("texturedir") is not None:
-            tex = root_dir / str(el.get("texturedir"))
+            tex = str(el.get("texturedir"))
     return {"mesh": mesh, "texture": tex}
 
 
+def _grid_problem(el: ET.Element, has_file: bool) -> str | None:
+    """A height field or built-in texture asking for more cells than MAX_GRID_CELLS."""
+    if el.tag == "hfield" and not has_file:
+        cells = _int(el.get("nrow")) * _int(el.get("ncol"))
+        if cells > MAX_GRID_CELLS:
+            return (f"<hfield name={el.get('name')!r}> asks for {cells} cells (nrow x ncol); "
+                    f"at most {MAX_GRID_CELLS} are allowed")
+    if el.tag == "texture" and el.get("builtin") not in (None, "none"):
+        cells = _int(el.get("width")) * _int(el.get("height"))
+        if cells > MAX_GRID_CELLS:
+            return (f"<texture name={el.get('name')!r}> asks for {cells} pixels (width x "
+                    f"height); at most {MAX_GRID_CELLS} are allowed")
+    return None
+
+
 def _scan(model: Path) -> tuple[list[Path], list[str]]:
-    """(every file the model reads, problems)."""
+    """(every file the model reads, problems). A named file that exists nowhere is left to
+    MuJoCo, which names it; one that exists must be a regular file within the limits."""
     root_dir = model.parent
     files: list[Path] = []
     problems: list[str] = []
-    elements: list[ET.Element] = []
+    elements: list[tuple[Path, ET.Element]] = []
     total = 0
     for tag, path, el, problem in _walk(model, root_dir, 0, set()):
         if problem:
             problems.append(problem)
-            continue
-        if tag == "model" and path is not None:
+        elif tag == "model":
             files.append(path)
             total += path.stat().st_size
         elif el is not None:
-            elements.append(el)
+            elements.append((path, el))
     if total > MAX_MODEL_BYTES:
         problems.append(f"the model and its includes are {total} bytes; at most "
                         f"{MAX_MODEL_BYTES} are allowed")
-    folders = _folders(elements, root_dir)
-    for el in elements:
+    folders = _folders(elements)
+    for where, el in elements:
         names = [v for k, v in el.attrib.items() if k.startswith("file")]
-        if el.tag == "hfield" and not names:
-            cells = _int(el.get("nrow")) * _int(el.get("ncol"))
-            if cells > MAX_GRID_CELLS:
-                problems.append(f"<hfield name={el.get('name')!r}> asks for {cells} cells "
-                                f"(nrow x ncol); at most {MAX_GRID_CELLS} are allowed")
-        if el.tag == "texture" and el.get("builtin") not in (None, "none"):
-            cells = _int(el.get("width")) * _int(el.get("height"))
-            if cells > MAX_GRID_CELLS:
-                problems.append(f"<texture name={el.get('name')!r}> asks for {cells} pixels "
-                                f"(width x height); at most {MAX_GRID_CELLS} are allowed")
-        if not names:
-            continue
-        base = (folders["mesh"] if el.tag in _MESH_DIR else
-                folders["texture"] if el.tag in _TEXTURE_DIR else root_dir)
+        grid = _grid_problem(el, bool(names))
+        if grid:
+            problems.append(grid)
+        folder = (folders["mesh"] if el.tag in _MESH_DIR else
+                  folders["texture"] if el.tag in _TEXTURE_DIR else "")
         for name in names:
-            path = Path(name) if Path(name).is_absolute() else base / name
-            problem = _regular(path, f"<{el.tag}> file", MAX_ASSET_BYTES)
-            if problem:
-                problems.append(problem)
-                continue
-            files.append(path)
-            if el.tag in ("hfield", "texture"):
-                png = _png_cells(path)
+            for path in _candidates(name, folder, where.parent, root_dir):
+                if not os.path.lexists(path):
+                    continue
+                problem = _regular(path, f"<{el.tag}> file", MAX_ASSET_BYTES)
+                if problem:
+                    problems.append(problem)
+                    continue
+                files.append(path)
+                png = _png_cells(path) if el.tag in ("hfield", "texture") else None
                 if png is not None and png > MAX_GRID_CELLS:
                     problems.append(f"<{el.tag}> file {str(path)!r} is a PNG of {png} "
                                     f"pixels; at most {MAX_GRID_CELLS} are allowed")
-    return files, problems
+    return list(dict.fromkeys(files)), problems
 
 
 def check_files(model: Path) -> list[Issue]:
