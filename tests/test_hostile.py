@@ -142,6 +142,18 @@ def test_validate_reports_the_code_and_imports_it_only_when_allowed(tmp_path: Pa
     assert "has no 'Nowhere'" in capsys.readouterr().err
 
 
+def test_a_controller_file_that_is_a_fifo_is_refused_without_opening_it(tmp_path: Path,
+                                                                         capsys) -> None:
+    os.mkfifo(tmp_path / "payload.py")  # an import would block on it forever
+    f = tmp_path / "s.yaml"
+    f.write_text(BASE + "controller: {kind: custom, entry: 'payload.py:Hover'}\n")
+    for argv in (["validate", str(f)], ["validate", "--allow-code", str(f)],
+                 ["run", str(f), "--allow-code", "--out", str(_out(tmp_path))]):
+        assert main(argv) == 2
+        assert "s.yaml: controller.entry" in capsys.readouterr().err
+    assert _files(tmp_path / "out") == []
+
+
 def test_a_registered_controller_names_no_code() -> None:
     sc = load_scenario(ROOT / "scenarios" / "paper_spiral.yaml")
     assert scenario_code(sc) == []

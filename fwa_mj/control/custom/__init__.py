@@ -80,8 +80,9 @@ def load_custom_controller(entry: str, params: dict[str, Any],
 
 def _import_file(path: Path) -> Any:
     """Import a controller from a .py file (the scenario loader made the path absolute)."""
-    if not path.is_file():
-        raise ValueError(f"controller.entry: no such file {str(path)!r}")
+    if not path.is_file():  # a FIFO or device would block the import
+        what = "not a regular file" if path.exists() else "no such file"
+        raise ValueError(f"controller.entry: {what} {str(path)!r}")
     name = f"fwa_mj_user_{abs(hash(str(path.resolve())))}"
     spec = importlib.util.spec_from_file_location(name, path)
     if spec is None or spec.loader is None:
@@ -107,9 +108,19 @@ def build(sc: Scenario, ctx: ControllerContext) -> Controller:
 
 
 def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
-    if not sc.controller.entry:
+    entry = sc.controller.entry
+    if not entry:
         return [Issue("controller.entry",
                       "expected 'package.module:Class' for kind custom, got nothing")]
+    file = entry.rpartition(":")[0]
+    if file.endswith(".py"):  # checked without importing it (README "Security")
+        path = Path(file)
+        if not path.is_absolute():
+            path = (scenario_dir if scenario_dir is not None else Path.cwd()) / path
+        if not path.is_file():
+            what = "is not a regular file" if path.exists() else "does not exist"
+            return [Issue("controller.entry", f"expected a Python file, got {str(path)!r}, "
+                                              f"which {what}")]
     return []
 
 
