@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from fwa_mj import divergence
 from fwa_mj.config import Scenario, resolved_aircraft
 from fwa_mj.control.base import Command, Controller, ControllerContext
-from fwa_mj.disturbances import Disturbance, Signal
+from fwa_mj.disturbances import Disturbance
 from fwa_mj.histories import TelemetryLog, true_disturbance
 from fwa_mj.plants.base import Plant, PlantState
 from fwa_mj.references import make_reference
@@ -38,7 +38,7 @@ from fwa_mj.sensors import MeasurementChain
 Array = NDArray[np.float64]
 
 __all__ = ["ExitStatus", "RunResult", "simulate", "make_controller", "make_plant",
-           "controller_context", "initial_state", "true_aircraft", "Signal"]
+           "controller_context", "initial_state"]
 
 
 class ExitStatus(enum.Enum):
@@ -108,10 +108,6 @@ def controller_context(sc: Scenario) -> ControllerContext:
 def make_controller(sc: Scenario) -> Controller:
     """The scenario's controller, built by its registered component."""
     return controller_component(sc).build(sc, controller_context(sc))
-
-
-#: the aircraft a plant flies: nominal scaled by plant.mass_scale / inertia_scale
-true_aircraft = resolved_aircraft
 
 
 def make_plant(sc: Scenario, disturbance: Disturbance | None = None) -> Plant:
