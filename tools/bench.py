@@ -7,7 +7,8 @@
 
 Sections
   reduced  real-time factor of paper_spiral_disturbed on the reduced plant (LADRC-MPC), and the
-           MPC solve time (median, p99) inside those runs. Target: >= 40x real time.
+           MPC solve time (median, p99) inside those runs, with OSQP (the default) and with
+           the dense solver (controller.mpc.solver: daqp). Target: >= 40x real time.
   mujoco   the same scenario on the MuJoCo plant, and the same model stepped bare (mj_step in a
            loop, no aerodynamics, no control) for as many physics steps; their ratio.
            Targets: >= 15x real time, <= 4x the bare stepping time.
@@ -50,8 +51,8 @@ def _median(xs: list[float]) -> float:
     return float(statistics.median(xs))
 
 
-def bench_reduced(repeats: int) -> dict[str, Any]:
-    sc = load_scenario(SCENARIO)
+def bench_reduced(repeats: int, solver: str = "osqp") -> dict[str, Any]:
+    sc = load_scenario(SCENARIO, {"controller.mpc.solver": solver})
     simulate(sc)  # warm-up
     rtf, wall, med_us, p99_us = [], [], [], []
     for _ in range(repeats):
@@ -61,7 +62,8 @@ def bench_reduced(repeats: int) -> dict[str, Any]:
         rtf.append(res.t_end_s / res.wall_s)
         med_us.append(m["mpc"]["median_solve_us"])
         p99_us.append(m["mpc"]["p99_solve_us"])
-    return {"scenario": sc.name, "sim_s": sc.duration_s, "wall_s_median": _median(wall),
+    return {"scenario": sc.name, "solver": solver, "sim_s": sc.duration_s,
+            "wall_s_median": _median(wall),
             "realtime_factor_median": _median(rtf), "mpc_median_solve_us": _median(med_us),
             "mpc_p99_solve_us": _median(p99_us), "target_realtime_factor": 40.0}
 
@@ -180,10 +182,17 @@ def main() -> int:
     results: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0],
                                            "numpy": np.__version__}}
     if "reduced" in sections:
-        results["reduced"] = r = bench_reduced(args.repeats)
-        print(f"reduced  {r['scenario']}: {r['realtime_factor_median']:.1f}x real time "
-              f"({r['wall_s_median']:.3f} s for {r['sim_s']:g} s; target >= 40x); MPC solve "
-              f"median {r['mpc_median_solve_us']:.1f} us, p99 {r['mpc_p99_solve_us']:.0f} us")
+        for solver in ("osqp", "daqp"):
+            key = "reduced" if solver == "osqp" else "reduced_daqp"
+            try:
+                results[key] = r = bench_reduced(args.repeats, solver)
+            except Exception as exc:  # daqp not installed: say so, bench the rest
+                print(f"reduced  ({solver}): skipped: {exc}")
+                continue
+            print(f"reduced  {r['scenario']} ({solver}): {r['realtime_factor_median']:.1f}x real "
+                  f"time ({r['wall_s_median']:.3f} s for {r['sim_s']:g} s; target >= 40x); MPC "
+                  f"solve median {r['mpc_median_solve_us']:.1f} us, p99 "
+                  f"{r['mpc_p99_solve_us']:.0f} us")
     if "mujoco" in sections:
         results["mujoco"] = r = bench_mujoco(args.repeats)
         print(f"mujoco   {r['scenario']}: {r['realtime_factor_median']:.1f}x real time "

@@ -45,17 +45,26 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
     (docs/design.md §4: w0 ts < 2 is not enough)."""
     from fwa_mj.control.ladrc_mpc.ladrc import closed_loop_spectral_radius
 
+    issues: list[Issue] = []
+    if sc.controller.mpc.solver == "daqp":
+        import importlib.util
+
+        if importlib.util.find_spec("daqp") is None:
+            issues.append(Issue("controller.mpc.solver", (
+                "expected an installed daqp for solver daqp, got none: pip install "
+                "'fwa-mj[fast]' (or daqp), or use solver osqp")))
     lc = sc.controller.ladrc
     wc = lc.wc_ratio * lc.w0_radps
     ts = sc.control_period_s
     rho = closed_loop_spectral_radius(lc.w0_radps, wc, lc.b0, ts, lc.discretization,
                                       td_h=lc.td_h_s)
-    if rho < 1.0:
-        return []
-    return [Issue("controller.ladrc.w0_radps", (
-        f"expected a nominal discrete closed loop with spectral radius < 1, got {rho:.3f} at "
-        f"w0 = {lc.w0_radps:g} rad/s, wc = {wc:g} rad/s, ts = {ts:g} s ({lc.discretization} "
-        f"LESO): lower w0 or wc_ratio, or shorten control_period_s"))]
+    if not rho < 1.0:
+        issues.append(Issue("controller.ladrc.w0_radps", (
+            f"expected a nominal discrete closed loop with spectral radius < 1, got {rho:.3f} "
+            f"at w0 = {lc.w0_radps:g} rad/s, wc = {wc:g} rad/s, ts = {ts:g} s "
+            f"({lc.discretization} LESO): lower w0 or wc_ratio, or shorten "
+            f"control_period_s")))
+    return issues
 
 
 register_controller(ControllerComponent(

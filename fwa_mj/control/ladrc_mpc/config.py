@@ -55,6 +55,9 @@ class MpcConfig:
     max_iter: int = integer(4000, "OSQP iteration limit", lo=1, hi=10**7)
     max_failures: int = integer(20, "consecutive QP failures that end the run as diverged",
                                 lo=1, hi=10**6)
+    solver: str = choice("osqp", "QP solver: osqp (sparse ADMM, the article's choice) or daqp "
+                         "(dense dual active-set, exact, several times faster here; needs "
+                         "fwa-mj[fast])", ("osqp", "daqp"))
 
     def check(self) -> list[tuple[str, str]]:
         if self.Nc > self.Np:

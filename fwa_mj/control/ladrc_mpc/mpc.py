@@ -47,6 +47,7 @@ import numpy as np
 import osqp
 import scipy.linalg
 import scipy.sparse as sp
+from numpy.typing import NDArray
 
 from fwa_mj.control.base import Array
 from fwa_mj.control.ladrc_mpc.config import MpcConfig
@@ -97,7 +98,8 @@ OSQP_SETTINGS: dict[str, object] = {
 
 
 class AttitudeMpc:
-    """Δu-augmented condensed MPC (article Eqs. 18-28) solved with OSQP.
+    """Δu-augmented condensed MPC (article Eqs. 18-28) solved with OSQP (or DAQP,
+    ``cfg.solver``).
 
     Args:
         cfg: horizons, weights, increment limits and solver settings.
@@ -200,10 +202,14 @@ class AttitudeMpc:
         P = sp.csc_matrix((lin.Px, self._P_rows.copy(), _tri_indptr(n)), shape=(n, n))
         A = sp.csc_matrix((self._A_data, self._A_idx, self._A_ptr), shape=(m, n))
         np.dot(self._G, self._w, out=self._qlu)
-        settings = dict(OSQP_SETTINGS, eps_abs=cfg.eps_abs, eps_rel=cfg.eps_rel,
-                        max_iter=cfg.max_iter)
-        self._qp = _OsqpQp(P, self._q.copy(), A, self._l.copy(), self._u.copy(), settings,
-                           fast=fast_path)
+        self._qp: _OsqpQp | _DaqpQp
+        if cfg.solver == "daqp":
+            self._qp = _DaqpQp(P, A, n, self._A_term_rows(), max_iter=cfg.max_iter)
+        else:
+            settings = dict(OSQP_SETTINGS, eps_abs=cfg.eps_abs, eps_rel=cfg.eps_rel,
+                            max_iter=cfg.max_iter)
+            self._qp = _OsqpQp(P, self._q.copy(), A, self._l.copy(), self._u.copy(), settings,
+                               fast=fast_path)
         self.reset()
 
     # ------------------------------------------------------------------------------- model
@@ -443,6 +449,11 @@ class AttitudeMpc:
                 np.array(term_pos, dtype=np.int64),
                 (np.array(term_r, dtype=np.int64), np.array(term_c, dtype=np.int64)))
 
+    def _A_term_rows(self) -> NDArray[np.int64]:
+        """Indices of the terminal-equality rows of A (empty when it is off)."""
+        start = 2 * self._n
+        return np.arange(start, self._m if self._terminal else start, dtype=np.int64)
+
     def _condense(self, rates: Array) -> _Linearization | None:
         """Model, Psi, Theta and H about ``rates`` (3,) rad/s; None if anything is non-finite."""
         _, _, Ad, Bd = self.model(rates)
@@ -564,6 +575,75 @@ class _OsqpQp:
         res = self.osqp.solve(raise_error=False)
         return (int(res.info.status_val), str(res.info.status), int(res.info.iter), res.x,
                 res.y)
+
+
+#: status values of the dense backend (distinct from OSQP's, which are all positive)
+_DAQP_SOLVED = _SOLVED
+_DAQP_FAILED = -100
+#: DAQP's exit flags (its documentation): 1 optimal, 2 optimal with soft constraints violated
+_DAQP_EXIT = {1: "solved", 2: "solved (soft)", -1: "primal infeasible", -2: "cycling",
+              -3: "unbounded", -4: "iteration limit reached", -5: "non-convex",
+              -6: "overdetermined initial active set"}
+
+
+class _DaqpQp:
+    """The attitude QP in DAQP (dense dual active-set; ``mpc.solver: daqp``, docs/design.md
+    §11: about 11 µs against OSQP's 48 µs for this QP, to the same answer).
+
+    Same interface as :class:`_OsqpQp`. The first n constraints (the Δu bounds, an identity)
+    are passed as DAQP's simple bounds, the rest (the cumulative input bounds and the optional
+    terminal equality) as general rows of a dense A. Each solve starts from the previous
+    solve's active set (DAQP's ``sense`` warm start); DAQP is exact up to its pivoting
+    tolerances, so there is no eps to choose.
+    """
+
+    def __init__(self, P: sp.csc_matrix, A: sp.csc_matrix, n: int,
+                 equality_rows: NDArray[np.int64], *,
+                 max_iter: int) -> None:
+        import daqp  # the optional dependency (fwa-mj[fast]); the loader checks it is there
+
+        self._daqp = daqp
+        self.n = n
+        self._P = P.copy()
+        self._A = A.copy()
+        self._H = np.empty((n, n))
+        self._Ag = np.empty((A.shape[0] - n, n))
+        self._dense()
+        m = A.shape[0]
+        self._sense0 = np.zeros(m, dtype=np.intc)
+        self._sense0[np.asarray(equality_rows, dtype=np.int64)] = 5  # DAQP: equality
+        self._sense = self._sense0.copy()
+        self.max_iter = int(max_iter)
+        self._y = np.zeros(m)
+
+    def _dense(self) -> None:
+        upper = self._P.toarray()
+        self._H[:] = upper + np.triu(upper, 1).T  # P is stored as its upper triangle
+        self._Ag[:] = self._A.toarray()[self.n:]
+
+    def warm_start(self, x: Array, y: Array) -> None:
+        """Seed the active set from a dual y (m,): nonzero multipliers mark active rows."""
+        self._sense[:] = self._sense0
+        self._sense[(np.asarray(y) != 0) & (self._sense0 == 0)] = 1
+
+    def update_matrices(self, Px: Array, Ax: Array | None, Ax_idx: Array) -> None:
+        """New values for all of P (fixed pattern) and, if given, A's entries at ``Ax_idx``."""
+        self._P.data[:] = Px
+        if Ax is not None:
+            self._A.data[Ax_idx] = Ax
+        self._dense()
+
+    def solve(self, q: Array, lo: Array, hi: Array) -> tuple[int, str, int, Array, Array]:
+        """Returns (status value, status name, iterations, x (n,), y (m,))."""
+        x, _, flag, info = self._daqp.solve(self._H, q, self._Ag, hi, lo, self._sense,
+                                            iter_limit=self.max_iter)
+        lam = np.asarray(info.get("lam", self._y), dtype=float)
+        ok = flag in (1, 2)
+        if ok:
+            self.warm_start(x, lam)
+        name = _DAQP_EXIT.get(int(flag), f"daqp exit flag {int(flag)}")
+        return (_DAQP_SOLVED if ok else _DAQP_FAILED, name, int(info.get("iterations", 0)),
+                np.asarray(x, dtype=float), lam)
 
 
 def _tri_indptr(n: int) -> Array:
