@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from fwa_mj import divergence
 from fwa_mj.config import Scenario, resolved_aircraft
-from fwa_mj.control.base import Command, Controller, ControllerContext
+from fwa_mj.control.base import Command, Controller, ControllerContext, Measurement, Reference
 from fwa_mj.disturbances import Disturbance
 from fwa_mj.histories import TelemetryLog, true_disturbance
 from fwa_mj.plants.base import Plant, PlantState
@@ -38,7 +38,7 @@ from fwa_mj.sensors import MeasurementChain
 Array = NDArray[np.float64]
 
 __all__ = ["ExitStatus", "RunResult", "simulate", "make_controller", "make_plant",
-           "controller_context", "initial_state"]
+           "controller_context", "initial_state", "ClosedLoop", "Observation"]
 
 
 class ExitStatus(enum.Enum):
@@ -138,6 +138,103 @@ def _checked(cmd: Any) -> Command:
     return cmd
 
 
+@dataclass
+class Observation:
+    """What the loop sees at the start of control period k (t = k ts).
+
+    state: the true state; euler: its (3,) Euler angles, rad, yaw unwrapped; measurement: the
+    controller's reading; reference: the reference at t; diverged: the state checks' verdict
+    (position error, attitude), or None.
+    """
+
+    k: int
+    t: float
+    state: PlantState
+    euler: Array
+    measurement: Measurement
+    reference: Reference
+    diverged: str | None
+
+
+class ClosedLoop:
+    """One period of the rig's closed loop without the controller: the plant, the measurement
+    chain, the reference, the actuator delay and the divergence checks of a scenario.
+
+    :func:`simulate` and the Gymnasium environment (:mod:`fwa_mj.envs`) both fly through it,
+    so the two cannot drift apart. Per period k: ``obs = loop.observe(k)``, a command from the
+    controller (or a policy), ``loop.verdict(obs, cmd)`` (a reason to stop, or None), then
+    ``loop.fly(obs, cmd)`` (the plant's reason to stop, or None).
+    """
+
+    def __init__(self, sc: Scenario, *, plant: Plant | None = None,
+                 disturbance: Disturbance | None = None):
+        self.scenario = sc
+        self.control_period_s = sc.control_period_s
+        self.n_periods = int(round(sc.duration_s / sc.control_period_s))
+        self.disturbance = disturbance if disturbance is not None else Disturbance(
+            sc.disturbance)
+        self.reference = make_reference(sc.reference)
+        self.plant = plant if plant is not None else make_plant(sc, self.disturbance)
+        self.sensors = MeasurementChain(sc, self.n_periods + 1)
+        self._act_delay = sc.faults.actuator_delay_periods
+        self._cmd_queue: list[tuple[Array, Array]] = []
+        self._attitude_watch = divergence.AttitudeWatch(sc.divergence, sc.control_period_s)
+        self._zero3 = np.zeros(3)
+        self._s_next: PlantState | None = None
+        self._applied = (self._zero3, self._zero3)  # what the actuators delivered last period
+        self._yaw_prev: float | None = None
+        self.plant.reset(initial_state(sc))
+
+    def observe(self, k: int) -> Observation:
+        """State, reading, reference and state checks of period k (call once per period)."""
+        t = k * self.control_period_s
+        s = self._s_next if self._s_next is not None else self.plant.state()
+        e_true = quat_to_euler(s.q_WB)
+        if self._yaw_prev is not None:  # unwrap yaw for the histories
+            e_true[2] += 2 * math.pi * round((self._yaw_prev - e_true[2]) / (2 * math.pi))
+        self._yaw_prev = float(e_true[2])
+        F_app, M_app = self._applied if k > 0 else (self._zero3, self._zero3)
+        meas = self.sensors.read(k, t, s, e_true, F_app, M_app)
+        ref = self.reference.sample(t)
+        why = (divergence.position_error(s, ref.p_W,
+                                         self.scenario.divergence.max_position_error_m)
+               or self._attitude_watch(s, e_true))
+        return Observation(k, t, s, e_true, meas, ref, why)
+
+    def verdict(self, obs: Observation, cmd: Command) -> str | None:
+        """Why the run must stop before `cmd` is flown: the command checks, then the state's."""
+        return (divergence.non_finite_command(cmd) or divergence.controller_failed(cmd)
+                or obs.diverged)
+
+    def fly(self, obs: Observation, cmd: Command) -> str | None:
+        """Fly period k with `cmd` (it reaches the actuators act_delay periods late); the
+        plant's reason to stop, or None."""
+        pl = self.plant
+        if self._act_delay:
+            self._cmd_queue.append((cmd.F_B, cmd.M_B))
+            F_go, M_go = (self._cmd_queue.pop(0) if len(self._cmd_queue) > self._act_delay
+                          else (self._zero3, self._zero3))
+            pl.step(obs.t, F_go, M_go)
+        else:
+            pl.step(obs.t, cmd.F_B, cmd.M_B)
+        pl.log_step(obs.k)
+        self._applied = pl.applied()
+        warn = pl.warnings()
+        self._s_next = pl.state()
+        return warn
+
+    @property
+    def applied(self) -> tuple[Array, Array]:
+        """(F_B N, M_B N m) the actuators delivered over the last period flown."""
+        return self._applied
+
+    @property
+    def next_state(self) -> PlantState:
+        """The state the last period flown ended in."""
+        assert self._s_next is not None, "fly() has not been called"
+        return self._s_next
+
+
 def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = None,
              stop: Callable[[], bool] | None = None,
              plant: Plant | None = None, controller: Controller | None = None) -> RunResult:
@@ -150,17 +247,11 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
     """
     wall0 = time.perf_counter()
     ts = sc.control_period_s
-    n_max = int(round(sc.duration_s / ts))
     disturbance = Disturbance(sc.disturbance)
-    ref_fn = make_reference(sc.reference)
     component = controller_component(sc)
     ctrl = controller if controller is not None else make_controller(sc)
-    pl = plant if plant is not None else make_plant(sc, disturbance)
-    sensors = MeasurementChain(sc, n_max + 1)
-    act_delay = sc.faults.actuator_delay_periods
-    cmd_queue: list[tuple[Array, Array]] = []
-    div = sc.divergence
-    attitude_watch = divergence.AttitudeWatch(div, ts)
+    loop = ClosedLoop(sc, plant=plant, disturbance=disturbance)
+    pl, n_max = loop.plant, loop.n_periods
 
     H: dict[str, Array] = {
         k: np.full((n_max, 3), np.nan) for k in (
@@ -170,14 +261,9 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
     H["q_WB"] = np.full((n_max, 4), np.nan)
     tel = TelemetryLog(component.telemetry, n_max)
 
-    pl.reset(initial_state(sc))
-    zero3 = np.zeros(3)
     status, reason = ExitStatus.COMPLETED, ""
     filled = 0  # rows of the histories written so far
     extra_info: dict[str, Any] = {}
-    s_next: PlantState | None = None
-    F_done, M_done = zero3, zero3  # what the actuators delivered over the last period
-    yaw_prev = None
     next_progress = 1.0
     try:
         for k in range(n_max):
@@ -185,14 +271,8 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             if stop is not None and stop():
                 status, reason = ExitStatus.INTERRUPTED, "interrupted by signal"
                 break
-            s = s_next if s_next is not None else pl.state()  # the state the last step left
-            e_true = quat_to_euler(s.q_WB)
-            if yaw_prev is not None:  # unwrap yaw for the histories
-                e_true[2] += 2 * math.pi * round((yaw_prev - e_true[2]) / (2 * math.pi))
-            yaw_prev = float(e_true[2])
-            F_app, M_app = (F_done, M_done) if k > 0 else (zero3, zero3)  # last period's
-            meas = sensors.read(k, t, s, e_true, F_app, M_app)
-            ref = ref_fn.sample(t)
+            obs = loop.observe(k)
+            s, e_true, meas, ref = obs.state, obs.euler, obs.measurement, obs.reference
             try:
                 if k == 0:
                     ctrl.reset(meas)
@@ -216,25 +296,14 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             if cmd.U_W is not None:
                 H["U_W"][k] = cmd.U_W
             # ---- divergence checks on this period's state and command
-            why = (divergence.non_finite_command(cmd) or divergence.controller_failed(cmd)
-                   or divergence.position_error(s, ref.p_W, div.max_position_error_m)
-                   or attitude_watch(s, e_true))
+            why = loop.verdict(obs, cmd)
             if why:
                 status, reason = ExitStatus.DIVERGED, why
                 break
-            # ---- fly one period (the command reaches the actuators act_delay periods late)
-            if act_delay:
-                cmd_queue.append((cmd.F_B, cmd.M_B))
-                F_go, M_go = cmd_queue.pop(0) if len(cmd_queue) > act_delay else (zero3, zero3)
-                pl.step(t, F_go, M_go)
-            else:
-                pl.step(t, cmd.F_B, cmd.M_B)
-            pl.log_step(k)
-            F_done, M_done = pl.applied()
-            H["F_applied"][k], H["M_applied"][k] = F_done, M_done
-            warn = pl.warnings()
-            s_next = pl.state()
-            H["v_next"][k] = s_next.v_W
+            # ---- fly one period
+            warn = loop.fly(obs, cmd)
+            H["F_applied"][k], H["M_applied"][k] = loop.applied
+            H["v_next"][k] = loop.next_state.v_W
             if warn is not None:
                 status, reason = ExitStatus.DIVERGED, warn
                 break
