@@ -318,6 +318,21 @@ def cmd_view(args: argparse.Namespace) -> int:
     return view_recording(Path(args.file))
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from fwa_mj.report import ReportError, write_report
+
+    try:
+        files = write_report(Path(args.path))
+    except ReportError as exc:
+        print(f"fwa-mj: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    for note in files.notes:
+        print(f"fwa-mj: note: {note}", file=sys.stderr)
+    if not args.quiet:
+        print(f"wrote {files.png}, {files.markdown}")
+    return EXIT_OK
+
+
 def _output_options(p: argparse.ArgumentParser, *, force: bool, record_help: str) -> None:
     """--out, --no-record, --quiet (and --force, unless the command groups it otherwise)."""
     p.add_argument("--out", help="output folder (must exist; default runs/, created)")
@@ -416,6 +431,22 @@ def build_parser() -> argparse.ArgumentParser:
                        "file.")
     w.add_argument("file", metavar="FILE.rrd", help="recording written by `fwa-mj run`")
     w.set_defaults(func=cmd_view)
+
+    rp = sub.add_parser("report", help="a PNG and a one-page Markdown summary of a run, "
+                        "compare table or sweep", description="Write <stem>.report.png and "
+                        "<stem>.report.md next to PATH: for a run (its .metrics.json, "
+                        ".manifest.json or a folder holding one run) path vs reference, "
+                        "errors, attitude, commands with limits and saturation, LESO vs the "
+                        "true disturbance (the run is re-flown from its manifest); for a "
+                        ".compare.json error bars per controller and plant; for a sweep's "
+                        ".summary.json or .csv the outcome against each swept parameter. "
+                        "Needs matplotlib (the figures extra). Exit codes: 0 written, 2 bad "
+                        "input.")
+    rp.add_argument("path", metavar="RUN_DIR_OR_METRICS",
+                    help="a run's metrics or manifest file, a folder holding one run, a "
+                    "compare JSON, a sweep summary or CSV")
+    rp.add_argument("--quiet", action="store_true", help="print nothing on success")
+    rp.set_defaults(func=cmd_report)
 
     return p
 
