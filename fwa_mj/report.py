@@ -7,14 +7,14 @@ holding one run's files), a compare table (``<scenario>.compare.json``) or a swe
 
 A run's time histories are not in its metrics. They are re-flown from the run's manifest
 (:func:`fwa_mj.manifest.scenario_from_manifest` and :func:`fwa_mj.sim.simulate`), which is
-deterministic and flies the same run bit for bit (docs/design.md §11), rather than read back
-from the ``.rrd``: a run written with ``--no-record`` has none, reading a recording back needs
-Rerun's catalog server (an extra of rerun-sdk) and ties the report to the recording's entity
-layout, and the re-flown :class:`~fwa_mj.sim.RunResult` has everything (the LESO states, the
-true disturbance, the commands and limits) at full precision. The re-flown metrics are
-checked against the stored ones; a mismatch (a run from another version of the code) is
-said in the report. Markdown, not HTML: it renders where runs are looked at (GitHub, CI
-artefact viewers, any editor), diffs as text and needs no assets beyond the PNG.
+deterministic and flies the same run bit for bit, rather than read back from the ``.rrd``: a
+run written with ``--no-record`` has none, reading a recording back needs Rerun's catalog
+server (an extra of rerun-sdk) and ties the report to the recording's entity layout, and the
+re-flown :class:`~fwa_mj.sim.RunResult` has everything (the LESO states, the true disturbance,
+the commands and limits) at full precision. The re-flown metrics are checked against the stored
+ones; a mismatch (a run from another version of the code) is said in the report. Markdown, not
+HTML: it renders where runs are looked at (GitHub, CI artefact viewers, any editor), diffs as
+text and needs no assets beyond the PNG.
 """
 
 from __future__ import annotations

@@ -145,3 +145,19 @@ def test_sweep_report_plots_outcome_against_each_parameter(tmp_path: Path) -> No
     first = img
     assert cli.main(["report", str(tmp_path / "tiny.csv"), "--quiet"]) == 0
     np.testing.assert_array_equal(_image(png), first)
+
+
+def test_an_interrupted_run_is_re_flown_to_where_it_stopped(tmp_path: Path) -> None:
+    from fwa_mj.jobs import fly_and_write
+    from fwa_mj.report import run_report
+    from fwa_mj.scenario import load_scenario
+
+    sc = load_scenario("paper_altitude_step", HOVER)
+    calls = iter(range(10**6))
+    res, metrics, files = fly_and_write(sc, tmp_path, scenario_path=None, inputs=[],
+                                        force=False, record=False,
+                                        stop=lambda: next(calls) >= 37)
+    assert metrics["status"] == "interrupted" and metrics["t_end_s"] == pytest.approx(0.37)
+    report = run_report(files.metrics)
+    assert report.notes == ()  # the re-flown 37 periods equal the stored metrics
+    assert "interrupted" in report.markdown.read_text()

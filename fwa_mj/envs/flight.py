@@ -26,19 +26,20 @@ unwrapped, so it is not confined to [-pi, pi].
 
 Action, (6,) float64 in [-1, 1]: the body wrench demand normalised by the plant's actuator
 limits, F_B = a[0:3] * plant.limits.force_N (N), M_B = a[3:6] * plant.limits.moment_Nm (N m).
-Values beyond +-1 are clipped (the actuators would clip them anyway, docs/design.md §9); with
-the default limits hover needs a[2] = m g / 15 N = 0.392.
+Values beyond +-1 are clipped (the actuators would clip them anyway, docs/design.md §3);
+with the default limits hover needs a[2] = m g / 15 N = 0.392.
 
 Reward, after flying the period with action a (state and reference at the period's end):
 ``-(position_weight |p_W - p_ref|^2 + velocity_weight |v_W - v_ref|^2 + effort_weight |a|^2)``
 with the true (not measured) state, minus ``termination_penalty`` on the step that diverges.
 
-terminated: a divergence check of the rig fired (position error, tilt or body rate for
-``divergence.persistence_s``, a non-finite action, a plant warning); ``info["reason"]`` says
-which, in the words of a diverged run. truncated: the scenario's ``duration_s`` was flown.
+terminated: a divergence check of the rig fired (docs/design.md §10: position error, tilt or
+body rate for ``divergence.persistence_s``, a non-finite action, a plant warning);
+``info["reason"]`` says which, in the words of a diverged run. truncated: the scenario's
+``duration_s`` was flown.
 ``reset(seed=s)`` flies the scenario with seed s (its noise, outliers and anything else the
 seed draws); the first ``reset()`` without a seed keeps the scenario's own seed, so that
-episode is the run ``fwa-mj run`` flies; later unseeded resets draw a fresh seed.
+episode is the run ``fwa-mj run`` flies on that plant; later unseeded resets draw a fresh seed.
 
 info: ``t`` (s); ``measurement``, ``reference`` and ``state``: the fields of the period's
 :class:`fwa_mj.control.base.Measurement`, :class:`fwa_mj.control.base.Reference` and true
@@ -58,7 +59,6 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj.config import Scenario
 from fwa_mj.control.base import Command
 from fwa_mj.scenario import load_scenario
 from fwa_mj.sim import ClosedLoop, Observation
@@ -93,19 +93,14 @@ class FlightEnv(gym.Env[Array, Array]):
 
     metadata: dict[str, Any] = {"render_modes": []}
 
-    def __init__(self, scenario: str | Path | Scenario, *, plant: str | None = "reduced",
+    def __init__(self, scenario: str | Path, *, plant: str | None = "reduced",
                  overrides: Mapping[str, Any] | None = None, position_weight: float = 1.0,
                  velocity_weight: float = 0.1, effort_weight: float = 0.01,
                  termination_penalty: float = 100.0):
         ov = dict(overrides or {})
         if plant is not None:
             ov["plant.kind"] = plant
-        if isinstance(scenario, Scenario):
-            from fwa_mj.scenario import scenario_from_dict, scenario_to_dict
-
-            sc = scenario_from_dict(scenario_to_dict(scenario), scenario.name, ov)
-        else:
-            sc = load_scenario(scenario, ov)
+        sc = load_scenario(scenario, ov)
         for name, w in (("position_weight", position_weight),
                         ("velocity_weight", velocity_weight),
                         ("effort_weight", effort_weight),
