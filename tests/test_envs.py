@@ -43,7 +43,7 @@ def test_check_env_passes_for_every_registered_id(env_id: str, plant: str) -> No
     assert env.unwrapped.scenario.plant.kind == plant
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        check_env(env.unwrapped, skip_render_check=True)
+        check_env(env.unwrapped)
     # the only warnings allowed: the honest unbounded observation space
     others = [str(w.message) for w in caught if "infinity" not in str(w.message)]
     assert others == []
