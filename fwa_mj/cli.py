@@ -318,6 +318,22 @@ def cmd_view(args: argparse.Namespace) -> int:
     return view_recording(Path(args.file))
 
 
+def cmd_schema(args: argparse.Namespace) -> int:
+    import json
+
+    if args.sweep:
+        from fwa_mj.sweep.study import sweep_json_schema
+
+        out = sweep_json_schema()
+    else:
+        from fwa_mj.config import Scenario
+        from fwa_mj.schema import json_schema
+
+        out = json_schema(Scenario, title="fwa-mj scenario file")
+    print(json.dumps(out, indent=2))
+    return EXIT_OK
+
+
 def _output_options(p: argparse.ArgumentParser, *, force: bool, record_help: str) -> None:
     """--out, --no-record, --quiet (and --force, unless the command groups it otherwise)."""
     p.add_argument("--out", help="output folder (must exist; default runs/, created)")
@@ -416,6 +432,15 @@ def build_parser() -> argparse.ArgumentParser:
                        "file.")
     w.add_argument("file", metavar="FILE.rrd", help="recording written by `fwa-mj run`")
     w.set_defaults(func=cmd_view)
+
+    sc = sub.add_parser("schema", help="print the JSON Schema of the scenario (or sweep) format",
+                        description="Print a JSON Schema (draft 2020-12) of the scenario file "
+                        "format, generated from the loader's own specs (types, ranges, units, "
+                        "defaults, descriptions; the registered plants' and controllers' "
+                        "settings included), for editor completion and checks. Cross-field "
+                        "checks stay with `fwa-mj validate`.")
+    sc.add_argument("--sweep", action="store_true", help="the sweep file format instead")
+    sc.set_defaults(func=cmd_schema)
 
     return p
 

@@ -37,6 +37,8 @@ __all__ = [
     "describe",
     "typename",
     "as_number",
+    "json_schema",
+    "JSON_SCHEMA_DIALECT",
 ]
 
 
@@ -486,3 +488,169 @@ def describe(cls: Any, prefix: str = "", note: str = "") -> list[tuple[str, str,
             unit = f"{unit}, {rng}" if unit else rng
         rows.append((key, _yaml_default(default), unit, doc))
     return rows
+
+
+# --------------------------------------------------------------------------------------------
+# JSON Schema export
+
+JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
+
+#: what :func:`as_number` reads from a string: YAML 1.1 leaves '1e-3' (no dot) a string
+_NUMBER_TEXT = r"^\s*[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\s*$"
+_INTEGER_TEXT = r"^\s*[+-]?[0-9]+\s*$"
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [_json_default(v) for v in value]
+    return value
+
+
+def _bounds(spec: Spec) -> dict[str, float]:
+    out: dict[str, float] = {}
+    if spec.lo is not None:
+        out["exclusiveMinimum" if spec.lo_open else "minimum"] = spec.lo
+    if spec.hi is not None:
+        out["exclusiveMaximum" if spec.hi_open else "maximum"] = spec.hi
+    return out
+
+
+#: the ``$defs`` entries of the string forms, referred to by every number
+_TEXT_DEFS = {"number_text": {"type": "string", "pattern": _NUMBER_TEXT,
+                              "description": "a number YAML 1.1 read as a string (1e-3)"},
+              "integer_text": {"type": "string", "pattern": _INTEGER_TEXT}}
+
+
+def _number_schema(spec: Spec, kind: str = "number") -> dict[str, Any]:
+    """A number in range, or the string form the loader also reads (range checked at load)."""
+    text = "number_text" if kind == "number" else "integer_text"
+    return {"anyOf": [{"type": kind, **_bounds(spec)}, {"$ref": f"#/$defs/{text}"}]}
+
+
+def _annotate(out: dict[str, Any], spec: Spec) -> dict[str, Any]:
+    rng = _range_text(spec) if spec.kind in ("float", "int", "vec") else ""
+    extra = ", ".join(p for p in (spec.unit, rng) if p)
+    if spec.doc or extra:
+        out["description"] = spec.doc + (f" ({extra})" if extra else "")
+    if spec.unit:
+        out["x-unit"] = spec.unit
+    return out
+
+
+class _JsonSchemaWriter:
+    """Turns the specs of a config dataclass into JSON Schema, one ``$defs`` entry per class."""
+
+    def __init__(self) -> None:
+        self.defs: dict[str, Any] = dict(_TEXT_DEFS)
+        self._names: dict[Any, str] = {}
+
+    def ref(self, cls: Any, kind: str | None = None) -> dict[str, Any]:
+        """A reference to cls's object schema; kind: the `kind:` a tagged variant carries."""
+        key = (cls, kind)
+        if key not in self._names:
+            name = cls.__name__ if kind is None else f"{cls.__name__}.{kind}"
+            if name in self.defs:
+                raise AssertionError(f"two config classes export as {name}")
+            self._names[key] = name
+            self.defs[name] = {}  # placeholder: recursion through the same class ends here
+            self.defs[name] = self.object(cls, kind)
+        return {"$ref": f"#/$defs/{self._names[key]}"}
+
+    def object(self, cls: Any, kind: str | None = None) -> dict[str, Any]:
+        props: dict[str, Any] = {}
+        required: list[str] = []
+        if kind is not None:
+            props["kind"] = {"const": kind}
+            required.append("kind")
+        must = tuple(getattr(cls, "required_keys", ()))
+        for f in dataclasses.fields(cls):
+            spec: Spec | None = f.metadata.get("spec")
+            if spec is None:
+                continue
+            if spec.kind == "components":  # every component's keys, inline (see _build)
+                for comp in spec.registry:
+                    for g in dataclasses.fields(comp.settings):
+                        sub: Spec | None = g.metadata.get("spec")
+                        if sub is not None:
+                            props[g.name] = self.field(g, sub, f"({comp.name}) ")
+                continue
+            has_default = f.default is not dataclasses.MISSING
+            needed = f.name in must or (has_default and f.default is None and not spec.nullable)
+            props[f.name] = self.field(f, spec, "", nullable=spec.nullable and not needed)
+            if needed:
+                required.append(f.name)
+        required.extend(n for n in must if n not in required)  # e.g. read by a loader itself
+        doc = (cls.__doc__ or "").strip().split("\n\n")[0]
+        out: dict[str, Any] = {"type": "object", "properties": props,
+                               "additionalProperties": False}
+        if doc:
+            out["description"] = " ".join(doc.split())
+        if required:
+            out["required"] = required
+        return out
+
+    def field(self, f: dataclasses.Field[Any], spec: Spec, note: str, *,
+              nullable: bool | None = None) -> dict[str, Any]:
+        out = self.value(spec)
+        if spec.nullable if nullable is None else nullable:
+            out = {"anyOf": [out, {"type": "null"}]}
+        out = {**out}
+        _annotate(out, spec)
+        if note:
+            out["description"] = note + out.get("description", "")
+        if f.default is not dataclasses.MISSING and f.default is not None:
+            out["default"] = _json_default(f.default)
+        return out
+
+    def value(self, spec: Spec) -> dict[str, Any]:
+        kind = spec.kind
+        if kind == "float":
+            return _number_schema(spec)
+        if kind == "int":
+            return _number_schema(spec, "integer")
+        if kind == "vec":
+            size = spec.size or 3
+            arr = {"type": "array", "items": _number_schema(spec), "minItems": size,
+                   "maxItems": size}
+            return {"anyOf": [arr, _number_schema(spec)]} if spec.broadcast else arr
+        if kind == "points":
+            elem = Spec("vec", size=spec.size, broadcast=False)
+            return {"type": "array", "minItems": int(spec.lo or 0), "items": self.value(elem)}
+        if kind == "bool":
+            return {"type": "boolean"}
+        if kind == "choice":
+            return {"enum": list(spec.choices())}
+        if kind == "str":
+            return {"type": "string", "pattern": r"\S"}
+        if kind == "mapping":
+            return {"type": "object"}
+        if kind == "section":
+            return self.ref(spec.cls)
+        if kind in ("tagged", "tagged_list"):
+            one = {"oneOf": [self.ref(vcls, name) for name, vcls in (spec.variants or {}).items()]}
+            if kind == "tagged":
+                return one
+            return {"anyOf": [{"type": "array", "items": one}, one]}  # a single term: no list
+        raise AssertionError(f"unknown spec kind {kind}")
+
+
+def json_schema(cls: Any, *, title: str, schema_id: str | None = None) -> dict[str, Any]:
+    """A JSON Schema (draft 2020-12) of the YAML files :func:`build` reads into `cls`.
+
+    Generated from the same specs as the loader: every key with its type, range (``minimum``,
+    ``exclusiveMinimum``, ...), unit (in the description and as ``x-unit``), default and
+    description; sections closed to unknown keys; a ``kind:``-tagged section as a ``oneOf`` of
+    its variants; a 'components' field's settings inline, every registered component's keys
+    (as the builder accepts them). Required: keys in a class's ``required_keys`` and keys with
+    no default value (None, not nullable). What the schema cannot say (cross-field checks such
+    as Nc <= Np) is still checked by the loader only.
+    """
+    writer = _JsonSchemaWriter()
+    root = writer.object(cls)
+    out: dict[str, Any] = {"$schema": JSON_SCHEMA_DIALECT}
+    if schema_id:
+        out["$id"] = schema_id
+    out["title"] = title
+    out.update(root)
+    out["$defs"] = writer.defs
+    return out

@@ -11,6 +11,7 @@ A sweep file (YAML, read by the same strict reader and schema builder as scenari
     overrides: {divergence.max_position_error_m: 2.0}   # optional fixed dotted-key overrides
     samples: 200                           # draws (per grid cell when there is a grid)
     seed: 2024
+    sampling: random                       # or latin_hypercube, sobol (scipy.stats.qmc)
     success_rmse_m: null                   # optional: a completed sample above it fails too
     worst: 5                               # worst cases listed per kind in the summary
     parameters:
@@ -31,6 +32,10 @@ in each cell, so a sweep has ``samples * prod(len(values))`` samples.
 Determinism: sample i's numbers come from ``np.random.SeedSequence(seed).spawn(...)[i]``
 (built directly as ``SeedSequence(seed, spawn_key=(i,))``), split into one child for the
 parameter draws (one draw per random parameter, in file order) and one for the run's seed.
+With ``sampling: latin_hypercube`` or ``sobol`` the uniform and normal parameters instead take
+row ``i mod samples`` of one scrambled QMC design per grid cell, itself seeded from
+``SeedSequence(seed, spawn_key=(MAX_SAMPLES + cell,))`` (disjoint from every sample's key) and
+mapped through each parameter's inverse CDF; the run seed is the sample's as before.
 Nothing depends on the global RNG, the order in which samples finish or the number of workers:
 the CSV is byte-identical whatever runs it.
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import hashlib
 import json
 import math
@@ -15,11 +16,14 @@ import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import NDArray
+from scipy.special import ndtri
 
 from fwa_mj.config import ControllerConfig, PlantConfig, Scenario
+from fwa_mj.registry import CONTROLLERS, PLANTS
 from fwa_mj.scenario import (
     find_scenario,
     get_dotted,
@@ -35,6 +39,7 @@ from fwa_mj.schema import (
     build,
     choice,
     integer,
+    json_schema,
     mapping,
     num,
     tagged_list,
@@ -44,9 +49,14 @@ from fwa_mj.schema import (
 
 __all__ = ["SweepConfig", "UniformParam", "NormalParam", "GridParam", "PARAMETER_KINDS",
            "Parameter", "Study", "load_sweep", "sample_seqs", "sample_values",
-           "sample_overrides", "sample_scenario", "is_number", "MAX_SAMPLES"]
+           "sample_overrides", "sample_scenario", "is_number", "MAX_SAMPLES", "SAMPLING",
+           "sweep_json_schema"]
 
 MAX_SAMPLES = 1_000_000
+
+#: how the uniform and normal parameters are drawn (README "Sweeps"): independent draws per
+#: sample, or one space-filling design (scipy.stats.qmc) per grid cell
+SAMPLING = ("random", "latin_hypercube", "sobol")
 
 
 # --------------------------------------------------------------------------- the file format
@@ -64,6 +74,8 @@ _APPLY_DOC = ("set: the drawn value replaces the base value; scale: it multiplie
 class UniformParam:
     """Uniform draw on [low, high)."""
 
+    required_keys: ClassVar[tuple[str, ...]] = ("key", "low", "high")
+
     key: str | None = text(None, "dotted scenario key, e.g. plant.mass_scale or "
                            "disturbance.force[0].amplitude", nullable=True)
     low: float | None = num(None, "lower bound", nullable=True)
@@ -73,7 +85,7 @@ class UniformParam:
                             nullable=True)
 
     def check(self) -> list[tuple[str, str]]:
-        out = _check_required(self, ("key", "low", "high"))
+        out = _check_required(self, self.required_keys)
         if self.low is not None and self.high is not None and self.high < self.low:
             out.append(("high", f"expected a value >= low = {self.low:g}, got {self.high:g}"))
         return out
@@ -82,6 +94,8 @@ class UniformParam:
 @dataclass(frozen=True)
 class NormalParam:
     """Gaussian draw, optionally clipped to [clip_low, clip_high]."""
+
+    required_keys: ClassVar[tuple[str, ...]] = ("key", "mean", "std")
 
     key: str | None = text(None, "dotted scenario key", nullable=True)
     mean: float | None = num(None, "mean", nullable=True)
@@ -95,7 +109,7 @@ class NormalParam:
                             nullable=True)
 
     def check(self) -> list[tuple[str, str]]:
-        out = _check_required(self, ("key", "mean", "std"))
+        out = _check_required(self, self.required_keys)
         if (self.clip_low is not None and self.clip_high is not None
                 and self.clip_high < self.clip_low):
             out.append(("clip_high", f"expected a value >= clip_low = {self.clip_low:g}, got "
@@ -107,6 +121,8 @@ class NormalParam:
 class GridParam:
     """Every value in turn (a grid axis; several grid parameters span their product)."""
 
+    required_keys: ClassVar[tuple[str, ...]] = ("key", "values")
+
     key: str | None = text(None, "dotted scenario key", nullable=True)
     apply: str = choice("set", _APPLY_DOC, ("set", "scale"))
     name: str | None = text(None, "CSV column name (default: the key, or key:scale)",
@@ -116,7 +132,7 @@ class GridParam:
     values: tuple[Any, ...] = field(default=())
 
     def check(self) -> list[tuple[str, str]]:
-        return _check_required(self, ("key",))
+        return _check_required(self, ("key",))  # values: checked by load_sweep
 
 
 PARAMETER_KINDS = {"uniform": UniformParam, "normal": NormalParam, "grid": GridParam}
@@ -130,6 +146,8 @@ def _options(cls: Any, name: str) -> tuple[str, ...]:
 @dataclass(frozen=True)
 class SweepConfig:
     """A sweep file."""
+
+    required_keys: ClassVar[tuple[str, ...]] = ("scenario",)
 
     name: str | None = text(None, "name used in output file names (default: the file's stem)",
                             nullable=True)
@@ -147,6 +165,10 @@ class SweepConfig:
     samples: int = integer(1, "Monte-Carlo draws (in each grid cell when there is a grid)",
                            lo=1, hi=MAX_SAMPLES)
     seed: int = integer(0, "root of every sample's SeedSequence", lo=0, hi=2**63 - 1)
+    sampling: str = choice("random", "how uniform and normal parameters are drawn: random "
+                           "(independent draws), latin_hypercube or sobol (one scrambled "
+                           "scipy.stats.qmc design of `samples` points per grid cell; sobol "
+                           "needs a power-of-two samples)", SAMPLING)
     success_rmse_m: float | None = num(None, "a completed sample whose position RMSE norm "
                                        "exceeds this also counts as a failure (null: only "
                                        "completion counts)", "m", lo=0, lo_open=True,
@@ -156,7 +178,13 @@ class SweepConfig:
     parameters: tuple[object, ...] = tagged_list("the parameters to vary", PARAMETER_KINDS)
 
     def check(self) -> list[tuple[str, str]]:
-        out = _check_required(self, ("scenario",))
+        out = _check_required(self, self.required_keys)
+        if self.sampling == "sobol" and self.samples & (self.samples - 1):
+            up = 1 << (self.samples - 1).bit_length()
+            out.append(("samples", f"expected a power of two for sampling: sobol (a Sobol' "
+                                   f"design is balanced only at 2^m points), got "
+                                   f"{self.samples}; use {up // 2 or 1} or {up}, or "
+                                   f"sampling: latin_hypercube"))
         for attr, cls in (("plant", PlantConfig), ("controller", ControllerConfig)):
             value, options = getattr(self, attr), _options(cls, "kind")
             if value is not None and value not in options:
@@ -363,9 +391,13 @@ def _raw_key_issues(raw: Mapping[str, Any], path: Path, known: Sequence[Issue]) 
 
 def _definition_hash(base_dict: Mapping[str, Any], params: Sequence[Parameter],
                      cfg: SweepConfig, name: str) -> str:
-    blob = json.dumps({"base": base_dict, "parameters": [p.describe() for p in params],
-                       "samples": cfg.samples, "seed": cfg.seed, "name": name,
-                       "success_rmse_m": cfg.success_rmse_m}, sort_keys=True, default=list)
+    definition: dict[str, Any] = {
+        "base": base_dict, "parameters": [p.describe() for p in params],
+        "samples": cfg.samples, "seed": cfg.seed, "name": name,
+        "success_rmse_m": cfg.success_rmse_m}
+    if cfg.sampling != "random":  # absent for random: older journals keep their hash
+        definition["sampling"] = cfg.sampling
+    blob = json.dumps(definition, sort_keys=True, default=list)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -482,14 +514,51 @@ def sample_seqs(study: Study, index: int) -> tuple[np.random.SeedSequence,
     return draws, run
 
 
+@functools.lru_cache(maxsize=8)
+def _design(method: str, seed: int, cell: int, n: int, d: int) -> NDArray[np.float64]:
+    """The (n, d) scrambled QMC design of one grid cell, points in [0, 1)^d.
+
+    A pure function of its arguments: any process (a worker, ``--sample K``) rebuilds the
+    same design and takes its row. Seeded from the sweep's SeedSequence with a spawn key past
+    every sample index (index < MAX_SAMPLES), so it never shares a stream with a sample."""
+    from scipy.stats import qmc
+
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(MAX_SAMPLES + cell,)))
+    engine = (qmc.LatinHypercube(d, seed=rng) if method == "latin_hypercube"
+              else qmc.Sobol(d, seed=rng))
+    return engine.random(n)
+
+
+#: keeps a normal parameter's inverse CDF finite at a design point on 0
+_U_EDGE = 2.0 ** -53
+
+
+def _unit_draws(study: Study, index: int) -> Iterator[float]:
+    """The unit-interval numbers behind sample `index`'s uniform and normal parameters, in
+    parameter order: row (index mod samples) of its grid cell's design (nothing when the
+    sampling is random)."""
+    cfg = study.config
+    d = sum(1 for p in study.params if p.kind != "grid")
+    if cfg.sampling == "random" or d == 0:
+        return iter(())
+    design = _design(cfg.sampling, cfg.seed, index // cfg.samples, cfg.samples, d)
+    return iter(design[index % cfg.samples].tolist())
+
+
 def sample_values(study: Study, index: int) -> tuple[int, dict[str, Any]]:
     """Sample `index`'s run seed and parameter values (drawn values, or scale factors), by
-    column name. Pure function of (study, index)."""
+    column name. Pure function of (study, index).
+
+    sampling: random draws each sample from its own generator (uniform, normal); a QMC design
+    (latin_hypercube, sobol) maps row k of the cell's design through each parameter's inverse
+    CDF: low + u (high - low), mean + std Phi^-1(u), then the clip."""
     if not 0 <= index < study.total:
         raise IndexError(f"sample {index} is outside 0..{study.total - 1}")
     draws, run = sample_seqs(study, index)
     run_seed = int(run.generate_state(1, np.uint32)[0])
     rng = np.random.default_rng(draws)
+    unit = _unit_draws(study, index)
+    qmc_design = study.config.sampling != "random"
     cell = index // study.config.samples
     grid_index: list[int] = []
     for size in reversed(study.grid_sizes):  # the last grid parameter varies fastest
@@ -506,10 +575,17 @@ def sample_values(study: Study, index: int) -> tuple[int, dict[str, Any]]:
             g += 1
         elif isinstance(s, UniformParam):
             assert s.low is not None and s.high is not None
-            values[p.name] = float(rng.uniform(s.low, s.high))
+            if qmc_design:
+                values[p.name] = s.low + next(unit) * (s.high - s.low)
+            else:
+                values[p.name] = float(rng.uniform(s.low, s.high))
         else:
             assert isinstance(s, NormalParam) and s.mean is not None and s.std is not None
-            x = float(rng.normal(s.mean, s.std))
+            if qmc_design:
+                u = min(max(next(unit), _U_EDGE), 1.0 - _U_EDGE)
+                x = s.mean + s.std * float(ndtri(u))
+            else:
+                x = float(rng.normal(s.mean, s.std))
             if s.clip_low is not None:
                 x = max(x, s.clip_low)
             if s.clip_high is not None:
@@ -539,3 +615,24 @@ def sample_scenario(study: Study, index: int) -> Scenario:
     _, _, ov = sample_overrides(study, index)
     return scenario_from_dict(study.base_dict, f"{study.path} sample {index}", ov,
                               scenario_dir=study.scenario_path.resolve().parent)
+
+
+# ------------------------------------------------------------------------------ JSON Schema
+
+
+def sweep_json_schema() -> dict[str, Any]:
+    """JSON Schema (draft 2020-12) of the sweep file format, from :class:`SweepConfig`'s specs
+    (:func:`fwa_mj.schema.json_schema`), with what load_sweep reads itself: a grid's `values`
+    and the registered names `plant` and `controller` accept."""
+    out = json_schema(SweepConfig, title="fwa-mj sweep file")
+    defs = out["$defs"]
+    number = {"anyOf": [{"type": "number"}, {"$ref": "#/$defs/number_text"}]}
+    defs["GridParam.grid"]["properties"]["values"] = {
+        "type": "array", "minItems": 1,
+        "items": {"anyOf": [number, {"type": "string", "pattern": r"\S"}, {"type": "boolean"},
+                            {"type": "null"}, {"type": "array", "minItems": 1, "items": number}]},
+        "description": "the grid axis: numbers, strings, true/false, null or number lists"}
+    for key, registry in (("plant", PLANTS), ("controller", CONTROLLERS)):
+        prop = out["properties"][key]
+        prop["anyOf"] = [{"enum": list(registry.names())}, {"type": "null"}]
+    return out
