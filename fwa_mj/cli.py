@@ -74,7 +74,7 @@ class _Progress:
 def summary_table(m: dict[str, Any]) -> str:
     """A short human summary of a metrics dict (its numbers as :mod:`fwa_mj.columns` writes
     them wherever they appear)."""
-    from fwa_mj.columns import METRICS
+    from fwa_mj.columns import METRICS, TERMINAL_WIDTH, wrap_rows
     from fwa_mj.columns import format_value as _fmt
 
     def col(name: str, unit: bool = True) -> str:
@@ -88,7 +88,7 @@ def summary_table(m: dict[str, Any]) -> str:
                  f"{col('position_rmse_norm_m')}  [x {col('position_rmse_x_m', False)}, "
                  f"y {col('position_rmse_y_m', False)}, z {col('position_rmse_z_m', False)}]"))
     rows.append(("position max error", col("position_max_error_m")))
-    rows.append(("attitude RMSE (rad)", f"roll {col('attitude_rmse_roll_rad', False)}, pitch "
+    rows.append(("attitude RMSE (deg)", f"roll {col('attitude_rmse_roll_rad', False)}, pitch "
                                         f"{col('attitude_rmse_pitch_rad', False)}, yaw "
                                         f"{col('attitude_rmse_yaw_rad', False)}"))
     if m.get("step"):
@@ -112,9 +112,11 @@ def summary_table(m: dict[str, Any]) -> str:
         rows.append(("expectation", "met" if ex["met"] else "NOT met: " + "; ".join(ex["misses"])))
     rows.append(("speed", f"{_fmt(m['wall_s'], ' s', 3)} wall, "
                           f"{_fmt(m['realtime_factor'], 'x', 3)} real time"))
-    width = max(len(k) for k, _ in rows)
     head = f"{m['scenario']}  plant={m['plant']}  controller={m['controller']}  seed={m['seed']}"
-    return "\n".join([head] + [f"  {k:<{width}}  {v}" for k, v in rows])
+    if len(head) > TERMINAL_WIDTH:
+        head = f"{m['scenario']}\n  plant={m['plant']}  controller={m['controller']}  " \
+               f"seed={m['seed']}"
+    return "\n".join([head, *wrap_rows(rows)])
 
 
 # ------------------------------------------------------------------------------- commands

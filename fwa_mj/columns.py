@@ -6,17 +6,27 @@ a short label and how many significant digits people see. The sweep CSV and summ
 (:mod:`fwa_mj.sweep`), `fwa-mj compare` (:mod:`fwa_mj.compare`) and the CLI's run summary
 (:func:`fwa_mj.cli.summary_table`) take their columns from :data:`METRICS`, so the same quantity
 has the same name, unit and number format wherever it appears. Files keep the exact values
-(each table picks its columns and their order); only the human text is rounded.
+in SI units (each table picks its columns and their order); only the human text is rounded
+and, where people read degrees (the recording's plots do), converted: attitude errors are
+stored in rad and shown in deg.
+
+:func:`wrap_rows` lays out a two-column text table (label, value) within a terminal width,
+continuing a long value on lines of its own under the value column.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+import math
+import textwrap
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["Column", "METRICS", "format_value"]
+__all__ = ["Column", "METRICS", "format_value", "wrap_rows", "TERMINAL_WIDTH"]
+
+#: the width every table printed by the CLI fits in (characters)
+TERMINAL_WIDTH = 100
 
 
 def format_value(x: Any, unit: str = "", digits: int = 4) -> str:
@@ -79,6 +89,8 @@ class Column:
         return dataclasses.replace(self, name=name)
 
 
+_DEG_PER_RAD = 180.0 / math.pi
+
 #: Every metric column, by name. Solve times are wall-clock figures: 3 digits.
 METRICS: Mapping[str, Column] = {c.name: c for c in (
     Column("t_end_s", ("t_end_s",), "s", "simulated"),
@@ -87,9 +99,13 @@ METRICS: Mapping[str, Column] = {c.name: c for c in (
     Column("position_rmse_z_m", ("position_rmse_m", "z"), "m", "RMSE z"),
     Column("position_rmse_norm_m", ("position_rmse_m", "norm"), "m", "RMSE norm"),
     Column("position_max_error_m", ("position_max_error_m", "norm"), "m", "max error"),
-    Column("attitude_rmse_roll_rad", ("attitude_rmse_rad", "roll"), "rad", "roll RMSE"),
-    Column("attitude_rmse_pitch_rad", ("attitude_rmse_rad", "pitch"), "rad", "pitch RMSE"),
-    Column("attitude_rmse_yaw_rad", ("attitude_rmse_rad", "yaw"), "rad", "yaw RMSE"),
+    # stored in rad (metrics.json, CSV), shown in deg as the recording's attitude plots are
+    Column("attitude_rmse_roll_rad", ("attitude_rmse_rad", "roll"), "deg", "roll RMSE",
+           scale=_DEG_PER_RAD),
+    Column("attitude_rmse_pitch_rad", ("attitude_rmse_rad", "pitch"), "deg", "pitch RMSE",
+           scale=_DEG_PER_RAD),
+    Column("attitude_rmse_yaw_rad", ("attitude_rmse_rad", "yaw"), "deg", "yaw RMSE",
+           scale=_DEG_PER_RAD),
     Column("force_rms_N", ("control", "force_rms_N"), "N", "force RMS"),
     Column("torque_rms_Nm", ("control", "torque_rms_Nm"), "N m", "torque RMS"),
     Column("saturation_fraction", ("control", "saturation_fraction"), "%", "saturated",
@@ -98,3 +114,24 @@ METRICS: Mapping[str, Column] = {c.name: c for c in (
     Column("mpc_p99_solve_us", ("mpc", "p99_solve_us"), "us", "MPC p99", digits=3),
     Column("mpc_fallbacks", ("mpc", "fallbacks"), "", "MPC fallbacks"),
 )}
+
+
+def wrap_rows(rows: Sequence[tuple[str, str]], *, indent: int = 2,
+              width: int = TERMINAL_WIDTH) -> list[str]:
+    """Lines of a (label, value) table, every one at most `width` characters: labels padded
+    to the longest, a value too long for the rest of the line broken at spaces (or commas)
+    and continued under the value column. A label too long to leave 30 characters for its
+    value puts the value on the lines below."""
+    pad = " " * indent
+    label_w = max((len(k) for k, _ in rows), default=0)
+    lines: list[str] = []
+    for key, value in rows:
+        if indent + label_w + 2 + 30 <= width:
+            head, hang = f"{pad}{key:<{label_w}}  ", " " * (indent + label_w + 2)
+        else:  # pragma: no cover - no label of ours is this long
+            lines.append(f"{pad}{key}")
+            head = hang = pad + "  "
+        lines.extend(textwrap.wrap(value, width=width, initial_indent=head,
+                                   subsequent_indent=hang, break_on_hyphens=False)
+                     or [head.rstrip()])
+    return lines

@@ -47,7 +47,7 @@ NS = 1_000_000_000
 EXPECTED_ENTITIES = {
     "/world", "/world/reference_path", "/world/flown_path", "/world/reference_point",
     "/world/aircraft_now", "/world/chase_camera",
-    "/world/arrows/force", "/world/arrows/disturbance", "/world/arrows/wind",
+    "/world/arrows/force", "/world/arrows/disturbance",
     "/plots/position/x", "/plots/position/y", "/plots/position/z", "/plots/position_error",
     "/plots/attitude/roll", "/plots/attitude/pitch", "/plots/attitude/yaw",
     "/plots/force/commanded", "/plots/force/limit", "/plots/moment/commanded",
@@ -140,6 +140,7 @@ def test_every_entity_is_there(recorded: tuple[Path, Readback]) -> None:
     _, rb = recorded
     missing = EXPECTED_ENTITIES - rb.entities
     assert not missing, sorted(missing)
+    assert "/world/arrows/wind" not in rb.entities  # the reduced plant has no wind
     for body in ("fuselage", "wing_left", "wing_right", "tail"):
         assert f"/world/aircraft/{body}" in rb.entities
         assert any(e.startswith(f"/world/aircraft/{body}/") for e in rb.entities), body

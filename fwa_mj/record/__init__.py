@@ -10,20 +10,21 @@ static; the aircraft is posed at ``pose_rate_hz`` per simulated second.
 Entity paths (timeline ``sim_time``, a duration from the start of the run):
 
     world                          ViewCoordinates RIGHT_HAND_Z_UP (static; docs/design.md §1: W is
-    z up) world/reference_path           LineStrips3D, the whole reference over the scenario
-    (static) world/flown_path               LineStrips3D, the true position over the run (static)
+                                   z up)
+    world/reference_path           LineStrips3D, the whole reference over the scenario, dashed
+                                   and thinner than the flown path (static)
+    world/flown_path               LineStrips3D, the true position over the run (static)
     world/reference_point          Points3D, the reference now (pose rate)
     world/aircraft_now             Points3D, the aircraft's position now (pose rate)
     world/aircraft/<body>          Transform3D of each MJCF body in W (pose rate): the MuJoCo
                                    plant's own body poses when it keeps them, else the
-                                   fuselage at (p_W, q_WB) and the wings on the stroke schedule;
-                                   the root body also carries TransformAxes3D (static)
+                                   fuselage at (p_W, q_WB) and the wings on the stroke schedule
     world/aircraft/<body>/<kind>   its geoms: boxes, ellipsoids, capsules, cylinders, mesh<i>
                                    (static, in the body frame)
     world/chase_camera             Pinhole + Transform3D (pose rate): the close-up view's eye
     world/arrows/force             commanded force R_WB F_cmd at the aircraft (pose rate)
-    world/arrows/disturbance       o1 at the aircraft (pose rate)
-    world/arrows/wind              wind velocity at the aircraft (pose rate)
+    world/arrows/disturbance       o1 at the aircraft (pose rate; only when o1 is ever non-zero)
+    world/arrows/wind              wind velocity at the aircraft (pose rate; only with wind)
     plots/position/{x,y,z}         [actual, reference], m
     plots/position_error           [x, y, z, norm] of p_W - p_ref, m
     plots/attitude/{roll,pitch,yaw} [actual, reference], deg

@@ -1,35 +1,91 @@
 """The default blueprint of a recording: the layout the viewer opens it in
 (:func:`build_blueprint`), and the names it shares with the writer (the timeline, the entities
-the views are built around, the axis and angle names of the plots).
+the views are built around, the axis and angle names of the plots, which arrows a run draws).
+
+View titles say only what the view shows (an arrow is named only when the run draws it) and
+stay short enough for a panel a third of a laptop screen wide; the plots' colours are in their
+legends, not in their titles.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
+from fwa_mj.record.geometry import qrot
 from fwa_mj.sim import RunResult
 
 Array = NDArray[np.float64]
 
-__all__ = ["TIMELINE", "CHASE_CAMERA", "MARKER", "OVERVIEW_EYE_DIRECTION",
-           "OVERVIEW_EYE_DISTANCE", "AXES", "ANGLES", "build_blueprint"]
+__all__ = ["TIMELINE", "CHASE_CAMERA", "MARKER", "OVERVIEW_AZIMUTH_RAD",
+           "OVERVIEW_ELEVATION_RAD", "OVERVIEW_EYE_DISTANCE", "AXES", "ANGLES", "ARROWS",
+           "Arrow", "arrows_drawn", "arrow_vectors", "overview_eye", "close_up_title",
+           "build_blueprint"]
 
 TIMELINE = "sim_time"
 #: the close-up view's eye: a pinhole the writer poses at a fixed offset from the aircraft
 CHASE_CAMERA = "world/chase_camera"
 #: the aircraft's position as a dot of fixed screen size, for the whole-flight view
 MARKER = "world/aircraft_now"
-#: the whole-flight camera: looking from this W direction, at this many scene sizes away
-OVERVIEW_EYE_DIRECTION = np.array([-1.0, -1.3, 0.45])
+#: the whole-flight camera: from this azimuth (from +x, about +z), at an elevation between
+#: these two: the lower for a path as tall as it is wide (a helix, seen from the side), the
+#: higher for a flat one (a figure-8, seen from above rather than edge-on); this many scene
+#: sizes away
+OVERVIEW_AZIMUTH_RAD = math.radians(-127.6)
+OVERVIEW_ELEVATION_RAD = (math.radians(15.0), math.radians(60.0))
 OVERVIEW_EYE_DISTANCE = 1.3
 
 #: the axis and angle names in the plots' entity paths and titles
 AXES = ("x", "y", "z")
 ANGLES = ("roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class Arrow:
+    """An arrow the close-up view can draw at the aircraft: its entity name under
+    world/arrows, its label in the view's title and its colour's name there."""
+
+    name: str
+    label: str
+    colour: str
+
+
+#: the arrows, in title order: commanded force R_WB F_cmd, the disturbance o1, the wind
+ARROWS = (Arrow("force", "force", "red"), Arrow("disturbance", "o1", "orange"),
+          Arrow("wind", "wind", "green"))
+
+
+def arrow_vectors(res: RunResult, rows: NDArray[np.int64] | None = None) -> dict[str, Array]:
+    """(n, 3) world-frame vectors of each arrow at `rows` (every row when None): commanded
+    force N, o1 m/s^2 (turned to W when it acts in the body frame), wind m/s (zero when the
+    plant has none)."""
+    rows = np.arange(res.n) if rows is None else rows
+    F_W = qrot(res.q_WB[rows], res.F_cmd[rows])
+    o1 = res.o1[rows]
+    if res.scenario.disturbance.force_frame == "body":  # o1 is stored in the frame it acts in
+        o1 = qrot(res.q_WB[rows], o1)
+    given = res.extra.get("wind_W")
+    wind = np.asarray(given, float)[rows] if given is not None else np.zeros((rows.size, 3))
+    return {"force": F_W, "disturbance": o1, "wind": wind}
+
+
+def arrows_drawn(res: RunResult) -> tuple[Arrow, ...]:
+    """The arrows this run draws: those with a finite, non-zero value somewhere (a run
+    without wind draws no wind arrow, and its view title does not mention one)."""
+    vecs = arrow_vectors(res)
+    return tuple(a for a in ARROWS
+                 if np.any(np.where(np.isfinite(vecs[a.name]), vecs[a.name], 0.0) != 0.0))
+
+
+def close_up_title(res: RunResult) -> str:
+    """The close-up view's title: the aircraft and the arrows drawn, with their colours."""
+    drawn = arrows_drawn(res)
+    return "aircraft" + (": " + ", ".join(f"{a.label} {a.colour}" for a in drawn)
+                         if drawn else "")
 
 
 def _fit_range(values: Array) -> tuple[float, float] | None:
@@ -43,21 +99,39 @@ def _fit_range(values: Array) -> tuple[float, float] | None:
     return (-e, e)
 
 
-def _overview_eye(res: RunResult) -> rrb.EyeControls3D | None:
-    """A camera that frames the reference and the flown path (the viewer's default frames the
-    scene bounds from too close and cuts a tall helix off)."""
+def overview_eye(res: RunResult) -> tuple[Array, Array] | None:
+    """(eye position, look target) in W of the whole-flight camera, framing the reference and
+    the flown path (the viewer's default frames the scene bounds from too close and cuts a
+    tall helix off); None when nothing finite was flown.
+
+    The elevation follows the path's shape: flatness = vertical extent / horizontal extent;
+    OVERVIEW_ELEVATION_RAD[0] at flatness >= 1 (a tall helix from the side), [1] at 0 (a flat
+    figure-8 from above), linear between."""
     pts = np.vstack([res.p_ref[np.all(np.isfinite(res.p_ref), axis=1)],
                      res.p_W[np.all(np.isfinite(res.p_W), axis=1)]])
     if pts.shape[0] == 0:
         return None
     lo, hi = pts.min(axis=0), pts.max(axis=0)
-    size = float(np.max(hi - lo))
+    extent = hi - lo
+    size = float(np.max(extent))
     if not math.isfinite(size):
         return None
+    horizontal = float(np.max(extent[:2]))
+    flatness = min(1.0, float(extent[2]) / horizontal) if horizontal > 0 else 1.0
+    low, high = OVERVIEW_ELEVATION_RAD
+    elevation = high + (low - high) * flatness
+    direction = np.array([math.cos(elevation) * math.cos(OVERVIEW_AZIMUTH_RAD),
+                          math.cos(elevation) * math.sin(OVERVIEW_AZIMUTH_RAD),
+                          math.sin(elevation)])
     centre = (lo + hi) / 2
-    direction = OVERVIEW_EYE_DIRECTION / np.linalg.norm(OVERVIEW_EYE_DIRECTION)
-    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, look_target=centre,
-                             position=centre + OVERVIEW_EYE_DISTANCE * max(size, 1.0) * direction,
+    return centre + OVERVIEW_EYE_DISTANCE * max(size, 1.0) * direction, centre
+
+
+def _overview_controls(res: RunResult) -> rrb.EyeControls3D | None:
+    eye = overview_eye(res)
+    if eye is None:
+        return None
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, look_target=eye[1], position=eye[0],
                              eye_up=[0.0, 0.0, 1.0])
 
 
@@ -68,31 +142,25 @@ def build_blueprint(res: RunResult, active_tab: str = "Position") -> rrb.Bluepri
 
     def ts(origin: str, name: str, legend: bool = True,
            y_range: tuple[float, float] | None = None,
-           corner: rrb.Corner2D = rrb.Corner2D.LeftTop) -> rrb.TimeSeriesView:
+           corner: rrb.Corner2D = rrb.Corner2D.RightBottom) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(
             origin=origin, name=name, plot_legend=rrb.PlotLegend(corner, visible=legend),
             axis_y=rrb.ScalarAxis(range=y_range) if y_range else None)
 
     sc = res.scenario
     win = res.t >= sc.evaluation_start_s
-    fitted = f", y fitted to t ≥ {sc.evaluation_start_s:g} s"
+    fitted = f", t ≥ {sc.evaluation_start_s:g} s"  # the y range fits the metrics window
     err = res.p_W - res.p_ref
     err_range = _fit_range(np.c_[err, np.linalg.norm(err, axis=1)][win])
-    pair = "actual blue, reference grey"
     tabs: list[rrb.Container] = [
-        rrb.Grid(*(ts(f"plots/position/{a}", f"{a} (m): {pair}", legend=False)
-                   for a in AXES),
-                 ts("plots/position_error", "position error (m)" + (fitted if err_range else ""),
+        rrb.Grid(*(ts(f"plots/position/{a}", f"{a} (m)") for a in AXES),
+                 ts("plots/position_error", "error (m)" + (fitted if err_range else ""),
                     y_range=err_range),
                  grid_columns=4, name="Position"),
-        rrb.Grid(*(ts(f"plots/attitude/{a}", f"{a} (deg): {pair}", legend=False)
-                   for a in ANGLES), grid_columns=3, name="Attitude"),
-        rrb.Grid(ts("plots/force", "force F_B (N) commanded: x red, y green, z blue; "
-                    "limits grey", legend=False),
-                 ts("plots/moment", "moment M_B (N m) commanded: x red, y green, z blue; "
-                    "limits grey", legend=False),
-                 ts("plots/saturation", "axes at their limit (count)",
-                    corner=rrb.Corner2D.RightTop),
+        rrb.Grid(*(ts(f"plots/attitude/{a}", f"{a} (deg)") for a in ANGLES), grid_columns=3,
+                 name="Attitude"),
+        rrb.Grid(ts("plots/force", "force F_B (N)"), ts("plots/moment", "moment M_B (N m)"),
+                 ts("plots/saturation", "axes at limit", corner=rrb.Corner2D.RightTop),
                  grid_columns=3, name="Force & moment"),
     ]
     eso_z = res.telemetry.get("eso_z")
@@ -100,29 +168,28 @@ def build_blueprint(res: RunResult, active_tab: str = "Position") -> rrb.Bluepri
         views = []
         for i, a in enumerate(AXES):
             rng = _fit_range(np.c_[eso_z[:, i, 2], res.disturbance_true[:, i]][win])
-            views.append(ts(f"plots/eso/{a}", f"{a} (m/s²): LESO z3 orange, true total "
-                            "disturbance grey" + (fitted if rng else ""), legend=False,
+            views.append(ts(f"plots/eso/{a}", f"LESO {a} (m/s²)" + (fitted if rng else ""),
                             y_range=rng))
         tabs.append(rrb.Grid(*views, grid_columns=3, name="LESO"))
     solve_s = res.telemetry.get("mpc_solve_s")
     if solve_s is not None and np.isfinite(solve_s).any():
-        tabs.append(rrb.Grid(ts("plots/mpc/solve_time_us", "MPC solve time (µs)", False),
-                             ts("plots/mpc/iterations", "MPC iterations", False),
-                             ts("plots/mpc/fallbacks", "MPC fallbacks so far", False),
+        tabs.append(rrb.Grid(ts("plots/mpc/solve_time_us", "solve time (µs)", False),
+                             ts("plots/mpc/iterations", "iterations", False),
+                             ts("plots/mpc/fallbacks", "fallbacks so far", False),
                              grid_columns=3, name="MPC"))
     names = [str(t.name) for t in tabs]
     overview = rrb.Spatial3DView(
         origin="world", contents=["$origin/**", f"-{CHASE_CAMERA}/**"],
-        name="flight: reference grey, flown blue, aircraft now",
-        eye_controls=_overview_eye(res))
+        name="flight: reference grey, flown blue",
+        eye_controls=_overview_controls(res))
     close_up = rrb.Spatial3DView(
         origin="world", contents=["$origin/**", f"-{MARKER}"],
-        name="aircraft: force red, o1 orange, wind green",
+        name=close_up_title(res),
         eye_controls=rrb.EyeControls3D(tracking_entity=CHASE_CAMERA))
     docs = rrb.Tabs(rrb.TextDocumentView(origin="metrics", name="metrics"),
                     rrb.TextDocumentView(origin="scenario", name="scenario"))
     return rrb.Blueprint(
-        rrb.Vertical(rrb.Horizontal(overview, close_up, docs, column_shares=[2, 2, 1.3]),
+        rrb.Vertical(rrb.Horizontal(overview, close_up, docs, column_shares=[2, 2, 1.5]),
                      rrb.Tabs(*tabs, active_tab=names.index(active_tab)
                               if active_tab in names else 0),
                      row_shares=[3, 2]),

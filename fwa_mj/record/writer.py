@@ -25,13 +25,21 @@ from fwa_mj.config import Scenario
 from fwa_mj.metrics import saturation_axes
 from fwa_mj.outputs import OutputError
 from fwa_mj.plants.mujoco.files import model_file
-from fwa_mj.record.blueprint import ANGLES, AXES, CHASE_CAMERA, MARKER, TIMELINE, build_blueprint
+from fwa_mj.record.blueprint import (
+    ANGLES,
+    AXES,
+    CHASE_CAMERA,
+    MARKER,
+    TIMELINE,
+    arrow_vectors,
+    arrows_drawn,
+    build_blueprint,
+)
 from fwa_mj.record.geometry import (
     AircraftModel,
     GeomSet,
     aircraft_poses,
     load_aircraft_model,
-    qrot,
 )
 from fwa_mj.rotations import quat_wxyz_to_xyzw
 from fwa_mj.scenario import scenario_hash, scenario_to_dict
@@ -41,8 +49,9 @@ Array = NDArray[np.float64]
 
 __all__ = ["APPLICATION_ID", "DEFAULT_POSE_RATE_HZ", "FORCE_ARROW_M_PER_N",
            "DISTURBANCE_ARROW_M_PER_MPS2", "WIND_ARROW_M_PER_MPS", "CHASE_CAMERA_OFFSET_M",
-           "CHASE_CAMERA_FOV_Y_RAD", "REFERENCE_PATH_POINTS", "recording_id", "Writer",
-           "write_recording"]
+           "CHASE_CAMERA_FOV_Y_RAD", "REFERENCE_PATH_POINTS", "REFERENCE_DASHES",
+           "FLOWN_PATH_RADIUS_PX", "REFERENCE_PATH_RADIUS_PX", "recording_id", "Writer",
+           "write_recording", "reference_dashes"]
 
 APPLICATION_ID = "fwa-mj"
 DEFAULT_POSE_RATE_HZ = 60.0
@@ -56,6 +65,12 @@ CHASE_CAMERA_OFFSET_M = np.array([-1.2, -1.5, 0.7])
 CHASE_CAMERA_FOV_Y_RAD = math.radians(50.0)
 #: at most this many points on the static reference line
 REFERENCE_PATH_POINTS = 600
+#: the reference is drawn dashed, thinner than the flown path (screen-space pixels): two line
+#: strips lying on each other z-fight into alternating stripes; a thin dashed grey line over
+#: or under a wider blue one reads as "reference on the path" from every side
+REFERENCE_DASHES = 240
+REFERENCE_PATH_RADIUS_PX = 1.0
+FLOWN_PATH_RADIUS_PX = 2.5
 _NS_PER_S = 1e9
 _MAX = rr.components.AggregationPolicy.Max
 
@@ -71,6 +86,26 @@ def reference_path(res: RunResult) -> Array:
     if pts.shape[0] > REFERENCE_PATH_POINTS:
         pts = pts[np.linspace(0, pts.shape[0] - 1, REFERENCE_PATH_POINTS).round().astype(int)]
     return pts
+
+
+def reference_dashes(path: Array, dashes: int = REFERENCE_DASHES) -> list[Array]:
+    """The polyline `path` (m, 3) cut into `dashes` dashes of equal arc length with equal gaps
+    between them (each dash a list of >= 2 points: the path's own points inside it and its
+    two ends interpolated); [path] when it is too short to dash."""
+    if path.shape[0] < 2:
+        return [path]
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
+    total = float(s[-1])
+    if not total > 0:
+        return [path]
+    period = total / dashes
+    out = []
+    for k in range(dashes):
+        a, b = k * period, (k + 0.5) * period
+        inside = (s > a) & (s < b)
+        ends = [np.array([np.interp(x, s, path[:, i]) for i in range(3)]) for x in (a, b)]
+        out.append(np.vstack([ends[0], path[inside], ends[1]]))
+    return out
 
 
 def _model_path(sc: Scenario) -> Path:
@@ -143,19 +178,18 @@ class Writer:
     def scene(self, model: AircraftModel) -> None:
         rec, res = self.rec, self.res
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        path = reference_path(res)
-        rec.log("world/reference_path", rr.LineStrips3D([path], colors=[_GREY], radii=[-1.5],
-                                                        labels=["reference"],
-                                                        show_labels=False), static=True)
+        dashes = reference_dashes(reference_path(res))
+        rec.log("world/reference_path", rr.LineStrips3D(
+            dashes, colors=[_GREY], radii=[-REFERENCE_PATH_RADIUS_PX],
+            labels=["reference"], show_labels=False), static=True)
         flown = res.p_W[np.all(np.isfinite(res.p_W), axis=1)]
         if flown.shape[0]:
-            rec.log("world/flown_path", rr.LineStrips3D([flown], colors=[_BLUE],
-                                                        radii=[-2.0], labels=["flown"],
-                                                        show_labels=False),
-                    static=True)
+            rec.log("world/flown_path", rr.LineStrips3D(
+                [flown], colors=[_BLUE], radii=[-FLOWN_PATH_RADIUS_PX], labels=["flown"],
+                show_labels=False), static=True)
+        # no body axes: their green y axis read as the wind arrow; the geometry shows attitude
         for name, gs in model.geoms.items():
             self._geometry(f"world/aircraft/{name}", gs)
-        rec.log(f"world/aircraft/{model.root}", rr.TransformAxes3D(0.15), static=True)
 
     def _geometry(self, base: str, gs: GeomSet) -> None:
         log = self.rec.log
@@ -217,18 +251,18 @@ class Writer:
             self.rec.log(path, rr.Points3D.from_fields(colors=[col], radii=[-5.0],
                                                        labels=[label], show_labels=False),
                          static=True)
-        F_W = qrot(res.q_WB[rows], res.F_cmd[rows])
-        o1 = res.o1[rows]
-        if self.sc.disturbance.force_frame == "body":  # o1 is stored in the frame it acts in
-            o1 = qrot(res.q_WB[rows], o1)
-        wind = self._wind(rows)
-        for path, vec, col, label in (
-                ("force", F_W * FORCE_ARROW_M_PER_N, _RED,
-                 f"commanded force ({FORCE_ARROW_M_PER_N:g} m per N)"),
-                ("disturbance", o1 * DISTURBANCE_ARROW_M_PER_MPS2, _ORANGE,
-                 f"disturbance o1 ({DISTURBANCE_ARROW_M_PER_MPS2:g} m per m/s^2)"),
-                ("wind", wind * WIND_ARROW_M_PER_MPS, _GREEN,
-                 f"wind ({WIND_ARROW_M_PER_MPS:g} m per m/s)")):
+        vecs = arrow_vectors(res, rows)
+        style = {"force": (FORCE_ARROW_M_PER_N, _RED,
+                           f"commanded force ({FORCE_ARROW_M_PER_N:g} m per N)"),
+                 "disturbance": (DISTURBANCE_ARROW_M_PER_MPS2, _ORANGE,
+                                 f"disturbance o1 ({DISTURBANCE_ARROW_M_PER_MPS2:g} m per "
+                                 f"m/s^2)"),
+                 "wind": (WIND_ARROW_M_PER_MPS, _GREEN,
+                          f"wind ({WIND_ARROW_M_PER_MPS:g} m per m/s)")}
+        for arrow in arrows_drawn(res):  # only what the run has (the view's title says so)
+            path = arrow.name
+            scale, col, label = style[path]
+            vec = vecs[path] * scale
             ok = np.all(np.isfinite(vec), axis=1)
             vec = np.where(ok[:, None], vec, 0.0)
             self.rec.log(f"world/arrows/{path}", rr.Arrows3D.from_fields(
@@ -255,14 +289,6 @@ class Writer:
                               columns=rr.Transform3D.columns(
                                   translation=eye,
                                   mat3x3=np.broadcast_to(R_W_cam, (eye.shape[0], 3, 3))))
-
-    def _wind(self, rows: NDArray[np.int64]) -> Array:
-        """Wind at the pose rows, W frame, m/s, as the plant recorded it (none when the plant
-        has no wind)."""
-        given = self.res.extra.get("wind_W")
-        if given is not None:
-            return np.asarray(given, float)[rows]
-        return np.zeros((rows.size, 3))
 
     # ---- time series at the control rate
     def plots(self) -> None:
@@ -337,45 +363,50 @@ class Writer:
 
 
 def _log_metrics(rec: rr.RecordingStream, metrics: Mapping[str, Any], note: str = "") -> None:
-    """metrics.json under a short summary table of the numbers read first."""
+    """metrics.json under two short tables of the numbers read first: per axis (x / roll, ...)
+    and overall. Narrow on purpose: the panel is a fifth of the screen wide, and a row too
+    wide for it is cut off."""
     m = metrics
 
     def num(v: Any, unit: str = "", fmt: str = ".3g") -> str:
-        return f"{v:{fmt}}{unit}" if isinstance(v, (int, float)) else "n/a"
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            return "n/a"
+        return f"{v:{fmt}}{unit}"
+
+    def deg(v: Any) -> Any:
+        return math.degrees(v) if isinstance(v, float) else None
 
     win = m.get("evaluation_start_s")
     rmse, peak = m.get("position_rmse_m") or {}, m.get("position_max_error_m") or {}
     att = m.get("attitude_rmse_rad") or {}
     ctl, mpc = m.get("control") or {}, m.get("mpc") or {}
-    rows = [("position RMSE (norm)", num(rmse.get("norm"), " m")),
-            ("position max error (norm)", num(peak.get("norm"), " m")),
-            ("attitude RMSE roll / pitch / yaw", " / ".join(
-                num(math.degrees(v) if isinstance(v, float) else None, "°", ".2g")
-                for v in (att.get(k) for k in ANGLES))),
-            ("saturated steps", num(ctl.get("saturation_fraction"), "", ".1%")),
-            ("force / torque RMS", f"{num(ctl.get('force_rms_N'), ' N')} / "
-                                   f"{num(ctl.get('torque_rms_Nm'), ' N m')}")]
+    per_axis = [("position RMSE (m)", [num(rmse.get(a)) for a in AXES]),
+                ("attitude RMSE (°)", [num(deg(att.get(a)), fmt=".2g") for a in ANGLES])]
     eso = (m.get("eso") or {}).get("z3_rmse_mps2")
     if eso:
-        rows.append(("LESO z3 RMSE x / y / z", " / ".join(num(eso.get(a)) for a in AXES)
-                     + " m/s²"))
+        per_axis.append(("LESO z3 RMSE (m/s²)", [num(eso.get(a), fmt=".2g") for a in AXES]))
+    rows = [("position RMSE", num(rmse.get("norm"), " m")),
+            ("max error", num(peak.get("norm"), " m")),
+            ("saturated", num(ctl.get("saturation_fraction"), " of steps", ".1%")),
+            ("force RMS", num(ctl.get("force_rms_N"), " N")),
+            ("torque RMS", num(ctl.get("torque_rms_Nm"), " N m"))]
     if mpc:
-        rows.append(("MPC median / p99 solve, fallbacks",
-                     f"{num(mpc.get('median_solve_us'), ' µs', '.0f')} / "
-                     f"{num(mpc.get('p99_solve_us'), ' µs', '.0f')}, "
-                     f"{mpc.get('fallbacks')}"))
-    rows.append(("wall time, real-time factor", f"{num(m.get('wall_s'), ' s')}, "
-                                               f"{num(m.get('realtime_factor'), '×')}"))
+        rows += [("MPC solve median / p99", f"{num(mpc.get('median_solve_us'), '', '.0f')} / "
+                                            f"{num(mpc.get('p99_solve_us'), ' µs', '.0f')}"),
+                 ("MPC fallbacks", num(mpc.get("fallbacks"), "", "d"))]
+    rows.append(("wall time", f"{num(m.get('wall_s'), ' s')} ({num(m.get('realtime_factor'))}"
+                              f"× real time)"))
     title = f"# {m.get('status', '?')}" + (f": {m['reason']}" if m.get("reason") else "")
+    axis_table = "\n".join(["| | x / roll | y / pitch | z / yaw |", "|---|---|---|---|",
+                            *(f"| {k} | {' | '.join(v)} |" for k, v in per_axis)])
     table = "\n".join(["| | |", "|---|---|", *(f"| {k} | {v} |" for k, v in rows)])
     head = (f"{title}\n\nt_end {num(m.get('t_end_s'), ' s')}; errors over t ≥ "
-            f"{num(win, ' s')}\n\n{table}")
+            f"{num(win, ' s')}\n\n{table}\n\n{axis_table}")
     if note:
         head = f"**{note}**\n\n{head}"
     body = json.dumps(m, indent=2, allow_nan=False)
     rec.log("metrics", rr.TextDocument(f"{head}\n\n```json\n{body}\n```\n",
-                                            media_type="text/markdown"), static=True)
-
+                                       media_type="text/markdown"), static=True)
 
 
 class _HeldSigint:
