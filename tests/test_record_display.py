@@ -176,3 +176,15 @@ def test_wrap_rows_keeps_every_word_under_its_column() -> None:
     col = lines[0].index("short")
     assert all(line[:col].strip() == "" for line in lines[2:])
     assert " ".join(lines).split().count("word") == 60
+
+
+def test_a_run_stopped_before_its_first_period_still_records(tmp_path: Path) -> None:
+    """A Ctrl-C that lands before the first control period (a loaded machine) gives an empty
+    run; its recording is still written, whole (rerun rrd verify accepts it)."""
+    from tests.test_record import _verify
+
+    res = simulate(scenario_from_dict(HELIX, "display.yaml"), stop=lambda: True)
+    assert res.n == 0 and res.status is ExitStatus.INTERRUPTED
+    path = record.write_recording(res, compute_metrics(res), tmp_path / "empty.rrd")
+    proc = _verify(path)
+    assert proc.returncode == 0, proc.stderr

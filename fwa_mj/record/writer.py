@@ -161,6 +161,8 @@ class Writer:
         """(n, k) values as k named lines at the control rate; rows with a non-finite value are
         left out; nothing is logged when no row is finite. aggregation: how the viewer merges
         samples when zoomed out ("max" keeps spikes and counts visible)."""
+        if self.res.n == 0:  # stopped before its first period: nothing to plot
+            return False
         values = np.asarray(values, float).reshape(self.res.n, -1)
         ok = np.all(np.isfinite(values), axis=1)
         if not ok.any():
