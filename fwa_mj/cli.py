@@ -74,7 +74,7 @@ class _Progress:
 def summary_table(m: dict[str, Any]) -> str:
     """A short human summary of a metrics dict (its numbers as :mod:`fwa_mj.columns` writes
     them wherever they appear)."""
-    from fwa_mj.columns import METRICS
+    from fwa_mj.columns import METRICS, TERMINAL_WIDTH, wrap_rows
     from fwa_mj.columns import format_value as _fmt
 
     def col(name: str, unit: bool = True) -> str:
@@ -88,7 +88,7 @@ def summary_table(m: dict[str, Any]) -> str:
                  f"{col('position_rmse_norm_m')}  [x {col('position_rmse_x_m', False)}, "
                  f"y {col('position_rmse_y_m', False)}, z {col('position_rmse_z_m', False)}]"))
     rows.append(("position max error", col("position_max_error_m")))
-    rows.append(("attitude RMSE (rad)", f"roll {col('attitude_rmse_roll_rad', False)}, pitch "
+    rows.append(("attitude RMSE (deg)", f"roll {col('attitude_rmse_roll_rad', False)}, pitch "
                                         f"{col('attitude_rmse_pitch_rad', False)}, yaw "
                                         f"{col('attitude_rmse_yaw_rad', False)}"))
     if m.get("step"):
@@ -112,9 +112,11 @@ def summary_table(m: dict[str, Any]) -> str:
         rows.append(("expectation", "met" if ex["met"] else "NOT met: " + "; ".join(ex["misses"])))
     rows.append(("speed", f"{_fmt(m['wall_s'], ' s', 3)} wall, "
                           f"{_fmt(m['realtime_factor'], 'x', 3)} real time"))
-    width = max(len(k) for k, _ in rows)
     head = f"{m['scenario']}  plant={m['plant']}  controller={m['controller']}  seed={m['seed']}"
-    return "\n".join([head] + [f"  {k:<{width}}  {v}" for k, v in rows])
+    if len(head) > TERMINAL_WIDTH:
+        head = f"{m['scenario']}\n  plant={m['plant']}  controller={m['controller']}  " \
+               f"seed={m['seed']}"
+    return "\n".join([head, *wrap_rows(rows)])
 
 
 # ------------------------------------------------------------------------------- commands
@@ -333,6 +335,22 @@ def cmd_report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_schema(args: argparse.Namespace) -> int:
+    import json
+
+    if args.sweep:
+        from fwa_mj.sweep.study import sweep_json_schema
+
+        out = sweep_json_schema()
+    else:
+        from fwa_mj.config import Scenario
+        from fwa_mj.schema import json_schema
+
+        out = json_schema(Scenario, title="fwa-mj scenario file")
+    print(json.dumps(out, indent=2))
+    return EXIT_OK
+
+
 def _output_options(p: argparse.ArgumentParser, *, force: bool, record_help: str) -> None:
     """--out, --no-record, --quiet (and --force, unless the command groups it otherwise)."""
     p.add_argument("--out", help="output folder (must exist; default runs/, created)")
@@ -447,6 +465,15 @@ def build_parser() -> argparse.ArgumentParser:
                     "compare JSON, a sweep summary or CSV")
     rp.add_argument("--quiet", action="store_true", help="print nothing on success")
     rp.set_defaults(func=cmd_report)
+
+    sc = sub.add_parser("schema", help="print the JSON Schema of the scenario (or sweep) format",
+                        description="Print a JSON Schema (draft 2020-12) of the scenario file "
+                        "format, generated from the loader's own specs (types, ranges, units, "
+                        "defaults, descriptions; the registered plants' and controllers' "
+                        "settings included), for editor completion and checks. Cross-field "
+                        "checks stay with `fwa-mj validate`.")
+    sc.add_argument("--sweep", action="store_true", help="the sweep file format instead")
+    sc.set_defaults(func=cmd_schema)
 
     return p
 
