@@ -74,7 +74,7 @@ class _Progress:
 def summary_table(m: dict[str, Any]) -> str:
     """A short human summary of a metrics dict (its numbers as :mod:`fwa_mj.columns` writes
     them wherever they appear)."""
-    from fwa_mj.columns import METRICS
+    from fwa_mj.columns import METRICS, TERMINAL_WIDTH, wrap_rows
     from fwa_mj.columns import format_value as _fmt
 
     def col(name: str, unit: bool = True) -> str:
@@ -88,7 +88,7 @@ def summary_table(m: dict[str, Any]) -> str:
                  f"{col('position_rmse_norm_m')}  [x {col('position_rmse_x_m', False)}, "
                  f"y {col('position_rmse_y_m', False)}, z {col('position_rmse_z_m', False)}]"))
     rows.append(("position max error", col("position_max_error_m")))
-    rows.append(("attitude RMSE (rad)", f"roll {col('attitude_rmse_roll_rad', False)}, pitch "
+    rows.append(("attitude RMSE (deg)", f"roll {col('attitude_rmse_roll_rad', False)}, pitch "
                                         f"{col('attitude_rmse_pitch_rad', False)}, yaw "
                                         f"{col('attitude_rmse_yaw_rad', False)}"))
     if m.get("step"):
@@ -112,9 +112,11 @@ def summary_table(m: dict[str, Any]) -> str:
         rows.append(("expectation", "met" if ex["met"] else "NOT met: " + "; ".join(ex["misses"])))
     rows.append(("speed", f"{_fmt(m['wall_s'], ' s', 3)} wall, "
                           f"{_fmt(m['realtime_factor'], 'x', 3)} real time"))
-    width = max(len(k) for k, _ in rows)
     head = f"{m['scenario']}  plant={m['plant']}  controller={m['controller']}  seed={m['seed']}"
-    return "\n".join([head] + [f"  {k:<{width}}  {v}" for k, v in rows])
+    if len(head) > TERMINAL_WIDTH:
+        head = f"{m['scenario']}\n  plant={m['plant']}  controller={m['controller']}  " \
+               f"seed={m['seed']}"
+    return "\n".join([head, *wrap_rows(rows)])
 
 
 # ------------------------------------------------------------------------------- commands
@@ -382,6 +384,37 @@ def cmd_view(args: argparse.Namespace) -> int:
     return view_recording(Path(args.file))
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from fwa_mj.report import ReportError, write_report
+
+    try:
+        files = write_report(Path(args.path), allow_code=args.allow_code)
+    except ReportError as exc:
+        print(f"fwa-mj: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    for note in files.notes:
+        print(f"fwa-mj: note: {note}", file=sys.stderr)
+    if not args.quiet:
+        print(f"wrote {files.png}, {files.markdown}")
+    return EXIT_OK
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    import json
+
+    if args.sweep:
+        from fwa_mj.sweep.study import sweep_json_schema
+
+        out = sweep_json_schema()
+    else:
+        from fwa_mj.config import Scenario
+        from fwa_mj.schema import json_schema
+
+        out = json_schema(Scenario, title="fwa-mj scenario file")
+    print(json.dumps(out, indent=2))
+    return EXIT_OK
+
+
 def _output_options(p: argparse.ArgumentParser, *, force: bool, record_help: str) -> None:
     """--out, --no-record, --quiet (and --force, unless the command groups it otherwise)."""
     p.add_argument("--out", help="output folder (must exist; default runs/, created)")
@@ -493,6 +526,33 @@ def build_parser() -> argparse.ArgumentParser:
                        "file.")
     w.add_argument("file", metavar="FILE.rrd", help="recording written by `fwa-mj run`")
     w.set_defaults(func=cmd_view)
+
+    rp = sub.add_parser("report", help="a PNG and a one-page Markdown summary of a run, "
+                        "compare table or sweep", description="Write <stem>.report.png and "
+                        "<stem>.report.md next to PATH: for a run (its .metrics.json, "
+                        ".manifest.json or a folder holding one run) path vs reference, "
+                        "errors, attitude, commands with limits and saturation, LESO vs the "
+                        "true disturbance (the run is re-flown from its manifest); for a "
+                        ".compare.json error bars per controller and plant; for a sweep's "
+                        ".summary.json or .csv the outcome against each swept parameter. "
+                        "Needs matplotlib (the figures extra). Exit codes: 0 written, 2 bad "
+                        "input.")
+    rp.add_argument("path", metavar="RUN_DIR_OR_METRICS",
+                    help="a run's metrics or manifest file, a folder holding one run, a "
+                    "compare JSON, a sweep summary or CSV")
+    rp.add_argument("--quiet", action="store_true", help="print nothing on success")
+    rp.add_argument("--allow-code", action="store_true",
+                    help="re-fly a run whose manifest names Python code (a custom controller)")
+    rp.set_defaults(func=cmd_report)
+
+    sc = sub.add_parser("schema", help="print the JSON Schema of the scenario (or sweep) format",
+                        description="Print a JSON Schema (draft 2020-12) of the scenario file "
+                        "format, generated from the loader's own specs (types, ranges, units, "
+                        "defaults, descriptions; the registered plants' and controllers' "
+                        "settings included), for editor completion and checks. Cross-field "
+                        "checks stay with `fwa-mj validate`.")
+    sc.add_argument("--sweep", action="store_true", help="the sweep file format instead")
+    sc.set_defaults(func=cmd_schema)
 
     return p
 
