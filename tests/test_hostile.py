@@ -101,6 +101,20 @@ def test_a_manifest_naming_code_is_refused_without_allow_code(tmp_path: Path, ca
     assert not (tmp_path / "imported.marker").exists() and _files(again) == []
 
 
+def test_a_report_refuses_to_refly_a_manifest_naming_code_without_allow_code(
+        tmp_path: Path, capsys) -> None:
+    f = _payload_scenario(tmp_path)
+    out = _out(tmp_path)
+    assert main(["run", str(f), "--out", str(out), "--quiet", "--no-record",
+                 "--allow-code"]) == 0
+    (tmp_path / "imported.marker").unlink()
+    assert main(["report", str(out / "t-reduced-custom.metrics.json"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "manifest.json: controller.entry" in err and "--allow-code" in err
+    assert not (tmp_path / "imported.marker").exists()
+    assert _files(out) == ["t-reduced-custom.manifest.json", "t-reduced-custom.metrics.json"]
+
+
 def test_compare_and_sweep_refuse_code_without_allow_code(tmp_path: Path, capsys) -> None:
     f = _payload_scenario(tmp_path)
     out = _out(tmp_path)
