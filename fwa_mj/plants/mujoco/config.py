@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fwa_mj.config import DISTURBANCES
-from fwa_mj.schema import choice, flag, integer, num, section, tagged_list, text
+from fwa_mj.schema import choice, flag, integer, num, section, tagged_list, text, vec
 
 #: the shipped model, as scenarios name it (found through fwa_mj.paths: checkout or package)
 DEFAULT_MODEL = "models/ornithopter.xml"
@@ -46,6 +46,58 @@ class AeroConfig:
 
 
 @dataclass(frozen=True)
+class FlapDriveConfig:
+    """The flap drive of ``actuation: flapping`` (docs/design.md §12): one frequency for both
+    wings, an amplitude per side, the wing angle ``bias + A_s sin(phase)`` with
+    ``phase' = 2 pi f`` integrated every physics step (a frequency change never makes a wing
+    jump). The upstroke feathering and the stroke bias are those of ``plant.mujoco.flapping``."""
+
+    frequency_range_hz: tuple[float, float] = vec((3.0, 9.0), "commandable flapping frequency "
+                                                  "(min, max)", "Hz", size=2, lo=0.5, hi=20,
+                                                  broadcast=False)
+    frequency_tau_s: float = num(0.15, "first-order slew time constant of the frequency (a "
+                                 "motor spinning up)", "s", lo=0, lo_open=True, hi=5)
+    amplitude_range_deg: tuple[float, float] = vec((5.0, 60.0), "commandable stroke amplitude "
+                                                   "per side (min, max)", "deg", size=2, lo=0,
+                                                   hi=80, broadcast=False)
+    amplitude_tau_s: float = num(0.18, "first-order time constant of an amplitude change "
+                                 "(about one beat at 5.5 Hz)", "s", lo=0, lo_open=True, hi=5)
+    torque_limit_Nm: float = num(6.0, "drive torque limit per flapping hinge (the flap servo's "
+                                 "forcerange; a geared brushless drive)", "N m", lo=0,
+                                 lo_open=True, hi=100)
+
+
+@dataclass(frozen=True)
+class TailConfig:
+    """Elevator and rudder of ``actuation: flapping`` (docs/design.md §12): all-moving surfaces on
+    position servos. Positive elevator: leading edge up (nose-down moment, M_y > 0, in forward
+    flight); positive rudder: leading edge right (nose-left moment, M_z > 0)."""
+
+    range_deg: float = num(30.0, "deflection limit of both surfaces (+-)", "deg", lo=0,
+                           lo_open=True, hi=60)
+    rate_degps: float = num(300.0, "servo slew-rate limit (a hobby servo: about 0.2 s per "
+                            "60 deg)", "deg/s", lo=0, lo_open=True, hi=5000)
+
+
+@dataclass(frozen=True)
+class AllocationConfig:
+    """The control allocator of ``actuation: flapping`` (docs/design.md §12,
+    :mod:`fwa_mj.allocation`): the cycle-averaged wrench map built by a virtual wind tunnel."""
+
+    max_airspeed_mps: float = num(8.0, "largest airspeed of the map's grid", "m/s", lo=0,
+                                  lo_open=True, hi=40)
+    airspeed_points: int = integer(9, "airspeeds in the map's grid (0 to max)", lo=2, hi=64)
+    frequency_points: int = integer(5, "frequencies in the map's grid", lo=2, hi=32)
+    amplitude_points: int = integer(8, "amplitudes in the map's grid", lo=2, hi=32)
+    deflection_points: int = integer(7, "tail deflections in the map's grid", lo=3, hi=64)
+    coefficients: str | None = text(None, "wing coefficient set the map is built with; null: the "
+                                    "plant's own (another set: allocation model mismatch)",
+                                    nullable=True)
+    cache_dir: str | None = text(None, "where built maps are cached; null: the user cache "
+                                 "(~/.cache/fwa-mj/wrench_maps or $FWA_MJ_CACHE)", nullable=True)
+
+
+@dataclass(frozen=True)
 class MujocoPlantConfig:
     """The MJCF ornithopter (docs/design.md §9)."""
 
@@ -57,6 +109,14 @@ class MujocoPlantConfig:
     flapping: FlappingConfig = section(FlappingConfig, "wing schedule")
     aero: AeroConfig = section(AeroConfig, "aerodynamics switches and settings")
     wind: WindConfig = section(WindConfig, "wind field")
+    actuation: str = choice("wrench", "wrench: the controller's body wrench through six ideal "
+                            "motors at the com (the article's assumption); flapping: no motors, "
+                            "the flap drive and the tail through the control allocator "
+                            "(docs/design.md §12)", ("wrench", "flapping"))
+    flapping_drive: FlapDriveConfig = section(FlapDriveConfig, "flap drive (actuation: flapping)")
+    tail: TailConfig = section(TailConfig, "elevator and rudder (actuation: flapping)")
+    allocation: AllocationConfig = section(AllocationConfig,
+                                           "control allocator (actuation: flapping)")
 
 
 @dataclass(frozen=True)

@@ -49,7 +49,7 @@ from fwa_mj.plants.base import PlantBase, PlantState
 from fwa_mj.plants.mujoco import aero
 from fwa_mj.plants.mujoco.aero import wrench_compiled as _wrench_c
 from fwa_mj.plants.mujoco.files import model_file
-from fwa_mj.rotations import rotmat_to_quat
+from fwa_mj.rotations import quat_to_rotmat, rotmat_to_quat
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -77,7 +77,6 @@ PITCH_TRANSITION_SHARPNESS = 3.0
 _BODIES = ("fuselage", "wing_left", "wing_right", "tail")
 _WINGS = ("wing_left", "wing_right")
 _SERVO_JOINTS = ("flap_left", "flap_right", "pitch_left", "pitch_right")
-_MOTORS = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")
 #: MJCF sensors at the com site that the measurements come from, with their dimensions
 _SENSORS = {"com_pos": 3, "com_linvel": 3, "com_quat": 4, "com_gyro": 3}
 _INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -468,7 +467,10 @@ class MujocoPlant(PlantBase):
                  disturbance: TimeDisturbance | StateDisturbance | None = None,
                  wind: WindField | None = None,
                  model_path: str | Path | None = None,
-                 *, wind_at_elements: bool = False, aircraft: AircraftConfig | None = None):
+                 *, wind_at_elements: bool = False, aircraft: AircraftConfig | None = None,
+                 wind_tunnel: bool = False):
+        from fwa_mj.plants.mujoco.actuation import make_actuation
+
         cfg = scenario.plant.mujoco
         ac = aircraft if aircraft is not None else resolved_aircraft(scenario)
         self.aircraft = ac
@@ -486,13 +488,13 @@ class MujocoPlant(PlantBase):
         self.substeps = n_sub
         self._mass = float(ac.mass_kg)
         self._inertia = np.asarray(ac.inertia_kgm2, dtype=float)
-        self._F_lim = np.asarray(lim.force_N, dtype=float)
-        self._M_lim = np.asarray(lim.moment_Nm, dtype=float)
         self._rho = float(ac.air_density_kgpm3)
         fl = cfg.flapping
         self.hold = bool(fl.hold)
         self._bias = math.radians(fl.bias_deg)
         self.aero_backend = aero.resolve_backend(cfg.aero.backend)
+        #: how the controller's demand reaches the aircraft (docs/design.md §12)
+        self.actuation = make_actuation(scenario, wind_tunnel=wind_tunnel)
 
         path = model_file(model_path if model_path is not None else cfg.model)
         self.model_path = path
@@ -549,8 +551,8 @@ class MujocoPlant(PlantBase):
         # work arrays (no allocation per physics step), packed for the kernel
         ne = self.elements.count
         ns = self._servo_act.shape[0]
-        fb = np.zeros(_FB_HEAD + 10 * ne)
-        ib = np.zeros(_IB_HEAD + 6 * ne, dtype=np.int64)
+        fb = np.zeros(_FB_HEAD + 10 * ne + self.actuation.n_float)
+        ib = np.zeros(_IB_HEAD + 6 * ne + self.actuation.n_int, dtype=np.int64)
         ib[_IB_NSERVO], ib[_IB_FUS], ib[_IB_COM], ib[_IB_NE] = ns, self._ids[0], self._ids[1], ne
         ib[_IB_SERVO_ACT:_IB_SERVO_ACT + ns] = self._servo_act
         ib[_IB_SERVO_SEL:_IB_SERVO_SEL + ns] = self._servo_sel
@@ -569,7 +571,7 @@ class MujocoPlant(PlantBase):
          eint) = _unpack(fb, ib)
         efl[:] = self.elements.floats
         eint[:] = self.elements.ints
-        self._applied = np.zeros(6)
+        self.actuation.bind(self, fb[_FB_HEAD + 10 * ne:], ib[_IB_HEAD + 6 * ne:])
         self._zeros6, self._zeros3 = np.zeros((n_sub, 6)), np.zeros((n_sub, 3))
         self._reason: str | None = None
         # telemetry (log_step / history)
@@ -581,7 +583,7 @@ class MujocoPlant(PlantBase):
         self._log_pose = np.zeros((1024, len(_BODIES), 7))
         self._log_angles = np.zeros((1024, 4))
         self._log_aero = np.zeros((1024, len(aero.PART_NAMES), 6))
-        self._substep = _substep_nb if self.aero_backend == "numba" else _substep_numpy
+        self._substep = self.actuation.substep(self.aero_backend)
         self.reset(PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3)))
 
     # -------------------------------------------------------------------------- set-up helpers
@@ -600,11 +602,7 @@ class MujocoPlant(PlantBase):
             # visual geoms only: skip collision detection (~0.5 us per RK4 stage); a model
             # with a collidable ground keeps its contacts
             opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-        lim = sc.plant.limits
-        for name, value in zip(_MOTORS, (*lim.force_N, *lim.moment_Nm), strict=True):
-            act = spec.actuator(name)
-            act.ctrlrange = np.array([-value, value])
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        self.actuation.configure(spec, sc)
 
         # wing planform from the membrane geoms, checked against AircraftConfig (docs/design.md §2)
         g = spec.geom("wing_left_membrane")
@@ -664,7 +662,7 @@ class MujocoPlant(PlantBase):
             if int(m.sensor_dim[sid]) != dim:
                 raise ValueError(f"sensor {name!r} must have dimension {dim}")
             self._sensor_adr[name] = int(m.sensor_adr[sid])
-        self._motor_act = np.array([m.actuator(n).id for n in _MOTORS], dtype=np.int64)
+        self._motor_act = self.actuation.motor_ids(m)
         self._joint_qadr: dict[str, int] = {}
         self._joint_dadr: dict[str, int] = {}
         servo_act, servo_sel, servo_ff = [], [], []
@@ -738,7 +736,7 @@ class MujocoPlant(PlantBase):
         d.time = 0.0
         d.xfrc_applied[:] = 0.0
         self._lag_state[:] = 0.0
-        self._applied[:] = 0.0
+        self.actuation.reset()
         self._parts[:] = 0.0
         self._elem[:] = 0.0
         self._seen[:] = 0
@@ -757,12 +755,9 @@ class MujocoPlant(PlantBase):
                             f"M_B = {M.tolist()}")
             return
         self._snapshot()
-        np.minimum(np.maximum(F, -self._F_lim), self._F_lim, out=self._cmd[0:3])
-        np.minimum(np.maximum(M, -self._M_lim), self._M_lim, out=self._cmd[3:6])
-        self._applied_sum[:] = 0.0
+        self.actuation.command(t, F, M)
         done = self._advance(t, self.substeps)
-        if done:
-            self._applied[:] = self._applied_sum / done
+        self.actuation.finish(done)
 
     def state(self) -> PlantState:
         """State of the com site read from the MJCF sensors (framepos, framelinvel, framequat,
@@ -787,8 +782,10 @@ class MujocoPlant(PlantBase):
                           d.qpos[qa + 3:qa + 7].copy(), d.qvel[va + 3:va + 6].copy())
 
     def applied(self) -> tuple[Array, Array]:
-        """(F_B, M_B) delivered over the last period, after limits and lag (period mean)."""
-        return self._applied[0:3].copy(), self._applied[3:6].copy()
+        """(F_B, M_B) delivered over the last period: in wrench mode the motors' period mean
+        after limits and lag; in flapping mode the map's wrench of the actuators' state
+        (:meth:`fwa_mj.plants.mujoco.actuation.FlappingActuation.applied`)."""
+        return self.actuation.applied()
 
     def warnings(self) -> str | None:
         """Why the run must stop (non-finite command or state, MuJoCo warning), or None."""
@@ -826,6 +823,7 @@ class MujocoPlant(PlantBase):
         self._log_angles[k] = self._snap_angles
         self._log_aero[k] = self._snap_aero
         self._log_wind[k] = self._snap_wind
+        self.actuation.log_step(k)
 
     def history(self, n: int) -> dict[str, Any]:
         """The first n rows of the telemetry kept by :meth:`log_step`.
@@ -837,7 +835,7 @@ class MujocoPlant(PlantBase):
         n = min(n, self._log_pose.shape[0])
         wind = ({"wind_W": self._log_wind[:n].copy()}
                 if self._wind_signal is not None or self._wind_fn is not None else {})
-        return {**wind,
+        return {**wind, **self.actuation.history(n),
             "body_poses": {name: self._log_pose[:n, i].copy()
                            for i, name in enumerate(self._body)},
             "wing_angles": {name: self._log_angles[:n, i].copy()
@@ -887,7 +885,20 @@ class MujocoPlant(PlantBase):
 
     # -------------------------------------------------------------------------- inner loop
 
-    def hold_run(self, n_steps: int, wind_W: Array | None = None) -> Array:
+    def air_velocity_B(self, t: float, state: PlantState) -> Array:
+        """(3,) air velocity relative to the com in the body frame, m/s: the plant's wind at
+        the com at t minus the com's velocity (a headwind V gives (-V, 0, 0))."""
+        if self._wind_signal is not None:
+            w = np.asarray(self._wind_signal.at(np.array([t])), dtype=float)[0]
+        elif self._wind_fn is not None:
+            w = np.asarray(self._wind_fn(t, state.p_W), dtype=float)
+        else:
+            w = np.zeros(3)
+        q = state.q_WB
+        return quat_to_rotmat(q / np.linalg.norm(q)).T @ (w - state.v_W)
+
+    def hold_run(self, n_steps: int, wind_W: Array | None = None,
+                 elements: Array | None = None) -> Array:
         """Advance n physics steps with the fuselage pinned at its current pose and at rest.
 
         The wings flap on their schedule; the free joint's qpos/qvel are restored before every
@@ -895,14 +906,16 @@ class MujocoPlant(PlantBase):
         disturbance, no motor command. wind_W (3,) m/s: uniform wind for the run (e.g. a
         headwind standing in for airspeed); None: still air.
         Returns (n, 3, 6): per step and part (wings, fuselage, tail) the aerodynamic force and
-        moment about the com site, world frame (as :meth:`wing_forces`).
+        moment about the com site, world frame (as :meth:`wing_forces`). elements: (n, ne, 6)
+        receives each element's force (world, N) and point (world, m) per step.
         """
         qa, va = self._qadr, self._vadr
         pin = self.data.qpos[qa:qa + 7].copy()
         out = np.zeros((n_steps, len(aero.PART_NAMES), 6))
         self._cmd[:] = 0.0
         wind = np.zeros(3) if wind_W is None else np.asarray(wind_W, dtype=float)
-        self._advance(float(self.data.time), n_steps, pin=pin, record=out, wind_W=wind)
+        self._advance(float(self.data.time), n_steps, pin=pin, record=out, wind_W=wind,
+                      elements=elements)
         self.data.qpos[qa:qa + 7] = pin
         self.data.qvel[va:va + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)
@@ -928,7 +941,8 @@ class MujocoPlant(PlantBase):
         return dist_tab, wind_tab
 
     def _advance(self, t0: float, n: int, pin: Array | None = None,
-                 record: Array | None = None, wind_W: Array | None = None) -> int:
+                 record: Array | None = None, wind_W: Array | None = None,
+                 elements: Array | None = None) -> int:
         """n physics steps from t0; returns how many were taken (fewer when the run broke).
 
         pin: hold the free joint at this qpos (7,) and at rest (no disturbance then); record:
@@ -980,12 +994,16 @@ class MujocoPlant(PlantBase):
                     return k
                 if record is not None:
                     record[k] = parts
+                if elements is not None:
+                    elements[k, :, 0:3] = self._elem
+                    elements[k, :, 3:6] = site_xpos[self.elements.ints[:, 0]]
                 if k == 0:
                     self._snap_aero[:] = parts
                     self._snap_wind[:] = wind_tab[0]
                 mj_step(m, d)
         finally:
             ib[_IB_WIND_EACH] = int(wind_each)
+            self.actuation.after_steps()
         code = _check_state_nb(qpos, qvel, warn, self._seen)
         if code != _OK:
             self._set_reason(code, t0 + n * dt)

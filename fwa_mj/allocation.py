@@ -1,0 +1,439 @@
+"""Control allocation for physically actuated flight (docs/design.md §12).
+
+A controller asks for a body wrench (F_B, M_B). An ornithopter has no motors that give it: it
+has a flap drive (frequency f, amplitude per side A_L, A_R) and an elevator and a rudder. This
+module maps the demand to those five settings through the *cycle-averaged wrench map*
+``W(v_air_B, u)``: the mean aerodynamic force and moment over one wingbeat with the body held in
+a steady airflow, from the plant's own aerodynamic kernel (a virtual wind tunnel:
+:meth:`fwa_mj.plants.mujoco.plant.MujocoPlant.hold_run` on a plant without an allocator).
+
+The map. With the body held, every aerodynamic element sees only its own motion and the air,
+so the map is a sum of parts, each tabulated on its own grid (body frame, moments about the
+centre of mass, N and N m):
+
+    W(V, u) = w_L(V, f, A_L) + mirror(w_L(V, f, A_R)) + w_e(V, elevator) + w_r(V, rudder) + w_b(V)
+
+w_L is the left wing's wrench, the right wing its mirror image (y -> -y: F_y, M_x, M_z change
+sign; the model is mirror-symmetric and the map's airflow is along body x), w_e / w_r the
+elevator's and rudder's, w_b the fuselage's. V is the forward airspeed, ``-v_air_B[0]``, clipped
+to the grid: the map knows no sideslip and no vertical airflow (a limitation: in a climb or a
+sideslip the real wrench differs from the map, and the difference is the controller's
+disturbance). Between grid points the wing table is interpolated by Catmull-Rom cubics in
+frequency and amplitude (the wrench grows about as (A f)^2, which a multilinear interpolant
+misses by several per cent of the weight on the default grid) and linearly in airspeed; the
+tail tables linearly.
+
+Built at load and cached on disk (``.npz``) under a key that hashes everything it depends on:
+the model file's bytes, the aircraft, the aerodynamic settings, the wing schedule, the drive and
+tail settings, the timestep and integrator and the grid. ``allocation.coefficients`` builds the
+map with another wing coefficient set than the plant flies (allocation model mismatch).
+
+The allocator. Each control period: linearise W about the current settings (the effectiveness
+matrix, central differences of the interpolant), solve the bounded weighted least-squares
+
+    min_u  sum_i (s_i (W_i(u) - d_i))^2 + lambda sum_j ((u_j - u_prev_j) / range_j)^2,
+           lower <= u <= upper
+
+(``scipy.optimize.lsq_linear`` on the linearisation, re-linearised up to :data:`MAX_ITERATIONS`
+times), and report the residual ``d - W(u)``. The weights s rank the axes as docs/design.md §12
+does: lift (F_z) first, then the roll and pitch moments, then thrust (F_x), then yaw; body-y
+force gets weight 0: the aircraft has no way to make it, so a demand for it is left as residual,
+never silently met by something else. Moments are weighed per :data:`MOMENT_ARM_M` (a moment
+of 0.1 N m counts as 1 N).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import lsq_linear
+
+if TYPE_CHECKING:
+    from fwa_mj.config import Scenario
+
+Array = NDArray[np.float64]
+
+__all__ = ["WrenchMap", "Allocator", "Allocation", "build_wrench_map", "load_or_build",
+           "allocator_for", "map_key", "PRIORITY_WEIGHTS", "MOMENT_ARM_M", "MIRROR",
+           "cache_dir"]
+
+#: format of the cached file; bump when the tables change meaning
+MAP_VERSION = 1
+#: priority weights per axis (F_x, F_y, F_z, M_x, M_y, M_z): lift, then roll/pitch, then
+#: thrust, then yaw; body-y force cannot be made (docs/design.md §12)
+PRIORITY_WEIGHTS = (3.0, 0.0, 10.0, 6.0, 6.0, 1.0)
+#: moments are weighed as a force at this arm, m
+MOMENT_ARM_M = 0.1
+#: regularisation lambda of the change of settings (normalised by their ranges)
+REGULARISATION = 1e-4
+MAX_ITERATIONS = 6
+_BACKTRACK = 5
+#: the mirror image y -> -y of a body wrench (F_y, M_x, M_z change sign)
+MIRROR = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+#: central-difference steps of the effectiveness matrix, per setting (Hz, rad x 4)
+_FD_STEP = np.array([0.02, math.radians(0.25), math.radians(0.25), math.radians(0.25),
+                     math.radians(0.25)])
+
+
+def cache_dir(configured: str | None = None) -> Path:
+    """Where maps are cached: the configured folder, else $FWA_MJ_CACHE, else
+    ~/.cache/fwa-mj, each with a ``wrench_maps`` subfolder."""
+    if configured:
+        return Path(configured)
+    base = os.environ.get("FWA_MJ_CACHE")
+    root = Path(base) if base else Path.home() / ".cache" / "fwa-mj"
+    return root / "wrench_maps"
+
+
+def _bracket(grid: Array, x: float) -> tuple[int, float]:
+    """(i, w): x clipped to the grid lies between grid[i] and grid[i + 1] at weight w."""
+    x = min(max(x, float(grid[0])), float(grid[-1]))
+    i = int(np.searchsorted(grid, x, side="right")) - 1
+    i = min(max(i, 0), grid.shape[0] - 2)
+    return i, (x - float(grid[i])) / (float(grid[i + 1]) - float(grid[i]))
+
+
+def _cubic(grid: Array, x: float) -> tuple[NDArray[np.int64], Array]:
+    """(idx (4,), w (4,)): Catmull-Rom weights of x (clipped to the uniform grid) on the four
+    nearest nodes; at an end the missing node is the linear extrapolation 2 p0 - p1, folded
+    into the weights, so a linear function is reproduced everywhere and a smooth one to
+    O(h^3) inside the grid."""
+    n = grid.shape[0]
+    i, t = _bracket(grid, x)
+    w = np.array([(-t + 2 * t * t - t ** 3) / 2, (2 - 5 * t * t + 3 * t ** 3) / 2,
+                  (t + 4 * t * t - 3 * t ** 3) / 2, (-t * t + t ** 3) / 2])
+    idx = np.array([i - 1, i, i + 1, i + 2])
+    if idx[0] < 0:  # ghost p_-1 = 2 p_0 - p_1
+        w[1] += 2 * w[0]
+        w[2] -= w[0]
+        w[0] = 0.0
+        idx[0] = 0
+    if idx[3] > n - 1:  # ghost p_n = 2 p_(n-1) - p_(n-2)
+        w[2] += 2 * w[3]
+        w[1] -= w[3]
+        w[3] = 0.0
+        idx[3] = n - 1
+    return idx, w
+
+
+@dataclass(frozen=True)
+class WrenchMap:
+    """The cycle-averaged wrench map (module doc). Grids: airspeeds (nV,) m/s, frequencies
+    (nf,) Hz, amplitudes (nA,) rad, deflections (nd,) rad. Tables (body frame, about the com,
+    N and N m): wing_left (nV, nf, nA, 6), elevator (nV, nd, 6), rudder (nV, nd, 6), fuselage
+    (nV, 6). key: the cache key it was built under; build_s: how long the build took."""
+
+    airspeeds: Array
+    frequencies: Array
+    amplitudes: Array
+    deflections: Array
+    wing_left: Array
+    elevator: Array
+    rudder: Array
+    fuselage: Array
+    key: str = ""
+    build_s: float = 0.0
+
+    def airspeed(self, v_air_B: Array) -> float:
+        """The map's airspeed of a body-frame air velocity: its forward component -v_x."""
+        return max(0.0, -float(v_air_B[0]))
+
+    def wing(self, V: float, f: float, A: float) -> Array:
+        """(6,) the left wing's mean wrench at airspeed V, frequency f, amplitude A."""
+        iv, wv = _bracket(self.airspeeds, V)
+        jf, wf = _cubic(self.frequencies, f)
+        ka, wa = _cubic(self.amplitudes, A)
+        T = self.wing_left[iv] * (1 - wv) + self.wing_left[iv + 1] * wv   # (nf, nA, 6)
+        T = np.tensordot(wf, T[jf], axes=(0, 0))                          # (nA, 6)
+        return np.asarray(wa @ T[ka])
+
+    def _surface(self, table: Array, V: float, delta: float) -> Array:
+        iv, wv = _bracket(self.airspeeds, V)
+        jd, wd = _bracket(self.deflections, delta)
+        T = table[iv:iv + 2, jd:jd + 2]
+        T = T[0] * (1 - wv) + T[1] * wv
+        return np.asarray(T[0] * (1 - wd) + T[1] * wd)
+
+    def parts(self, V: float, u: Array) -> dict[str, Array]:
+        """Each part's (6,) wrench at airspeed V and settings u (f, A_L, A_R, elevator,
+        rudder)."""
+        iv, wv = _bracket(self.airspeeds, V)
+        fus = self.fuselage[iv] * (1 - wv) + self.fuselage[iv + 1] * wv
+        return {"wing_left": self.wing(V, u[0], u[1]),
+                "wing_right": MIRROR * self.wing(V, u[0], u[2]),
+                "elevator": self._surface(self.elevator, V, u[3]),
+                "rudder": self._surface(self.rudder, V, u[4]), "fuselage": np.asarray(fus)}
+
+    def wrench(self, V: float, u: Array) -> Array:
+        """(6,) W(V, u): the whole aircraft's mean wrench (F_B N, M_B N m)."""
+        return np.asarray(sum(self.parts(V, u).values()))
+
+    def jacobian(self, V: float, u: Array, lower: Array, upper: Array) -> Array:
+        """(6, 5) dW/du by central differences of the interpolant (one-sided at a bound)."""
+        J = np.zeros((6, 5))
+        for j in range(5):
+            hi = u.copy()
+            lo = u.copy()
+            hi[j] = min(u[j] + _FD_STEP[j], upper[j])
+            lo[j] = max(u[j] - _FD_STEP[j], lower[j])
+            if hi[j] > lo[j]:
+                J[:, j] = (self.wrench(V, hi) - self.wrench(V, lo)) / (hi[j] - lo[j])
+        return J
+
+    def save(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(tmp, airspeeds=self.airspeeds, frequencies=self.frequencies,
+                 amplitudes=self.amplitudes, deflections=self.deflections,
+                 wing_left=self.wing_left, elevator=self.elevator, rudder=self.rudder,
+                 fuselage=self.fuselage, key=np.array(self.key),
+                 build_s=np.array(self.build_s), version=np.array(MAP_VERSION))
+        os.replace(tmp, path)  # atomic: parallel sweep workers never read half a file
+
+    @staticmethod
+    def load(path: Path) -> WrenchMap | None:
+        """The map in `path`, or None when it is missing, unreadable or of another version."""
+        try:
+            with np.load(path) as z:
+                if int(z["version"]) != MAP_VERSION:
+                    return None
+                return WrenchMap(z["airspeeds"], z["frequencies"], z["amplitudes"],
+                                 z["deflections"], z["wing_left"], z["elevator"], z["rudder"],
+                                 z["fuselage"], str(z["key"]), float(z["build_s"]))
+        except (OSError, KeyError, ValueError):
+            return None
+
+
+# ------------------------------------------------------------------------------ the wind tunnel
+
+
+def _tunnel_scenario(sc: Scenario) -> Scenario:
+    """The scenario the map is built on: the MuJoCo plant in flapping mode, no disturbance,
+    no wind, held at the origin level; the map's coefficient set when one is given."""
+    from fwa_mj.config import DisturbanceConfig, InitialConfig
+
+    mj = sc.plant.mujoco
+    coef = mj.allocation.coefficients or mj.aero.coefficients
+    mj = dataclasses.replace(mj, actuation="flapping",
+                             aero=dataclasses.replace(mj.aero, coefficients=coef),
+                             wind=dataclasses.replace(mj.wind, terms=()))
+    plant = sc.plant.with_settings("mujoco", mujoco=mj)
+    plant = dataclasses.replace(plant, kind="mujoco")
+    return dataclasses.replace(sc, plant=plant, disturbance=DisturbanceConfig(),
+                               initial=InitialConfig())
+
+
+def _grids(sc: Scenario) -> tuple[Array, Array, Array, Array]:
+    mj = sc.plant.mujoco
+    a, d, t = mj.allocation, mj.flapping_drive, mj.tail
+    V = np.linspace(0.0, a.max_airspeed_mps, a.airspeed_points)
+    f_lo, f_hi = d.frequency_range_hz
+    a_lo, a_hi = d.amplitude_range_deg
+    f = np.linspace(float(f_lo), float(f_hi), a.frequency_points)
+    A = np.radians(np.linspace(float(a_lo), float(a_hi), a.amplitude_points))
+    r = math.radians(t.range_deg)
+    return V, f, A, np.linspace(-r, r, a.deflection_points)
+
+
+def map_key(sc: Scenario) -> str:
+    """sha256 of everything the map of `sc` depends on (module doc)."""
+    from fwa_mj.config import resolved_aircraft
+    from fwa_mj.plants.mujoco.files import model_file
+
+    t = _tunnel_scenario(sc)
+    mj = t.plant.mujoco
+    parts: dict[str, Any] = {
+        "version": MAP_VERSION,
+        "model_sha256": hashlib.sha256(model_file(mj.model).read_bytes()).hexdigest(),
+        "aircraft": dataclasses.asdict(resolved_aircraft(t)),
+        "aero": dataclasses.asdict(mj.aero), "flapping": dataclasses.asdict(mj.flapping),
+        "drive": dataclasses.asdict(mj.flapping_drive), "tail": dataclasses.asdict(mj.tail),
+        "grid": {k: v for k, v in dataclasses.asdict(mj.allocation).items()
+                 if k != "cache_dir"},
+        "timestep_s": mj.timestep_s, "integrator": mj.integrator,
+        "control_period_s": t.control_period_s,
+    }
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _wing_masks(names: tuple[str, ...]) -> dict[str, NDArray[np.bool_]]:
+    arr = np.array(names)
+    return {"wing_left": np.char.startswith(arr, "wing_left"),
+            "wing_right": np.char.startswith(arr, "wing_right"),
+            "elevator": arr == "tail_horizontal", "rudder": arr == "tail_vertical",
+            "fuselage": arr == "fuselage"}
+
+
+def element_wrench(rec: Array, mask: NDArray[np.bool_]) -> Array:
+    """(n, 6) force and moment about the origin (the held com) of the masked elements of a
+    :meth:`hold_run` element record rec (n, ne, 6: force, point)."""
+    F = rec[:, mask, 0:3]
+    r = rec[:, mask, 3:6]
+    return np.concatenate([F.sum(axis=1), np.cross(r, F).sum(axis=1)], axis=1)
+
+
+def build_wrench_map(sc: Scenario) -> WrenchMap:
+    """Build the map of `sc` in the virtual wind tunnel (no cache; see :func:`load_or_build`).
+
+    Wings: for every airspeed, frequency and amplitude, both wings flap at that setting with
+    the body held level at the origin in a headwind V; the left wing's wrench is averaged
+    (zero-order hold, as MuJoCo receives it) over the second beat (the first settles the
+    servos). Tail and fuselage have no wingbeat: their wrench is read after a few steps at each
+    deflection.
+    """
+    from fwa_mj.plants.base import PlantState
+    from fwa_mj.plants.mujoco.actuation import FlappingActuation
+    from fwa_mj.plants.mujoco.plant import MujocoPlant
+    from fwa_mj.plants.mujoco.trim import zoh_mean
+
+    t0 = time.perf_counter()
+    t = _tunnel_scenario(sc)
+    plant = MujocoPlant(t, wind_tunnel=True)
+    act = plant.actuation
+    assert isinstance(act, FlappingActuation)
+    Vg, fg, Ag, dg = _grids(t)
+    masks = _wing_masks(plant.elements.names)
+    ne = plant.elements.count
+    dt = plant.timestep_s
+    rest = PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
+    u0 = act.nominal()
+    wing = np.zeros((Vg.size, fg.size, Ag.size, 6))
+    for i, V in enumerate(Vg):
+        wind = np.array([-V, 0.0, 0.0])
+        for j, f in enumerate(fg):
+            beat = 1.0 / f
+            n = int(math.ceil(2.0 * beat / dt)) + 1
+            rec = np.zeros((n, ne, 6))
+            for k, A in enumerate(Ag):
+                plant.reset(rest)
+                act.set_settings(np.array([f, A, A, 0.0, 0.0]), immediate=True)
+                plant.hold_run(n, wind_W=wind, elements=rec)
+                wing[i, j, k] = zoh_mean(element_wrench(rec, masks["wing_left"]), dt, beat,
+                                         2.0 * beat)
+    elev = np.zeros((Vg.size, dg.size, 6))
+    rud = np.zeros((Vg.size, dg.size, 6))
+    fus = np.zeros((Vg.size, 6))
+    steps = 4
+    rec = np.zeros((steps, ne, 6))
+    for i, V in enumerate(Vg):
+        for j, d in enumerate(dg):
+            plant.reset(rest)
+            act.set_settings(np.array([u0[0], u0[1], u0[2], d, d]), immediate=True)
+            plant.hold_run(steps, wind_W=np.array([-V, 0.0, 0.0]), elements=rec)
+            elev[i, j] = element_wrench(rec, masks["elevator"])[-1]
+            rud[i, j] = element_wrench(rec, masks["rudder"])[-1]
+            fus[i] = element_wrench(rec, masks["fuselage"])[-1]
+    return WrenchMap(Vg, fg, Ag, dg, wing, elev, rud, fus, map_key(sc),
+                     time.perf_counter() - t0)
+
+
+def load_or_build(sc: Scenario, *, use_cache: bool = True) -> WrenchMap:
+    """The map of `sc` from the cache (keyed by :func:`map_key`), else built and cached."""
+    key = map_key(sc)
+    path = cache_dir(sc.plant.mujoco.allocation.cache_dir) / f"{key[:32]}.npz"
+    if use_cache:
+        cached = WrenchMap.load(path)
+        if cached is not None and cached.key == key:
+            return cached
+    wmap = build_wrench_map(sc)
+    try:
+        wmap.save(path)
+    except OSError:
+        pass  # a read-only cache folder costs a rebuild next time, never the run
+    return wmap
+
+
+# ------------------------------------------------------------------------------ the allocator
+
+
+@dataclass(frozen=True)
+class Allocation:
+    """One period's allocation: settings (5,) commanded (f Hz, A_L, A_R, elevator, rudder
+    rad); achievable (6,) W at those settings; residual (6,) demand - achievable (F N, M N m);
+    airspeed_mps the map's airspeed; iterations; solve_s the wall time it took."""
+
+    settings: Array
+    achievable: Array
+    residual: Array
+    airspeed_mps: float
+    iterations: int
+    solve_s: float
+
+
+class Allocator:
+    """Bounded weighted least-squares allocation through a :class:`WrenchMap` (module doc).
+
+    lower, upper (5,): the settings' bounds; weights (6,): per-axis priorities (moments per
+    MOMENT_ARM_M); regularisation: lambda of the change of settings.
+    """
+
+    def __init__(self, wmap: WrenchMap, lower: Array, upper: Array, *,
+                 weights: tuple[float, ...] = PRIORITY_WEIGHTS,
+                 regularisation: float = REGULARISATION):
+        self.map = wmap
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        w = np.asarray(weights, dtype=float)
+        self.scale = w * np.array([1, 1, 1, 1 / MOMENT_ARM_M, 1 / MOMENT_ARM_M,
+                                   1 / MOMENT_ARM_M])
+        self.span = self.upper - self.lower
+        self.lam = float(regularisation)
+
+    def objective(self, demand: Array, V: float, u: Array, u_prev: Array) -> float:
+        """The cost the allocator minimises (module doc) at settings u."""
+        r = self.scale * (self.map.wrench(V, u) - demand)
+        g = (u - u_prev) / self.span
+        return float(r @ r + self.lam * (g @ g))
+
+    def allocate(self, demand: Array, v_air_B: Array, u_prev: Array) -> Allocation:
+        """Settings for the (6,) body wrench demand at the (3,) body air velocity, starting
+        from the (5,) settings commanded last period."""
+        t0 = time.perf_counter()
+        V = self.map.airspeed(v_air_B)
+        d = np.asarray(demand, dtype=float)
+        u_prev = np.clip(np.asarray(u_prev, dtype=float), self.lower, self.upper)
+        u = u_prev.copy()
+        sq = math.sqrt(self.lam)
+        D = np.diag(sq / self.span)
+        iterations = 0
+        while iterations < MAX_ITERATIONS:
+            iterations += 1
+            J = self.map.jacobian(V, u, self.lower, self.upper)
+            r = d - self.map.wrench(V, u)
+            A = np.vstack([self.scale[:, None] * J, D])
+            b = np.concatenate([self.scale * r, -D @ (u - u_prev)])
+            sol = lsq_linear(A, b, bounds=(self.lower - u, self.upper - u), method="bvls")
+            du = np.asarray(sol.x)
+            # backtrack: the map is piecewise linear, a full step may overshoot a cell
+            cost = self.objective(d, V, u, u_prev)
+            for _ in range(_BACKTRACK):
+                u_new = np.clip(u + du, self.lower, self.upper)
+                if self.objective(d, V, u_new, u_prev) < cost:
+                    break
+                du = 0.5 * du
+            else:
+                break
+            u = u_new
+            if np.all(np.abs(du) <= 1e-6 * self.span):
+                break
+        W = self.map.wrench(V, u)
+        return Allocation(u, W, d - W, V, iterations, time.perf_counter() - t0)
+
+
+def allocator_for(sc: Scenario) -> Allocator:
+    """The allocator of a flapping-mode scenario: its map (cached) and its settings' bounds."""
+    from fwa_mj.plants.mujoco.actuation import FlappingActuation
+
+    wmap = load_or_build(sc)
+    lo, hi = FlappingActuation(sc, None).bounds()
+    return Allocator(wmap, lo, hi)

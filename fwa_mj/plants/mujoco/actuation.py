@@ -1,0 +1,597 @@
+"""How the MuJoCo plant is actuated (``plant.mujoco.actuation``, docs/design.md §9 and §12).
+
+An actuation mode owns everything between the controller's body wrench demand and MuJoCo's
+``ctrl``: the MJCF edits it needs before compilation, its actuator ids, its per-physics-step
+kernel, its per-period command and what it reports as delivered. The plant calls one
+:class:`Actuation` and never tests the mode's name.
+
+- :class:`WrenchActuation` (``wrench``, the default and the article's assumption): six ideal
+  motors at the com give the clipped, optionally lagged body wrench; the wings flap on the
+  fixed schedule of ``plant.mujoco.flapping``. Bit for bit the plant of docs/design.md §9.
+- :class:`FlappingActuation` (``flapping``): the six motors are removed. The flap drive
+  integrates the wing phase ``phase' = 2 pi f`` every physics step (a frequency change never
+  makes a wing jump), slews the frequency first order (``frequency_tau_s``), moves each side's
+  amplitude first order (``amplitude_tau_s``, about a beat) and drives the flapping hinges
+  through their position servos, whose torque is limited (``forcerange``). The tail becomes an
+  all-moving elevator (hinge about body y) and rudder (hinge about body z) on position servos
+  with ``ctrlrange`` +-range and a slew-rate limit. Per control period the body wrench demand
+  goes through the control allocator (:mod:`fwa_mj.allocation`) to the five commands
+  (f, A_L, A_R, elevator, rudder).
+
+Sign conventions (docs/design.md §12): elevator > 0 is leading edge up (tail force up, nose-down
+moment M_y > 0 in forward flight); rudder > 0 is leading edge right (tail force to the right,
+nose-left moment M_z > 0); A_L > A_R gives more lift on the left wing (roll moment M_x > 0 in
+forward flight).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Protocol
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from fwa_mj._jit import jit
+from fwa_mj.plants.mujoco import aero
+
+# the shared pieces of the plant's kernel (this module is imported by the plant at build time,
+# after plant.py is loaded; numba reads these as globals when it compiles the flapping kernel,
+# and its on-disk cache keys on this file only: after editing plant.py's kernel helpers
+# delete fwa_mj/plants/mujoco/__pycache__/actuation.*.nb[ic])
+from fwa_mj.plants.mujoco.plant import (
+    _FB_HEAD,
+    _FB_MASS,
+    _FB_RHO,
+    _IB_COM,
+    _IB_FUS,
+    _IB_HEAD,
+    _IB_NE,
+    _IB_O1BODY,
+    _IB_WIND_EACH,
+    _OK,
+    _add_disturbance_nb,
+    _check_state_nb,
+    _substep_nb,
+    _substep_numpy,
+    _unpack,
+    _unpack_nb,
+    _wrench_c,
+)
+
+if TYPE_CHECKING:
+    from fwa_mj.allocation import Allocator
+    from fwa_mj.config import Scenario
+    from fwa_mj.plants.mujoco.plant import MujocoPlant
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+__all__ = ["Actuation", "WrenchActuation", "FlappingActuation", "make_actuation", "MODES",
+           "SETTINGS", "TAIL_SURFACES"]
+
+_MOTORS = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")
+#: the flapping mode's actuator settings, in the allocator's order (units: Hz, rad, rad, rad, rad)
+SETTINGS = ("frequency", "amplitude_left", "amplitude_right", "elevator", "rudder")
+#: the tail surfaces' bodies and hinges in flapping mode
+TAIL_SURFACES = ("elevator", "rudder")
+
+# Tail servos (flapping mode). The surfaces are thin plates hinged at their quarter chord
+# (where the blade-element force acts, so the aerodynamic hinge moment is small): elevator
+# 4 g, rudder 2 g. kp 2 N m/rad on J ~ 3.4e-5 kg m^2 (elevator about its hinge) is about
+# 38 Hz; kv for zeta ~ 0.8 (stiff enough that the held-body vibration at 9 Hz moves it
+# less than a degree). Well inside RK4's stability at 0.5 ms.
+_ELEVATOR_MASS_KG, _RUDDER_MASS_KG = 0.004, 0.002
+_TAIL_SERVO_KP, _TAIL_SERVO_KV = 2.0, 0.013
+
+# drive buffer, floats: state; commands; coefficients; servo gains (4 wing servos); work sums
+_D_PHASE, _D_F, _D_AL, _D_AR, _D_DE, _D_DR = range(6)
+_D_FC, _D_ALC, _D_ARC, _D_DEC, _D_DRC = range(6, 11)
+_D_AF, _D_AA, _D_DMAX, _D_DT, _D_TLIM = range(11, 16)
+_D_KP = 16     # (4,) kp of flap_left, flap_right, pitch_left, pitch_right servos
+_D_KV = 20     # (4,) kv
+_D_WORK = 24   # (4,) work done by each wing servo since the period began, J
+_D_PREV_Q = 28  # (4,) joint angle at the start of the last step (for its work)
+_D_PREV_V = 32  # (4,) joint rate there
+_D_PREV_U = 36  # (4,) servo target held over that step
+_D_HAVE_PREV = 40  # 1 while a step's work is still to be booked
+_D_LEN = 41
+# drive buffer, ints: tail servo actuator ids, then the 4 wing joints' qpos and dof addresses
+_DI_ELEV, _DI_RUD = 0, 1
+_DI_QADR = 2   # (4,)
+_DI_DADR = 6   # (4,)
+_DI_LEN = 10
+
+
+class Actuation(Protocol):
+    """What the MuJoCo plant asks of an actuation mode (docs/design.md §12)."""
+
+    #: extra floats / ints the mode keeps at the end of the plant's packed buffers
+    n_float: int
+    n_int: int
+
+    def configure(self, spec: mujoco.MjSpec, sc: Scenario) -> None:
+        """Edit the model before it is compiled (actuators, ranges, joints)."""
+
+    def motor_ids(self, model: mujoco.MjModel) -> IntArray:
+        """(6,) ids of the body-wrench motors the shared kernel writes (zeros: none)."""
+
+    def bind(self, plant: MujocoPlant, fd: Array, di: IntArray) -> None:
+        """Look ids up in the compiled model and fill the mode's part of the buffers."""
+
+    def substep(self, backend: str) -> Callable[..., int]:
+        """The per-physics-step kernel ('numba' or 'numpy' aerodynamics)."""
+
+    def reset(self) -> None:
+        """Actuators at rest, in their nominal state (t = 0)."""
+
+    def after_steps(self) -> None:
+        """A run of physics steps has ended (a period, or a held run)."""
+
+    def command(self, t: float, F_B: Array, M_B: Array) -> None:
+        """Turn the body wrench demand of the period starting at t into actuator commands."""
+
+    def finish(self, steps: int) -> None:
+        """The period's `steps` physics steps are done: update what was delivered."""
+
+    def applied(self) -> tuple[Array, Array]:
+        """(F_B (3,) N, M_B (3,) N m) the actuators delivered over the last period."""
+
+    def log_step(self, k: int) -> None:
+        """Keep row k of the mode's telemetry."""
+
+    def history(self, n: int) -> dict[str, Any]:
+        """The mode's histories, n rows each."""
+
+
+# ------------------------------------------------------------------------------ wrench
+
+
+class WrenchActuation:
+    """Six ideal motors at the com (docs/design.md §9): limits and optional first-order lag."""
+
+    n_float = 0
+    n_int = 0
+
+    def __init__(self, sc: Scenario):
+        lim = sc.plant.limits
+        self._F_lim = np.asarray(lim.force_N, dtype=float)
+        self._M_lim = np.asarray(lim.moment_Nm, dtype=float)
+        self._applied = np.zeros(6)
+
+    def configure(self, spec: mujoco.MjSpec, sc: Scenario) -> None:
+        lim = sc.plant.limits
+        for name, value in zip(_MOTORS, (*lim.force_N, *lim.moment_Nm), strict=True):
+            act = spec.actuator(name)
+            act.ctrlrange = np.array([-value, value])
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+
+    def motor_ids(self, model: mujoco.MjModel) -> IntArray:
+        return np.array([model.actuator(n).id for n in _MOTORS], dtype=np.int64)
+
+    def bind(self, plant: MujocoPlant, fd: Array, di: IntArray) -> None:
+        self._cmd = plant._cmd
+        self._applied_sum = plant._applied_sum
+
+    def substep(self, backend: str) -> Callable[..., int]:
+        return _substep_nb if backend == "numba" else _substep_numpy
+
+    def reset(self) -> None:
+        self._applied[:] = 0.0
+
+    def after_steps(self) -> None:
+        """Nothing to finish."""
+
+    def command(self, t: float, F_B: Array, M_B: Array) -> None:
+        np.minimum(np.maximum(F_B, -self._F_lim), self._F_lim, out=self._cmd[0:3])
+        np.minimum(np.maximum(M_B, -self._M_lim), self._M_lim, out=self._cmd[3:6])
+        self._applied_sum[:] = 0.0
+
+    def finish(self, steps: int) -> None:
+        if steps:
+            self._applied[:] = self._applied_sum / steps
+
+    def applied(self) -> tuple[Array, Array]:
+        return self._applied[0:3].copy(), self._applied[3:6].copy()
+
+    def log_step(self, k: int) -> None:
+        """No telemetry of its own (the runner records the command and the applied wrench)."""
+
+    def history(self, n: int) -> dict[str, Any]:
+        return {}
+
+
+# ------------------------------------------------------------------------------ flapping
+
+
+def _book_work(fd: Array, di: IntArray, qpos: Array, qvel: Array) -> None:
+    """Book the work the wing servos did over the step just taken (docs/design.md §12).
+
+    The target u is held over the step while the joint moves from q0 to q1, so the spring part
+    is exact, int kp (u - q) dq = kp (u (q1 - q0) - (q1^2 - q0^2) / 2), and the damping part
+    -kv q'^2 dt uses the mean rate; a step whose mid-step torque exceeds the flap limit books
+    the limit times (q1 - q0). (The torque at the start of a step would overstate the work by
+    ~80 %: kp q' dt is ~2 N m at 5.5 Hz.)
+    """
+    if fd[_D_HAVE_PREV] == 0.0:
+        return
+    dt, tlim = fd[_D_DT], fd[_D_TLIM]
+    for i in range(4):
+        qa, va = di[_DI_QADR + i], di[_DI_DADR + i]
+        q0, q1 = fd[_D_PREV_Q + i], qpos[qa]
+        v = 0.5 * (fd[_D_PREV_V + i] + qvel[va])
+        kp, kv, u = fd[_D_KP + i], fd[_D_KV + i], fd[_D_PREV_U + i]
+        tau_mid = kp * (u - 0.5 * (q0 + q1)) - kv * v
+        if i < 2 and abs(tau_mid) > tlim:  # the flap hinges are torque-limited
+            fd[_D_WORK + i] += math.copysign(tlim, tau_mid) * (q1 - q0)
+        else:
+            fd[_D_WORK + i] += kp * (u * (q1 - q0) - 0.5 * (q1 * q1 - q0 * q0)) - kv * v * v * dt
+    fd[_D_HAVE_PREV] = 0.0
+
+
+_book_work_nb = jit(_book_work)
+
+
+def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: IntArray,
+           servo_ff: Array, ctrl: Array, qpos: Array, qvel: Array) -> None:
+    """Flap drive and tail servos for one physics step (docs/design.md §12).
+
+    Books the last step's servo work (:func:`_book_work`), writes the wing servo targets at the
+    current phase with each side's amplitude (velocity and acceleration feedforward as in the
+    wrench mode's schedule) and the tail servo targets, then advances the drive: frequency and
+    amplitudes first order (exact step), tail targets rate-limited, phase by the trapezoid of f.
+    sp: the schedule parameters of :func:`fwa_mj.plants.mujoco.plant.flap_schedule` (bias,
+    feathering, kappa); its amplitude and frequency are not used here.
+    """
+    phase, f = fd[_D_PHASE], fd[_D_F]
+    w = 2.0 * math.pi * f
+    s = math.sin(phase)
+    c = math.cos(phase)
+    k = sp[5]
+    th = math.tanh(k * c)
+    sech2 = 1.0 - th * th
+    ud = -k * w * s
+    udd = -k * w * w * c
+    half, inv, mid, bias = sp[4], sp[6], sp[3], sp[1]
+    pitch = mid + half * th * inv
+    pitch_d = half * inv * sech2 * ud
+    pitch_dd = half * inv * (sech2 * udd - 2.0 * sech2 * th * ud * ud)
+    _book_work_nb(fd, di, qpos, qvel)
+    dt = fd[_D_DT]
+    for i in range(servo_act.shape[0]):
+        if servo_sel[i] == 0:
+            A = fd[_D_AL + (i % 2)]
+            q0, q1, q2 = A * s + bias, A * w * c, -A * w * w * s
+        else:
+            q0, q1, q2 = pitch, pitch_d, pitch_dd
+        u = q0 + servo_ff[i, 0] * q1 + servo_ff[i, 1] * q2
+        ctrl[servo_act[i]] = u
+        fd[_D_PREV_Q + i] = qpos[di[_DI_QADR + i]]
+        fd[_D_PREV_V + i] = qvel[di[_DI_DADR + i]]
+        fd[_D_PREV_U + i] = u
+    fd[_D_HAVE_PREV] = 1.0
+    ctrl[di[_DI_ELEV]] = fd[_D_DE]
+    ctrl[di[_DI_RUD]] = fd[_D_DR]
+    af, aa, dmax = fd[_D_AF], fd[_D_AA], fd[_D_DMAX]
+    f_new = fd[_D_FC] + (f - fd[_D_FC]) * af
+    fd[_D_F] = f_new
+    fd[_D_AL] = fd[_D_ALC] + (fd[_D_AL] - fd[_D_ALC]) * aa
+    fd[_D_AR] = fd[_D_ARC] + (fd[_D_AR] - fd[_D_ARC]) * aa
+    for j in range(2):
+        step = fd[_D_DEC + j] - fd[_D_DE + j]
+        fd[_D_DE + j] += min(max(step, -dmax), dmax)
+    phase += math.pi * (f + f_new) * dt
+    if phase >= 2.0 * math.pi:
+        phase -= 2.0 * math.pi
+    fd[_D_PHASE] = phase
+
+
+_drive_nb = jit(_drive)
+
+
+def _substep_flapping(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
+                      wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
+                      warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array,
+                      xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array) -> int:
+    """The plant's per-step kernel (:func:`fwa_mj.plants.mujoco.plant._substep_numba`) with
+    the flap drive and tail servos in place of the schedule and the motors (compiled)."""
+    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
+     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
+    code = _check_state_nb(qpos, qvel, warn, seen)
+    if code != _OK:
+        return code
+    ne = ib[_IB_NE]
+    fd = fb[_FB_HEAD + 10 * ne:]
+    di = ib[_IB_HEAD + 6 * ne:]
+    _drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, qpos, qvel)
+    if ib[_IB_WIND_EACH] == 0:
+        for e in range(wind.shape[0]):
+            wind[e, 0], wind[e, 1], wind[e, 2] = wind_tab[k, 0], wind_tab[k, 1], wind_tab[k, 2]
+    com = ib[_IB_COM]
+    _wrench_c(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl, fb[_FB_RHO],
+                 site_xpos[com], xfrc, parts, elem)
+    _add_disturbance_nb(dist_tab[k], ib[_IB_O1BODY] != 0, fb[_FB_MASS], inertia,
+                           ib[_IB_FUS], com, xipos, site_xpos, site_xmat, xfrc, dist)
+    return _OK
+
+
+def _substep_flapping_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
+                            wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
+                            warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array,
+                            xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array) -> int:
+    """:func:`_substep_flapping` with the vectorised numpy aerodynamics (called from Python)."""
+    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
+     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
+    code = _check_state_nb(qpos, qvel, warn, seen)
+    if code != _OK:
+        return code
+    ne = int(ib[_IB_NE])
+    _drive_nb(fb[_FB_HEAD + 10 * ne:], ib[_IB_HEAD + 6 * ne:], sp, servo_act, servo_sel,
+              servo_ff, ctrl, qpos, qvel)
+    if ib[_IB_WIND_EACH] == 0:
+        wind[:] = wind_tab[k]
+    com = int(ib[_IB_COM])
+    aero.wrench_numpy(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl,
+                      float(fb[_FB_RHO]), site_xpos[com], xfrc, parts, elem)
+    _add_disturbance_nb(dist_tab[k], bool(ib[_IB_O1BODY]), float(fb[_FB_MASS]),
+                           inertia, int(ib[_IB_FUS]), com, xipos, site_xpos, site_xmat, xfrc,
+                           dist)
+    return _OK
+
+
+_substep_flapping_nb = jit(_substep_flapping)
+
+
+class FlappingActuation:
+    """Flap drive and tail servos, commanded through the control allocator (docs/design.md §12).
+
+    allocator: the :class:`fwa_mj.allocation.Allocator` that maps each period's body wrench
+    demand to settings; None (the virtual wind tunnel): the demand is ignored and the settings
+    are set with :meth:`set_settings`.
+    """
+
+    n_float = _D_LEN
+    n_int = _DI_LEN
+
+    def __init__(self, sc: Scenario, allocator: Allocator | None = None):
+        cfg = sc.plant.mujoco
+        self._drive_cfg, self._tail_cfg = cfg.flapping_drive, cfg.tail
+        self._f0 = float(sc.aircraft.flap_frequency_hz)
+        self._A0 = math.radians(cfg.flapping.amplitude_deg)
+        self._dt = float(cfg.timestep_s)
+        self.allocator = allocator
+        self.lower, self.upper = self.bounds()
+        self._applied = np.zeros(6)
+        self._rows: dict[str, list[Array]] = {}
+        self._last: dict[str, Array] = {}
+
+    def bounds(self) -> tuple[Array, Array]:
+        """(5,) lower and upper bounds of the settings (Hz, rad), in :data:`SETTINGS` order."""
+        d, tl = self._drive_cfg, self._tail_cfg
+        a_lo, a_hi = (math.radians(v) for v in d.amplitude_range_deg)
+        r = math.radians(tl.range_deg)
+        lo = np.array([d.frequency_range_hz[0], a_lo, a_lo, -r, -r])
+        hi = np.array([d.frequency_range_hz[1], a_hi, a_hi, r, r])
+        return lo, hi
+
+    def nominal(self) -> Array:
+        """(5,) settings at t = 0: the aircraft's frequency and the schedule's amplitude."""
+        return np.clip(np.array([self._f0, self._A0, self._A0, 0.0, 0.0]), self.lower,
+                       self.upper)
+
+    # ---- model edits
+
+    def configure(self, spec: mujoco.MjSpec, sc: Scenario) -> None:
+        """No motors; torque-limited flap servos; the tail surfaces on hinges and servos."""
+        for name in _MOTORS:
+            spec.delete(spec.actuator(name))
+        lim = float(self._drive_cfg.torque_limit_Nm)
+        for side in ("left", "right"):
+            act = spec.actuator(f"flap_{side}_servo")
+            act.forcerange = np.array([-lim, lim])
+            act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        tail = spec.body("tail")
+        # the surfaces' mass comes out of the tail's (its inertia scaled with it)
+        tail_mass = float(tail.mass)
+        tail.mass = tail_mass - _ELEVATOR_MASS_KG - _RUDDER_MASS_KG
+        tail.inertia = np.asarray(tail.inertia) * (float(tail.mass) / tail_mass)
+        r = math.radians(self._tail_cfg.range_deg)
+        # all-moving surfaces hinged at their quarter chord, where the force acts (aero.py)
+        for body_name, geom_name, site_name, axis, mass in (
+                ("elevator", "tail_horizontal", "tail_h_cp", (0.0, -1.0, 0.0),
+                 _ELEVATOR_MASS_KG),
+                ("rudder", "tail_vertical", "tail_v_cp", (0.0, 0.0, -1.0), _RUDDER_MASS_KG)):
+            g, s = spec.geom(geom_name), spec.site(site_name)
+            size = np.asarray(g.size, dtype=float).copy()
+            g_pos = np.asarray(g.pos, dtype=float).copy()
+            rgba = np.asarray(g.rgba, dtype=float).copy()
+            s_pos = np.asarray(s.pos, dtype=float).copy()
+            s_quat = np.asarray(s.quat, dtype=float).copy()
+            alt = (s.alt.type, np.array(s.alt.axisangle), np.array(s.alt.euler),
+                   np.array(s.alt.xyaxes), np.array(s.alt.zaxis))
+            spec.delete(g)
+            spec.delete(s)
+            hinge = np.array([float(s_pos[0]), 0.0, 0.0])
+            body = tail.add_body(name=body_name, pos=hinge)
+            body.add_joint(name=f"{body_name}_hinge", type=mujoco.mjtJoint.mjJNT_HINGE,
+                           axis=list(axis))
+            gpos = g_pos - hinge
+            dims = 2.0 * size
+            inertia = mass / 12.0 * np.array([dims[1]**2 + dims[2]**2, dims[0]**2 + dims[2]**2,
+                                              dims[0]**2 + dims[1]**2])
+            body.add_geom(name=geom_name, type=mujoco.mjtGeom.mjGEOM_BOX, size=size, pos=gpos,
+                          rgba=rgba, contype=0, conaffinity=0, group=1,
+                          density=0.0)
+            body.mass, body.ipos, body.inertia = mass, gpos, inertia
+            body.explicitinertial = True
+            site = body.add_site(name=site_name, pos=s_pos - hinge, quat=s_quat, group=3,
+                                 size=[0.005] * 3)
+            # the MJCF may give the site's frame as an axis-angle etc. (resolved at compile)
+            (site.alt.type, site.alt.axisangle, site.alt.euler, site.alt.xyaxes,
+             site.alt.zaxis) = alt
+            spec.add_actuator(name=f"{body_name}_servo", target=f"{body_name}_hinge",
+                              trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                              gainprm=[_TAIL_SERVO_KP] + [0.0] * 9,
+                              biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+                              biasprm=[0.0, -_TAIL_SERVO_KP, -_TAIL_SERVO_KV] + [0.0] * 7,
+                              ctrlrange=[-r, r], ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE)
+
+    def motor_ids(self, model: mujoco.MjModel) -> IntArray:
+        return np.zeros(6, dtype=np.int64)  # no motors: the flapping kernel never writes them
+
+    def bind(self, plant: MujocoPlant, fd: Array, di: IntArray) -> None:
+        if plant.hold:
+            raise ValueError("plant.mujoco.actuation: flapping needs flapping wings "
+                             "(plant.mujoco.flapping.hold: false)")
+        m = plant.model
+        self._plant, self._fd, self._di = plant, fd, di
+        di[_DI_ELEV] = m.actuator("elevator_servo").id
+        di[_DI_RUD] = m.actuator("rudder_servo").id
+        if list(plant._joint_qadr) != ["flap_left", "flap_right", "pitch_left", "pitch_right"]:
+            raise ValueError("the wing servos must be flap_left, flap_right, pitch_left, "
+                             "pitch_right, in this order (the drive kernel indexes them)")
+        for i, name in enumerate(("flap_left", "flap_right", "pitch_left", "pitch_right")):
+            j = m.joint(name).id
+            a = m.actuator(f"{name}_servo")
+            di[_DI_QADR + i] = m.jnt_qposadr[j]
+            di[_DI_DADR + i] = m.jnt_dofadr[j]
+            fd[_D_KP + i] = float(a.gainprm[0])
+            fd[_D_KV + i] = -float(a.biasprm[2])
+        self._tail_qadr = [int(m.jnt_qposadr[m.joint(f"{s}_hinge").id]) for s in TAIL_SURFACES]
+        self._tail_dadr = [int(m.jnt_dofadr[m.joint(f"{s}_hinge").id]) for s in TAIL_SURFACES]
+        d = self._drive_cfg
+        fd[_D_AF] = math.exp(-self._dt / d.frequency_tau_s)
+        fd[_D_AA] = math.exp(-self._dt / d.amplitude_tau_s)
+        fd[_D_DMAX] = math.radians(self._tail_cfg.rate_degps) * self._dt
+        fd[_D_DT] = self._dt
+        fd[_D_TLIM] = float(d.torque_limit_Nm)
+
+    def substep(self, backend: str) -> Callable[..., int]:
+        return _substep_flapping_nb if backend == "numba" else _substep_flapping_numpy
+
+    # ---- state
+
+    def settings(self) -> Array:
+        """(5,) the actuators' state now (f Hz, A_L, A_R, elevator, rudder rad)."""
+        fd = self._fd
+        return np.array([fd[_D_F], fd[_D_AL], fd[_D_AR], fd[_D_DE], fd[_D_DR]])
+
+    def commanded(self) -> Array:
+        """(5,) the settings last commanded."""
+        fd = self._fd
+        return np.array([fd[_D_FC], fd[_D_ALC], fd[_D_ARC], fd[_D_DEC], fd[_D_DRC]])
+
+    def phase(self) -> float:
+        """The wing phase now, rad in [0, 2 pi)."""
+        return float(self._fd[_D_PHASE])
+
+    def work(self) -> Array:
+        """(4,) work of the flap_left, flap_right, pitch_left, pitch_right servos since the
+        last period began (or the last :meth:`clear_work`), J."""
+        return self._fd[_D_WORK:_D_WORK + 4].copy()
+
+    def clear_work(self) -> None:
+        self._fd[_D_WORK:_D_WORK + 4] = 0.0
+
+    def set_settings(self, u: Array, *, immediate: bool = False) -> None:
+        """Command the (5,) settings u (clipped to their ranges). immediate: the actuators are
+        there at once (the wind tunnel; the tail hinges are moved too)."""
+        u = np.clip(np.asarray(u, dtype=float), self.lower, self.upper)
+        fd = self._fd
+        fd[_D_FC], fd[_D_ALC], fd[_D_ARC], fd[_D_DEC], fd[_D_DRC] = u
+        if immediate:
+            fd[_D_F], fd[_D_AL], fd[_D_AR], fd[_D_DE], fd[_D_DR] = u
+            d = self._plant.data
+            for j in range(2):
+                d.qpos[self._tail_qadr[j]] = u[3 + j]
+                d.qvel[self._tail_dadr[j]] = 0.0
+
+    def after_steps(self) -> None:
+        """Book the work of the last step taken."""
+        p = self._plant
+        _book_work_nb(self._fd, self._di, p.data.qpos, p.data.qvel)
+
+    def reset(self) -> None:
+        self._fd[_D_HAVE_PREV] = 0.0
+        self._fd[_D_PHASE] = 0.0
+        self.set_settings(self.nominal(), immediate=True)
+        self.clear_work()
+        self._applied[:] = 0.0
+        self._rows = {}
+        self._last = {}
+
+    # ---- per period
+
+    def command(self, t: float, F_B: Array, M_B: Array) -> None:
+        self.clear_work()
+        if self.allocator is None:
+            return
+        p = self._plant
+        s = p.true_state()
+        v_air_B = p.air_velocity_B(t, s)
+        demand = np.concatenate([F_B, M_B])
+        out = self.allocator.allocate(demand, v_air_B, self.commanded())
+        self.set_settings(out.settings)
+        self._last = {"demand": demand, "achievable": out.achievable, "residual": out.residual,
+                      "settings_cmd": self.commanded(), "airspeed": np.array([out.airspeed_mps]),
+                      "solve_s": np.array([out.solve_s])}
+
+    def finish(self, steps: int) -> None:
+        u = self.settings()
+        self._last["settings"] = u
+        self._last["power_W"] = self.work() / max(steps, 1) / self._dt
+        if self.allocator is not None:
+            p = self._plant
+            v_air_B = p.air_velocity_B(float(p.data.time), p.true_state())
+            self._applied[:] = self.allocator.map.wrench(self.allocator.map.airspeed(v_air_B),
+                                                         u)
+
+    def applied(self) -> tuple[Array, Array]:
+        """The map's beat-averaged wrench at the actuators' state at the end of the period:
+        what the controller's actuators give on average (the wingbeat ripple and the map's
+        error are left to the disturbance, as the wings' whole wrench is in wrench mode)."""
+        return self._applied[0:3].copy(), self._applied[3:6].copy()
+
+    def log_step(self, k: int) -> None:
+        for key, v in self._last.items():
+            self._rows.setdefault(key, []).append(np.asarray(v, dtype=float).copy())
+        d = self._plant.data
+        self._rows.setdefault("tail_angles", []).append(
+            np.array([d.qpos[a] for a in self._tail_qadr]))
+
+    def history(self, n: int) -> dict[str, Any]:
+        """allocation: {demand, achievable, residual (n, 6) body F N, M N m; settings_cmd,
+        settings (n, 5) f Hz, A_L, A_R, elevator, rudder rad; power_W (n, 4) mean power of the
+        flap_left, flap_right, pitch_left, pitch_right servos over the period; airspeed (n, 1)
+        m/s; solve_s (n, 1)}; tail_angles (n, 2) elevator, rudder hinge angles at t_k, rad."""
+        out: dict[str, Any] = {}
+        alloc = {key: np.array(rows[:n]) for key, rows in self._rows.items()
+                 if key != "tail_angles"}
+        if alloc:
+            out["allocation"] = alloc
+        if "tail_angles" in self._rows:
+            out["tail_angles"] = np.array(self._rows["tail_angles"][:n])
+        return out
+
+
+def _flapping(sc: Scenario, wind_tunnel: bool) -> FlappingActuation:
+    if wind_tunnel:
+        return FlappingActuation(sc, None)
+    from fwa_mj.allocation import allocator_for
+
+    return FlappingActuation(sc, allocator_for(sc))
+
+
+#: the actuation modes by their ``plant.mujoco.actuation`` name: factory(scenario, wind_tunnel)
+MODES: dict[str, Callable[[Scenario, bool], Actuation]] = {
+    "wrench": lambda sc, wind_tunnel: WrenchActuation(sc),
+    "flapping": _flapping,
+}
+
+
+def make_actuation(sc: Scenario, *, wind_tunnel: bool = False) -> Actuation:
+    """The actuation mode of the scenario (``plant.mujoco.actuation``). wind_tunnel: a flapping
+    plant without an allocator (settings set directly; the map is built on such a plant)."""
+    return MODES[sc.plant.mujoco.actuation](sc, wind_tunnel)

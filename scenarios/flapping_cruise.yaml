@@ -1,0 +1,31 @@
+# Level flight by the wings alone (docs/design.md §12): the MuJoCo ornithopter with no motors,
+# driven by its flap drive (frequency, amplitude per side) and its elevator and rudder through
+# the control allocator. A nearly straight path (a helix of 1 km radius, no climb) at 5 m/s,
+# started at that speed; a 1 s, 1.5 m/s side gust at t = 10 s.
+name: flapping_cruise
+description: "Level flight at 5 m/s on the wings and tail alone, 1.5 m/s side gust at 10 s"
+duration_s: 20.0
+control_period_s: 0.01
+evaluation_start_s: 2.0
+initial:
+  position_m: [0.0, 0.0, 0.0]
+  velocity_mps: [5.0, 0.0, 0.0]
+reference:
+  kind: helix
+  radius_m: 1000.0
+  omega_radps: 0.005        # 5 m/s along +x at t = 0
+  climb_mps: 0.0
+  center_m: [0.0, 1000.0, 0.0]
+  phase_rad: -1.5707963267948966
+plant:
+  kind: mujoco
+  mujoco:
+    actuation: flapping
+    wind:
+      terms:
+        - kind: step_gust
+          amplitude: [0.0, 1.5, 0.0]   # m/s, world frame
+          onset_s: 10.0
+          duration_s: 1.0
+controller:
+  kind: ladrc_mpc

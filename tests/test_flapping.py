@@ -1,0 +1,291 @@
+"""Physically actuated flight (docs/design.md §12): the flap drive, the tail, the wrench map and
+the control allocator, checked against what the plant itself does and against independent
+solvers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import SCENARIOS, make_scenario
+from scipy.optimize import minimize
+
+from fwa_mj.allocation import (
+    MIRROR,
+    Allocator,
+    WrenchMap,
+    build_wrench_map,
+    element_wrench,
+    load_or_build,
+    map_key,
+)
+from fwa_mj.plants.base import PlantState
+from fwa_mj.plants.mujoco.actuation import FlappingActuation
+from fwa_mj.plants.mujoco.plant import MujocoPlant
+from fwa_mj.plants.mujoco.trim import zoh_mean
+
+REST = PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
+WEIGHT_N = 0.6 * 9.8
+DEG = math.pi / 180
+
+
+def _scenario(tmp_path, **ov):
+    return make_scenario(SCENARIOS / "flapping_cruise.yaml",
+                         {"plant.mujoco.allocation.cache_dir": str(tmp_path), **ov})
+
+
+def _tunnel(sc) -> tuple[MujocoPlant, FlappingActuation]:
+    plant = MujocoPlant(sc, wind_tunnel=True)
+    act = plant.actuation
+    assert isinstance(act, FlappingActuation)
+    plant.reset(REST)
+    return plant, act
+
+
+@pytest.fixture(scope="module")
+def cruise_map(tmp_path_factory):
+    """The shipped cruise scenario's map (default grid), built once into a fresh cache."""
+    sc = _scenario(tmp_path_factory.mktemp("maps"))
+    return sc, load_or_build(sc)
+
+
+def _held_mean(plant: MujocoPlant, act: FlappingActuation, u, V: float) -> np.ndarray:
+    """(6,) the whole aircraft's aerodynamic wrench over the second beat of a held run."""
+    plant.reset(REST)
+    act.set_settings(np.asarray(u, float), immediate=True)
+    beat = 1.0 / u[0]
+    dt = plant.timestep_s
+    rec = plant.hold_run(int(math.ceil(2 * beat / dt)) + 1, wind_W=np.array([-V, 0.0, 0.0]))
+    return zoh_mean(rec, dt, beat, 2 * beat).sum(axis=0)
+
+
+def test_actuation_flapping_has_no_motors_and_hinged_tail_servos(tmp_path) -> None:
+    plant, _ = _tunnel(_scenario(tmp_path))
+    m = plant.model
+    names = {m.actuator(i).name for i in range(m.nu)}
+    assert names == {"flap_left_servo", "flap_right_servo", "pitch_left_servo",
+                     "pitch_right_servo", "elevator_servo", "rudder_servo"}
+    for s in ("elevator_servo", "rudder_servo"):
+        assert np.allclose(m.actuator(s).ctrlrange, [-30 * DEG, 30 * DEG])
+    assert np.allclose(m.actuator("flap_left_servo").forcerange, [-6.0, 6.0])
+    # the composite still equals Table 1 (the fuselage is fitted around the new bodies)
+    assert plant.mass_properties.mass_kg == pytest.approx(0.6, rel=1e-9)
+
+
+def test_frequency_step_keeps_the_wing_angle_continuous(tmp_path) -> None:
+    plant, act = _tunnel(_scenario(tmp_path))
+    dt = plant.timestep_s
+    qa = plant._joint_qadr["flap_left"]
+    A = act.settings()[1]
+    angles, phases, freqs = [], [], []
+    for k in range(800):
+        if k == 200:
+            act.set_settings(np.array([7.0, A, A, 0.0, 0.0]))  # a step 5.5 -> 7 Hz
+        phases.append(act.phase())
+        freqs.append(act.settings()[0])
+        plant.hold_run(1)
+        angles.append(float(plant.data.qpos[qa]))
+    jumps = np.abs(np.diff(angles))
+    # no step moves the wing by more than one physics step's worth of flapping at 7 Hz
+    assert jumps.max() <= 1.05 * A * 2 * math.pi * 7.0 * dt
+    # phase' = 2 pi f (trapezoid), wrapped to [0, 2 pi)
+    f = np.array(freqs)
+    dphi = np.mod(np.diff(phases), 2 * math.pi)
+    assert np.allclose(dphi, math.pi * (f[:-1] + f[1:]) * dt, rtol=1e-12, atol=1e-12)
+    # the frequency slews first order with tau = 0.15 s
+    tau = 0.15
+    k = 200 + int(round(tau / dt))
+    assert f[k] == pytest.approx(7.0 - 1.5 * math.exp(-1.0), abs=0.01)
+    assert f[199] == pytest.approx(5.5)
+
+
+def test_sign_of_elevator_rudder_and_amplitude_asymmetry(tmp_path) -> None:
+    plant, act = _tunnel(_scenario(tmp_path))
+    V, f, A = 5.0, 5.5, 30 * DEG
+    base = _held_mean(plant, act, [f, A, A, 0.0, 0.0], V)
+    elev = _held_mean(plant, act, [f, A, A, 10 * DEG, 0.0], V) - base
+    rud = _held_mean(plant, act, [f, A, A, 0.0, 10 * DEG], V) - base
+    roll = _held_mean(plant, act, [f, A + 5 * DEG, A - 5 * DEG, 0.0, 0.0], V) - base
+    assert elev[4] > 0.01 and elev[2] > 0  # leading edge up: tail lift up, nose down
+    assert rud[5] > 0.005 and rud[1] < 0  # leading edge right: tail pushed right, nose left
+    assert roll[3] > 0.01  # more amplitude on the left: left wing up
+
+
+def test_map_matches_the_delivered_beat_average(cruise_map) -> None:
+    sc, wmap = cruise_map
+    plant, act = _tunnel(sc)
+    for V, u in ((4.6, [5.7, 35 * DEG, 28 * DEG, 7 * DEG, -5 * DEG]),
+                 (2.3, [6.4, 22 * DEG, 41 * DEG, -12 * DEG, 9 * DEG])):
+        delivered = _held_mean(plant, act, u, V)
+        W = wmap.wrench(V, np.array(u))
+        assert np.all(np.abs(delivered[0:3] - W[0:3]) <= 0.02 * WEIGHT_N), (V, delivered, W)
+        # moments: 2 % of the weight at the arm of a wing's centroid (b / 2 = 0.275 m)
+        assert np.all(np.abs(delivered[3:6] - W[3:6]) <= 0.02 * WEIGHT_N * 0.275), (
+            V, delivered, W)
+
+
+def test_right_wing_is_the_mirror_of_the_left(cruise_map) -> None:
+    sc, _ = cruise_map
+    plant, act = _tunnel(sc)
+    act.set_settings(np.array([5.5, 30 * DEG, 30 * DEG, 0.0, 0.0]), immediate=True)
+    n = 400
+    rec = np.zeros((n, plant.elements.count, 6))
+    plant.hold_run(n, wind_W=np.array([-4.0, 0.0, 0.0]), elements=rec)
+    names = np.array(plant.elements.names)
+    left = element_wrench(rec, np.char.startswith(names, "wing_left"))
+    right = element_wrench(rec, np.char.startswith(names, "wing_right"))
+    assert np.allclose(right, MIRROR * left, atol=1e-9)
+
+
+def test_allocator_meets_a_feasible_demand(cruise_map) -> None:
+    sc, wmap = cruise_map
+    lo, hi = FlappingActuation(sc, None).bounds()
+    alloc = Allocator(wmap, lo, hi)
+    u_star = np.array([6.2, 33 * DEG, 29 * DEG, 6 * DEG, -4 * DEG])
+    V = 5.0
+    demand = wmap.wrench(V, u_star)
+    out = alloc.allocate(demand, np.array([-V, 0.0, 0.0]), np.array([5.5, 30 * DEG, 30 * DEG,
+                                                                     0.0, 0.0]))
+    assert np.all(np.abs(out.residual[[0, 2]]) <= 0.01 * WEIGHT_N), out
+    assert np.all(np.abs(out.residual[3:6]) <= 0.01 * WEIGHT_N * 0.1), out
+    assert np.allclose(out.residual, demand - out.achievable)
+
+
+def test_body_y_force_is_reported_as_residual(cruise_map) -> None:
+    sc, wmap = cruise_map
+    lo, hi = FlappingActuation(sc, None).bounds()
+    alloc = Allocator(wmap, lo, hi)
+    u0 = np.array([6.0, 32 * DEG, 32 * DEG, 0.0, 0.0])
+    demand = wmap.wrench(5.0, u0) + np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    out = alloc.allocate(demand, np.array([-5.0, 0.0, 0.0]), u0)
+    assert out.residual[1] == pytest.approx(1.0, abs=0.05)
+
+
+def _linear_map() -> tuple[WrenchMap, Array]:
+    """A map that is linear in the settings (multilinear interpolation is then exact): the
+    allocator's problem is a convex bounded least squares with a known structure."""
+    rng = np.random.default_rng(3)
+    V = np.array([0.0, 10.0])
+    f = np.array([3.0, 9.0])
+    A = np.array([0.0, 1.0])
+    d = np.array([-0.5, 0.5])
+    c_f, c_A, c_0 = rng.normal(size=6), rng.normal(size=6), rng.normal(size=6)
+    wing = np.zeros((2, 2, 2, 6))
+    for j in range(2):
+        for k in range(2):
+            wing[:, j, k] = c_0 + c_f * f[j] + c_A * A[k]
+    e_el, e_ru = rng.normal(size=6), rng.normal(size=6)
+    elev = np.stack([np.outer(d, e_el)] * 2)
+    rud = np.stack([np.outer(d, e_ru)] * 2)
+    J = np.column_stack([c_f + MIRROR * c_f, c_A, MIRROR * c_A, e_el, e_ru])
+    return WrenchMap(V, f, A, d, wing, elev, rud, np.zeros((2, 6))), J
+
+
+Array = np.ndarray
+
+
+def test_allocator_returns_the_weighted_least_squares_optimum_of_an_infeasible_demand() -> None:
+    wmap, J = _linear_map()
+    lo = np.array([3.0, 0.0, 0.0, -0.5, -0.5])
+    hi = np.array([9.0, 1.0, 1.0, 0.5, 0.5])
+    alloc = Allocator(wmap, lo, hi)
+    demand = np.array([40.0, -3.0, 25.0, 2.0, -1.0, 0.5])  # far beyond the bounds
+    u_prev = 0.5 * (lo + hi)
+    out = alloc.allocate(demand, np.array([-5.0, 0.0, 0.0]), u_prev)
+    # the map is linear: W(u) = W(u_prev) + J (u - u_prev)
+    assert np.allclose(wmap.wrench(5.0, out.settings),
+                       wmap.wrench(5.0, u_prev) + J @ (out.settings - u_prev), atol=1e-9)
+    # an independent solver (L-BFGS-B) on the same objective, from another start
+    ref = minimize(lambda u: alloc.objective(demand, 5.0, u, u_prev), x0=lo + 0.1 * (hi - lo),
+                   bounds=list(zip(lo, hi, strict=True)), method="L-BFGS-B",
+                   options={"ftol": 1e-15, "gtol": 1e-12, "maxiter": 10000})
+    assert alloc.objective(demand, 5.0, out.settings, u_prev) <= ref.fun * (1 + 1e-6) + 1e-9
+    assert np.allclose(out.settings, ref.x, atol=1e-4 * (hi - lo).max())
+    assert np.any(np.isclose(out.settings, lo) | np.isclose(out.settings, hi))  # on a bound
+
+
+def test_power_balance_over_a_held_beat(tmp_path) -> None:
+    """Drive work over one held beat = work done on the air + change of the wings' energy.
+
+    The fuselage is made a thousand times heavier: the hold pins it between physics steps, but
+    within a step the wings' reaction moves a 0.5 kg fuselage enough (and the pin then throws
+    that motion away) to blur the balance by several per cent; a 600 kg one does not move.
+    The wings, their servos and their aerodynamics are the same. The servo work is booked per
+    physics step (exact for the spring, mean rate for the damping), and the balance closes as
+    dt^2: at the shipped 0.5 ms the drive's work is 13 % above the energy balance (0.84 J of
+    6.2 J per beat; measured: 0.21 J at 0.25 ms, 0.05 J at 0.125 ms), so this check runs at
+    0.125 ms."""
+    sc = _scenario(tmp_path, **{"aircraft.mass_kg": 600.0,
+                                "aircraft.inertia_kgm2": [15.0, 15.0, 30.0],
+                                "plant.mujoco.timestep_s": 0.000125})
+    plant, act = _tunnel(sc)
+    f = 5.5
+    act.set_settings(np.array([f, 30 * DEG, 30 * DEG, 0.0, 0.0]), immediate=True)
+    dt = plant.timestep_s
+    n_beat = int(round(1.0 / f / dt))
+    plant.hold_run(n_beat, wind_W=np.array([-3.0, 0.0, 0.0]))  # settle
+    n = n_beat
+    rec = np.zeros((n, plant.elements.count, 6))
+    act.clear_work()
+    E0 = _wing_energy(plant)
+    plant.hold_run(n, wind_W=np.array([-3.0, 0.0, 0.0]), elements=rec)
+    drive = float(act.work().sum())
+    E1 = _wing_energy(plant)
+    # work on the air: minus the aerodynamic forces' work on the wings' element points
+    names = np.array(plant.elements.names)
+    wing = np.char.startswith(names, "wing")
+    pts = np.concatenate([rec[:, wing, 3:6], plant.element_forces()[1][None, wing]])
+    # a force held over a step does F . (p_(k+1) - p_k) of work on its point
+    air = -float(np.sum(rec[:, wing, 0:3] * np.diff(pts, axis=0)))
+    assert drive > 0
+    assert drive == pytest.approx(air + (E1 - E0), rel=0.02)
+
+
+def _wing_energy(plant: MujocoPlant) -> float:
+    import mujoco
+
+    m, d = plant.model, plant.data
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    qv = d.qvel.copy()
+    ke = 0.5 * qv @ M @ qv
+    pe = sum(float(m.body_mass[b]) * 9.8 * float(d.xipos[b, 2])
+             for b in (m.body("wing_left").id, m.body("wing_right").id))
+    return float(ke + pe)
+
+
+def test_cached_map_equals_a_fresh_one_and_the_key_tracks_its_inputs(tmp_path) -> None:
+    sc = _scenario(tmp_path, **{"plant.mujoco.allocation.airspeed_points": 2,
+                                "plant.mujoco.allocation.frequency_points": 2,
+                                "plant.mujoco.allocation.amplitude_points": 2,
+                                "plant.mujoco.allocation.deflection_points": 3})
+    fresh = load_or_build(sc)
+    cached = load_or_build(sc)
+    assert cached.build_s == fresh.build_s  # read back, not rebuilt
+    for name in ("wing_left", "elevator", "rudder", "fuselage"):
+        assert np.array_equal(getattr(fresh, name), getattr(cached, name))
+    rebuilt = build_wrench_map(sc)
+    assert np.array_equal(rebuilt.wing_left, fresh.wing_left)  # deterministic
+    other = _scenario(tmp_path, **{"plant.mujoco.aero.coefficients": "wang2004"})
+    assert map_key(other) != map_key(_scenario(tmp_path))
+    mismatch = _scenario(tmp_path, **{"plant.mujoco.allocation.coefficients": "wang2004"})
+    assert map_key(mismatch) != map_key(_scenario(tmp_path))
+
+
+def test_flapping_plant_reports_the_allocation_every_period(tmp_path) -> None:
+    from fwa_mj import simulate
+
+    sc = _scenario(tmp_path, duration_s=0.3, evaluation_start_s=0.0)
+    res = simulate(sc)
+    al = res.extra["allocation"]
+    n = res.n
+    assert al["residual"].shape == (n, 6) and al["settings"].shape == (n, 5)
+    assert np.allclose(al["residual"], al["demand"] - al["achievable"])
+    assert np.allclose(al["demand"][:, 0:3], res.F_cmd) and np.allclose(al["demand"][:, 3:6],
+                                                                          res.M_cmd)
+    assert res.extra["tail_angles"].shape == (n, 2)
+    # the drive's state never leaves its ranges
+    lo, hi = FlappingActuation(sc, None).bounds()
+    assert np.all(al["settings"] >= lo - 1e-12) and np.all(al["settings"] <= hi + 1e-12)
