@@ -58,6 +58,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import lsq_linear
 
+from fwa_mj._jit import jit
+
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario
 
@@ -76,7 +78,7 @@ PRIORITY_WEIGHTS = (3.0, 0.0, 10.0, 6.0, 6.0, 1.0)
 MOMENT_ARM_M = 0.1
 #: regularisation lambda of the change of settings (normalised by their ranges)
 REGULARISATION = 1e-4
-MAX_ITERATIONS = 6
+MAX_ITERATIONS = 3
 _BACKTRACK = 5
 #: the mirror image y -> -y of a body wrench (F_y, M_x, M_z change sign)
 MIRROR = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
@@ -126,6 +128,58 @@ def _cubic(grid: Array, x: float) -> tuple[NDArray[np.int64], Array]:
     return idx, w
 
 
+def _interp_wing(Vg: Array, fg: Array, Ag: Array, table: Array, V: float, f: float, A: float,
+                 out: Array) -> None:
+    """out (6,) = the wing table at (V, f, A): linear in V, Catmull-Rom in f and A (as
+    :func:`_bracket` and :func:`_cubic`, written out for numba: this runs ~50 times a
+    period)."""
+    nv, nf, na = Vg.shape[0], fg.shape[0], Ag.shape[0]
+    V = min(max(V, Vg[0]), Vg[nv - 1])
+    iv = 0
+    while iv < nv - 2 and V >= Vg[iv + 1]:
+        iv += 1
+    wv = (V - Vg[iv]) / (Vg[iv + 1] - Vg[iv])
+    idx_f = np.empty(4, dtype=np.int64)
+    w_f = np.empty(4)
+    idx_a = np.empty(4, dtype=np.int64)
+    w_a = np.empty(4)
+    for grid, n, x, idx, w in ((fg, nf, f, idx_f, w_f), (Ag, na, A, idx_a, w_a)):
+        x = min(max(x, grid[0]), grid[n - 1])
+        i = 0
+        while i < n - 2 and x >= grid[i + 1]:
+            i += 1
+        t = (x - grid[i]) / (grid[i + 1] - grid[i])
+        w[0] = (-t + 2 * t * t - t ** 3) / 2
+        w[1] = (2 - 5 * t * t + 3 * t ** 3) / 2
+        w[2] = (t + 4 * t * t - 3 * t ** 3) / 2
+        w[3] = (-t * t + t ** 3) / 2
+        for j in range(4):
+            idx[j] = i - 1 + j
+        if idx[0] < 0:
+            w[1] += 2 * w[0]
+            w[2] -= w[0]
+            w[0] = 0.0
+            idx[0] = 0
+        if idx[3] > n - 1:
+            w[2] += 2 * w[3]
+            w[1] -= w[3]
+            w[3] = 0.0
+            idx[3] = n - 1
+    for c in range(6):
+        out[c] = 0.0
+    for a in range(4):
+        for b in range(4):
+            wab = w_f[a] * w_a[b]
+            if wab == 0.0:
+                continue
+            jf, ka = idx_f[a], idx_a[b]
+            for c in range(6):
+                out[c] += wab * ((1 - wv) * table[iv, jf, ka, c] + wv * table[iv + 1, jf, ka, c])
+
+
+_interp_wing_nb = jit(_interp_wing)
+
+
 @dataclass(frozen=True)
 class WrenchMap:
     """The cycle-averaged wrench map (module doc). Grids: airspeeds (nV,) m/s, frequencies
@@ -150,6 +204,13 @@ class WrenchMap:
 
     def wing(self, V: float, f: float, A: float) -> Array:
         """(6,) the left wing's mean wrench at airspeed V, frequency f, amplitude A."""
+        out = np.empty(6)
+        _interp_wing_nb(self.airspeeds, self.frequencies, self.amplitudes, self.wing_left,
+                        float(V), float(f), float(A), out)
+        return out
+
+    def wing_reference(self, V: float, f: float, A: float) -> Array:
+        """:meth:`wing` in plain numpy (the compiled interpolation's reference)."""
         iv, wv = _bracket(self.airspeeds, V)
         jf, wf = _cubic(self.frequencies, f)
         ka, wa = _cubic(self.amplitudes, A)
@@ -179,20 +240,28 @@ class WrenchMap:
         return np.asarray(sum(self.parts(V, u).values()))
 
     def jacobian(self, V: float, u: Array, lower: Array, upper: Array) -> Array:
-        """(6, 5) dW/du by central differences of the interpolant (one-sided at a bound)."""
+        """(6, 5) dW/du by central differences of the interpolant (one-sided at a bound), part
+        by part: each setting moves only the parts it drives (module doc)."""
         J = np.zeros((6, 5))
-        for j in range(5):
-            hi = u.copy()
-            lo = u.copy()
-            hi[j] = min(u[j] + _FD_STEP[j], upper[j])
-            lo[j] = max(u[j] - _FD_STEP[j], lower[j])
-            if hi[j] > lo[j]:
-                J[:, j] = (self.wrench(V, hi) - self.wrench(V, lo)) / (hi[j] - lo[j])
+        lo = np.maximum(u - _FD_STEP, lower)
+        hi = np.minimum(u + _FD_STEP, upper)
+        h = hi - lo
+        f, a_l, a_r = u[0], u[1], u[2]
+        if h[0] > 0:
+            J[:, 0] = (self.wing(V, hi[0], a_l) - self.wing(V, lo[0], a_l)
+                       + MIRROR * (self.wing(V, hi[0], a_r) - self.wing(V, lo[0], a_r))) / h[0]
+        if h[1] > 0:
+            J[:, 1] = (self.wing(V, f, hi[1]) - self.wing(V, f, lo[1])) / h[1]
+        if h[2] > 0:
+            J[:, 2] = MIRROR * (self.wing(V, f, hi[2]) - self.wing(V, f, lo[2])) / h[2]
+        for j, table in ((3, self.elevator), (4, self.rudder)):
+            if h[j] > 0:
+                J[:, j] = (self._surface(table, V, hi[j]) - self._surface(table, V, lo[j])) / h[j]
         return J
 
     def save(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp.npz")
+        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")  # one per writer
         np.savez(tmp, airspeeds=self.airspeeds, frequencies=self.frequencies,
                  amplitudes=self.amplitudes, deflections=self.deflections,
                  wing_left=self.wing_left, elevator=self.elevator, rudder=self.rudder,

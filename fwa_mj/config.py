@@ -140,7 +140,12 @@ class AttitudeRefConfig:
 
     mode: str = choice("heading", "heading: yaw follows the reference's horizontal velocity; "
                        "constant: fixed angles; coordinated_turn: heading plus bank "
-                       "atan(V psi' / g)", ("heading", "constant", "coordinated_turn"))
+                       "atan(V psi' / g); force_direction: heading, pitch from constant_deg, "
+                       "roll that leaves the demanded force no body-y component "
+                       "(underactuated flight, docs/design.md §12)",
+                       ("heading", "constant", "coordinated_turn", "force_direction"))
+    max_bank_deg: float = num(60.0, "largest roll force_direction asks for", "deg", lo=0,
+                              lo_open=True, hi=89)
     constant_deg: tuple[float, float, float] = vec(
         (0.0, 0.0, 0.0), "(roll, pitch, yaw) for mode constant; roll/pitch for heading", "deg",
         lo=-90, hi=90)

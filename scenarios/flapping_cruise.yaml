@@ -1,7 +1,15 @@
 # Level flight by the wings alone (docs/design.md §12): the MuJoCo ornithopter with no motors,
 # driven by its flap drive (frequency, amplitude per side) and its elevator and rudder through
 # the control allocator. A nearly straight path (a helix of 1 km radius, no climb) at 5 m/s,
-# started at that speed; a 1 s, 1.5 m/s side gust at t = 10 s.
+# the speed at which the wrench map trims the level aircraft exactly (README, "What the rig
+# found"), started at that speed; a 1 s, 1.5 m/s side gust at t = 10 s.
+# The controller is the article's LADRC-MPC with two changes a designer of a flapping aircraft
+# would make, said here because they are design choices, not tuning to a number:
+# - attitude_reference force_direction: bank to point the demanded force (no body-y force);
+# - w0 = 3 rad/s (wc = 0.75 rad/s) instead of 60: the drive answers in 0.15-0.18 s, and the
+#   limits below are what the allocator can give about the level trim, so the controller's
+#   saturation model is not a fiction. With the article's values (w0 = 60, heading law,
+#   15 N / 0.5 N m) it diverges sooner (README).
 name: flapping_cruise
 description: "Level flight at 5 m/s on the wings and tail alone, 1.5 m/s side gust at 10 s"
 duration_s: 20.0
@@ -19,6 +27,9 @@ reference:
   phase_rad: -1.5707963267948966
 plant:
   kind: mujoco
+  limits:
+    force_N: [5.0, 5.0, 10.0]
+    moment_Nm: [0.1, 0.1, 0.1]
   mujoco:
     actuation: flapping
     wind:
@@ -29,3 +40,7 @@ plant:
           duration_s: 1.0
 controller:
   kind: ladrc_mpc
+  attitude_reference:
+    mode: force_direction
+  ladrc:
+    w0_radps: 3.0

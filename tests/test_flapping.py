@@ -289,3 +289,50 @@ def test_flapping_plant_reports_the_allocation_every_period(tmp_path) -> None:
     # the drive's state never leaves its ranges
     lo, hi = FlappingActuation(sc, None).bounds()
     assert np.all(al["settings"] >= lo - 1e-12) and np.all(al["settings"] <= hi + 1e-12)
+    # the actuation metrics are the histories' statistics over the metrics window
+    from fwa_mj import compute_metrics
+
+    act = compute_metrics(res)["actuation"]
+    win = res.t >= sc.evaluation_start_s
+    assert act["residual_rms"]["Fz"] == pytest.approx(
+        float(np.sqrt(np.mean(al["residual"][win, 2] ** 2))), rel=1e-12)
+    assert act["mean_power_W"]["flap_left"] == pytest.approx(
+        float(np.mean(al["power_W"][win, 0])), rel=1e-12)
+    assert act["mean_power_W"]["flap_left"] > 0  # the drive works against the air
+
+
+def test_force_direction_leaves_no_body_y_force_and_banks_a_turn() -> None:
+    from fwa_mj.config import AttitudeRefConfig
+    from fwa_mj.control.attitude_ref import AttitudeReference
+    from fwa_mj.control.base import Reference
+    from fwa_mj.rotations import euler_to_rotmat
+
+    rng = np.random.default_rng(7)
+    law = AttitudeReference(AttitudeRefConfig(mode="force_direction",
+                                              constant_deg=(0.0, 8.0, 0.0)), 9.8)
+    for _ in range(20):
+        v = rng.normal(size=2) * 3
+        ref = Reference(np.zeros(3), np.array([v[0], v[1], 0.0]), np.zeros(3))
+        F = np.array([rng.normal() * 2, rng.normal() * 2, 5.88 + rng.normal()])
+        e = law(ref, 0.0, F)
+        F_B = euler_to_rotmat(*e).T @ F
+        assert abs(F_B[1]) < 1e-12 and F_B[2] > 0
+        assert e[1] == pytest.approx(8 * DEG)
+    # a level turn of radius r at V to the left: the centripetal force points left (+y)
+    V, r, m, g = 5.0, 10.0, 0.6, 9.8
+    law = AttitudeReference(AttitudeRefConfig(mode="force_direction"), g)
+    ref = Reference(np.zeros(3), np.array([V, 0.0, 0.0]), np.array([0.0, V * V / r, 0.0]))
+    e = law(ref, 0.0, m * np.array([0.0, V * V / r, g]))
+    assert e[0] == pytest.approx(-math.atan(V * V / (g * r)), rel=1e-12)  # left wing down
+
+
+def test_compiled_wing_interpolation_equals_the_numpy_reference(cruise_map) -> None:
+    _, wmap = cruise_map
+    rng = np.random.default_rng(11)
+    for _ in range(50):  # inside, on and beyond the grid's edges
+        V, f, A = rng.uniform(-1, 9), rng.uniform(2.5, 9.5), rng.uniform(0, 65) * DEG
+        assert np.allclose(wmap.wing(V, f, A), wmap.wing_reference(V, f, A), rtol=1e-12,
+                           atol=1e-12)
+    # at a grid node the interpolant is the tabulated value
+    assert np.allclose(wmap.wing(wmap.airspeeds[3], wmap.frequencies[2], wmap.amplitudes[4]),
+                       wmap.wing_left[3, 2, 4], atol=1e-12)

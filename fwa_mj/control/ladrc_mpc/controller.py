@@ -77,7 +77,9 @@ class LadrcMpc:
         else:
             F_B = force_exact(U, R, self.m, self.g)
         F_B = np.clip(F_B, -self.F_lim, self.F_lim)
-        euler_ref, ref_rates = self.attitude_reference.with_rates(reference, psi)
+        # the demanded world force m (U + g e_z), for attitude laws that aim it (force_direction)
+        force_W = self.m * (U + np.array([0.0, 0.0, self.g]))
+        euler_ref, ref_rates = self.attitude_reference.with_rates(reference, psi, force_W)
         rates = euler_rates_matrix(phi, theta) @ measurement.omega_B
         x6 = self._x6
         x6[0::2] = euler

@@ -114,9 +114,13 @@ def _input_files(sc: Scenario) -> list[Path]:
 
 
 def _metrics(res: Any, window: Any) -> dict[str, Any]:
-    from fwa_mj.plants.mujoco.metrics import wingbeat
+    from fwa_mj.plants.mujoco.metrics import actuation, wingbeat
 
-    return {"wingbeat": wingbeat(res, window)}
+    out: dict[str, Any] = {"wingbeat": wingbeat(res, window)}
+    act = actuation(res, window)
+    if act is not None:  # flapping mode only: wrench-mode metrics keep their keys
+        out["actuation"] = act
+    return out
 
 
 def _warm_up() -> None:

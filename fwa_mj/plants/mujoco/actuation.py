@@ -567,13 +567,24 @@ class FlappingActuation:
         flap_left, flap_right, pitch_left, pitch_right servos over the period; airspeed (n, 1)
         m/s; solve_s (n, 1)}; tail_angles (n, 2) elevator, rudder hinge angles at t_k, rad."""
         out: dict[str, Any] = {}
-        alloc = {key: np.array(rows[:n]) for key, rows in self._rows.items()
-                 if key != "tail_angles"}
-        if alloc:
-            out["allocation"] = alloc
-        if "tail_angles" in self._rows:
-            out["tail_angles"] = np.array(self._rows["tail_angles"][:n])
+        padded = {key: _rows_padded(rows, n) for key, rows in self._rows.items()}
+        tail = padded.pop("tail_angles", None)
+        if padded:
+            out["allocation"] = padded
+        if tail is not None:
+            out["tail_angles"] = tail
         return out
+
+
+def _rows_padded(rows: list[Array], n: int) -> Array:
+    """(n, ...) the first n rows; NaN where a period was not flown (the runner stops before
+    stepping the period a divergence is found in)."""
+    first = np.asarray(rows[0])
+    out = np.full((n, *first.shape), np.nan)
+    k = min(n, len(rows))
+    if k:
+        out[:k] = np.array(rows[:k])
+    return out
 
 
 def _flapping(sc: Scenario, wind_tunnel: bool) -> FlappingActuation:

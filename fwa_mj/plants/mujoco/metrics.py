@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -12,7 +13,7 @@ from fwa_mj.metrics import AXES, finite, tone
 if TYPE_CHECKING:
     from fwa_mj.sim import RunResult
 
-__all__ = ["wingbeat"]
+__all__ = ["wingbeat", "actuation"]
 
 
 def wingbeat(res: RunResult, win: NDArray[np.bool_]) -> dict[str, Any] | None:
@@ -46,3 +47,42 @@ def wingbeat(res: RunResult, win: NDArray[np.bool_]) -> dict[str, Any] | None:
             for i, a in enumerate(AXES)}
         out["eso_gain_at_wingbeat"] = gains
     return out
+
+
+def actuation(res: RunResult, win: NDArray[np.bool_]) -> dict[str, Any] | None:
+    """What the flap drive and tail did (``actuation: flapping``, docs/design.md §12): residual
+    wrench RMS per axis, each setting's share of periods at a bound, mean servo power, tail
+    deflection RMS, mean and RMS bank angle; None in wrench mode (no allocation history)."""
+    al = res.extra.get("allocation")
+    if al is None:
+        return None
+    ok = win & np.all(np.isfinite(al["residual"]), axis=1)
+    if not ok.any():
+        return None
+    mj = res.scenario.plant.mujoco
+    d, tl = mj.flapping_drive, mj.tail
+    r = math.radians(tl.range_deg)
+    a_lo, a_hi = (math.radians(v) for v in d.amplitude_range_deg)
+    lo = np.array([d.frequency_range_hz[0], a_lo, a_lo, -r, -r])
+    hi = np.array([d.frequency_range_hz[1], a_hi, a_hi, r, r])
+    u = al["settings_cmd"][ok]
+    tol = 1e-9 * (hi - lo)
+    at_bound = np.mean((u <= lo + tol) | (u >= hi - tol), axis=0)
+    names = ("frequency", "amplitude_left", "amplitude_right", "elevator", "rudder")
+    axes = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+    res_rms = np.sqrt(np.mean(al["residual"][ok] ** 2, axis=0))
+    power = np.mean(al["power_W"][ok], axis=0)
+    tail = np.sqrt(np.mean(res.extra["tail_angles"][ok] ** 2, axis=0))
+    roll = res.euler[ok, 0]
+    return {
+        "residual_rms": {a: finite(v) for a, v in zip(axes, res_rms, strict=True)},
+        "at_bound_fraction": {n: finite(v) for n, v in zip(names, at_bound, strict=True)},
+        "mean_power_W": {n: finite(v) for n, v in zip(
+            ("flap_left", "flap_right", "pitch_left", "pitch_right"), power, strict=True)},
+        "tail_deflection_rms_deg": {n: finite(math.degrees(v)) for n, v in zip(
+            ("elevator", "rudder"), tail, strict=True)},
+        "bank_mean_deg": finite(math.degrees(float(np.mean(roll)))),
+        "bank_rms_deg": finite(math.degrees(float(np.sqrt(np.mean(roll ** 2))))),
+        "airspeed_mean_mps": finite(float(np.mean(al["airspeed"][ok]))),
+        "frequency_mean_hz": finite(float(np.mean(al["settings"][ok, 0]))),
+    }
