@@ -70,7 +70,7 @@ __all__ = ["WrenchMap", "Allocator", "Allocation", "build_wrench_map", "load_or_
            "cache_dir"]
 
 #: format of the cached file; bump when the tables change meaning
-MAP_VERSION = 1
+MAP_VERSION = 2
 #: priority weights per axis (F_x, F_y, F_z, M_x, M_y, M_z): lift, then roll/pitch, then
 #: thrust, then yaw; body-y force cannot be made (docs/design.md §12)
 PRIORITY_WEIGHTS = (3.0, 0.0, 10.0, 6.0, 6.0, 1.0)
@@ -185,7 +185,9 @@ class WrenchMap:
     """The cycle-averaged wrench map (module doc). Grids: airspeeds (nV,) m/s, frequencies
     (nf,) Hz, amplitudes (nA,) rad, deflections (nd,) rad. Tables (body frame, about the com,
     N and N m): wing_left (nV, nf, nA, 6), elevator (nV, nd, 6), rudder (nV, nd, 6), fuselage
-    (nV, 6). key: the cache key it was built under; build_s: how long the build took."""
+    (nV, 6); power (nV, nf, nA) W: mean mechanical power of one wing's servos (flap and
+    pitch) over the measured beat. key: the cache key it was built under; build_s: how long the
+    build took."""
 
     airspeeds: Array
     frequencies: Array
@@ -195,6 +197,7 @@ class WrenchMap:
     elevator: Array
     rudder: Array
     fuselage: Array
+    power: Array
     key: str = ""
     build_s: float = 0.0
 
@@ -208,6 +211,18 @@ class WrenchMap:
         _interp_wing_nb(self.airspeeds, self.frequencies, self.amplitudes, self.wing_left,
                         float(V), float(f), float(A), out)
         return out
+
+    def wing_power(self, V: float, f: float, A: float) -> float:
+        """Mean servo power of one wing at (V, f, A), W (interpolated as :meth:`wing`)."""
+        iv, wv = _bracket(self.airspeeds, V)
+        jf, wf = _cubic(self.frequencies, f)
+        ka, wa = _cubic(self.amplitudes, A)
+        P = self.power[iv] * (1 - wv) + self.power[iv + 1] * wv
+        return float(wf @ P[np.ix_(jf, ka)] @ wa)
+
+    def power_W(self, V: float, u: Array) -> float:
+        """Mean mechanical power of both wings' servos at settings u, W."""
+        return self.wing_power(V, u[0], u[1]) + self.wing_power(V, u[0], u[2])
 
     def wing_reference(self, V: float, f: float, A: float) -> Array:
         """:meth:`wing` in plain numpy (the compiled interpolation's reference)."""
@@ -265,7 +280,7 @@ class WrenchMap:
         np.savez(tmp, airspeeds=self.airspeeds, frequencies=self.frequencies,
                  amplitudes=self.amplitudes, deflections=self.deflections,
                  wing_left=self.wing_left, elevator=self.elevator, rudder=self.rudder,
-                 fuselage=self.fuselage, key=np.array(self.key),
+                 fuselage=self.fuselage, power=self.power, key=np.array(self.key),
                  build_s=np.array(self.build_s), version=np.array(MAP_VERSION))
         os.replace(tmp, path)  # atomic: parallel sweep workers never read half a file
 
@@ -278,7 +293,8 @@ class WrenchMap:
                     return None
                 return WrenchMap(z["airspeeds"], z["frequencies"], z["amplitudes"],
                                  z["deflections"], z["wing_left"], z["elevator"], z["rudder"],
-                                 z["fuselage"], str(z["key"]), float(z["build_s"]))
+                                 z["fuselage"], z["power"], str(z["key"]),
+                                 float(z["build_s"]))
         except (OSError, KeyError, ValueError):
             return None
 
@@ -377,18 +393,23 @@ def build_wrench_map(sc: Scenario) -> WrenchMap:
     rest = PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
     u0 = act.nominal()
     wing = np.zeros((Vg.size, fg.size, Ag.size, 6))
+    power = np.zeros((Vg.size, fg.size, Ag.size))
     for i, V in enumerate(Vg):
         wind = np.array([-V, 0.0, 0.0])
         for j, f in enumerate(fg):
             beat = 1.0 / f
             n = int(math.ceil(2.0 * beat / dt)) + 1
-            rec = np.zeros((n, ne, 6))
+            k0 = int(math.floor(beat / dt))  # the settling steps
+            rec = np.zeros((n - k0, ne, 6))
             for k, A in enumerate(Ag):
                 plant.reset(rest)
                 act.set_settings(np.array([f, A, A, 0.0, 0.0]), immediate=True)
-                plant.hold_run(n, wind_W=wind, elements=rec)
-                wing[i, j, k] = zoh_mean(element_wrench(rec, masks["wing_left"]), dt, beat,
-                                         2.0 * beat)
+                plant.hold_run(k0, wind_W=wind)
+                act.clear_work()
+                plant.hold_run(n - k0, wind_W=wind, elements=rec)
+                wing[i, j, k] = zoh_mean(element_wrench(rec, masks["wing_left"]), dt,
+                                         beat - k0 * dt, 2.0 * beat - k0 * dt)
+                power[i, j, k] = float(act.work()[[0, 2]].sum()) / ((n - k0) * dt)
     elev = np.zeros((Vg.size, dg.size, 6))
     rud = np.zeros((Vg.size, dg.size, 6))
     fus = np.zeros((Vg.size, 6))
@@ -402,7 +423,7 @@ def build_wrench_map(sc: Scenario) -> WrenchMap:
             elev[i, j] = element_wrench(rec, masks["elevator"])[-1]
             rud[i, j] = element_wrench(rec, masks["rudder"])[-1]
             fus[i] = element_wrench(rec, masks["fuselage"])[-1]
-    return WrenchMap(Vg, fg, Ag, dg, wing, elev, rud, fus, map_key(sc),
+    return WrenchMap(Vg, fg, Ag, dg, wing, elev, rud, fus, power, map_key(sc),
                      time.perf_counter() - t0)
 
 

@@ -307,8 +307,26 @@ def cmd_trim(args: argparse.Namespace) -> int:
     from fwa_mj.scenario import find_scenario, load_scenario
 
     sc = load_scenario(find_scenario(args.scenario), {"plant.kind": "mujoco"})
+    if args.envelope:
+        return _trim_envelope(sc, args)
     report = trim_report(sc, speed_mps=args.speed, sweep_mps=args.sweep or ())
     print(report.format())
+    return EXIT_OK
+
+
+def _trim_envelope(sc: Any, args: argparse.Namespace) -> int:
+    """`fwa-mj trim --envelope`: the flapping aircraft's level-flight envelope (table, JSON,
+    PNG; docs/design.md §12)."""
+    from fwa_mj.plants.mujoco.envelope import flight_envelope
+
+    env = flight_envelope(sc, args.sweep)
+    print(env.format())
+    out = Path(args.out) if args.out else Path("runs")
+    if args.out and not out.is_dir():
+        print(f"fwa-mj trim: --out {args.out}: no such folder", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    for path in env.write(out):
+        print(f"  wrote {path}")
     return EXIT_OK
 
 
@@ -364,7 +382,12 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--speed", type=float, metavar="V",
                     help="level-flight airspeed, m/s (default: the reference's mean speed)")
     tr.add_argument("--sweep", type=_speeds, metavar="V1,V2,...",
-                    help="also report these airspeeds, m/s")
+                    help="also report these airspeeds, m/s (with --envelope: only these)")
+    tr.add_argument("--envelope", action="store_true",
+                    help="the flapping aircraft's level-flight envelope over airspeed: least-"
+                    "power trim, feasibility, actuator margins, hover verdict; writes "
+                    "<scenario>.envelope.json and .png into --out (default runs/)")
+    tr.add_argument("--out", help="output folder for --envelope (must exist; default runs/)")
     tr.set_defaults(func=cmd_trim)
 
     c = sub.add_parser("compare", help="fly a scenario with every controller on every plant "

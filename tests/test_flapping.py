@@ -179,7 +179,7 @@ def _linear_map() -> tuple[WrenchMap, Array]:
     elev = np.stack([np.outer(d, e_el)] * 2)
     rud = np.stack([np.outer(d, e_ru)] * 2)
     J = np.column_stack([c_f + MIRROR * c_f, c_A, MIRROR * c_A, e_el, e_ru])
-    return WrenchMap(V, f, A, d, wing, elev, rud, np.zeros((2, 6))), J
+    return WrenchMap(V, f, A, d, wing, elev, rud, np.zeros((2, 6)), np.zeros((2, 2, 2))), J
 
 
 Array = np.ndarray
@@ -336,3 +336,29 @@ def test_compiled_wing_interpolation_equals_the_numpy_reference(cruise_map) -> N
     # at a grid node the interpolant is the tabulated value
     assert np.allclose(wmap.wing(wmap.airspeeds[3], wmap.frequencies[2], wmap.amplitudes[4]),
                        wmap.wing_left[3, 2, 4], atol=1e-12)
+
+
+def test_envelope_is_reproducible_from_a_fresh_and_a_cached_map(cruise_map, tmp_path) -> None:
+    from fwa_mj.plants.mujoco.envelope import TOLERANCE, flight_envelope
+
+    sc, wmap = cruise_map  # built into its own fresh cache by the fixture
+    speeds = [0.0, 4.5, 5.0, 6.0]
+    cached = flight_envelope(sc, speeds)
+    fresh_sc = _scenario(tmp_path / "fresh")
+    fresh = flight_envelope(fresh_sc, speeds)  # builds the map again, from nothing
+    assert fresh.map_key == cached.map_key == wmap.key
+    assert fresh.hover_feasible == cached.hover_feasible
+    assert fresh.min_level_speed_mps == cached.min_level_speed_mps
+    for a, b in zip(fresh.points, cached.points, strict=True):
+        assert a.feasible == b.feasible and np.array_equal(a.settings, b.settings)
+    # every feasible trim is level flight by the map, and by a held run of the plant
+    plant, act = _tunnel(sc)
+    demand = np.array([0.0, 0.0, WEIGHT_N, 0.0, 0.0, 0.0])
+    for p in cached.points:
+        if not p.feasible:
+            continue
+        W = wmap.wrench(p.airspeed_mps, p.settings)
+        assert np.all(np.abs((demand - W)[[0, 2]]) <= TOLERANCE * WEIGHT_N)
+        held = _held_mean(plant, act, p.settings, p.airspeed_mps)
+        # the map is within 2 % of the held runs, the trim within 1 % of the map: 3 %
+        assert np.all(np.abs((demand - held)[[0, 2]]) <= 0.03 * WEIGHT_N), (p, held)
