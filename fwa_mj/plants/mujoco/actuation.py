@@ -296,7 +296,9 @@ def _substep_flapping(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array
                       warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array,
                       xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array) -> int:
     """The plant's per-step kernel (:func:`fwa_mj.plants.mujoco.plant._substep_numba`) with
-    the flap drive and tail servos in place of the schedule and the motors (compiled)."""
+    the flap drive and tail servos in place of the schedule and the motors (compiled). The
+    wind, aerodynamics and disturbance lines repeat that kernel's on purpose: sharing them would
+    recompile the wrench mode's kernel, whose golden numbers must stay bit for bit."""
     (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
      efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
     code = _check_state_nb(qpos, qvel, warn, seen)
@@ -311,9 +313,9 @@ def _substep_flapping(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array
             wind[e, 0], wind[e, 1], wind[e, 2] = wind_tab[k, 0], wind_tab[k, 1], wind_tab[k, 2]
     com = ib[_IB_COM]
     _wrench_c(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl, fb[_FB_RHO],
-                 site_xpos[com], xfrc, parts, elem)
-    _add_disturbance_nb(dist_tab[k], ib[_IB_O1BODY] != 0, fb[_FB_MASS], inertia,
-                           ib[_IB_FUS], com, xipos, site_xpos, site_xmat, xfrc, dist)
+              site_xpos[com], xfrc, parts, elem)
+    _add_disturbance_nb(dist_tab[k], ib[_IB_O1BODY] != 0, fb[_FB_MASS], inertia, ib[_IB_FUS],
+                        com, xipos, site_xpos, site_xmat, xfrc, dist)
     return _OK
 
 
