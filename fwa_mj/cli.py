@@ -239,7 +239,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     with _StopFlag() as stop:
         result = run_compare(find_scenario(args.scenario), Path(args.out or "runs"),
                              controllers=args.controllers, plants=args.plants,
-                             seeds=args.seeds, force=args.force, record=not args.no_record,
+                             seeds=args.seeds, variants=args.variants, force=args.force,
+                             record=not args.no_record,
                              create_out=args.out is None, stop=stop,
                              progress=lambda label: _Progress(label, enabled=tty))
     if not args.quiet or result.interrupted:
@@ -407,6 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
                    + ",".join(plants()) + ")")
     c.add_argument("--seeds", type=_positive, metavar="N",
                    help="fly seeds 0..N-1 and report mean ± std (default: the scenario's seed)")
+    c.add_argument("--variants", action="store_true",
+                   help="fly every variant a plant declares, as its own row (the MuJoCo plant: "
+                   "actuation wrench and flapping)")
     _output_options(c, force=True, record_help="skip the Rerun recordings")
     c.set_defaults(func=cmd_compare)
 

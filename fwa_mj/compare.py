@@ -15,7 +15,7 @@ status column counts the seeds per exit status, so a mean over diverged runs nev
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -77,39 +77,55 @@ class CompareResult:
 
 
 def plan_compare(scenario_path: Path, controllers: Sequence[str], plants: Sequence[str],
-                 seeds: int | None) -> list[CompareRun]:
+                 seeds: int | None, *, variants: bool = False) -> list[CompareRun]:
     """Every (plant, controller, seed) scenario, validated before anything flies.
 
     seeds: None flies the scenario's own seed with `fwa-mj run`'s file names; N flies seeds
-    0..N-1 with ``-seed<k>`` stems. All loader problems of all combinations are reported at once.
+    0..N-1 with ``-seed<k>`` stems. variants: a plant that declares variants
+    (:attr:`fwa_mj.registry.PlantComponent.variants`, e.g. the MuJoCo plant's actuation modes)
+    is flown once per variant, labelled ``<plant>-<variant>`` in the table and the file stems.
+    All loader problems of all combinations are reported at once.
     """
     load_scenario(scenario_path)  # the file's own problems once, not once per combination
     plan: list[CompareRun] = []
     problems: list[Issue] = []
     source = str(scenario_path)
     seed_list: list[int | None] = list(range(seeds)) if seeds is not None else [None]
-    for plant in plants:
+    for plant, label, plant_ov in _plant_variants(plants, variants):
         for controller in controllers:
             for seed in seed_list:
-                ov: dict[str, Any] = {"plant.kind": plant, "controller.kind": controller}
+                ov: dict[str, Any] = {"plant.kind": plant, **plant_ov,
+                                      "controller.kind": controller}
                 if seed is not None:
                     ov["seed"] = seed
                 try:
                     sc = load_scenario(scenario_path, ov)
                 except ConfigError as exc:
-                    tag = f"(plant {plant}, controller {controller}) "
+                    tag = f"(plant {label}, controller {controller}) "
                     for issue in exc.issues:
                         tagged = Issue(issue.path, tag + issue.message)
                         if tagged not in problems:
                             problems.append(tagged)
                     continue
-                stem = run_stem(sc.name, plant, controller)
+                stem = run_stem(sc.name, label, controller)
                 if seed is not None:
                     stem += f"-seed{seed}"
-                plan.append(CompareRun(plant, controller, sc.seed, sc, stem))
+                plan.append(CompareRun(label, controller, sc.seed, sc, stem))
     if problems:
         raise ConfigError(source, problems)
     return plan
+
+
+def _plant_variants(plants: Sequence[str], variants: bool
+                    ) -> list[tuple[str, str, Mapping[str, Any]]]:
+    """(plant kind, label, overrides) per plant, or per declared variant of it."""
+    out: list[tuple[str, str, Mapping[str, Any]]] = []
+    for plant in plants:
+        declared = PLANTS.get(plant).variants if variants else {}
+        if not declared:
+            out.append((plant, plant, {}))
+        out += [(plant, f"{plant}-{name}", ov) for name, ov in declared.items()]
+    return out
 
 
 def table_paths(name: str, out: Path) -> tuple[Path, Path]:
@@ -227,7 +243,8 @@ def default_plants() -> list[str]:
 
 def run_compare(scenario_path: Path, out: Path, *, controllers: Sequence[str] | None = None,
                 plants: Sequence[str] | None = None, seeds: int | None = None,
-                force: bool = False, record: bool = True, create_out: bool = False,
+                variants: bool = False, force: bool = False, record: bool = True,
+                create_out: bool = False,
                 progress: Callable[[str], _Progress] | None = None,
                 stop: Callable[[], bool] | None = None) -> CompareResult:
     """Fly every combination into `out` and write the table.
@@ -240,7 +257,8 @@ def run_compare(scenario_path: Path, out: Path, *, controllers: Sequence[str] | 
     scenario_path = Path(scenario_path)
     plan = plan_compare(scenario_path,
                         default_controllers() if controllers is None else controllers,
-                        default_plants() if plants is None else plants, seeds)
+                        default_plants() if plants is None else plants, seeds,
+                        variants=variants)
     out = check_output_dir(Path(out), create=create_out)
     name = plan[0].scenario.name
     json_path, md_path = table_paths(name, out)

@@ -102,6 +102,9 @@ class PlantComponent:
     metrics: MetricsHook | None = None
     #: a module whose import pays the plant's one-off start-up costs (sweep workers warm up)
     warm_up: Callable[[], None] | None = None
+    #: named variants `fwa-mj compare --variants` flies side by side, {label: dotted scenario
+    #: overrides} (e.g. the MuJoCo plant's actuation modes); empty: the plant as configured
+    variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -149,3 +149,33 @@ def test_bad_scenario_and_bad_lists_exit_2(tmp_path: Path, capsys) -> None:
         main(["compare", str(bad), "--plants", "reduced,xplane"])
     assert exc.value.code == 2
     assert list(out.iterdir()) == []
+
+
+def test_variants_fly_the_mujoco_plant_in_each_actuation_mode(tmp_path: Path) -> None:
+    from fwa_mj.compare import plan_compare, run_compare
+
+    f = tmp_path / "hover.yaml"
+    grid = ("    allocation:\n      cache_dir: " + str(tmp_path / "maps") + "\n"
+            "      airspeed_points: 2\n      frequency_points: 2\n      amplitude_points: 2\n"
+            "      deflection_points: 3\n")
+    text = (SCEN / "mujoco_hover.yaml").read_text().replace(
+        "duration_s: 10.0", "duration_s: 0.2").replace(
+        "evaluation_start_s: 2.0", "evaluation_start_s: 0.0").replace(
+        "    integrator: RK4\n", "    integrator: RK4\n" + grid, 1)
+    f.write_text(text)
+    plain = plan_compare(f, ["ladrc_mpc"], ["reduced", "mujoco"], None)
+    assert [r.plant for r in plain] == ["reduced", "mujoco"]
+    plan = plan_compare(f, ["ladrc_mpc"], ["reduced", "mujoco"], None, variants=True)
+    assert [r.plant for r in plan] == ["reduced", "mujoco-wrench", "mujoco-flapping"]
+    assert [r.scenario.plant.mujoco.actuation for r in plan[1:]] == ["wrench", "flapping"]
+    assert len({r.stem for r in plan}) == 3
+    out = tmp_path / "o"
+    out.mkdir()
+    res = run_compare(f, out, controllers=["ladrc_mpc"], plants=["mujoco"], variants=True,
+                      record=False)
+    rows = json.loads(res.files[0].read_text())
+    text = json.dumps(rows)
+    assert "mujoco-wrench" in text and "mujoco-flapping" in text
+    wrench = json.loads((out / "mujoco_hover-mujoco-wrench-ladrc_mpc.metrics.json").read_text())
+    flap = json.loads((out / "mujoco_hover-mujoco-flapping-ladrc_mpc.metrics.json").read_text())
+    assert "actuation" not in wrench and "actuation" in flap  # only the flapping run has one

@@ -130,4 +130,6 @@ def _warm_up() -> None:
 register_plant(PlantComponent(
     name="mujoco", doc="the MJCF ornithopter: flapping wings, blade-element aerodynamics",
     settings=MujocoSettings, build=build, checks=checks, resolve=resolve,
-    input_files=_input_files, metrics=_metrics, warm_up=_warm_up))
+    input_files=_input_files, metrics=_metrics, warm_up=_warm_up,
+    variants={"wrench": {"plant.mujoco.actuation": "wrench"},
+              "flapping": {"plant.mujoco.actuation": "flapping"}}))
