@@ -125,9 +125,13 @@ def _input_files(sc: Scenario) -> list[Path]:
 
 
 def _metrics(res: Any, window: Any) -> dict[str, Any]:
-    from fwa_mj.plants.mujoco.metrics import wingbeat
+    from fwa_mj.plants.mujoco.metrics import actuation, wingbeat
 
-    return {"wingbeat": wingbeat(res, window)}
+    out: dict[str, Any] = {"wingbeat": wingbeat(res, window)}
+    act = actuation(res, window)
+    if act is not None:  # flapping mode only: wrench-mode metrics keep their keys
+        out["actuation"] = act
+    return out
 
 
 def _warm_up() -> None:
@@ -137,4 +141,6 @@ def _warm_up() -> None:
 register_plant(PlantComponent(
     name="mujoco", doc="the MJCF ornithopter: flapping wings, blade-element aerodynamics",
     settings=MujocoSettings, build=build, checks=checks, resolve=resolve,
-    input_files=_input_files, metrics=_metrics, warm_up=_warm_up))
+    input_files=_input_files, metrics=_metrics, warm_up=_warm_up,
+    variants={"wrench": {"plant.mujoco.actuation": "wrench"},
+              "flapping": {"plant.mujoco.actuation": "flapping"}}))
