@@ -17,9 +17,20 @@ from typing import Any
 
 from fwa_mj import __version__
 from fwa_mj.outputs import OutputError
-from fwa_mj.registry import CONTROLLERS, controllers, plants
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
+def _install_interrupt_handlers() -> None:
+    """SIGTERM acts as Ctrl-C from the start (imports, start-up, writing): a
+    KeyboardInterrupt that main() turns into exit 130; during a flight _StopFlag takes over
+    (docs/design.md, "Outputs")."""
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
 
 
 class _StopFlag:
@@ -120,7 +131,37 @@ def summary_table(m: dict[str, Any]) -> str:
 # ------------------------------------------------------------------------------- commands
 
 
+def _set_value(text: str) -> tuple[str, str]:
+    """argparse type of --set: 'dotted.key=value' (the value parsed later, as YAML)."""
+    key, eq, value = text.partition("=")
+    if not eq or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected dotted.key=value, got {text!r}")
+    return key.strip(), value
+
+
+def _yaml_value(key: str, text: str, flag: str) -> Any:
+    """A --set or --params value read as a YAML scalar or flow collection (``3``, ``1e-3``,
+    ``[10, 10, 12]``, ``{wn: 4}``), strictly as a scenario file is read; typing and range
+    checks are the schema's."""
+    import yaml
+
+    from fwa_mj.scenario import parse_yaml_text
+    from fwa_mj.schema import ConfigError, Issue
+
+    try:
+        return parse_yaml_text(text, f"{flag} {key}")
+    except ConfigError as exc:
+        raise ConfigError(f"{flag} {key}={text}", [Issue(key, i.message) for i in exc.issues])\
+            from exc
+    except yaml.YAMLError as exc:  # pragma: no cover - parse_yaml_text converts these
+        raise ConfigError(flag, [Issue(key, f"not a YAML value: {exc}")]) from exc
+
+
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The dotted-key overrides of the command line: --plant, --controller, --seed,
+    --entry, --params, then every --set in order (a later one wins)."""
+    from fwa_mj.schema import ConfigError, Issue
+
     ov: dict[str, Any] = {}
     if getattr(args, "plant", None):
         ov["plant.kind"] = args.plant
@@ -128,6 +169,23 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         ov["controller.kind"] = args.controller
     if getattr(args, "seed", None) is not None:
         ov["seed"] = args.seed
+    entry = getattr(args, "entry", None)
+    if entry:
+        module, colon, cls = entry.rpartition(":")
+        if colon and module.endswith(".py"):  # a file: relative to here, not to the scenario
+            entry = f"{Path(module).resolve()}:{cls}"
+        ov["controller.entry"] = entry
+        ov.setdefault("controller.kind", "custom")
+    params = getattr(args, "params", None)
+    if params is not None:
+        value = _yaml_value("controller.params", params, "--params")
+        if not isinstance(value, dict):
+            raise ConfigError("--params", [Issue("controller.params", (
+                f"expected a mapping such as '{{wn: 4.0, zeta: 0.9}}' (YAML or JSON), got "
+                f"{params!r}"))])
+        ov["controller.params"] = value
+    for key, text in getattr(args, "set", None) or ():
+        ov[key] = _yaml_value(key, text, "--set")
     return ov
 
 
@@ -151,10 +209,39 @@ _seed = _whole(0)
 _positive = _whole(1)
 
 
+def _wrote(files: Sequence[Path], folder: Path | None) -> str:
+    if folder is not None:
+        return f"  wrote {folder}/ ({', '.join(p.name for p in files)}); runs/latest points there"
+    return "  wrote " + ", ".join(str(p) for p in files)
+
+
+def _out_lock(args: argparse.Namespace) -> Any:
+    """The DirLock of an explicit --out (checked to exist), or a no-op context without one."""
+    import contextlib
+
+    from fwa_mj.outputs import DirLock, check_output_dir
+
+    if args.out is None:
+        return contextlib.nullcontext()
+    return DirLock(check_output_dir(Path(args.out), create=False))
+
+
+def _run_destination(args: argparse.Namespace, label: str, sc: Any, inputs: list[Path],
+                     stem: str | None = None) -> Any:
+    """Where a run's set goes: a new run folder under runs/ without --out, else its exact
+    file names in --out (refused when they exist and not --force)."""
+    from fwa_mj.jobs import out_set
+    from fwa_mj.outputs import RunFolder
+
+    if args.out is None:
+        return RunFolder(Path("runs"), label)
+    return out_set(sc, Path(args.out), force=args.force, inputs=inputs, stem=stem)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from fwa_mj.jobs import fly_and_write
     from fwa_mj.manifest import scenario_from_manifest
-    from fwa_mj.outputs import check_output_dir
+    from fwa_mj.outputs import RunFolder, run_stem
     from fwa_mj.scenario import find_scenario, load_scenario, scenario_from_dict, scenario_to_dict
 
     scenario_path: Path | None
@@ -169,18 +256,29 @@ def cmd_run(args: argparse.Namespace) -> int:
         scenario_path = find_scenario(args.scenario)
         sc = load_scenario(scenario_path, _overrides(args))
         inputs = [scenario_path]
-    out = check_output_dir(Path(args.out or "runs"), create=args.out is None)
     progress = _Progress(f"{sc.name} ({sc.plant.kind}, {sc.controller.kind})",
                          enabled=sys.stderr.isatty() and not args.quiet)
-    with _StopFlag() as stop:
-        res, metrics, files = fly_and_write(sc, out, scenario_path=scenario_path, inputs=inputs,
-                                            force=args.force, record=not args.no_record,
+    label = run_stem(sc.name, sc.plant.kind, sc.controller.kind)
+    with _out_lock(args), _StopFlag() as stop:
+        dest = _run_destination(args, label, sc, inputs)
+        res, metrics, files = fly_and_write(sc, dest, scenario_path=scenario_path,
+                                            inputs=inputs, record=not args.no_record,
                                             progress=progress, stop=stop)
     progress.done()
     if not args.quiet:
         print(summary_table(metrics))
-        print("  wrote " + ", ".join(str(p) for p in files.all()))
-    return _exit_code(res)
+        print(_wrote(files.all(), dest.folder if isinstance(dest, RunFolder) else None))
+    return _signalled(stop, _exit_code(res))
+
+
+def _signalled(stop: _StopFlag, code: int) -> int:
+    """A signal that came after the flight, while the results were written: they were
+    written completely, and the command still ends as interrupted."""
+    if stop.set and code != EXIT_INTERRUPTED:
+        print("fwa-mj: interrupted while the results were written; they were written "
+              "completely", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return code
 
 
 def _exit_code(res: Any) -> int:
@@ -200,13 +298,38 @@ def _exit_code(res: Any) -> int:
     return EXIT_DIVERGED
 
 
+#: top-level keys only a sweep file has: a file with any of them is checked as a sweep
+SWEEP_KEYS = frozenset({"scenario", "samples", "parameters", "success_rmse_m", "worst",
+                        "overrides"})
+
+
+def _is_sweep(path: Path, flagged: bool) -> bool:
+    """A sweep file: --sweep said so, or its top level has a key only sweeps have."""
+    from fwa_mj.scenario import read_yaml
+
+    if flagged:
+        return True
+    try:
+        data = read_yaml(path)
+    except Exception:  # unreadable: the scenario loader reports why
+        return False
+    return bool(SWEEP_KEYS & set(data))
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from fwa_mj.scenario import ConfigError, find_scenario, load_scenario
+    from fwa_mj.sweep import load_sweep
 
     bad = 0
     for name in args.scenarios:
         path = find_scenario(name)
         try:
+            if _is_sweep(path, args.sweep):
+                study = load_sweep(path, overrides=_overrides(args))
+                print(f"{path}: ok (sweep {study.name}: {study.total} samples of "
+                      f"{study.scenario_path}, {len(study.params)} parameters, plant "
+                      f"{study.base.plant.kind}, controller {study.base.controller.kind})")
+                continue
             sc = load_scenario(path, _overrides(args))
         except ConfigError as exc:
             print(exc, file=sys.stderr)
@@ -237,27 +360,28 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     tty = sys.stderr.isatty() and not args.quiet
     with _StopFlag() as stop:
-        result = run_compare(find_scenario(args.scenario), Path(args.out or "runs"),
+        result = run_compare(find_scenario(args.scenario),
+                             Path(args.out) if args.out is not None else None,
                              controllers=args.controllers, plants=args.plants,
                              seeds=args.seeds, force=args.force, record=not args.no_record,
-                             create_out=args.out is None, stop=stop,
+                             overrides=_overrides(args), stop=stop,
                              progress=lambda label: _Progress(label, enabled=tty))
     if not args.quiet or result.interrupted:
         print(result.markdown)
     if not args.quiet:
-        print("  wrote " + ", ".join(str(p) for p in result.files + result.run_files))
+        print(_wrote(result.files + result.run_files, result.folder))
     if result.interrupted:
         print("fwa-mj: compare interrupted: the table was not written", file=sys.stderr)
         return EXIT_INTERRUPTED
-    return EXIT_DIVERGED if result.any_diverged else EXIT_OK
+    return _signalled(stop, EXIT_DIVERGED if result.any_diverged else EXIT_OK)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from fwa_mj.outputs import check_output_dir
+    from fwa_mj.outputs import check_output_dir, point_latest
     from fwa_mj.sweep import ProgressBar, fly_sample, load_sweep, run_sweep, summary_markdown
+    from fwa_mj.sweep.execute import new_sweep_folder, newest_sweep_folder
 
-    study = load_sweep(Path(args.sweep))
-    out = check_output_dir(Path(args.out or "runs"), create=args.out is None)
+    study = load_sweep(Path(args.sweep), overrides=_overrides(args))
     if args.sample is not None:
         if args.resume or args.scheduler:
             raise OutputError("--sample flies one sample alone: drop --resume and --scheduler")
@@ -265,30 +389,46 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                              enabled=sys.stderr.isatty() and not args.quiet)
         with _StopFlag() as stop:
             res, metrics, files, values = fly_sample(
-                study, args.sample, out, force=args.force, record=not args.no_record,
-                progress=progress, stop=stop)
+                study, args.sample, Path(args.out) if args.out is not None else None,
+                force=args.force, record=not args.no_record, progress=progress, stop=stop)
         progress.done()
         if not args.quiet:
             print(summary_table(metrics))
             print("  parameters: " + ", ".join(f"{k} = {v}" for k, v in values.items()))
-            print("  wrote " + ", ".join(str(p) for p in files.all()))
-        return _exit_code(res)
+            print(_wrote(files.all(), None if args.out else files.metrics.parent))
+        return _signalled(stop, _exit_code(res))
+    runs = Path("runs")
+    sets = "".join(f" --set {k}={v}" for k, v in args.set or ())
+    if args.out is not None:
+        out = check_output_dir(Path(args.out), create=False)
+    elif args.resume:  # the newest folder of this sweep under runs/ (docs/design.md, "Outputs")
+        found = newest_sweep_folder(runs, study.name)
+        if found is None:
+            raise OutputError(f"{runs}: no folder of sweep {study.name} to resume "
+                              f"({study.name}-sweep-*); pass --out DIR to resume one elsewhere")
+        out = found
+    else:
+        out = new_sweep_folder(runs, study.name)
+    command = f"fwa-mj sweep {args.sweep}{sets} --out {out}"
     bar = ProgressBar(study.name, enabled=not args.quiet)
-    command = f"fwa-mj sweep {args.sweep}" + (f" --out {args.out}" if args.out else "")
     with _StopFlag() as stop:
         outcome = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler,
                             resume=args.resume, force=args.force, progress=bar, stop=stop,
                             command=command)
     bar.done()
     if not outcome.complete or outcome.summary is None:
+        again = f"fwa-mj sweep {args.sweep}{sets} --resume" + (
+            f" --out {args.out}" if args.out else "")
         print(f"fwa-mj: sweep interrupted: {len(outcome.rows)}/{study.total} samples kept in "
-              f"{outcome.files['journal']}; finish with: {command} --resume", file=sys.stderr)
+              f"{outcome.files['journal']}; finish with: {again}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    if args.out is None:
+        point_latest(runs, out)
     if not args.quiet:
         print(summary_markdown(outcome.summary))
         print("wrote " + ", ".join(str(outcome.files[k]) for k in
                                    ("csv", "summary_json", "summary_md", "journal")))
-    return EXIT_OK  # failed samples are results, not errors
+    return _signalled(stop, EXIT_OK)  # failed samples are results, not errors
 
 
 def _speeds(text: str) -> list[float]:
@@ -318,9 +458,25 @@ def cmd_view(args: argparse.Namespace) -> int:
     return view_recording(Path(args.file))
 
 
+def _set_option(p: argparse.ArgumentParser, what: str = "the scenario") -> None:
+    p.add_argument("--set", action="append", type=_set_value, metavar="KEY=VALUE",
+                   help=f"set a dotted key of {what}, e.g. --set plant.limits.force_N=[10,10,"
+                   f"12]; the value is YAML, checked as in the file (repeatable; a later "
+                   f"one wins)")
+
+
+def _custom_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--entry", metavar="FILE.py:CLASS", help="fly your own controller class "
+                   "('file.py:Class', relative to here, or 'package.module:Class'); implies "
+                   "--controller custom")
+    p.add_argument("--params", metavar="MAPPING", help="controller.params of --entry, as a "
+                   "YAML or JSON mapping, e.g. '{wn: 4.0, zeta: 0.9}'")
+
+
 def _output_options(p: argparse.ArgumentParser, *, force: bool, record_help: str) -> None:
     """--out, --no-record, --quiet (and --force, unless the command groups it otherwise)."""
-    p.add_argument("--out", help="output folder (must exist; default runs/, created)")
+    p.add_argument("--out", help="write into this existing folder under the exact file names "
+                   "(locked while writing; default: a new folder under runs/)")
     if force:
         p.add_argument("--force", action="store_true", help="overwrite existing results")
     p.add_argument("--no-record", action="store_true", help=record_help)
@@ -328,6 +484,8 @@ def _output_options(p: argparse.ArgumentParser, *, force: bool, record_help: str
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from fwa_mj.registry import CONTROLLERS, controllers, plants
+
     p = argparse.ArgumentParser(
         prog="fwa-mj", description="MuJoCo validation rig for flapping-wing aircraft "
         "flight controllers. Exit codes: 0 completed, 3 diverged, 2 bad input, 130 interrupted.")
@@ -335,23 +493,33 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     r = sub.add_parser("run", help="fly one scenario and write its metrics (and recording)",
-                       description="Fly one scenario. Writes DIR/<scenario>-<plant>-<controller>"
-                       ".metrics.json, .manifest.json and .rrd. With no SCENARIO it flies the "
-                       "headline scenario paper_spiral_disturbed.")
+                       description="Fly one scenario. Writes <scenario>-<plant>-<controller>"
+                       ".metrics.json, .manifest.json and .rrd into a new folder "
+                       "runs/<scenario>-<plant>-<controller>-<UTC time>-<token>/ (runs/latest "
+                       "points at the newest), or into --out DIR. With no SCENARIO it flies "
+                       "the headline scenario paper_spiral_disturbed.")
     r.add_argument("scenario", nargs="?", help="scenario file, or the name of a shipped one")
     r.add_argument("--plant", choices=plants(), help="override plant.kind")
     r.add_argument("--controller", choices=controllers(), help="override controller.kind")
     r.add_argument("--seed", type=_seed, help="override the scenario's seed")
+    _custom_options(r)
+    _set_option(r)
     _output_options(r, force=True, record_help="skip the Rerun recording")
     r.add_argument("--from-manifest", metavar="FILE",
                    help="fly the resolved scenario of a run's manifest again")
     r.set_defaults(func=cmd_run)
 
-    v = sub.add_parser("validate", help="check scenario files without flying them",
-                       description="Check scenario files; every problem is listed.")
-    v.add_argument("scenarios", nargs="+", metavar="SCENARIO")
+    v = sub.add_parser("validate", help="check scenario and sweep files without flying them",
+                       description="Check scenario and sweep files; every problem is listed. "
+                       "A file with a top-level key only sweeps have ("
+                       + ", ".join(sorted(SWEEP_KEYS)) + ") is checked as a sweep, as "
+                       "`fwa-mj sweep` would before flying.")
+    v.add_argument("scenarios", nargs="+", metavar="FILE")
     v.add_argument("--plant", choices=plants(), help="validate for this plant")
     v.add_argument("--controller", choices=controllers(), help="validate for this controller")
+    v.add_argument("--sweep", action="store_true", help="check every FILE as a sweep file")
+    _custom_options(v)
+    _set_option(v, "the scenario (of a sweep: its base scenario)")
     v.set_defaults(func=cmd_validate)
 
     tr = sub.add_parser("trim", help="cycle-averaged wing forces in hover and level flight",
@@ -384,6 +552,7 @@ def build_parser() -> argparse.ArgumentParser:
                    + ",".join(plants()) + ")")
     c.add_argument("--seeds", type=_positive, metavar="N",
                    help="fly seeds 0..N-1 and report mean ± std (default: the scenario's seed)")
+    _set_option(c)
     _output_options(c, force=True, record_help="skip the Rerun recordings")
     c.set_defaults(func=cmd_compare)
 
@@ -399,10 +568,12 @@ def build_parser() -> argparse.ArgumentParser:
                    "in-process)")
     s.add_argument("--scheduler", metavar="ADDRESS", help="send the samples to this Dask "
                    "distributed scheduler (tcp://host:8786) instead; needs fwa-mj[dask]")
+    _set_option(s, "the base scenario")
     _output_options(s, force=False, record_help="with --sample: skip the Rerun recording")
     again = s.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true",
-                       help="continue an interrupted sweep from its journal")
+                       help="continue an interrupted sweep from its journal (without --out: "
+                       "the newest runs/<sweep>-sweep-*/ folder)")
     again.add_argument("--force", action="store_true",
                        help="discard previous results and start over")
     s.add_argument("--sample", type=_seed, metavar="K", help="fly sample K alone as a normal "
@@ -421,17 +592,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from fwa_mj.scenario import ConfigError
-
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return EXIT_BAD_INPUT
+    _install_interrupt_handlers()
     try:
+        from fwa_mj.scenario import ConfigError
+
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return EXIT_BAD_INPUT
         return int(args.func(args))
     except (ConfigError, OutputError) as exc:
         print(f"fwa-mj: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:  # a write or read the command could not name itself
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"fwa-mj: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("fwa-mj: interrupted", file=sys.stderr)

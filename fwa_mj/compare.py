@@ -14,21 +14,27 @@ status column counts the seeds per exit status, so a mean over diverged runs nev
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 from fwa_mj.columns import METRICS, Column
 from fwa_mj.config import Scenario
-from fwa_mj.jobs import fly_and_write, run_files
+from fwa_mj.jobs import Destination, InFolder, fly_and_write, out_set, run_files
 from fwa_mj.outputs import (
+    DirLock,
+    FileSet,
+    RunFolder,
     atomic_write_json,
     atomic_write_text,
     check_output_dir,
     check_targets,
+    inside,
     run_stem,
+    write_error,
 )
 from fwa_mj.registry import CONTROLLERS, PLANTS
 from fwa_mj.scenario import load_scenario
@@ -74,16 +80,21 @@ class CompareResult:
     run_files: list[Path]
     interrupted: bool
     any_diverged: bool
+    folder: Path | None = None  # the compare's run folder (None with an explicit out)
 
 
 def plan_compare(scenario_path: Path, controllers: Sequence[str], plants: Sequence[str],
-                 seeds: int | None) -> list[CompareRun]:
+                 seeds: int | None,
+                 overrides: Mapping[str, Any] | None = None) -> list[CompareRun]:
     """Every (plant, controller, seed) scenario, validated before anything flies.
 
     seeds: None flies the scenario's own seed with `fwa-mj run`'s file names; N flies seeds
-    0..N-1 with ``-seed<k>`` stems. All loader problems of all combinations are reported at once.
+    0..N-1 with ``-seed<k>`` stems. overrides: dotted keys set in every combination (the
+    command line's --set) before its plant, controller and seed. All loader problems of all
+    combinations are reported at once.
     """
-    load_scenario(scenario_path)  # the file's own problems once, not once per combination
+    base_ov = dict(overrides or {})
+    load_scenario(scenario_path, base_ov)  # the file's own problems once, not per combination
     plan: list[CompareRun] = []
     problems: list[Issue] = []
     source = str(scenario_path)
@@ -91,7 +102,8 @@ def plan_compare(scenario_path: Path, controllers: Sequence[str], plants: Sequen
     for plant in plants:
         for controller in controllers:
             for seed in seed_list:
-                ov: dict[str, Any] = {"plant.kind": plant, "controller.kind": controller}
+                ov: dict[str, Any] = {**base_ov, "plant.kind": plant,
+                                      "controller.kind": controller}
                 if seed is not None:
                     ov["seed"] = seed
                 try:
@@ -113,7 +125,7 @@ def plan_compare(scenario_path: Path, controllers: Sequence[str], plants: Sequen
 
 
 def table_paths(name: str, out: Path) -> tuple[Path, Path]:
-    return out / f"{name}.compare.json", out / f"{name}.compare.md"
+    return inside(out, f"{name}.compare.json"), inside(out, f"{name}.compare.md")
 
 
 def check_plants(plan: Sequence[CompareRun], source: str) -> None:
@@ -225,30 +237,58 @@ def default_plants() -> list[str]:
     return list(PLANTS.names())
 
 
-def run_compare(scenario_path: Path, out: Path, *, controllers: Sequence[str] | None = None,
+def run_compare(scenario_path: Path, out: Path | None, *,
+                controllers: Sequence[str] | None = None,
                 plants: Sequence[str] | None = None, seeds: int | None = None,
-                force: bool = False, record: bool = True, create_out: bool = False,
+                force: bool = False, record: bool = True,
+                overrides: Mapping[str, Any] | None = None, runs_root: Path = Path("runs"),
                 progress: Callable[[str], _Progress] | None = None,
                 stop: Callable[[], bool] | None = None) -> CompareResult:
-    """Fly every combination into `out` and write the table.
+    """Fly every combination and write the table (docs/design.md, "Outputs").
 
-    Raises ConfigError (bad scenario, unusable plant) or OutputError (output folder unusable,
-    results exist and not `force`) before anything flies; `out` is created only when
-    `create_out` and the scenario is valid. Interrupted (stop() true): the finished runs' files
-    stay, the table is returned but not written.
+    out None: everything goes into one new folder ``runs_root/<scenario>-compare-<UTC>-<token>/``
+    that appears whole when the compare ends. out a folder (which must exist): each run's set
+    and the table under their exact names there, each set appearing at once, with out locked
+    against a second writer. Raises ConfigError (bad scenario, unusable plant) or OutputError
+    (output folder unusable or locked, results exist and not `force`) before anything flies.
+    Interrupted (stop() true): the finished runs' files are kept, the table is returned but not
+    written; a KeyboardInterrupt keeps only what was committed before it (with out None:
+    nothing).
     """
     scenario_path = Path(scenario_path)
     plan = plan_compare(scenario_path,
                         default_controllers() if controllers is None else controllers,
-                        default_plants() if plants is None else plants, seeds)
-    out = check_output_dir(Path(out), create=create_out)
+                        default_plants() if plants is None else plants, seeds, overrides)
     name = plan[0].scenario.name
-    json_path, md_path = table_paths(name, out)
-    targets = [json_path, md_path]
-    for run in plan:
-        targets += run_files(run.scenario, out, record, run.stem).all()
-    check_targets(targets, force, [scenario_path])
-    check_plants(plan, str(scenario_path))
+    if out is None:
+        check_plants(plan, str(scenario_path))
+        folder = RunFolder(runs_root, f"{name}-compare")
+        try:
+            result = _fly_plan(scenario_path, plan, folder, None, force=force, record=record,
+                               several_seeds=seeds is not None, progress=progress, stop=stop)
+            folder.commit()
+        except BaseException:
+            folder.discard()
+            raise
+        return dataclasses.replace(result, folder=folder.folder)
+    out = check_output_dir(Path(out), create=False)
+    with DirLock(out):
+        json_path, md_path = table_paths(name, out)
+        targets = [json_path, md_path]
+        for run in plan:
+            targets += run_files(run.scenario, out, True, run.stem).all()
+        check_targets(targets, force, [scenario_path])  # a set's every file, .rrd included
+        check_plants(plan, str(scenario_path))
+        return _fly_plan(scenario_path, plan, None, out, force=force, record=record,
+                         several_seeds=seeds is not None, progress=progress, stop=stop)
+
+
+def _fly_plan(scenario_path: Path, plan: Sequence[CompareRun], folder: RunFolder | None,
+              out: Path | None, *, force: bool, record: bool, several_seeds: bool,
+              progress: Callable[[str], _Progress] | None,
+              stop: Callable[[], bool] | None) -> CompareResult:
+    """Fly the plan into the stage of `folder`, or set by set into `out`."""
+    name = plan[0].scenario.name
     metrics: list[dict[str, Any]] = []
     metric_files: list[Path] = []
     written: list[Path] = []
@@ -256,10 +296,13 @@ def run_compare(scenario_path: Path, out: Path, *, controllers: Sequence[str] | 
     for run in plan:
         label = f"{name} ({run.plant}, {run.controller}, seed {run.seed})"
         bar = progress(label) if progress is not None else None
+        dest: Destination = (InFolder(folder) if folder is not None else
+                             out_set(run.scenario, out or Path("."), force=force,
+                                     inputs=[scenario_path], stem=run.stem))
         try:
             res, m, files = fly_and_write(
-                run.scenario, out, scenario_path=scenario_path, inputs=[scenario_path],
-                force=force, record=record, progress=bar, stop=stop, stem=run.stem)
+                run.scenario, dest, scenario_path=scenario_path, inputs=[scenario_path],
+                record=record, progress=bar, stop=stop, stem=run.stem)
         finally:
             if bar is not None:
                 bar.done()
@@ -269,12 +312,23 @@ def run_compare(scenario_path: Path, out: Path, *, controllers: Sequence[str] | 
         if res.status is ExitStatus.INTERRUPTED:
             interrupted = True
             break
-    table = compare_table(scenario_path, plan, metrics, metric_files, seeds is not None)
+    table = compare_table(scenario_path, plan, metrics, metric_files, several_seeds)
     md = table_markdown(table)
     table_files: list[Path] = []
     if not interrupted:
-        atomic_write_json(json_path, table)
-        atomic_write_text(md_path, md)
-        table_files = [json_path, md_path]
+        json_name, md_name = f"{name}.compare.json", f"{name}.compare.md"
+        tables: Destination = (InFolder(folder) if folder is not None else
+                               FileSet(out or Path("."), [md_name, json_name], force=True))
+        try:
+            try:
+                atomic_write_text(tables.staged(md_name), md)
+                atomic_write_json(tables.staged(json_name), table)
+            except OSError as exc:
+                raise write_error(tables.target(md_name), exc) from exc
+            tables.commit()
+        except BaseException:
+            tables.discard()
+            raise
+        table_files = [tables.target(json_name), tables.target(md_name)]
     any_diverged = any(m["status"] != ExitStatus.COMPLETED.value for m in metrics)
     return CompareResult(table, md, table_files, written, interrupted, any_diverged)

@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from fwa_mj.outputs import name_problem
 from fwa_mj.registry import CONTROLLERS, PLANTS
 from fwa_mj.schema import (
     choice,
@@ -372,6 +373,9 @@ class Scenario:
 
     def check(self) -> list[tuple[str, str]]:
         out: list[tuple[str, str]] = []
+        name_issue = name_problem(self.name)  # it becomes file names (docs/design.md, "Outputs")
+        if name_issue is not None:
+            out.append(("name", name_issue))
         if self.reference is None:
             out.append(("reference", "expected a reference section (kind: step, helix, "
                         "lissajous, figure8 or waypoints), got nothing"))

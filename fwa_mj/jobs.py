@@ -1,5 +1,6 @@
-"""One run, end to end, as the CLI's `run` and `compare` both do it: check the outputs before
-flying, fly, then write manifest, recording and metrics atomically.
+"""One run, end to end, as the CLI's `run`, `compare` and `sweep --sample` do it: check the
+outputs before flying, fly, then write manifest, recording and metrics into a staging folder
+and commit them as one set (docs/design.md, "Outputs").
 
 Kept apart from the runner (`sim.simulate`, which writes nothing) so that every command that
 produces run files produces exactly the same files with the same numbers.
@@ -10,16 +11,50 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from fwa_mj.config import Scenario
 from fwa_mj.manifest import build_manifest
 from fwa_mj.metrics import compute_metrics
-from fwa_mj.outputs import atomic_write_json, check_targets, run_stem
+from fwa_mj.outputs import FileSet, atomic_write_json, run_stem, write_error
 from fwa_mj.schema import ConfigError, Issue
-from fwa_mj.sim import RunResult, make_controller, simulate
+from fwa_mj.sim import ExitStatus, RunResult, make_controller, simulate
 
-__all__ = ["RunFiles", "run_files", "fly_and_write"]
+__all__ = ["RunFiles", "run_files", "set_names", "fly_and_write", "Destination", "InFolder",
+           "out_set"]
+
+
+class Destination(Protocol):
+    """Where a run's files go: written at staged(name), found at target(name) once
+    committed (:class:`fwa_mj.outputs.RunFolder`, :class:`fwa_mj.outputs.FileSet`)."""
+
+    def staged(self, name: str) -> Path: ...
+
+    def target(self, name: str) -> Path: ...
+
+    def commit(self) -> object: ...
+
+    def discard(self) -> None: ...
+
+
+class InFolder:
+    """A run written into the stage of a folder that its owner commits as a whole (a
+    compare without --out): commit and discard are the owner's."""
+
+    def __init__(self, owner: Destination):
+        self.owner = owner
+
+    def staged(self, name: str) -> Path:
+        return self.owner.staged(name)
+
+    def target(self, name: str) -> Path:
+        return self.owner.target(name)
+
+    def commit(self) -> None:
+        pass
+
+    def discard(self) -> None:
+        pass
 
 
 @dataclass(frozen=True)
@@ -32,41 +67,73 @@ class RunFiles:
         return [p for p in (self.metrics, self.manifest, self.recording) if p is not None]
 
 
+def set_names(stem: str) -> list[str]:
+    """Every file of a run's set, in the order a commit moves them in (the metrics last: a
+    metrics file present means the whole set is)."""
+    return [f"{stem}.rrd", f"{stem}.manifest.json", f"{stem}.metrics.json"]
+
+
+def _stem(sc: Scenario, stem: str | None) -> str:
+    return stem or run_stem(sc.name, sc.plant.kind, sc.controller.kind)
+
+
 def run_files(sc: Scenario, out: Path, record: bool, stem: str | None = None) -> RunFiles:
     """The files of a run of `sc` in `out`; `stem` replaces <scenario>-<plant>-<controller>."""
-    stem = stem or run_stem(sc.name, sc.plant.kind, sc.controller.kind)
-    return RunFiles(out / f"{stem}.metrics.json", out / f"{stem}.manifest.json",
-                    out / f"{stem}.rrd" if record else None)
+    rrd, manifest, metrics = set_names(_stem(sc, stem))
+    return RunFiles(out / metrics, out / manifest, out / rrd if record else None)
 
 
-def fly_and_write(sc: Scenario, out: Path, *, scenario_path: Path | None,
-                  inputs: list[Path], force: bool, record: bool,
+def out_set(sc: Scenario, out: Path, *, force: bool, inputs: list[Path],
+            stem: str | None = None) -> FileSet:
+    """The staged set of a run of `sc` in an explicit --out folder (whose lock the caller
+    holds); refused when results exist and not `force`."""
+    return FileSet(out, set_names(_stem(sc, stem)), force=force, inputs=inputs)
+
+
+def fly_and_write(sc: Scenario, dest: Destination, *, scenario_path: Path | None,
+                  inputs: list[Path], record: bool,
                   progress: Callable[[float, float], None] | None = None,
                   stop: Callable[[], bool] | None = None,
-                  check_only: bool = False,
                   stem: str | None = None) -> tuple[RunResult, dict[str, Any], RunFiles]:
-    """Fly `sc` and write its files into `out` (which the caller has checked).
+    """Fly `sc` and write its set into `dest`, committed once every file is complete.
 
-    Existing results are refused unless `force`; an input file is never overwritten.
-    Raises ConfigError for a controller that cannot be built (bad input). `stem`: file base
-    name when it is not the default <scenario>-<plant>-<controller> (several seeds).
+    Raises ConfigError for a controller that cannot be built (bad input), OutputError naming
+    the file when a write fails (disk full, I/O), KeyboardInterrupt when stopped before the
+    first control period; in each case `dest` is discarded, so nothing of this run is left.
+    `stem`: file base name when it is not the default <scenario>-<plant>-<controller>.
     """
-    files = run_files(sc, out, record, stem)
-    check_targets(files.all(), force, inputs)
+    rrd, manifest_name, metrics_name = set_names(_stem(sc, stem))
     try:
-        controller = make_controller(sc)
-    except ValueError as exc:  # a custom controller that cannot be imported or built
-        raise ConfigError(str(inputs[0]) if inputs else sc.name,
-                          [Issue("controller", str(exc))]) from exc
-    manifest = build_manifest(sc, scenario_path)
-    if files.recording is not None:
-        # imported before the flight: its cost (rerun, pyarrow) is paid up front, and a Ctrl-C
-        # during a lazy import after the flight can no longer lose the run's files
-        from fwa_mj.record import write_recording
-    res = simulate(sc, progress=progress, stop=stop, controller=controller)
-    metrics = compute_metrics(res)
-    atomic_write_json(files.manifest, manifest)
-    if files.recording is not None:
-        write_recording(res, metrics, files.recording)
-    atomic_write_json(files.metrics, metrics)
+        try:
+            controller = make_controller(sc)
+        except ValueError as exc:  # a custom controller that cannot be imported or built
+            raise ConfigError(str(inputs[0]) if inputs else sc.name,
+                              [Issue("controller", str(exc))]) from exc
+        manifest = build_manifest(sc, scenario_path)
+        if record:
+            # imported before the flight: its cost (rerun, pyarrow) is paid up front, and a
+            # Ctrl-C during a lazy import after the flight can no longer lose the run's files
+            from fwa_mj.record import write_recording
+        if stop is not None and stop():
+            raise KeyboardInterrupt  # a signal during start-up: nothing has flown
+        res = simulate(sc, progress=progress, stop=stop, controller=controller)
+        if res.status is ExitStatus.INTERRUPTED and res.n == 0:
+            raise KeyboardInterrupt  # stopped before the first period: nothing to keep
+        metrics = compute_metrics(res)
+        current = manifest_name
+        try:
+            atomic_write_json(dest.staged(manifest_name), manifest)
+            if record:
+                current = rrd
+                write_recording(res, metrics, dest.staged(rrd))
+            current = metrics_name
+            atomic_write_json(dest.staged(metrics_name), metrics)
+        except OSError as exc:
+            raise write_error(dest.target(current), exc) from exc
+        dest.commit()
+    except BaseException:
+        dest.discard()
+        raise
+    files = RunFiles(dest.target(metrics_name), dest.target(manifest_name),
+                     dest.target(rrd) if record else None)
     return res, metrics, files

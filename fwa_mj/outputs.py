@@ -1,25 +1,72 @@
-"""Writing results safely: atomic files, no silent overwrite, output folders checked up front.
+"""Writing results safely: every set of files appears at once or not at all (docs/design.md,
+"Outputs").
 
 Every file the rig writes goes through :func:`atomic_write_bytes`: a temporary file in the same
-folder, flushed and fsynced, then renamed over the target, so a reader never sees half a file
-and an interrupted write leaves the previous file intact.
+folder, flushed and fsynced, then renamed over the target, so a reader never sees half a file.
+A run's files (metrics, manifest, recording) are one *set*, written into a staging folder first
+and then moved into place in one step:
+
+- :class:`RunFolder` (no ``--out``): a new folder ``runs/<label>-<UTC time>-<token>/``, staged
+  as ``runs/.stage-...`` and renamed into place whole; ``runs/latest`` then points at it (a
+  symlink, or a one-line text file naming the folder where symlinks cannot be made). A stage
+  left by a killed run is removed by the next run with a message.
+- :class:`FileSet` (an explicit ``--out DIR``): today's file names in DIR. The set is staged in
+  ``DIR/.fwa-mj-stage-*/``; the commit moves the old set's files aside (metrics first), moves
+  the new ones in (metrics last) and deletes the old set, with SIGINT/SIGTERM blocked. So a
+  ``*.metrics.json`` in DIR always belongs to a complete set of one run. A commit cut short by
+  SIGKILL is finished by the next fwa-mj that writes to DIR.
+- :class:`DirLock`: an ``fcntl.flock`` on ``DIR/.fwa-mj.lock`` held while a command writes into
+  DIR; a second writer is refused (exit 2). The file is removed on release; the kernel drops
+  the lock on every exit path, a SIGKILL included (then the empty file stays, harmless).
+
+Names that become file names are checked by :func:`name_problem` at load, and every path is
+confirmed inside its folder by :func:`inside` before anything is written.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
 import json
 import os
+import re
+import secrets
+import shutil
+import signal
+import sys
 import tempfile
-from collections.abc import Iterable
+import threading
+import time
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 __all__ = ["OutputError", "atomic_write_bytes", "atomic_write_text", "atomic_write_json",
-           "check_output_dir", "check_targets", "run_stem"]
+           "check_output_dir", "check_targets", "run_stem", "name_problem", "inside",
+           "DirLock", "RunFolder", "FileSet", "latest_folder", "point_latest", "write_error",
+           "signals_held", "clean_stale_stages", "recover_sets",
+           "SAFE_NAME_CHARS", "MAX_NAME_CHARS", "LATEST", "LOCK_NAME"]
+
+#: names that become file names: this alphabet, no leading dot, at most this many characters
+SAFE_NAME_CHARS = "A-Za-z0-9._-"
+MAX_NAME_CHARS = 100
+_SAFE_NAME = re.compile(f"[{SAFE_NAME_CHARS}]+")
+#: the pointer at the newest run folder, and the lock file of a folder being written
+LATEST = "latest"
+LOCK_NAME = ".fwa-mj.lock"
+_RUN_STAGE = ".stage-"
+_SET_STAGE = ".fwa-mj-stage-"
+_COMMITTING = "committing.json"
+#: a run folder's label: a name plus plant and controller (file names stay below 255 bytes)
+_MAX_LABEL_CHARS = 200
+#: a stage whose lock is free is left alone this long after its creation (its owner creates
+#: the lock first and takes it within microseconds; the grace covers that window)
+_STALE_GRACE_S = 5.0
 
 
 class OutputError(ValueError):
-    """An output location the rig refuses to use (bad input: exit code 2)."""
+    """An output location the rig refuses to use, or cannot write (exit code 2)."""
 
 
 def _umask() -> int:
@@ -29,6 +76,44 @@ def _umask() -> int:
 
 
 _FILE_MODE = 0o666 & ~_umask()  # what open() would give; mkstemp's private 0600 is not wanted
+
+
+def _note(text: str) -> None:
+    print(f"fwa-mj: {text}", file=sys.stderr)
+
+
+def name_problem(name: str, max_chars: int = MAX_NAME_CHARS) -> str | None:
+    """Why `name` (a scenario's or sweep's) cannot start a file name, or None when it can:
+    only ``[A-Za-z0-9._-]``, no leading dot, at most `max_chars` characters (so no name
+    reaches outside the output folder, hides itself or overflows a file name)."""
+    if not name:
+        return "expected a non-empty name"
+    if len(name) > max_chars:
+        return f"expected at most {max_chars} characters, got {len(name)}"
+    if name.startswith("."):
+        return f"expected a name that does not start with '.', got {name!r}"
+    if not _SAFE_NAME.fullmatch(name):
+        bad = sorted({c for c in name if not _SAFE_NAME.fullmatch(c)})
+        return (f"expected only the characters {SAFE_NAME_CHARS} (it becomes a file name), "
+                f"got {name!r} with {', '.join(repr(c) for c in bad)}")
+    return None
+
+
+def inside(folder: Path, name: str) -> Path:
+    """folder/name, confirmed (after resolving every link and '..') to lie directly inside
+    `folder`; OutputError otherwise."""
+    target = Path(folder) / name
+    if target.resolve().parent != Path(folder).resolve():
+        raise OutputError(f"{target}: output path leaves the output folder {folder}; refused")
+    return target
+
+
+def write_error(path: Path, exc: BaseException) -> OutputError:
+    """The one-line error for a write that failed (disk full, permissions, I/O)."""
+    what = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+    hint = " (the disk is full)" if isinstance(exc, OSError) and exc.errno == errno.ENOSPC \
+        else ""
+    return OutputError(f"{path}: cannot write: {what}{hint}")
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -82,6 +167,7 @@ def check_output_dir(out: Path, create: bool) -> Path:
 
 def check_targets(targets: Iterable[Path], force: bool, inputs: Iterable[Path] = ()) -> None:
     """Refuse to overwrite existing results without force, or any input file ever."""
+    targets = list(targets)
     resolved_inputs = {Path(p).resolve() for p in inputs}
     for t in targets:
         if Path(t).resolve() in resolved_inputs:
@@ -96,3 +182,393 @@ def check_targets(targets: Iterable[Path], force: bool, inputs: Iterable[Path] =
 def run_stem(scenario: str, plant: str, controller: str) -> str:
     """Base name of a run's files: <scenario>-<plant>-<controller>."""
     return f"{scenario}-{plant}-{controller}"
+
+
+# ------------------------------------------------------------------------------ signals
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM held back (blocked, then delivered on exit) in the main thread: for
+    the few renames of a commit, which must not stop half-way."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+# ------------------------------------------------------------------------------ locks
+
+
+def _try_flock(path: Path, *, create: bool) -> int | None:
+    """An fd holding an exclusive flock on `path`, or None when another process holds it."""
+    flags = os.O_RDWR | (os.O_CREAT if create else 0)
+    fd = os.open(path, flags, _FILE_MODE)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return None
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+class DirLock:
+    """An exclusive lock on an output folder (``DIR/.fwa-mj.lock``, fcntl.flock) for the
+    whole time a command writes there; a second writer gets OutputError naming the holder."""
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+        self.path = self.folder / LOCK_NAME
+        self._fd: int | None = None
+
+    def acquire(self) -> DirLock:
+        for _ in range(100):
+            try:
+                fd = _try_flock(self.path, create=True)
+            except OSError as exc:
+                raise OutputError(f"{self.path}: cannot create the lock file: {exc}") from exc
+            if fd is None:
+                try:
+                    holder = self.path.read_text(encoding="utf-8").strip() or "?"
+                except OSError:
+                    holder = "?"
+                raise OutputError(f"{self.folder}: another fwa-mj (pid {holder}) is writing "
+                                  f"into this folder; wait for it to finish or choose another "
+                                  f"--out")
+            try:  # the holder unlinks the file on release: a lock on an unlinked file is none
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        else:  # pragma: no cover - the file replaced a hundred times in a row
+            raise OutputError(f"{self.path}: the lock file keeps changing; try again")
+        try:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+        except OSError as exc:  # a full disk: the lock holds without the pid in it
+            if exc.errno != errno.ENOSPC:
+                raise
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        """Unlink the lock file, then drop the lock (so nothing is left in the folder)."""
+        if self._fd is not None:
+            with contextlib.suppress(FileNotFoundError):
+                self.path.unlink()
+            os.close(self._fd)  # closing the fd drops the flock
+            self._fd = None
+
+    def __enter__(self) -> DirLock:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+# ------------------------------------------------------------------------------ run folders
+
+
+def _utc_stamp() -> str:
+    return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
+def _older_than(path: Path, seconds: float) -> bool:
+    try:
+        return time.time() - path.lstat().st_mtime > seconds
+    except FileNotFoundError:
+        return False
+
+
+def clean_stale_stages(root: Path) -> list[Path]:
+    """Remove the ``.stage-*`` folders under `root` whose owner is gone (its lock is free);
+    returns them. A live run's stage is never touched: its owner holds the lock."""
+    removed: list[Path] = []
+    try:
+        entries = sorted(root.iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        if not entry.name.startswith(_RUN_STAGE) or entry.name.endswith(".lock"):
+            continue
+        lock = entry.with_name(entry.name + ".lock")
+        if not _older_than(entry, _STALE_GRACE_S):
+            continue
+        fd = None
+        if lock.exists():
+            try:
+                fd = _try_flock(lock, create=False)
+            except OSError:
+                continue
+            if fd is None:
+                continue  # a run in progress
+        try:
+            _remove(entry)
+            with contextlib.suppress(FileNotFoundError):
+                lock.unlink()
+        finally:
+            if fd is not None:
+                os.close(fd)
+        removed.append(entry)
+        _note(f"removed {entry}: the staging folder of a run that was killed before it "
+              f"finished")
+    for lock in root.glob(f"{_RUN_STAGE}*.lock"):  # a lock whose stage was renamed or removed
+        if not lock.with_name(lock.name[:-len(".lock")]).exists() and \
+                _older_than(lock, _STALE_GRACE_S):
+            fd = _try_flock(lock, create=False)
+            if fd is not None:
+                with contextlib.suppress(FileNotFoundError):
+                    lock.unlink()
+                os.close(fd)
+    return removed
+
+
+def point_latest(root: Path, folder: Path) -> Path:
+    """Make root/latest point at `folder`: a relative symlink replaced atomically, or, where
+    symlinks cannot be made, a text file holding the folder's name."""
+    link = root / LATEST
+    if link.exists() and link.is_dir() and not link.is_symlink():
+        _note(f"{link} is a real folder, not the pointer fwa-mj keeps; not updated")
+        return link
+    tmp = root / f".{LATEST}-{secrets.token_hex(4)}"
+    try:
+        os.symlink(folder.name, tmp)
+        os.replace(tmp, link)
+    except OSError:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        atomic_write_text(link, folder.name + "\n")
+    return link
+
+
+def latest_folder(root: Path) -> Path | None:
+    """The folder runs/latest names (symlink or text file), or None."""
+    link = Path(root) / LATEST
+    if link.is_symlink():
+        return (link.parent / os.readlink(link))
+    if link.is_file():
+        name = link.read_text(encoding="utf-8").strip()
+        return link.parent / name if name and name_problem(name) is None else None
+    return None
+
+
+class RunFolder:
+    """A new folder ``root/<label>-<UTC>-<token>/`` whose files appear at once.
+
+    Files are written into :meth:`staged` paths (inside ``root/.stage-<...>/``, whose lock
+    ``.stage-<...>.lock`` this process holds); :meth:`commit` renames the stage into place
+    (a fresh token if the name is taken) and points ``root/latest`` at it; :meth:`discard`
+    removes it. A stage left by a killed process is removed by the next RunFolder in `root`.
+    """
+
+    def __init__(self, root: Path, label: str):
+        problem = name_problem(label, _MAX_LABEL_CHARS)
+        if problem is not None:
+            raise OutputError(f"{label!r}: cannot name a run folder: {problem}")
+        self.root = check_output_dir(Path(root), create=True)
+        self.label = label
+        clean_stale_stages(self.root)
+        self.name = self._fresh_name()
+        stage = self.root / f"{_RUN_STAGE}{self.name}"
+        self._lock_path = stage.with_name(stage.name + ".lock")
+        try:
+            fd = _try_flock(self._lock_path, create=True)
+            assert fd is not None  # a fresh random name: nobody else holds it
+            self._fd: int | None = fd
+            stage.mkdir()
+        except OSError as exc:
+            raise write_error(stage, exc) from exc
+        self.stage = stage
+        self.folder: Path | None = None
+
+    def _fresh_name(self) -> str:
+        return f"{self.label}-{_utc_stamp()}-{secrets.token_hex(3)}"
+
+    def staged(self, name: str) -> Path:
+        return inside(self.stage, name)
+
+    def target(self, name: str) -> Path:
+        """Where `name` will be once committed (the folder name may change if taken)."""
+        return inside(self.root / self.name, name) if self.folder is None else \
+            inside(self.folder, name)
+
+    def commit(self) -> Path:
+        """Rename the stage into place; returns the run's folder."""
+        with signals_held():
+            for _ in range(100):
+                final = self.root / self.name
+                try:
+                    if final.exists() or final.is_symlink():
+                        raise FileExistsError(final)
+                    os.rename(self.stage, final)
+                    break
+                except FileExistsError:
+                    self.name = self._fresh_name()
+                except OSError as exc:
+                    self.discard()
+                    raise write_error(final, exc) from exc
+            else:  # pragma: no cover - a hundred random names taken
+                raise OutputError(f"{self.root}: no free run-folder name")
+            self.folder = final
+            self._unlock()
+            try:
+                point_latest(self.root, final)
+            except OSError as exc:
+                _note(f"{self.root / LATEST}: not updated: {exc}")
+        return final
+
+    def discard(self) -> None:
+        if self.folder is None:
+            _remove(self.stage)
+        self._unlock()
+
+    def _unlock(self) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(FileNotFoundError):
+                self._lock_path.unlink()
+            os.close(self._fd)
+            self._fd = None
+
+
+# ------------------------------------------------------------------------------ --out sets
+
+
+def _finish_commit(out: Path, stage: Path, names: Sequence[str],
+                   written: Sequence[str]) -> None:
+    """Move the old set aside (reverse order: metrics first), the new one in (metrics last),
+    then delete the stage and the old set. `names`: the set's files; `written`: those the new
+    set has. Idempotent, so it also finishes a commit a kill cut short."""
+    old = stage / ".old"
+    old.mkdir(exist_ok=True)
+    for name in reversed(names):
+        dst = out / name
+        not_yet_in = name in written and (stage / name).exists()
+        if (not_yet_in or name not in written) and (dst.exists() or dst.is_symlink()):
+            os.replace(dst, old / name)
+    for name in names:
+        if name in written and (stage / name).exists():
+            os.replace(stage / name, out / name)
+    _fsync_dir(out)
+    shutil.rmtree(stage, ignore_errors=True)
+
+
+def _fsync_dir(folder: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def recover_sets(out: Path) -> list[Path]:
+    """Stages a killed fwa-mj left in `out` (the caller holds out's DirLock): a commit that
+    had begun is finished (the new set replaces the old), any other stage is removed."""
+    done: list[Path] = []
+    for stage in sorted(Path(out).glob(f"{_SET_STAGE}*")):
+        if not stage.is_dir():
+            continue
+        marker = stage / _COMMITTING
+        try:
+            plan = json.loads(marker.read_text(encoding="utf-8")) if marker.exists() else None
+        except (OSError, ValueError):
+            plan = None
+        names = plan.get("names") if isinstance(plan, dict) else None
+        written = plan.get("written") if isinstance(plan, dict) else None
+        if isinstance(names, list) and isinstance(written, list) and all(
+                isinstance(n, str) and name_problem(n) is None for n in names + written):
+            _finish_commit(Path(out), stage, names, written)
+            _note(f"{out}: finished writing the results whose commit a killed fwa-mj had "
+                  f"begun ({', '.join(names)})")
+        else:
+            shutil.rmtree(stage, ignore_errors=True)
+            _note(f"removed {stage}: the staging folder of a run that was killed before it "
+                  f"finished")
+        done.append(stage)
+    return done
+
+
+class FileSet:
+    """A set of files written into `out` under their exact names, appearing at once.
+
+    `names`: every file the set may hold, in the order they are moved in (the last, the
+    metrics, seals the set); an existing file of that list is refused unless `force`, and is
+    replaced (or removed, when this set does not write it) by the commit, so the folder never
+    holds files of two runs under one stem. The caller holds out's DirLock.
+    """
+
+    def __init__(self, out: Path, names: Sequence[str], *, force: bool,
+                 inputs: Iterable[Path] = ()):
+        self.out = Path(out)
+        self.names = list(names)
+        for name in self.names:
+            inside(self.out, name)
+        recover_sets(self.out)
+        check_targets([self.out / n for n in self.names], force, inputs)
+        try:
+            self.stage = Path(tempfile.mkdtemp(prefix=_SET_STAGE, dir=self.out))
+        except OSError as exc:
+            raise write_error(self.out, exc) from exc
+        self.committed = False
+
+    def staged(self, name: str) -> Path:
+        if name not in self.names:
+            raise ValueError(f"{name}: not one of this set's files {self.names}")
+        return inside(self.stage, name)
+
+    def target(self, name: str) -> Path:
+        return inside(self.out, name)
+
+    def commit(self) -> list[Path]:
+        """Move the staged files into place (old ones of the set replaced); returns them."""
+        written = [n for n in self.names if (self.stage / n).exists()]
+        marker = self.stage / _COMMITTING
+        with signals_held():
+            try:
+                atomic_write_text(marker, json.dumps({"names": self.names,
+                                                      "written": written}))
+            except OSError as exc:
+                self.discard()
+                raise write_error(self.out / self.names[-1], exc) from exc
+            try:
+                _finish_commit(self.out, self.stage, self.names, written)
+            except OSError as exc:
+                self._roll_back(written)
+                raise write_error(self.out, exc) from exc
+        self.committed = True
+        return [self.out / n for n in written]
+
+    def _roll_back(self, written: Sequence[str]) -> None:
+        """After a failed commit in this process: the new files out, the old ones back."""
+        old = self.stage / ".old"
+        for name in written:
+            if not (self.stage / name).exists() and (self.out / name).exists():
+                with contextlib.suppress(OSError):
+                    os.replace(self.out / name, self.stage / name)
+        for name in self.names:
+            if (old / name).exists():
+                with contextlib.suppress(OSError):
+                    os.replace(old / name, self.out / name)
+        shutil.rmtree(self.stage, ignore_errors=True)
+
+    def discard(self) -> None:
+        if not self.committed:
+            shutil.rmtree(self.stage, ignore_errors=True)

@@ -27,7 +27,7 @@ from fwa_mj.schema import ConfigError, Issue, build
 
 __all__ = ["load_scenario", "scenario_from_dict", "scenario_to_dict", "ConfigError",
            "MAX_FILE_BYTES", "resolve_model_path", "find_scenario", "get_dotted",
-           "split_dotted", "HEADLINE"]
+           "split_dotted", "HEADLINE", "parse_yaml_text"]
 
 MAX_FILE_BYTES = 1_000_000
 HEADLINE = "paper_spiral_disturbed"
@@ -273,3 +273,12 @@ def scenario_hash(sc: Scenario) -> str:
     """sha256 of the resolved scenario's canonical JSON."""
     blob = json.dumps(scenario_to_dict(sc), sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()
+
+
+def parse_yaml_text(text: str, source: str) -> Any:
+    """One value written on the command line (``--set key=VALUE``), read by the same strict
+    YAML reader as a scenario file: a scalar or a flow collection; ConfigError otherwise."""
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - strict SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise _yaml_error(source, exc) from exc

@@ -5,9 +5,11 @@ docstring for the entity paths and the file's life as ``<file>.partial``).
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
+import re
 import signal
 import threading
 import uuid
@@ -56,6 +58,8 @@ CHASE_CAMERA_OFFSET_M = np.array([-1.2, -1.5, 0.7])
 CHASE_CAMERA_FOV_Y_RAD = math.radians(50.0)
 #: at most this many points on the static reference line
 REFERENCE_PATH_POINTS = 600
+#: how long closing the file sink may take before the write counts as failed, s
+FLUSH_TIMEOUT_S = 30.0
 _NS_PER_S = 1e9
 _MAX = rr.components.AggregationPolicy.Max
 
@@ -413,6 +417,48 @@ class _HeldSigint:
         self.release(raise_held=exc_type is None)
 
 
+def _sink_error(exc: BaseException, partial: Path) -> OSError:
+    """The file sink's failure as an OSError with its errno where Rerun names one (it reports
+    a full disk as 'No space left on device (os error 28)')."""
+    found = re.search(r"os error (\d+)", str(exc))
+    code = int(found.group(1)) if found else errno.EIO
+    if not found:  # the sink's thread logs the OS error and the binding says only "shut down"
+        try:
+            if os.statvfs(partial.parent).f_bavail == 0:
+                code = errno.ENOSPC
+        except OSError:
+            pass
+    return OSError(code, f"{os.strerror(code)} (the Rerun file sink: {exc})", str(partial))
+
+
+def _close(rec: rr.RecordingStream, partial: Path) -> None:
+    """Flush and close the file sink (which writes the footer, docs/design.md §11) within
+    FLUSH_TIMEOUT_S: the sink's thread can block on a full or stalled disk, and the run must
+    end with a message then, not hang. Raises OSError (errno of the sink's error, or
+    ETIMEDOUT)."""
+    try:
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+    except Exception as exc:  # the binding raises RuntimeError with the sink's message
+        raise _sink_error(exc, partial) from exc
+    failure: list[BaseException] = []
+
+    def disconnect() -> None:
+        try:
+            rec.disconnect()
+        except BaseException as exc:  # reported by the caller's thread
+            failure.append(exc)
+
+    closer = threading.Thread(target=disconnect, name="fwa-mj-rrd-close", daemon=True)
+    closer.start()
+    closer.join(FLUSH_TIMEOUT_S)
+    if closer.is_alive():
+        raise OSError(errno.ETIMEDOUT, f"the recording was not closed within "
+                                       f"{FLUSH_TIMEOUT_S:g} s (a full or stalled disk?)",
+                      str(partial))
+    if failure:
+        raise _sink_error(failure[0], partial) from failure[0]
+
+
 def write_recording(res: RunResult, metrics: Mapping[str, Any], path: str | Path, *,
                     pose_rate_hz: float = DEFAULT_POSE_RATE_HZ,
                     model_path: Path | None = None) -> Path:
@@ -425,7 +471,8 @@ def write_recording(res: RunResult, metrics: Mapping[str, Any], path: str | Path
     The file is written as `<path>.partial` and renamed once closed. A Ctrl-C is held back
     until the file is open (a fraction of a second); after that it cuts the writing short:
     what was written (always including the metrics document, marked truncated) is closed,
-    kept under `path`, and the interrupt re-raised. Any other error removes the partial file.
+    kept under `path`, and the interrupt re-raised. Any other error removes the partial file;
+    a file sink that fails or stalls (full disk) raises OSError within FLUSH_TIMEOUT_S.
     """
     if not pose_rate_hz > 0 or not math.isfinite(pose_rate_hz):
         raise ValueError(f"pose_rate_hz: expected a finite number > 0, got {pose_rate_hz!r}")
@@ -439,9 +486,13 @@ def write_recording(res: RunResult, metrics: Mapping[str, Any], path: str | Path
             raise OutputError(f"{path}: Rerun logging is disabled (RERUN environment "
                               f"variable); unset it or pass --no-record")
         partial.unlink(missing_ok=True)
-        rec.save(partial, default_blueprint=build_blueprint(res))
+        try:
+            rec.save(partial, default_blueprint=build_blueprint(res))
+        except RuntimeError as exc:  # the binding's error for a file it cannot create
+            raise _sink_error(exc, partial) from exc
     except BaseException:
         guard.release(raise_held=False)
+        partial.unlink(missing_ok=True)
         raise
     keep = False
     try:
@@ -464,8 +515,11 @@ def write_recording(res: RunResult, metrics: Mapping[str, Any], path: str | Path
         raise
     finally:
         with _HeldSigint():
-            rec.flush()
-            rec.disconnect()  # closes the file sink: writes the footer (docs/design.md §11)
+            try:
+                _close(rec, partial)
+            except BaseException:
+                partial.unlink(missing_ok=True)
+                raise
             if keep:
                 os.replace(partial, path)
             else:

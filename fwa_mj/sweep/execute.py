@@ -14,6 +14,8 @@ import itertools
 import json
 import multiprocessing
 import os
+import re
+import secrets
 import signal
 import sys
 import time
@@ -25,13 +27,25 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from fwa_mj.config import Scenario
-from fwa_mj.outputs import OutputError, atomic_write_json, atomic_write_text, check_targets
+from fwa_mj.outputs import (
+    DirLock,
+    OutputError,
+    RunFolder,
+    atomic_write_json,
+    atomic_write_text,
+    check_output_dir,
+    check_targets,
+    inside,
+    run_stem,
+    write_error,
+)
 from fwa_mj.scenario import read_yaml
 from fwa_mj.schema import ConfigError, Issue
 from fwa_mj.sweep.study import Study, load_sweep, sample_overrides, sample_scenario, sample_values
 from fwa_mj.sweep.summary import STATUSES, csv_text, sample_row, summarize, summary_markdown
 
-__all__ = ["run_sweep", "SweepOutcome", "fly_sample", "benchmark_throughput", "ProgressBar",
+__all__ = ["run_sweep", "SweepOutcome", "fly_sample", "new_sweep_folder", "newest_sweep_folder",
+           "benchmark_throughput", "ProgressBar",
            "sweep_paths", "default_workers", "SweepRunError", "SchedulerError",
            "JOURNAL_VERSION"]
 
@@ -143,9 +157,45 @@ def _dask_client(address: str) -> Any:
 
 
 def sweep_paths(name: str, out: Path) -> dict[str, Path]:
-    return {"journal": out / f"{name}.rows.jsonl", "csv": out / f"{name}.csv",
-            "summary_json": out / f"{name}.summary.json",
-            "summary_md": out / f"{name}.summary.md"}
+    return {"journal": inside(out, f"{name}.rows.jsonl"), "csv": inside(out, f"{name}.csv"),
+            "summary_json": inside(out, f"{name}.summary.json"),
+            "summary_md": inside(out, f"{name}.summary.md")}
+
+
+#: a sweep's own folder under runs/ (no --out): <sweep>-sweep-<UTC>-<token>
+_SWEEP_FOLDER = "{name}-sweep-"
+_STAMP = re.compile(r"\d{8}T\d{6}Z-[0-9a-f]{6}")
+
+
+def new_sweep_folder(root: Path, name: str) -> Path:
+    """A new, empty folder ``root/<sweep>-sweep-<UTC>-<token>/`` for a sweep without --out
+    (docs/design.md, "Outputs"): the journal grows in it, so an interrupted sweep stays
+    resumable there; runs/latest points at it once the sweep is complete."""
+    root = check_output_dir(Path(root), create=True)
+    for _ in range(100):
+        folder = inside(root, f"{_SWEEP_FOLDER.format(name=name)}"
+                              f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-"
+                              f"{secrets.token_hex(3)}")
+        try:
+            folder.mkdir()
+            return folder
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise write_error(folder, exc) from exc
+    raise OutputError(f"{root}: no free sweep-folder name")  # pragma: no cover
+
+
+def newest_sweep_folder(root: Path, name: str) -> Path | None:
+    """The most recently started folder of sweep `name` under `root` (what --resume without
+    --out continues), or None."""
+    prefix = _SWEEP_FOLDER.format(name=name)
+    try:
+        found = [p for p in Path(root).iterdir() if p.is_dir() and p.name.startswith(prefix)
+                 and _STAMP.fullmatch(p.name[len(prefix):])]
+    except OSError:
+        return None
+    return max(found, key=lambda p: p.name[len(prefix):], default=None)
 
 
 def _journal_header(study: Study) -> dict[str, Any]:
@@ -184,13 +234,19 @@ def _read_journal(study: Study, path: Path) -> tuple[dict[int, dict[str, Any]], 
 class _Journal:
     def __init__(self, path: Path, lines: Sequence[str]):
         self.path = path
-        atomic_write_text(path, "".join(line + "\n" for line in lines))
-        self._fh: TextIO = open(path, "a", encoding="utf-8")  # noqa: SIM115 - long-lived
+        try:
+            atomic_write_text(path, "".join(line + "\n" for line in lines))
+            self._fh: TextIO = open(path, "a", encoding="utf-8")  # noqa: SIM115 - long-lived
+        except OSError as exc:
+            raise write_error(path, exc) from exc
 
     def append(self, row: Mapping[str, Any], wall_s: float) -> None:
-        self._fh.write(json.dumps({"row": row, "wall_s": wall_s}, allow_nan=False) + "\n")
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        try:
+            self._fh.write(json.dumps({"row": row, "wall_s": wall_s}, allow_nan=False) + "\n")
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:  # a full disk: the rows so far stay, --resume goes on later
+            raise write_error(self.path, exc) from exc
 
     def close(self) -> None:
         self._fh.close()
@@ -271,9 +327,18 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None,
     commands start (default ``fwa-mj sweep <sweep file>``).
     The returned timing dict holds wall_s, samples_flown, samples_per_minute, workers, backend.
     """
-    files = sweep_paths(study.name, out)
     if resume and force:
         raise OutputError("--resume and --force contradict each other: choose one")
+    with DirLock(out):  # one writer per folder: a second sweep or --resume is refused
+        return _run_sweep(study, out, workers=workers, scheduler=scheduler, resume=resume,
+                          force=force, progress=progress, stop=stop, command=command)
+
+
+def _run_sweep(study: Study, out: Path, *, workers: int | None, scheduler: str | None,
+               resume: bool, force: bool,
+               progress: Callable[[int, int, int, float | None], None] | None,
+               stop: Callable[[], bool] | None, command: str | None) -> SweepOutcome:
+    files = sweep_paths(study.name, out)
     # --resume may rewrite the CSV and summary; nothing ever overwrites an input file
     check_targets(files.values(), force or resume, [study.path, study.scenario_path])
     done_entries: dict[int, dict[str, Any]] = {}
@@ -353,12 +418,18 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None,
     complete = len(rows) == study.total
     summary = None
     if complete:
-        atomic_write_text(files["csv"], csv_text(study, all_rows))
         summary = summarize(study, all_rows, timing,
                             {k: str(v) for k, v in files.items()},
                             command or f"fwa-mj sweep {study.path}")
-        atomic_write_json(files["summary_json"], summary)
-        atomic_write_text(files["summary_md"], summary_markdown(summary))
+        writing = files["csv"]
+        try:
+            atomic_write_text(writing, csv_text(study, all_rows))
+            writing = files["summary_json"]
+            atomic_write_json(writing, summary)
+            writing = files["summary_md"]
+            atomic_write_text(writing, summary_markdown(summary))
+        except OSError as exc:
+            raise write_error(writing, exc) from exc
     return SweepOutcome(study, all_rows, complete, files, summary, timing)
 
 
@@ -509,23 +580,34 @@ def _run_dask(address: str, tasks: Iterator[_Task], land: _Land,
 # ------------------------------------------------------------------------------ one sample
 
 
-def fly_sample(study: Study, index: int, out: Path, *, force: bool = False,
+def fly_sample(study: Study, index: int, out: Path | None, *, force: bool = False,
                record: bool = True, progress: Callable[[float, float], None] | None = None,
-               stop: Callable[[], bool] | None = None) -> tuple[Any, dict[str, Any], Any,
-                                                                 dict[str, Any]]:
+               stop: Callable[[], bool] | None = None,
+               runs_root: Path = Path("runs")) -> tuple[Any, dict[str, Any], Any,
+                                                        dict[str, Any]]:
     """Fly sample `index` alone as a normal run with its files (`fwa-mj sweep --sample K`):
-    returns (RunResult, metrics, RunFiles, parameter values). ConfigError when its parameters
-    make an invalid scenario."""
-    from fwa_mj.jobs import fly_and_write
+    into a new run folder under `runs_root` when `out` is None, else into `out` (locked) under
+    the run's exact names. Returns (RunResult, metrics, RunFiles, parameter values).
+    ConfigError when its parameters make an invalid scenario."""
+    from fwa_mj.jobs import fly_and_write, out_set
 
     if not 0 <= index < study.total:
         raise ConfigError(str(study.path), [Issue("", (
             f"--sample {index}: expected a sample index in 0..{study.total - 1}"))])
     _, values = sample_values(study, index)
     sc = sample_scenario(study, index)
-    res, metrics, files = fly_and_write(sc, out, scenario_path=study.scenario_path,
-                                        inputs=[study.path, study.scenario_path], force=force,
-                                        record=record, progress=progress, stop=stop)
+    inputs = [study.path, study.scenario_path]
+    if out is None:
+        dest = RunFolder(runs_root, run_stem(sc.name, sc.plant.kind, sc.controller.kind))
+        res, metrics, files = fly_and_write(sc, dest, scenario_path=study.scenario_path,
+                                            inputs=inputs, record=record, progress=progress,
+                                            stop=stop)
+        return res, metrics, files, values
+    out = check_output_dir(Path(out), create=False)
+    with DirLock(out):
+        res, metrics, files = fly_and_write(sc, out_set(sc, out, force=force, inputs=inputs),
+                                            scenario_path=study.scenario_path, inputs=inputs,
+                                            record=record, progress=progress, stop=stop)
     return res, metrics, files, values
 
 

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from fwa_mj.config import ControllerConfig, PlantConfig, Scenario
+from fwa_mj.outputs import MAX_NAME_CHARS, name_problem
 from fwa_mj.scenario import (
     find_scenario,
     get_dotted,
@@ -47,6 +48,9 @@ __all__ = ["SweepConfig", "UniformParam", "NormalParam", "GridParam", "PARAMETER
            "sample_overrides", "sample_scenario", "is_number", "MAX_SAMPLES"]
 
 MAX_SAMPLES = 1_000_000
+#: a sample's scenario is named <sweep>-sample<index>; a sweep's name leaves room for it
+SAMPLE_SUFFIX = "-sample"
+SAMPLE_SUFFIX_MAX = f"{SAMPLE_SUFFIX}{MAX_SAMPLES - 1}"
 
 
 # --------------------------------------------------------------------------- the file format
@@ -381,10 +385,13 @@ def _resolve_base_path(scenario: str, sweep_path: Path) -> Path | None:
 
 
 def load_sweep(path: str | Path, *, plant: str | None = None,
-               duration_s: float | None = None) -> Study:
+               duration_s: float | None = None,
+               overrides: Mapping[str, Any] | None = None) -> Study:
     """Read and validate a sweep file; raises ConfigError listing every problem at once.
 
     plant / duration_s: override the file's (the benchmark flies one study on both plants).
+    overrides: dotted keys of the base scenario set after the file's own `overrides`
+    (the command line's --set).
     """
     path = Path(path)
     data = read_yaml(path)
@@ -413,6 +420,10 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
         cfg = dataclasses.replace(cfg, plant=plant or cfg.plant,
                                   duration_s=duration_s or cfg.duration_s)
     name = cfg.name or path.stem
+    problem = name_problem(name, MAX_NAME_CHARS - len(SAMPLE_SUFFIX_MAX))
+    if problem is not None:
+        raise ConfigError(str(path), [Issue("name", problem + (
+            "" if cfg.name else " (the file's stem, since the file sets no name)"))])
     scenario_path = _resolve_base_path(str(cfg.scenario), path)
     if scenario_path is None:
         raise ConfigError(str(path), [Issue("scenario", (
@@ -429,6 +440,7 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
     if cfg.duration_s is not None:
         fixed["duration_s"] = cfg.duration_s
     fixed.update(cfg.overrides)
+    fixed.update(overrides or {})
     try:
         base = scenario_from_dict(scenario_to_dict(base0), str(scenario_path), fixed,
                                   scenario_dir=scenario_dir)
@@ -527,7 +539,7 @@ def _scaled(base: Any, factor: float) -> Any:
 def sample_overrides(study: Study, index: int) -> tuple[int, dict[str, Any], dict[str, Any]]:
     """(run seed, values by column, dotted-key overrides) of sample `index`."""
     run_seed, values = sample_values(study, index)
-    ov: dict[str, Any] = {"name": f"{study.name}-sample{index}", "seed": run_seed}
+    ov: dict[str, Any] = {"name": f"{study.name}{SAMPLE_SUFFIX}{index}", "seed": run_seed}
     for p in study.params:
         v = values[p.name]
         ov[p.key] = _scaled(p.base, float(v)) if p.apply == "scale" else v
