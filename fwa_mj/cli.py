@@ -17,6 +17,7 @@ from typing import Any
 
 from fwa_mj import __version__
 from fwa_mj.outputs import OutputError
+from fwa_mj.schema import ConfigError
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
@@ -594,8 +595,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     _install_interrupt_handlers()
     try:
-        from fwa_mj.scenario import ConfigError
-
         parser = build_parser()
         args = parser.parse_args(argv)
         if args.command is None:

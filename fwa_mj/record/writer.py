@@ -428,7 +428,8 @@ def _sink_error(exc: BaseException, partial: Path) -> OSError:
                 code = errno.ENOSPC
         except OSError:
             pass
-    return OSError(code, f"{os.strerror(code)} (the Rerun file sink: {exc})", str(partial))
+    detail = "" if code == errno.ENOSPC else f" (the Rerun file sink: {exc})"
+    return OSError(code, f"{os.strerror(code)}{detail}", str(partial))
 
 
 def _close(rec: rr.RecordingStream, partial: Path) -> None:
