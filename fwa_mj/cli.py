@@ -382,7 +382,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from fwa_mj.sweep import ProgressBar, fly_sample, load_sweep, run_sweep, summary_markdown
     from fwa_mj.sweep.execute import new_sweep_folder, newest_sweep_folder
 
-    study = load_sweep(Path(args.sweep), overrides=_overrides(args))
+    study = load_sweep(Path(args.sweep), overrides=_overrides(args), samples=args.samples)
     if args.sample is not None:
         if args.resume or args.scheduler:
             raise OutputError("--sample flies one sample alone: drop --resume and --scheduler")
@@ -410,6 +410,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         out = found
     else:
         out = new_sweep_folder(runs, study.name)
+    sets += f" --samples {args.samples}" if args.samples is not None else ""
     command = f"fwa-mj sweep {args.sweep}{sets} --out {out}"
     bar = ProgressBar(study.name, enabled=not args.quiet)
     with _StopFlag() as stop:
@@ -570,6 +571,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", metavar="ADDRESS", help="send the samples to this Dask "
                    "distributed scheduler (tcp://host:8786) instead; needs fwa-mj[dask]")
     _set_option(s, "the base scenario")
+    s.add_argument("--samples", type=_whole(1), metavar="N", help="draws per grid cell instead "
+                   "of the file's samples (a quick look at a sweep)")
     _output_options(s, force=False, record_help="with --sample: skip the Rerun recording")
     again = s.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true",

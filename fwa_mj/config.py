@@ -114,7 +114,9 @@ class FigureEightRef:
 
     size_m: float = num(1.0, "half-width a of the figure-8", "m", lo=0, lo_open=True)
     period_s: float = num(20.0, "time for one figure-8", "s", lo=0, lo_open=True)
-    center_m: tuple[float, float, float] = vec((0.0, 0.0, 1.0), "centre", "m")
+    center_m: tuple[float, float, float] = vec((0.0, 0.0, 1.0), "centre, where the path starts "
+                                               "at t = 0 (set initial.position_m to it to "
+                                               "start on the path)", "m")
 
 
 @dataclass(frozen=True)

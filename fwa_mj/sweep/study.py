@@ -386,12 +386,13 @@ def _resolve_base_path(scenario: str, sweep_path: Path) -> Path | None:
 
 def load_sweep(path: str | Path, *, plant: str | None = None,
                duration_s: float | None = None,
-               overrides: Mapping[str, Any] | None = None) -> Study:
+               overrides: Mapping[str, Any] | None = None,
+               samples: int | None = None) -> Study:
     """Read and validate a sweep file; raises ConfigError listing every problem at once.
 
     plant / duration_s: override the file's (the benchmark flies one study on both plants).
     overrides: dotted keys of the base scenario set after the file's own `overrides`
-    (the command line's --set).
+    (the command line's --set). samples: replaces the file's `samples` (--samples).
     """
     path = Path(path)
     data = read_yaml(path)
@@ -419,6 +420,8 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
     if plant is not None or duration_s is not None:
         cfg = dataclasses.replace(cfg, plant=plant or cfg.plant,
                                   duration_s=duration_s or cfg.duration_s)
+    if samples is not None:
+        cfg = dataclasses.replace(cfg, samples=samples)
     name = cfg.name or path.stem
     problem = name_problem(name, MAX_NAME_CHARS - len(SAMPLE_SUFFIX_MAX))
     if problem is not None:
