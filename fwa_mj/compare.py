@@ -23,7 +23,7 @@ from typing import Any, Protocol
 
 from fwa_mj.columns import METRICS, Column
 from fwa_mj.config import Scenario
-from fwa_mj.jobs import Destination, InFolder, fly_and_write, out_set, run_files
+from fwa_mj.jobs import Destination, InFolder, fly_and_write, out_set, run_files, write_set
 from fwa_mj.outputs import (
     DirLock,
     FileSet,
@@ -34,7 +34,6 @@ from fwa_mj.outputs import (
     check_targets,
     inside,
     run_stem,
-    write_error,
 )
 from fwa_mj.registry import CONTROLLERS, PLANTS
 from fwa_mj.scenario import load_scenario
@@ -319,16 +318,8 @@ def _fly_plan(scenario_path: Path, plan: Sequence[CompareRun], folder: RunFolder
         json_name, md_name = f"{name}.compare.json", f"{name}.compare.md"
         tables: Destination = (InFolder(folder) if folder is not None else
                                FileSet(out or Path("."), [md_name, json_name], force=True))
-        try:
-            try:
-                atomic_write_text(tables.staged(md_name), md)
-                atomic_write_json(tables.staged(json_name), table)
-            except OSError as exc:
-                raise write_error(tables.target(md_name), exc) from exc
-            tables.commit()
-        except BaseException:
-            tables.discard()
-            raise
+        write_set(tables, [(md_name, lambda p: atomic_write_text(p, md)),
+                           (json_name, lambda p: atomic_write_json(p, table))])
         table_files = [tables.target(json_name), tables.target(md_name)]
     any_diverged = any(m["status"] != ExitStatus.COMPLETED.value for m in metrics)
     return CompareResult(table, md, table_files, written, interrupted, any_diverged)

@@ -8,7 +8,7 @@ produces run files produces exactly the same files with the same numbers.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -21,7 +21,7 @@ from fwa_mj.schema import ConfigError, Issue
 from fwa_mj.sim import ExitStatus, RunResult, make_controller, simulate
 
 __all__ = ["RunFiles", "run_files", "set_names", "fly_and_write", "Destination", "InFolder",
-           "out_set"]
+           "out_set", "write_set"]
 
 
 class Destination(Protocol):
@@ -90,6 +90,21 @@ def out_set(sc: Scenario, out: Path, *, force: bool, inputs: list[Path],
     return FileSet(out, set_names(_stem(sc, stem)), force=force, inputs=inputs)
 
 
+def write_set(dest: Destination, writers: Sequence[tuple[str, Callable[[Path], object]]]) -> None:
+    """Write each (name, writer) at its staged path, in order, then commit the set; any
+    failure discards it. An OSError becomes OutputError naming the file's final path."""
+    try:
+        for name, write in writers:
+            try:
+                write(dest.staged(name))
+            except OSError as exc:
+                raise write_error(dest.target(name), exc) from exc
+        dest.commit()
+    except BaseException:
+        dest.discard()
+        raise
+
+
 def fly_and_write(sc: Scenario, dest: Destination, *, scenario_path: Path | None,
                   inputs: list[Path], record: bool,
                   progress: Callable[[float, float], None] | None = None,
@@ -120,17 +135,12 @@ def fly_and_write(sc: Scenario, dest: Destination, *, scenario_path: Path | None
         if res.status is ExitStatus.INTERRUPTED and res.n == 0:
             raise KeyboardInterrupt  # stopped before the first period: nothing to keep
         metrics = compute_metrics(res)
-        current = manifest_name
-        try:
-            atomic_write_json(dest.staged(manifest_name), manifest)
-            if record:
-                current = rrd
-                write_recording(res, metrics, dest.staged(rrd))
-            current = metrics_name
-            atomic_write_json(dest.staged(metrics_name), metrics)
-        except OSError as exc:
-            raise write_error(dest.target(current), exc) from exc
-        dest.commit()
+        writers: list[tuple[str, Callable[[Path], object]]] = [
+            (manifest_name, lambda p: atomic_write_json(p, manifest))]
+        if record:
+            writers.append((rrd, lambda p: write_recording(res, metrics, p)))
+        writers.append((metrics_name, lambda p: atomic_write_json(p, metrics)))
+        write_set(dest, writers)
     except BaseException:
         dest.discard()
         raise

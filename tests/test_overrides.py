@@ -217,3 +217,13 @@ def test_unsafe_sweep_names_are_refused(tmp_path, capsys, name):
     f.write_text(f"name: {json.dumps(name)}\nscenario: {STEP}\nsamples: 2\n")
     assert main(["validate", str(f)]) == 2
     assert f"{f}: name: expected" in capsys.readouterr().err
+
+
+def test_sweep_samples_replaces_the_files_count(tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    assert main(["sweep", str(SWEEP), "--samples", "2", "--set", "duration_s=2.5", "--out",
+                 str(out), "--workers", "1", "--quiet"]) == 0
+    assert len((out / "paper_spiral_robustness.csv").read_text().splitlines()) == 3
+    summary = json.loads((out / "paper_spiral_robustness.summary.json").read_text())
+    assert "--samples 2" in json.dumps(summary)  # the refly commands fly the same samples
