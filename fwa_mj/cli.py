@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 import sys
 import time
@@ -59,9 +60,17 @@ class _StopFlag:
             signal.signal(sig, old)
 
 
+#: set to 1 to get the flight's progress line on stderr when it is not a terminal
+PROGRESS_ENV = "FWA_MJ_PROGRESS"
+
+
+def _show_progress(args: argparse.Namespace) -> bool:
+    return (sys.stderr.isatty() or os.environ.get(PROGRESS_ENV) == "1") and not args.quiet
+
+
 class _Progress:
     """A one-line progress indicator on stderr with the time left (only on a terminal,
-    or when forced; silent otherwise so logs stay clean)."""
+    or when forced by FWA_MJ_PROGRESS=1; silent otherwise so logs stay clean)."""
 
     def __init__(self, label: str, enabled: bool):
         self.label, self.enabled = label, enabled
@@ -258,7 +267,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         sc = load_scenario(scenario_path, _overrides(args))
         inputs = [scenario_path]
     progress = _Progress(f"{sc.name} ({sc.plant.kind}, {sc.controller.kind})",
-                         enabled=sys.stderr.isatty() and not args.quiet)
+                         enabled=_show_progress(args))
     label = run_stem(sc.name, sc.plant.kind, sc.controller.kind)
     with _out_lock(args), _StopFlag() as stop:
         dest = _run_destination(args, label, sc, inputs)
@@ -359,7 +368,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from fwa_mj.compare import run_compare
     from fwa_mj.scenario import find_scenario
 
-    tty = sys.stderr.isatty() and not args.quiet
+    tty = _show_progress(args)
     with _StopFlag() as stop:
         result = run_compare(find_scenario(args.scenario),
                              Path(args.out) if args.out is not None else None,
@@ -387,7 +396,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if args.resume or args.scheduler:
             raise OutputError("--sample flies one sample alone: drop --resume and --scheduler")
         progress = _Progress(f"{study.name} sample {args.sample}",
-                             enabled=sys.stderr.isatty() and not args.quiet)
+                             enabled=_show_progress(args))
         with _StopFlag() as stop:
             res, metrics, files, values = fly_sample(
                 study, args.sample, Path(args.out) if args.out is not None else None,

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from procs import PROGRESS, wait_for
 
 from fwa_mj import __version__
 from fwa_mj.cli import main
@@ -89,12 +90,14 @@ def test_signal_mid_run_writes_interrupted_metrics_and_recording(tmp_path, sig):
         "duration_s: 30.0", "duration_s: 120.0").replace("name: mujoco_spiral", "name: long"))
     proc = subprocess.Popen(
         [sys.executable, "-m", "fwa_mj.cli", "run", str(long_run), "--out", str(out)],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)
-    assert proc.poll() is None, proc.communicate()
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        env=PROGRESS)
+    err = wait_for(proc, b"simulated", timeout_s=300)  # the flight's progress line: flying
+    time.sleep(1.0)
+    assert proc.poll() is None, err
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=300)
-    assert proc.returncode == 130, err
+    proc.wait(timeout=300)
+    assert proc.returncode == 130, bytes(err)
     stem = out / "long-mujoco-ladrc_mpc"
     m = json.loads(stem.with_suffix(".metrics.json").read_text())
     assert m["status"] == "interrupted" and 0 < m["t_end_s"] < 120

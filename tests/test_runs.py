@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from procs import PROGRESS, wait_for
 
 from fwa_mj.cli import main
 from fwa_mj.outputs import (
@@ -68,13 +69,12 @@ def test_two_runs_started_together_get_two_complete_folders(tmp_path):
 def test_a_run_killed_mid_flight_leaves_no_folder_and_the_next_run_cleans_up(
         tmp_path, capsys, monkeypatch):
     runs = tmp_path / "runs"
-    proc = _cli("run", STEP, "--set", "duration_s=400", cwd=tmp_path)
-    deadline = time.monotonic() + 120
-    while not list(runs.glob(".stage-*")) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    time.sleep(1.0)  # flying now
+    proc = subprocess.Popen([sys.executable, "-m", "fwa_mj._entry", "run", STEP, "--set",
+                             "duration_s=400"], cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, env=PROGRESS)
+    wait_for(proc, b"simulated", timeout_s=300)  # its progress line: flying now
     proc.kill()
-    proc.communicate(timeout=60)
+    proc.wait(timeout=60)
     stages = [p for p in runs.glob(".stage-*") if p.is_dir()]
     assert len(stages) == 1 and _visible(runs) == [] and latest_folder(runs) is None
     old = time.time() - 60  # past the grace a fresh stage is given

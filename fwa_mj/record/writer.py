@@ -453,6 +453,7 @@ def _close(rec: rr.RecordingStream, partial: Path) -> None:
     closer.start()
     closer.join(FLUSH_TIMEOUT_S)
     if closer.is_alive():
+        rr.unregister_shutdown()  # its at-exit flush would block on the same sink: skip it
         raise OSError(errno.ETIMEDOUT, f"the recording was not closed within "
                                        f"{FLUSH_TIMEOUT_S:g} s (a full or stalled disk?)",
                       str(partial))
