@@ -220,9 +220,16 @@ _positive = _whole(1)
 
 
 def _wrote(files: Sequence[Path], folder: Path | None) -> str:
+    """Where the results went, wrapped to 100 columns."""
+    import textwrap
+
     if folder is not None:
-        return f"  wrote {folder}/ ({', '.join(p.name for p in files)}); runs/latest points there"
-    return "  wrote " + ", ".join(str(p) for p in files)
+        text = (f"wrote {folder}/ ({', '.join(p.name for p in files)}); {folder.parent}/latest "
+                f"points there")
+    else:
+        text = "wrote " + ", ".join(str(p) for p in files)
+    return textwrap.fill(text, width=100, initial_indent="  ", subsequent_indent="    ",
+                         break_long_words=False, break_on_hyphens=False)
 
 
 def _out_lock(args: argparse.Namespace) -> Any:

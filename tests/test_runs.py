@@ -414,3 +414,18 @@ def test_resume_without_out_and_without_a_folder_is_bad_input(tmp_path, capsys, 
     monkeypatch.chdir(tmp_path)
     assert main(["sweep", str(_tiny_sweep(tmp_path)), "--resume", "--quiet"]) == 2
     assert "no folder of sweep tiny to resume" in capsys.readouterr().err
+
+
+def test_a_stage_without_a_commit_marker_is_removed_and_the_old_set_kept(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    common = ["run", STEP, *SHORT, "--out", str(out), "--quiet", "--no-record"]
+    assert main(common) == 0
+    old = _seeds(out)
+    stage = out / ".fwa-mj-stage-killed"  # a run killed while it wrote its set
+    stage.mkdir()
+    (stage / SET[2]).write_text('{"seed": 99}')
+    assert main([*common, "--seed", "5"]) == 2  # results exist: refused, after the clean-up
+    err = capsys.readouterr().err
+    assert f"removed {stage}" in err and "--force" in err
+    assert not stage.exists() and _seeds(out) == old
