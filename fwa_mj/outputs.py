@@ -331,13 +331,17 @@ def clean_stale_stages(root: Path) -> list[Path]:
         _note(f"removed {entry}: the staging folder of a run that was killed before it "
               f"finished")
     for lock in root.glob(f"{_RUN_STAGE}*.lock"):  # a lock whose stage was renamed or removed
-        if not lock.with_name(lock.name[:-len(".lock")]).exists() and \
-                _older_than(lock, _STALE_GRACE_S):
+        if lock.with_name(lock.name[:-len(".lock")]).exists() or \
+                not _older_than(lock, _STALE_GRACE_S):
+            continue
+        try:
             fd = _try_flock(lock, create=False)
-            if fd is not None:
-                with contextlib.suppress(FileNotFoundError):
-                    lock.unlink()
-                os.close(fd)
+        except OSError:
+            continue
+        if fd is not None:
+            with contextlib.suppress(FileNotFoundError):
+                lock.unlink()
+            os.close(fd)
     return removed
 
 
@@ -391,10 +395,15 @@ class RunFolder:
         self._lock_path = stage.with_name(stage.name + ".lock")
         try:
             fd = _try_flock(self._lock_path, create=True)
-            assert fd is not None  # a fresh random name: nobody else holds it
-            self._fd: int | None = fd
+            if fd is None:  # pragma: no cover - a fresh random name someone else holds
+                raise OutputError(f"{self._lock_path}: taken by another run; try again")
+        except OSError as exc:
+            raise write_error(self._lock_path, exc) from exc
+        self._fd: int | None = fd
+        try:
             stage.mkdir()
         except OSError as exc:
+            self._unlock()
             raise write_error(stage, exc) from exc
         self.stage = stage
         self.folder: Path | None = None
