@@ -105,12 +105,16 @@ def write_set(dest: Destination, writers: Sequence[tuple[str, Callable[[Path], o
         raise
 
 
-def fly_and_write(sc: Scenario, dest: Destination, *, scenario_path: Path | None,
+def fly_and_write(sc: Scenario, dest: Destination | Path, *, scenario_path: Path | None,
                   inputs: list[Path], record: bool,
                   progress: Callable[[float, float], None] | None = None,
                   stop: Callable[[], bool] | None = None,
-                  stem: str | None = None) -> tuple[RunResult, dict[str, Any], RunFiles]:
+                  stem: str | None = None,
+                  force: bool = False) -> tuple[RunResult, dict[str, Any], RunFiles]:
     """Fly `sc` and write its set into `dest`, committed once every file is complete.
+
+    `dest` a folder: the set under its exact names there (:func:`out_set`, refused when it
+    exists and not `force`; the caller holds the folder's lock if others may write there).
 
     Raises ConfigError for a controller that cannot be built (bad input), OutputError naming
     the file when a write fails (disk full, I/O), KeyboardInterrupt when stopped before the
@@ -118,6 +122,8 @@ def fly_and_write(sc: Scenario, dest: Destination, *, scenario_path: Path | None
     `stem`: file base name when it is not the default <scenario>-<plant>-<controller>.
     """
     rrd, manifest_name, metrics_name = set_names(_stem(sc, stem))
+    if isinstance(dest, Path):
+        dest = out_set(sc, dest, force=force, inputs=inputs, stem=stem)
     try:
         try:
             controller = make_controller(sc)
@@ -129,11 +135,9 @@ def fly_and_write(sc: Scenario, dest: Destination, *, scenario_path: Path | None
             # imported before the flight: its cost (rerun, pyarrow) is paid up front, and a
             # Ctrl-C during a lazy import after the flight can no longer lose the run's files
             from fwa_mj.record import write_recording
-        if stop is not None and stop():
-            raise KeyboardInterrupt  # a signal during start-up: nothing has flown
         res = simulate(sc, progress=progress, stop=stop, controller=controller)
         if res.status is ExitStatus.INTERRUPTED and res.n == 0:
-            raise KeyboardInterrupt  # stopped before the first period: nothing to keep
+            raise KeyboardInterrupt  # a signal in start-up, before the first period: no set
         metrics = compute_metrics(res)
         writers: list[tuple[str, Callable[[Path], object]]] = [
             (manifest_name, lambda p: atomic_write_json(p, manifest))]
