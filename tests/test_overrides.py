@@ -127,7 +127,10 @@ def test_entry_and_params_fly_like_the_yaml(tmp_path, monkeypatch):
     f = _with(tmp_path, STEP, "custom.yaml", duration_s=3.0, controller={
         "kind": "custom", "entry": str(ROOT / "examples" / "simple_pd.py") + ":SimplePd",
         "params": {"wn": 4.0, "zeta": 0.9}})
-    assert main(["run", str(f), "--out", str(b), "--no-record", "--quiet"]) == 0
+    # the file names code: it flies only when allowed (--entry on the command line is consent)
+    assert main(["run", str(f), "--out", str(b), "--no-record", "--quiet"]) == 2
+    assert main(["run", str(f), "--out", str(b), "--no-record", "--quiet",
+                 "--allow-code"]) == 0
     ma = json.loads((a / "paper_altitude_step-reduced-custom.metrics.json").read_text())
     mb = json.loads((b / "paper_altitude_step-reduced-custom.metrics.json").read_text())
     assert ma["controller"] == "custom" and _strip(ma) == _strip(mb)
