@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from fwa_mj.columns import METRICS, Column
+from fwa_mj.columns import METRICS, TERMINAL_WIDTH, Column
 from fwa_mj.config import Scenario
 from fwa_mj.jobs import Destination, InFolder, fly_and_write, out_set, run_files, write_set
 from fwa_mj.outputs import (
@@ -224,19 +224,42 @@ def _cell(stats: dict[str, Any], col: Column) -> str:
     return text
 
 
-def table_markdown(table: dict[str, Any]) -> str:
-    """The table as GitHub Markdown (each column's significant digits; a std to 2)."""
-    heads = ["plant", "controller"] + [col.header for col in COLUMNS] + ["status"]
+def table_markdown(table: dict[str, Any], width: int = TERMINAL_WIDTH) -> str:
+    """The table as GitHub Markdown (each column's significant digits; a std to 2).
+
+    The metric columns are split over as many tables as it takes for every line to fit in
+    `width` characters, each repeating plant and controller; divergence reasons follow as a
+    list rather than as a table cell."""
+    keys = ["plant", "controller"]
+    rows = table["rows"]
+    key_cells = [[row["plant"], row["controller"]] for row in rows]
+    metric = [(col.header, [_cell(row["values"][col.name], col) for row in rows])
+              for col in COLUMNS]
+    metric.append(("status", [row["status"] for row in rows]))
+
+    def line_width(cols: list[tuple[str, list[str]]]) -> int:
+        widths = [max([len(h)] + [len(c) for c in cells]) for h, cells in cols]
+        key_w = [max([len(k)] + [len(r[i]) for r in key_cells]) for i, k in enumerate(keys)]
+        return sum(w + 3 for w in key_w + widths) + 1
+
+    groups: list[list[tuple[str, list[str]]]] = [[]]
+    for col in metric:
+        if groups[-1] and line_width(groups[-1] + [col]) > width:
+            groups.append([])
+        groups[-1].append(col)
     lines = [f"### {table['scenario']}: compare "
              f"(seeds {', '.join(str(s) for s in table['seeds'])}; metrics over "
-             f"t >= {table['evaluation_start_s']:g} s of {table['duration_s']:g} s)", "",
-             "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
-    for row in table["rows"]:
-        cells = [row["plant"], row["controller"]]
-        cells += [_cell(row["values"][col.name], col) for col in COLUMNS]
-        reasons = sorted({r["reason"] for r in row["runs"] if r["reason"]})
-        cells.append(row["status"] + (f" ({'; '.join(reasons)})" if reasons else ""))
-        lines.append("| " + " | ".join(cells) + " |")
+             f"t >= {table['evaluation_start_s']:g} s of {table['duration_s']:g} s)"]
+    for group in groups:
+        heads = keys + [h for h, _ in group]
+        lines += ["", "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+        for i, kc in enumerate(key_cells):
+            lines.append("| " + " | ".join(kc + [cells[i] for _, cells in group]) + " |")
+    notes = [f"- {row['plant']}, {row['controller']}: {'; '.join(reasons)}"
+             for row in rows
+             if (reasons := sorted({r["reason"] for r in row["runs"] if r["reason"]}))]
+    if notes:
+        lines += ["", "Why runs did not complete:", *notes]
     return "\n".join(lines) + "\n"
 
 

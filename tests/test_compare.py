@@ -46,7 +46,10 @@ def test_compare_table_equals_the_four_single_runs(tmp_path: Path, capsys) -> No
     assert main(["compare", str(scen), "--out", str(a), "--no-record"]) == 0
     printed = capsys.readouterr().out
     table = json.loads((a / "paper_spiral_disturbed.compare.json").read_text())
-    assert (a / "paper_spiral_disturbed.compare.md").read_text() in printed
+    md = (a / "paper_spiral_disturbed.compare.md").read_text()
+    assert md in printed
+    assert max(len(line) for line in md.splitlines()) <= 100  # split into tables that fit
+    assert md.count("| plant | controller |") >= 2
     combos = [(r["plant"], r["controller"]) for r in table["rows"]]
     assert combos == [("reduced", "ladrc_mpc"), ("reduced", "pid"), ("mujoco", "ladrc_mpc"),
                       ("mujoco", "pid")]
