@@ -303,3 +303,17 @@ def test_wheel_ships_models_and_scenarios_and_runs_outside_the_checkout(tmp_path
     assert sorted(p.name for p in empty.glob("*.metrics.json")) == [
         "paper_altitude_step-mujoco-ladrc_mpc.metrics.json",
         "paper_altitude_step-reduced-ladrc_mpc.metrics.json"]
+
+
+def test_module_form_of_the_worked_example_imports_from_the_checkout(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``examples.simple_pd:SimplePd`` (the module form) is found from the working directory,
+    as ``python -m`` would find it, and the working directory leaves sys.path again."""
+    from fwa_mj.control.custom import load_custom_controller
+    from fwa_mj.sim import controller_context
+
+    monkeypatch.chdir(ROOT)
+    before = list(sys.path)
+    ctrl = load_custom_controller("examples.simple_pd:SimplePd", {"wn": 4.0},
+                                  controller_context(make_scenario()))
+    assert type(ctrl).__name__ == "SimplePd" and sys.path == before

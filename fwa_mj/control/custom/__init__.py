@@ -55,7 +55,7 @@ def load_custom_controller(entry: str, params: dict[str, Any],
         module = _import_file(Path(mod_name))
     else:
         try:
-            module = importlib.import_module(mod_name)
+            module = _import_module(mod_name)
         except KeyboardInterrupt:
             raise
         except BaseException as exc:  # noqa: B036 - ImportError, or the module's own error
@@ -76,6 +76,21 @@ def load_custom_controller(entry: str, params: dict[str, Any],
         raise ValueError(f"controller.entry: {entry} does not implement the controller "
                          f"protocol (reset(measurement), update(t, measurement, reference))")
     return ctrl
+
+
+def _import_module(name: str) -> Any:
+    """Import a module by name as ``python -m`` would find it: the working directory first
+    (so ``examples.simple_pd:SimplePd`` works from the checkout, as the README shows; the
+    ``fwa-mj`` script alone would not see the working directory), then the installed ones."""
+    cwd = str(Path.cwd())
+    added = cwd not in sys.path
+    if added:
+        sys.path.insert(0, cwd)
+    try:
+        return importlib.import_module(name)
+    finally:
+        if added:
+            sys.path.remove(cwd)
 
 
 def _import_file(path: Path) -> Any:
