@@ -6,12 +6,13 @@ from __future__ import annotations
 import csv
 import io
 import json
+import textwrap
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from fwa_mj.columns import METRICS, Column, format_value
+from fwa_mj.columns import METRICS, TERMINAL_WIDTH, Column, format_value
 from fwa_mj.sweep.study import Study, is_number
 
 __all__ = ["METRIC_COLUMNS", "STATUSES", "SUMMARY_VERSION", "sample_row", "csv_text",
@@ -221,15 +222,14 @@ def _params_text(params: Mapping[str, Any]) -> str:
 def summary_markdown(s: Mapping[str, Any]) -> str:
     """The summary as Markdown (also what the CLI prints)."""
     c, succ = s["counts"], s["success"]
-    lines = [f"## Sweep {s['sweep']}: {s['samples']} samples",
+    lines = [f"## Sweep {s['sweep']}: {s['samples']} samples", "",
+             *_wrap(f"{s['description']}"),
+             *_wrap(f"Base scenario `{s['base_scenario']}` on plant {s['plant']}, controller "
+                    f"{s['controller']}, {s['duration_s']:g} s per sample, seed {s['seed']}."),
              "",
-             f"{s['description']}  ",
-             f"Base scenario `{s['base_scenario']}` on plant {s['plant']}, controller "
-             f"{s['controller']}, {s['duration_s']:g} s per sample, seed {s['seed']}.",
-             "",
-             f"**Success** ({succ['criterion']}): {succ['successes']}/{s['samples']} = "
-             f"{100 * (succ['rate'] or 0):.1f} %; " + ", ".join(f"{c[k]} {k}" for k in STATUSES)
-             + ".",
+             *_wrap(f"**Success** ({succ['criterion']}): {succ['successes']}/{s['samples']} = "
+                    f"{100 * (succ['rate'] or 0):.1f} %; "
+                    + ", ".join(f"{c[k]} {k}" for k in STATUSES) + "."),
              ""]
     pr = s["position_rmse_m"]
     lines += ["| position RMSE over completed samples (m) | p50 | p90 | p99 | max |",
@@ -271,19 +271,30 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
         cases = s[key]
         if not cases:
             continue
-        lines += [f"### {title}", "", "| sample | status | RMSE (m) | parameters | reason | "
-                  "refly |", "|---|---|---|---|---|---|"]
-        for w in cases:
+        lines += [f"### {title}", ""]
+        for w in cases:  # a list, not a table: parameters and commands are long
             rmse = _RMSE.format(w["position_rmse_m"], unit=False)
-            lines.append(f"| {w['sample']} | {w['status']} | {rmse} | "
-                         f"{_params_text(w['params'])} | {w['reason'] or '-'} | "
-                         f"`{w['command']}` |")
+            lines += _wrap(f"- sample {w['sample']}: {w['status']}, RMSE {rmse} m"
+                           + (f"; {w['reason']}" if w["reason"] else ""))
+            lines += _wrap(f"parameters: {_params_text(w['params'])}", indent="  ")
+            lines += [f"  refly: `{w['command']}`"]
         lines.append("")
     t = s["timing"]
     rate = format_value(t["samples_per_minute"], digits=3)
     lines += ["### Timing", "",
-              f"{t['samples_flown']} samples flown in {t['wall_s']:.1f} s on {t['backend']} "
-              f"({t['workers']} workers): {rate} samples/min"
-              + (f"; {t['resumed_rows']} rows resumed from the journal" if t['resumed_rows']
-                 else "") + ".", ""]
+              *_wrap(f"{t['samples_flown']} samples flown in {t['wall_s']:.1f} s on "
+                     f"{t['backend']} ({t['workers']} workers): {rate} samples/min"
+                     + (f"; {t['resumed_rows']} rows resumed from the journal"
+                        if t['resumed_rows'] else "") + "."), ""]
     return "\n".join(lines)
+
+
+def _wrap(text: str, indent: str = "") -> list[str]:
+    """A paragraph in lines of at most TERMINAL_WIDTH characters (Markdown joins them); a
+    ``name = value`` pair is never split."""
+    glue = "\x00=\x00"  # as long as " = ", without its spaces
+    lines = textwrap.wrap(text.replace(" = ", glue), width=TERMINAL_WIDTH,
+                          initial_indent=indent,
+                          subsequent_indent=indent or "  " if text.startswith("- ") else indent,
+                          break_on_hyphens=False, break_long_words=False)
+    return [line.replace(glue, " = ") for line in lines] or [""]
