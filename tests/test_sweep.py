@@ -147,7 +147,11 @@ def test_csv_is_byte_identical_for_1_and_2_workers_and_dask(tmp_path: Path) -> N
     assert summary["timing"]["backend"].startswith("dask")
     assert summary["success"]["rate"] == 1.0
     assert summary["failure_dependence"]["note"] == "no failures"
-    assert "No failures." in (tmp_path / "dask" / "study.summary.md").read_text()
+    md = (tmp_path / "dask" / "study.summary.md").read_text()
+    assert "No failures." in md
+    # fits 100 columns, but for the refly commands (their paths are as long as they are)
+    assert max(len(line) for line in md.splitlines() if "refly" not in line) <= 100
+    assert "refly: `fwa-mj sweep" in md
 
 
 # ------------------------------------------------------------------------------ failures
