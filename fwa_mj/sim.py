@@ -355,7 +355,12 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             # ---- divergence checks on this period's state and command
             why = loop.verdict(obs, cmd)
             if why:
-                status, reason = ExitStatus.DIVERGED, why
+                # a NaN or an infinity the controller returned is its own fault (issue #14):
+                # the run is invalid; anything else is the flight diverging
+                bad = divergence.non_finite_command(cmd)
+                status = ExitStatus.INVALID if bad else ExitStatus.DIVERGED
+                reason = (f"the controller returned a {bad} at t = {obs.t:.3f} s" if bad
+                          else why)
                 break
             # ---- fly one period
             warn = loop.fly(obs, cmd)

@@ -271,13 +271,15 @@ def test_a_controller_that_calls_sys_exit_while_being_built_is_bad_input(
     assert "SystemExit" in capsys.readouterr().err and _files(out) == []
 
 
-def test_a_nan_command_is_a_divergence(tmp_path: Path, capsys) -> None:
+def test_a_nan_command_ends_the_run_as_invalid(tmp_path: Path, capsys) -> None:
     f = _controller(tmp_path, "return Command(F_B=self.f * np.nan, M_B=np.zeros(3))")
     out = _out(tmp_path)
     assert main(["run", str(f), "--out", str(out), "--quiet", "--allow-code",
-                 "--no-record"]) == 3
+                 "--no-record"]) == 2
     m = json.loads((out / "t-reduced-custom.metrics.json").read_text())
-    assert m["status"] == "diverged" and m["reason"] == "non-finite command"
+    assert m["status"] == "invalid"
+    assert m["reason"].startswith("the controller returned a non-finite command at t = ")
+    assert "non-finite command" in capsys.readouterr().err
 
 
 class _Raiser:
