@@ -785,6 +785,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return EXIT_BAD_INPUT
+        if getattr(args, "no_limits", False):  # the model check's size limits too (load time)
+            from fwa_mj.plants.mujoco.model_check import NO_LIMITS_ENV
+
+            os.environ[NO_LIMITS_ENV] = "1"
         return int(args.func(args))
     except (ConfigError, OutputError) as exc:
         print(f"fwa-mj: {exc}", file=sys.stderr)

@@ -672,3 +672,25 @@ def test_loader_edge_cases_accepted_by_rule(tmp_path: Path, text: str, key: str,
     f.write_text(_with(text))
     assert getattr(load_scenario(f), key) == value
 
+
+
+def test_a_huge_height_field_is_refused_unless_limits_are_lifted(tmp_path: Path, capsys,
+                                                                monkeypatch) -> None:
+    """The grid limit holds by default and names its override; --no-limits lifts it (and
+    only the size and cell limits: the regular-file rule stays)."""
+    import xml.etree.ElementTree as ET
+
+    from fwa_mj.plants.mujoco import model_check
+
+    model = _model(tmp_path, '<hfield name="h" nrow="5000" ncol="5000" size="1 1 1 1"/>')
+    code, err = _validate_model(tmp_path, model, capsys)
+    assert code == 2 and "25000000 cells" in err and "--no-limits lifts this" in err
+    monkeypatch.setenv(model_check.NO_LIMITS_ENV, "1")
+    el = ET.fromstring('<hfield name="h" nrow="5000" ncol="5000"/>')
+    assert model_check._grid_problem(el, has_file=False) is None  # the rule itself, lifted
+    monkeypatch.delenv(model_check.NO_LIMITS_ENV)
+    f = tmp_path / "mj.yaml"
+    f.write_text(BASE + f"plant: {{kind: mujoco, mujoco: {{model: {model}}}}}\n")
+    assert main(["run", str(f), "--no-limits", "--no-record", "--quiet", "--out",
+                 str(_out(tmp_path)), "--set", "duration_s=0.02",
+                 "--set", "evaluation_start_s=0"]) in (0, 3)

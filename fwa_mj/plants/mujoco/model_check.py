@@ -17,6 +17,7 @@ No MuJoCo import at module level: reading a scenario stays cheap.
 
 from __future__ import annotations
 
+import math
 import os
 import stat
 import struct
@@ -50,6 +51,14 @@ MAX_ASSET_BYTES = 200_000_000
 MAX_GRID_CELLS = 4096 * 4096
 _MAX_INCLUDE_DEPTH = 16
 _KEY = "plant.mujoco.model"
+#: set (to anything but "" or "0") to lift the size and cell limits above: what the CLI's
+#: --no-limits does; the regular-file rule (no FIFOs or devices) always holds
+NO_LIMITS_ENV = "FWA_MJ_NO_LIMITS"
+
+
+def _limit(value: int) -> int | float:
+    """A size or cell limit, or no limit when the user lifted them (NO_LIMITS_ENV)."""
+    return math.inf if os.environ.get(NO_LIMITS_ENV, "") not in ("", "0") else value
 # which <compiler> folder an asset element's files are found in (MuJoCo's rule)
 _MESH_DIR = ("mesh", "hfield", "skin")
 _TEXTURE_DIR = ("texture",)
@@ -75,14 +84,16 @@ def required_names(aero: Any) -> dict[str, tuple[str, ...]]:
 
 def _regular(path: Path, what: str, limit: int) -> str | None:
     """Why `path` may not be opened (None: it may)."""
+    cap = _limit(limit)
     try:
         st = path.stat()
     except OSError as exc:
         return f"{what} {str(path)!r} cannot be read: {exc.strerror or exc}"
     if not stat.S_ISREG(st.st_mode):
         return f"{what} {str(path)!r} is not a regular file (a FIFO, device or folder)"
-    if st.st_size > limit:
-        return f"{what} {str(path)!r} is {st.st_size} bytes; at most {limit} are allowed"
+    if st.st_size > cap:
+        return (f"{what} {str(path)!r} is {st.st_size} bytes; at most {limit} are allowed "
+                f"(--no-limits lifts this)")
     return None
 
 
@@ -183,14 +194,14 @@ def _grid_problem(el: ET.Element, has_file: bool) -> str | None:
     """A height field or built-in texture asking for more cells than MAX_GRID_CELLS."""
     if el.tag == "hfield" and not has_file:
         cells = _int(el.get("nrow")) * _int(el.get("ncol"))
-        if cells > MAX_GRID_CELLS:
+        if cells > _limit(MAX_GRID_CELLS):
             return (f"<hfield name={el.get('name')!r}> asks for {cells} cells (nrow x ncol); "
-                    f"at most {MAX_GRID_CELLS} are allowed")
+                    f"at most {MAX_GRID_CELLS} are allowed (--no-limits lifts this)")
     if el.tag == "texture" and el.get("builtin") not in (None, "none"):
         cells = _int(el.get("width")) * _int(el.get("height"))
-        if cells > MAX_GRID_CELLS:
+        if cells > _limit(MAX_GRID_CELLS):
             return (f"<texture name={el.get('name')!r}> asks for {cells} pixels (width x "
-                    f"height); at most {MAX_GRID_CELLS} are allowed")
+                    f"height); at most {MAX_GRID_CELLS} are allowed (--no-limits lifts this)")
     return None
 
 
@@ -231,7 +242,7 @@ def _scan(model: Path) -> tuple[list[Path], list[str]]:
                     continue
                 files.append(path)
                 png = _png_cells(path) if el.tag in ("hfield", "texture") else None
-                if png is not None and png > MAX_GRID_CELLS:
+                if png is not None and png > _limit(MAX_GRID_CELLS):
                     problems.append(f"<{el.tag}> file {str(path)!r} is a PNG of {png} "
                                     f"pixels; at most {MAX_GRID_CELLS} are allowed")
     return list(dict.fromkeys(files)), problems
