@@ -14,11 +14,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from fwa_mj.registry import CONTROLLERS, PLANTS
+from fwa_mj.registry import CONTROLLERS, ESTIMATORS, PLANTS
 from fwa_mj.schema import (
     choice,
     component_kind,
     component_settings,
+    flag,
     integer,
     num,
     points,
@@ -319,6 +320,169 @@ class ControllerConfig(ComponentSlot):
                                                        "each controller's own settings")
 
 
+# ---------------------------------------------------------------------------- wind (§13)
+
+
+@dataclass(frozen=True)
+class TurbulenceConfig:
+    """Dryden turbulence, MIL-F-8785C / MIL-HDBK-1797 low altitude (docs/design.md §13)."""
+
+    severity: str = choice("none", "W20 = 15 kt light, 30 kt moderate, 45 kt severe",
+                           ("none", "light", "moderate", "severe"))
+    w20_mps: float | None = num(None, "wind at 20 ft; set, it replaces severity", "m/s", lo=0,
+                                nullable=True)
+    altitude_floor_m: float = num(3.0, "the scale lengths use max(altitude, this)", "m",
+                                  lo=0, lo_open=True)
+    airspeed_floor_mps: float = num(1.0, "the filters use max(airspeed, this): frozen "
+                                    "turbulence fails near hover", "m/s", lo=0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class WindSectionConfig:
+    """Wind acting on both plants (world frame, m/s): steady wind and gusts as terms, summed,
+    plus Dryden turbulence. The MuJoCo plant's own ``plant.mujoco.wind.terms`` stays as an
+    alias acting on that plant only; a scenario may not write both."""
+
+    terms: tuple[object, ...] = tagged_list("wind velocity terms (m/s), summed", DISTURBANCES)
+    turbulence: TurbulenceConfig = section(TurbulenceConfig, "Dryden turbulence")
+
+    @property
+    def active(self) -> bool:
+        t = self.turbulence
+        return bool(self.terms) or t.severity != "none" or t.w20_mps is not None
+
+
+# ------------------------------------------------------------------------- sensors (§13)
+# IMU defaults: TDK InvenSense ICM-42688-P, datasheet DS-000347 (rev. 1.7), low-noise mode:
+# gyro noise 2.8 mdps/sqrt(Hz), accelerometer noise 70 ug/sqrt(Hz), full scale +-2000 dps and
+# +-16 g; gyro zero-rate offset +-0.5 dps, accelerometer zero-g offset +-20 mg, sensitivity
+# tolerance +-0.5 % (taken as 1-sigma spreads). The datasheet gives no bias random walk: the
+# values below are the rig's choice (docs/design.md §13).
+_DEG = 0.017453292519943295
+_G0 = 9.80665
+
+
+@dataclass(frozen=True)
+class GyroConfig:
+    """Per-axis gyro error model (docs/design.md §13; defaults: ICM-42688-P, DS-000347)."""
+
+    noise_density_radps_rthz: float = num(2.8e-3 * _DEG, "white rate noise density N "
+                                          "(2.8 mdps/sqrt(Hz))", "rad/s/sqrt(Hz)", lo=0)
+    bias_walk_radps2_rthz: float = num(1e-5, "bias random walk K (not a datasheet figure)",
+                                       "rad/s^2/sqrt(Hz)", lo=0)
+    turn_on_bias_radps: float = num(0.5 * _DEG, "1-sigma turn-on bias (zero-rate offset "
+                                    "0.5 dps)", "rad/s", lo=0)
+    scale_factor_sigma: float = num(0.005, "1-sigma scale-factor error (0.5 %)", lo=0, hi=0.5)
+    range_radps: float = num(2000 * _DEG, "full-scale range (2000 dps): readings saturate",
+                             "rad/s", lo=0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class AccelConfig:
+    """Per-axis accelerometer error model (specific force; defaults: ICM-42688-P)."""
+
+    noise_density_mps2_rthz: float = num(70e-6 * _G0, "white noise density N (70 ug/sqrt(Hz))",
+                                         "m/s^2/sqrt(Hz)", lo=0)
+    bias_walk_mps3_rthz: float = num(1e-4, "bias random walk K (not a datasheet figure)",
+                                     "m/s^3/sqrt(Hz)", lo=0)
+    turn_on_bias_mps2: float = num(0.020 * _G0, "1-sigma turn-on bias (zero-g offset 20 mg)",
+                                   "m/s^2", lo=0)
+    scale_factor_sigma: float = num(0.005, "1-sigma scale-factor error (0.5 %)", lo=0, hi=0.5)
+    range_mps2: float = num(16 * _G0, "full-scale range (16 g): readings saturate", "m/s^2",
+                            lo=0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class ImuConfig:
+    """Gyro and accelerometer at the model's ``imu`` site (at the centre of mass on the
+    reduced plant), sampled at rate_hz inside the physics loop."""
+
+    enabled: bool = flag(False, "fly with an IMU (an estimator other than truth needs one)")
+    rate_hz: float = num(1000.0, "sample rate: a whole number of physics steps, and of samples "
+                         "per control period", "Hz", lo=0, lo_open=True, hi=100000)
+    gyro: GyroConfig = section(GyroConfig, "gyro error model")
+    accel: AccelConfig = section(AccelConfig, "accelerometer error model")
+
+
+@dataclass(frozen=True)
+class MocapConfig:
+    """Motion capture: position and heading of the rigid body, fast and precise."""
+
+    enabled: bool = flag(False, "fly with motion capture")
+    rate_hz: float = num(100.0, "fix rate: a whole number of control periods per fix", "Hz",
+                         lo=0, lo_open=True)
+    sigma_m: tuple[float, float, float] = vec((0.0005, 0.0005, 0.0005), "position noise "
+                                              "sigma per world axis", "m", lo=0)
+    yaw_sigma_rad: float = num(0.005, "heading noise sigma", "rad", lo=0)
+    latency_s: float = num(0.005, "time from capture to the flight computer", "s", lo=0, hi=10)
+    dropout_probability: float = num(0.0, "chance that a fix is lost", lo=0, hi=1)
+
+
+@dataclass(frozen=True)
+class GnssConfig:
+    """GNSS receiver: slow, metre-level, late (white errors: a real receiver's are coloured)."""
+
+    enabled: bool = flag(False, "fly with GNSS")
+    rate_hz: float = num(10.0, "fix rate: a whole number of control periods per fix", "Hz",
+                         lo=0, lo_open=True)
+    sigma_m: tuple[float, float, float] = vec((1.0, 1.0, 2.0), "position noise sigma per "
+                                              "world axis", "m", lo=0)
+    latency_s: float = num(0.15, "time from fix to the flight computer", "s", lo=0, hi=10)
+    dropout_probability: float = num(0.0, "chance that a fix is lost", lo=0, hi=1)
+
+
+@dataclass(frozen=True)
+class BarometerConfig:
+    """Barometric altitude (height above the start, white noise)."""
+
+    enabled: bool = flag(False, "fly with a barometer")
+    rate_hz: float = num(50.0, "reading rate: a whole number of control periods per reading",
+                         "Hz", lo=0, lo_open=True)
+    sigma_m: float = num(0.1, "altitude noise sigma", "m", lo=0)
+    latency_s: float = num(0.02, "time from reading to the flight computer", "s", lo=0, hi=10)
+    dropout_probability: float = num(0.0, "chance that a reading is lost", lo=0, hi=1)
+
+
+@dataclass(frozen=True)
+class SensorsConfig:
+    """What the flight computer's estimator reads (docs/design.md §13). All off by default:
+    the truth estimator reads the true state through the ``noise``/``faults`` chain."""
+
+    imu: ImuConfig = section(ImuConfig, "inertial measurement unit")
+    mocap: MocapConfig = section(MocapConfig, "motion capture")
+    gnss: GnssConfig = section(GnssConfig, "GNSS receiver")
+    barometer: BarometerConfig = section(BarometerConfig, "barometer")
+
+
+@dataclass(frozen=True)
+class AttitudeFilterConfig:
+    """Mahony's complementary filter on the SO(3) (docs/design.md §13), shared by every
+    estimator that estimates attitude from the IMU."""
+
+    kp_radps: float = num(1.0, "proportional gain on the accelerometer's gravity direction "
+                          "(crossover, rad/s)", "rad/s", lo=0)
+    ki_radps2: float = num(0.25, "integral gain (gyro-bias estimate); kp^2 / 4 puts the "
+                           "error dynamics s^2 + kp s + ki at a double pole -kp / 2", "rad/s^2",
+                           lo=0)
+    yaw_kp_radps: float = num(1.0, "gain on the motion capture's heading (when it flies)",
+                              "rad/s", lo=0)
+    accel_reference: str = choice(
+        "normalized", "normalized: Mahony's f / |f| (a vibration that swings |f| rectifies "
+        "into a tilt); linear: f / g, so a zero-mean vibration averages out",
+        ("normalized", "linear"))
+
+
+@dataclass(frozen=True)
+class EstimatorConfig(ComponentSlot):
+    """Which estimator turns the sensors into the controller's Measurement, the attitude
+    filter's gains, and each registered estimator's own settings."""
+
+    kind: str = component_kind("truth", "which estimator feeds the controller", ESTIMATORS)
+    attitude: AttitudeFilterConfig = section(AttitudeFilterConfig, "attitude filter (Mahony)")
+    components: Mapping[str, Any] = component_settings(ESTIMATORS,
+                                                       "each estimator's own settings")
+
+
 # ---------------------------------------------------------------------------------- run
 
 
@@ -369,6 +533,9 @@ class Scenario:
     controller: ControllerConfig = section(ControllerConfig, "controller choice and settings")
     divergence: DivergenceConfig = section(DivergenceConfig, "divergence bounds")
     expect: ExpectConfig = section(ExpectConfig, "expected outcome (checked, not enforced)")
+    sensors: SensorsConfig = section(SensorsConfig, "IMU and position sources (§13)")
+    wind: WindSectionConfig = section(WindSectionConfig, "wind on both plants (§13)")
+    estimator: EstimatorConfig = section(EstimatorConfig, "estimator choice and settings")
 
     def check(self) -> list[tuple[str, str]]:
         out: list[tuple[str, str]] = []
@@ -389,7 +556,32 @@ class Scenario:
                                      nz.attitude_sigma_rad, nz.body_rate_sigma_radps)):
             out.append(("faults.outlier_probability", "outliers are multiples of a sensor's "
                         "noise sigma, but every noise sigma is 0: set one under noise"))
+        out.extend(_sensor_rate_checks(self))
+        mj = self.plant.components.get("mujoco")
+        if self.wind.terms and mj is not None and mj.mujoco.wind.terms:
+            out.append(("wind.terms", "expected the wind written once: plant.mujoco.wind.terms "
+                        "(the MuJoCo plant only) and wind.terms (both plants) are both set"))
         return out
+
+
+def _whole(x: float) -> bool:
+    return abs(x - round(x)) <= 1e-9 * max(1.0, abs(x)) and round(x) >= 1
+
+
+def _sensor_rate_checks(sc: Scenario) -> list[tuple[str, str]]:
+    """Sensor rates on the control grid (docs/design.md §13): a whole number of IMU samples
+    per control period, a whole number of control periods per position fix."""
+    out: list[tuple[str, str]] = []
+    ts, sn = sc.control_period_s, sc.sensors
+    if sn.imu.enabled and not _whole(ts * sn.imu.rate_hz):
+        out.append(("sensors.imu.rate_hz", f"expected a rate giving a whole number of samples "
+                    f"per control period ({ts:g} s), got {sn.imu.rate_hz:g} Hz"))
+    for name in ("mocap", "gnss", "barometer"):
+        src = getattr(sn, name)
+        if src.enabled and not _whole(1.0 / (src.rate_hz * ts)):
+            out.append((f"sensors.{name}.rate_hz", f"expected a rate giving a whole number of "
+                        f"control periods ({ts:g} s) per fix, got {src.rate_hz:g} Hz"))
+    return out
 
 
 def resolved_aircraft(sc: Scenario) -> AircraftConfig:

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj.config import StepRef
-from fwa_mj.registry import controller_component, plant_component
+from fwa_mj.registry import controller_component, estimator_component, plant_component
 from fwa_mj.sim import RunResult
 
 Array = NDArray[np.float64]
@@ -162,7 +162,8 @@ def compute_metrics(res: RunResult) -> dict[str, Any]:
         m["step"] = {"axis": AXES[axis], **step_metrics(t, res.p_W[:, axis], ref.start_m[axis],
                                                         ref.target_m[axis], ref.time_s)}
     m.update(dict.fromkeys(COMPONENT_KEYS))
-    for hook in (controller_component(sc).metrics, plant_component(sc).metrics):
+    for hook in (controller_component(sc).metrics, plant_component(sc).metrics,
+                 estimator_component(sc).metrics):  # truth has none: its runs keep their keys
         if hook is not None:
             m.update(hook(res, win))
     exp = sc.expect

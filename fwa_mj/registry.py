@@ -9,9 +9,10 @@ recording) asks this module; it never tests a ``kind`` string.
 Built-in components register themselves when their package is imported; this module imports
 them on first use (:func:`plants`, :func:`controllers`), so importing the registry is cheap and
 free of cycles. Installed packages can add components through the entry-point groups
-``fwa_mj.plants`` and ``fwa_mj.controllers`` (each entry point names a zero-argument callable
-that registers, or a module whose import registers). A test or a script registers its own with
-:func:`register_plant` / :func:`register_controller`::
+``fwa_mj.plants``, ``fwa_mj.controllers`` and ``fwa_mj.estimators`` (each entry point names a
+zero-argument callable that registers, or a module whose import registers). A test or a script
+registers its own with :func:`register_plant` / :func:`register_controller` /
+:func:`register_estimator`::
 
     register_plant(PlantComponent(name="point_mass", doc="...", settings=PointMassSettings,
                                   build=lambda b: PointMass(b)))
@@ -34,13 +35,15 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:  # the registry is imported by config.py: no runtime import of the core here
     from fwa_mj.config import AircraftConfig, Scenario
     from fwa_mj.control.base import Controller, ControllerContext
+    from fwa_mj.estimators.base import Estimator
     from fwa_mj.plants.base import Plant
     from fwa_mj.schema import Issue
     from fwa_mj.sim import RunResult
 
 __all__ = ["Telemetry", "PlantBuild", "PlantComponent", "ControllerComponent", "Registry",
            "PLANTS", "CONTROLLERS", "register_plant", "register_controller", "plant_component",
-           "controller_component", "plants", "controllers"]
+           "controller_component", "plants", "controllers", "EstimatorComponent", "ESTIMATORS",
+           "register_estimator", "estimator_component", "estimators"]
 
 Window = NDArray[np.bool_]
 #: metrics(result, window) -> entries merged into metrics.json (window: rows after
@@ -127,7 +130,26 @@ class ControllerComponent:
     compare_by_default: bool = True
 
 
-C = TypeVar("C", PlantComponent, ControllerComponent)
+@dataclass(frozen=True)
+class EstimatorComponent:
+    """An estimator (docs/design.md §13): its settings (fields inlined into ``estimator:``),
+    factory and hooks. It sits between the sensors and the controller: the controller flies
+    on what it returns.
+
+    build(scenario, context) -> an :class:`fwa_mj.estimators.base.Estimator`. metrics: entries
+    merged into metrics.json (e.g. ``estimation``); an estimator without a hook adds nothing,
+    so ``truth`` leaves every existing metric, and the set of keys, as it was.
+    """
+
+    name: str
+    doc: str
+    settings: type
+    build: Callable[[Scenario, ControllerContext], Estimator]
+    checks: ChecksHook | None = None
+    metrics: MetricsHook | None = None
+
+
+C = TypeVar("C", PlantComponent, ControllerComponent, EstimatorComponent)
 
 
 class Registry(Generic[C]):
@@ -216,6 +238,12 @@ CONTROLLERS: Registry[ControllerComponent] = Registry(
                    ("custom", "fwa_mj.control.custom")), "fwa_mj.controllers")
 
 
+ESTIMATORS: Registry[EstimatorComponent] = Registry(
+    "estimator", (("truth", "fwa_mj.estimators.truth"),
+                  ("complementary", "fwa_mj.estimators.complementary"),
+                  ("kf", "fwa_mj.estimators.kf")), "fwa_mj.estimators")
+
+
 def register_plant(component: PlantComponent, *, replace: bool = False) -> PlantComponent:
     """Make `component` flyable as ``plant.kind: <component.name>``."""
     return PLANTS.add(component, replace=replace)
@@ -225,6 +253,12 @@ def register_controller(component: ControllerComponent, *,
                         replace: bool = False) -> ControllerComponent:
     """Make `component` flyable as ``controller.kind: <component.name>``."""
     return CONTROLLERS.add(component, replace=replace)
+
+
+def register_estimator(component: EstimatorComponent, *,
+                       replace: bool = False) -> EstimatorComponent:
+    """Make `component` usable as ``estimator.kind: <component.name>``."""
+    return ESTIMATORS.add(component, replace=replace)
 
 
 def plant_component(sc: Scenario) -> PlantComponent:
@@ -237,6 +271,11 @@ def controller_component(sc: Scenario) -> ControllerComponent:
     return CONTROLLERS.get(sc.controller.kind)
 
 
+def estimator_component(sc: Scenario) -> EstimatorComponent:
+    """The component of the scenario's estimator."""
+    return ESTIMATORS.get(sc.estimator.kind)
+
+
 def plants() -> tuple[str, ...]:
     """Names of the registered plants."""
     return PLANTS.names()
@@ -245,3 +284,8 @@ def plants() -> tuple[str, ...]:
 def controllers() -> tuple[str, ...]:
     """Names of the registered controllers."""
     return CONTROLLERS.names()
+
+
+def estimators() -> tuple[str, ...]:
+    """Names of the registered estimators."""
+    return ESTIMATORS.names()

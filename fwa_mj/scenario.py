@@ -22,7 +22,13 @@ import yaml
 
 from fwa_mj.config import ComponentSlot, Scenario
 from fwa_mj.paths import scenarios_dir
-from fwa_mj.registry import CONTROLLERS, PLANTS, controller_component, plant_component
+from fwa_mj.registry import (
+    CONTROLLERS,
+    PLANTS,
+    controller_component,
+    estimator_component,
+    plant_component,
+)
 from fwa_mj.schema import ConfigError, Issue, build
 
 __all__ = ["load_scenario", "scenario_from_dict", "scenario_to_dict", "ConfigError",
@@ -171,9 +177,9 @@ def resolve_model_path(model: str, scenario_dir: Path | None) -> Path:
 
 
 def _component_checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
-    """The load-time checks of the scenario's own plant and controller."""
+    """The load-time checks of the scenario's own plant, controller and estimator."""
     issues: list[Issue] = []
-    for comp in (controller_component(sc), plant_component(sc)):
+    for comp in (controller_component(sc), plant_component(sc), estimator_component(sc)):
         if comp.checks is not None:
             issues.extend(comp.checks(sc, scenario_dir))
     return issues

@@ -28,12 +28,18 @@ from fwa_mj import divergence
 from fwa_mj.config import Scenario, resolved_aircraft
 from fwa_mj.control.base import Command, Controller, ControllerContext
 from fwa_mj.disturbances import Disturbance, Signal
+from fwa_mj.estimators.base import Estimator
 from fwa_mj.histories import TelemetryLog, true_disturbance
 from fwa_mj.plants.base import Plant, PlantState
 from fwa_mj.references import make_reference
-from fwa_mj.registry import PlantBuild, controller_component, plant_component
+from fwa_mj.registry import (
+    PlantBuild,
+    controller_component,
+    estimator_component,
+    plant_component,
+)
 from fwa_mj.rotations import euler_to_quat, quat_to_euler
-from fwa_mj.sensors import MeasurementChain
+from fwa_mj.sensors import MeasurementChain, SensorSuite
 
 Array = NDArray[np.float64]
 
@@ -114,6 +120,11 @@ def make_controller(sc: Scenario) -> Controller:
 true_aircraft = resolved_aircraft
 
 
+def make_estimator(sc: Scenario) -> Estimator:
+    """The scenario's estimator, built by its registered component (docs/design.md §13)."""
+    return estimator_component(sc).build(sc, controller_context(sc))
+
+
 def make_plant(sc: Scenario, disturbance: Disturbance | None = None) -> Plant:
     """The scenario's plant, built by its registered component for the resolved aircraft."""
     if disturbance is None:
@@ -144,13 +155,18 @@ def _checked(cmd: Any) -> Command:
 
 def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = None,
              stop: Callable[[], bool] | None = None,
-             plant: Plant | None = None, controller: Controller | None = None) -> RunResult:
+             plant: Plant | None = None, controller: Controller | None = None,
+             estimator: Estimator | None = None) -> RunResult:
     """Fly `sc` and return its histories.
 
     progress(t, duration) is called about every simulated second. stop() is polled every
     period: when it returns true the run ends as interrupted (the CLI wires it to SIGINT and
     SIGTERM). A KeyboardInterrupt raised inside the loop (e.g. from OSQP) has the same effect.
-    plant / controller: pre-built instances (tests), else built from the scenario.
+    plant / controller / estimator: pre-built instances (tests), else built from the scenario.
+
+    Each period: the measurement chain reads the true state (noise, faults), the §13 sensors
+    add the IMU's readings of the period just flown and the position fixes that arrived, the
+    estimator turns them into the Measurement the controller flies on (docs/design.md §13).
     """
     wall0 = time.perf_counter()
     ts = sc.control_period_s
@@ -161,6 +177,8 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
     ctrl = controller if controller is not None else make_controller(sc)
     pl = plant if plant is not None else make_plant(sc, disturbance)
     sensors = MeasurementChain(sc, n_max + 1)
+    suite = SensorSuite(sc)
+    est = estimator if estimator is not None else make_estimator(sc)
     act_delay = sc.faults.actuator_delay_periods
     cmd_queue: list[tuple[Array, Array]] = []
     div = sc.divergence
@@ -169,8 +187,8 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
     H: dict[str, Array] = {
         k: np.full((n_max, 3), np.nan) for k in (
             "p_W", "v_W", "euler", "omega_B", "p_ref", "v_ref", "a_ref", "euler_ref",
-            "meas_p", "meas_euler", "meas_omega", "F_cmd", "M_cmd", "F_applied", "M_applied",
-            "U_W", "v_next")}
+            "meas_p", "meas_v", "meas_euler", "meas_omega", "F_cmd", "M_cmd", "F_applied",
+            "M_applied", "U_W", "v_next")}
     H["q_WB"] = np.full((n_max, 4), np.nan)
     tel = TelemetryLog(component.telemetry, n_max)
 
@@ -195,8 +213,19 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
                 e_true[2] += 2 * math.pi * round((yaw_prev - e_true[2]) / (2 * math.pi))
             yaw_prev = float(e_true[2])
             F_app, M_app = (F_done, M_done) if k > 0 else (zero3, zero3)  # last period's
-            meas = sensors.read(k, t, s, e_true, F_app, M_app)
+            chain = sensors.read(k, t, s, e_true, F_app, M_app)
+            reading = suite.read(k, t, s, float(e_true[2]), chain,
+                                 pl.imu_samples() if k > 0 else None)
             ref = ref_fn.sample(t)
+            try:
+                if k == 0:
+                    est.reset(reading)
+                meas = est.update(t, reading)
+            except Exception as exc:  # a bug in (a user's) estimator: stop, keep what flew
+                status = ExitStatus.INVALID
+                reason = f"the estimator raised {type(exc).__name__}: {exc} at t = {t:.3f} s"
+                extra_info["traceback"] = traceback.format_exc()
+                break
             try:
                 if k == 0:
                     ctrl.reset(meas)
@@ -214,6 +243,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             H["p_ref"][k], H["v_ref"][k], H["a_ref"][k] = ref.p_W, ref.v_W, ref.a_W
             H["meas_p"][k], H["meas_euler"][k], H["meas_omega"][k] = (
                 meas.p_W, meas.euler, meas.omega_B)
+            H["meas_v"][k] = meas.v_W
             H["F_cmd"][k], H["M_cmd"][k] = cmd.F_B, cmd.M_B
             if cmd.euler_ref is not None:
                 H["euler_ref"][k] = cmd.euler_ref
@@ -264,4 +294,6 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
         F_cmd=H["F_cmd"][:n], M_cmd=H["M_cmd"][:n], F_applied=H["F_applied"][:n],
         M_applied=H["M_applied"][:n], U_W=H["U_W"][:n], disturbance_true=dist_true,
         o1=o1_h, o2=o2_h, wall_s=time.perf_counter() - wall0, t_end_s=n * ts,
-        telemetry=tel.trimmed(n), extra={**pl.history(n), **extra_info})
+        telemetry=tel.trimmed(n),
+        extra={**pl.history(n), **est.history(n), **suite.history(),
+               "meas_v_W": H["meas_v"][:n], **extra_info})

@@ -58,6 +58,9 @@
       <inertial pos="0.01414512 0 -0.00175911" quat="0.99999471 0 -0.00325421 0" mass="0.545"
                 diaginertia="0.01088631 0.01279697 0.02368328"/>
       <site name="com" pos="0 0 0" size="0.01" rgba="1 1 0 1" group="2"/>
+      <!-- the IMU (docs/design.md §13): on the fuselage at the com site, body axes; its MJCF
+           sensors are removed at load when sensors.imu is off -->
+      <site name="imu" pos="0 0 0" size="0.006" rgba="0 1 1 1" group="3"/>
       <!-- fuselage drag (article Eq. 5) acts at the fuselage's centre of pressure -->
       <site name="fuselage_cp" pos="-0.03 0 -0.03"/>
       <geom name="fuselage_body" type="capsule" fromto="0.16 0 -0.03 -0.20 0 -0.03" size="0.025"
@@ -128,5 +131,7 @@
     <framelinvel name="com_linvel" objtype="site" objname="com"/>
     <velocimeter name="com_vel_body" site="com"/>
     <gyro name="com_gyro" site="com"/>
+    <gyro name="imu_gyro" site="imu"/>
+    <accelerometer name="imu_accel" site="imu"/>
   </sensor>
 </mujoco>

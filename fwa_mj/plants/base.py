@@ -17,6 +17,8 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from fwa_mj.imu import ImuSamples
+
 Array = NDArray[np.float64]
 
 __all__ = ["PlantState", "Plant", "PlantBase", "stroke_angle"]
@@ -65,6 +67,9 @@ class Plant(Protocol):
     def history(self, n: int) -> dict[str, Any]:
         """The plant's own histories, n rows each (merged into RunResult.extra)."""
 
+    def imu_samples(self) -> ImuSamples | None:
+        """The IMU's true samples of the last period (docs/design.md §13), or None."""
+
 
 class PlantBase:
     """No-op defaults for the optional hooks of :class:`Plant`."""
@@ -81,6 +86,10 @@ class PlantBase:
     def history(self, n: int) -> dict[str, Any]:
         """No histories of its own by default."""
         return {}
+
+    def imu_samples(self) -> ImuSamples | None:
+        """No IMU by default."""
+        return None
 
 
 def stroke_angle(t: Array, *, amplitude_rad: float, bias_rad: float, frequency_hz: float,

@@ -40,7 +40,13 @@ def build(b: PlantBuild) -> MujocoPlant:
     """The MuJoCo plant of a scenario, fitted to the resolved (mismatched) aircraft."""
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
-    return MujocoPlant(b.scenario, disturbance=b.disturbance, wind=None, aircraft=b.aircraft)
+    sc = b.scenario
+    wind = None
+    if sc.wind.active:  # the top-level wind: section (docs/design.md §13)
+        from fwa_mj.wind import WindModel
+
+        wind = WindModel(sc.wind, sc.control_period_s, sc.seed).field
+    return MujocoPlant(sc, disturbance=b.disturbance, wind=wind, aircraft=b.aircraft)
 
 
 def resolve(sc: Scenario, scenario_dir: Path | None) -> Scenario:
@@ -65,6 +71,14 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
         issues.append(Issue("plant.mujoco.timestep_s", (
             f"expected a timestep that divides control_period_s = {ts:g} s a whole number of "
             f"times, got {dt:g} s (ratio {ratio:.6g})")))
+    imu = sc.sensors.imu
+    if imu.enabled:
+        every = 1.0 / (imu.rate_hz * dt)
+        if abs(every - round(every)) > 1e-9 * every or round(every) < 1:
+            issues.append(Issue("sensors.imu.rate_hz", (
+                f"expected a rate giving a whole number of physics steps "
+                f"(plant.mujoco.timestep_s = {dt:g} s) per IMU sample, got "
+                f"{imu.rate_hz:g} Hz")))
     issues.extend(_check_inertia(sc))
     path = model_file(cfg.model, scenario_dir)
     if not path.is_file():

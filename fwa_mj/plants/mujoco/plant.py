@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 
 from fwa_mj._jit import jit
 from fwa_mj.config import AircraftConfig, Scenario, resolved_aircraft
+from fwa_mj.imu import ImuSamples
 from fwa_mj.plants.base import PlantBase, PlantState
 from fwa_mj.plants.mujoco import aero
 from fwa_mj.plants.mujoco.aero import wrench_compiled as _wrench_c
@@ -80,6 +81,8 @@ _SERVO_JOINTS = ("flap_left", "flap_right", "pitch_left", "pitch_right")
 _MOTORS = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")
 #: MJCF sensors at the com site that the measurements come from, with their dimensions
 _SENSORS = {"com_pos": 3, "com_linvel": 3, "com_quat": 4, "com_gyro": 3}
+#: MJCF sensors of the IMU at the "imu" site (docs/design.md §13)
+_IMU_SENSORS = ("imu_gyro", "imu_accel")
 _INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
                 "RK4": mujoco.mjtIntegrator.mjINT_RK4,
                 "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -582,6 +585,17 @@ class MujocoPlant(PlantBase):
         self._log_angles = np.zeros((1024, 4))
         self._log_aero = np.zeros((1024, len(aero.PART_NAMES), 6))
         self._substep = _substep_nb if self.aero_backend == "numba" else _substep_numpy
+        # IMU: sampled every _imu_every physics steps from the MJCF sensors (docs/design.md §13)
+        self._imu_every = 0
+        self._imu: ImuSamples | None = None
+        if self._imu_adr is not None:
+            every = 1.0 / (scenario.sensors.imu.rate_hz * dt)
+            if abs(every - round(every)) > 1e-9 * every or round(every) < 1:
+                raise ValueError(f"an IMU at {scenario.sensors.imu.rate_hz:g} Hz needs a whole "
+                                 f"number of physics steps ({dt:g} s) per sample")
+            self._imu_every = int(round(every))
+            n_imu = n_sub // self._imu_every
+            self._imu_buf = (np.zeros(n_imu), np.zeros((n_imu, 3)), np.zeros((n_imu, 3)))
         self.reset(PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3)))
 
     # -------------------------------------------------------------------------- set-up helpers
@@ -600,6 +614,9 @@ class MujocoPlant(PlantBase):
             # visual geoms only: skip collision detection (~0.5 us per RK4 stage); a model
             # with a collidable ground keeps its contacts
             opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        if not sc.sensors.imu.enabled:  # an accelerometer costs mj_rnePostConstraint per step
+            for name in _IMU_SENSORS:
+                spec.delete(spec.sensor(name))
         lim = sc.plant.limits
         for name, value in zip(_MOTORS, (*lim.force_N, *lim.moment_Nm), strict=True):
             act = spec.actuator(name)
@@ -664,6 +681,12 @@ class MujocoPlant(PlantBase):
             if int(m.sensor_dim[sid]) != dim:
                 raise ValueError(f"sensor {name!r} must have dimension {dim}")
             self._sensor_adr[name] = int(m.sensor_adr[sid])
+        self._imu_adr: tuple[int, int] | None = None
+        if self.scenario.sensors.imu.enabled:
+            gy, ac = (m.sensor(name) for name in _IMU_SENSORS)
+            if int(m.sensor_dim[gy.id]) != 3 or int(m.sensor_dim[ac.id]) != 3:
+                raise ValueError("the IMU sensors imu_gyro and imu_accel must be 3-D")
+            self._imu_adr = (int(m.sensor_adr[gy.id]), int(m.sensor_adr[ac.id]))
         self._motor_act = np.array([m.actuator(n).id for n in _MOTORS], dtype=np.int64)
         self._joint_qadr: dict[str, int] = {}
         self._joint_dadr: dict[str, int] = {}
@@ -763,6 +786,14 @@ class MujocoPlant(PlantBase):
         done = self._advance(t, self.substeps)
         if done:
             self._applied[:] = self._applied_sum / done
+        if self._imu_every:
+            tb, gb, ab = self._imu_buf
+            self._imu = ImuSamples(tb.copy(), gb.copy(), ab.copy())
+
+    def imu_samples(self) -> ImuSamples | None:
+        """The IMU's true samples of the last period: the MJCF gyro and accelerometer at the
+        imu site (specific force, body axes), one every `_imu_every` physics steps."""
+        return self._imu
 
     def state(self) -> PlantState:
         """State of the com site read from the MJCF sensors (framepos, framelinvel, framequat,
@@ -956,6 +987,11 @@ class MujocoPlant(PlantBase):
         wind_each = bool(ib[_IB_WIND_EACH])
         if wind_W is not None:
             ib[_IB_WIND_EACH] = 0
+        imu_every = self._imu_every if pin is None else 0
+        if imu_every:
+            imu_t, imu_g, imu_a = self._imu_buf
+            sd = d.sensordata
+            ga, aa = self._imu_adr  # type: ignore[misc]  # set with _imu_every
         d.time = t0
         try:
             for k in range(n):
@@ -984,6 +1020,13 @@ class MujocoPlant(PlantBase):
                     self._snap_aero[:] = parts
                     self._snap_wind[:] = wind_tab[0]
                 mj_step(m, d)
+                if imu_every and k % imu_every == 0:
+                    # mj_step's own mj_forward computed the sensors at this step's state and
+                    # inputs (before integrating): the sample at tk, at no extra cost
+                    j = k // imu_every
+                    imu_t[j] = tk
+                    imu_g[j] = sd[ga:ga + 3]
+                    imu_a[j] = sd[aa:aa + 3]
         finally:
             ib[_IB_WIND_EACH] = int(wind_each)
         code = _check_state_nb(qpos, qvel, warn, self._seen)

@@ -20,7 +20,9 @@ from numpy.typing import NDArray
 
 from fwa_mj._jit import jit
 from fwa_mj.config import AircraftConfig, LimitsConfig
+from fwa_mj.imu import ImuSamples
 from fwa_mj.plants.base import PlantBase, PlantState, stroke_angle
+from fwa_mj.rotations import quat_to_rotmat
 
 Array = NDArray[np.float64]
 
@@ -115,11 +117,22 @@ class ReducedPlant(PlantBase):
     drawn_stroke: keyword arguments of :func:`fwa_mj.plants.base.stroke_angle`; this plant has
     no wings, but its history then carries the stroke angle the wing schedule gives at each
     period, so a recording can draw them flapping (None: no such history).
+    imu_rate_hz: sample the IMU's true gyro rate and specific force at this rate (a whole
+    number of sub-steps per sample; None: no IMU). The specific force is
+    f_B = R_WB^T (a_W + g e_z) = F_B / m + R_WB^T o1 (o1 in W), exact at each sample: the
+    wrench is held over the sub-step (docs/design.md §13).
+    wind: a :class:`fwa_mj.wind.WindModel`; the aircraft then feels the linear wind wrench
+    D R_WB^T (w_W - v_W) of :mod:`fwa_mj.plants.reduced.drag` (D (6, 3) = drag_Ns_per_m,
+    default the coefficients derived from the MuJoCo model), evaluated at the period's start
+    and held over it like the command (its time constant m / D, 0.3 s and more, is far above
+    the period). The drag is not an actuator force: applied() leaves it out.
     """
 
     def __init__(self, aircraft: AircraftConfig, limits: LimitsConfig, control_period_s: float,
                  substeps: int = 10, disturbance: DisturbanceFn | None = None,
-                 o1_body: bool = False, *, drawn_stroke: dict[str, Any] | None = None):
+                 o1_body: bool = False, *, drawn_stroke: dict[str, Any] | None = None,
+                 imu_rate_hz: float | None = None, wind: Any = None,
+                 drag_Ns_per_m: Array | None = None):
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
         if not control_period_s > 0:
@@ -147,6 +160,24 @@ class ReducedPlant(PlantBase):
         self._F_avg = np.zeros(3)
         self._M_avg = np.zeros(3)
         self._drawn_stroke = drawn_stroke
+        self._wind = wind
+        if wind is not None:
+            from fwa_mj.plants.reduced.drag import DRAG_NS_PER_M
+
+            self._drag = np.asarray(drag_Ns_per_m if drag_Ns_per_m is not None
+                                    else DRAG_NS_PER_M, dtype=float)
+        self._F_drag = np.zeros(3)
+        self._M_drag = np.zeros(3)
+        self._wind_now = np.zeros(3)
+        self._log_wind: list[Array] = []
+        self._imu_every = 0  # sub-steps per IMU sample (0: no IMU)
+        self._imu: ImuSamples | None = None
+        if imu_rate_hz is not None:
+            every = 1.0 / (imu_rate_hz * h)
+            if abs(every - round(every)) > 1e-9 * every or round(every) < 1:
+                raise ValueError(f"an IMU at {imu_rate_hz:g} Hz needs a whole number of RK4 "
+                                 f"sub-steps ({h:g} s) per sample, got {every:.6g}")
+            self._imu_every = int(round(every))
 
     def reset(self, state: PlantState) -> None:
         self._x[0:3] = state.p_W
@@ -157,6 +188,7 @@ class ReducedPlant(PlantBase):
         self._M_act[:] = 0.0
         self._F_avg = np.zeros(3)
         self._M_avg = np.zeros(3)
+        self._log_wind = []
 
     def step(self, t: float, F_B: Array, M_B: Array) -> None:
         F_cmd = np.clip(F_B, -self._F_lim, self._F_lim)
@@ -166,6 +198,17 @@ class ReducedPlant(PlantBase):
         else:
             o1 = o2 = self._zeros
         m, g, (Ix, Iy, Iz) = self._m, self._g, self._I
+        if self._wind is not None:
+            from fwa_mj.plants.reduced.drag import drag_wrench_B
+
+            x = self._x
+            self._wind_now = self._wind.at(t, x[0:3], x[3:6])
+            self._F_drag, self._M_drag = drag_wrench_B(quat_to_rotmat(x[6:10]), x[3:6],
+                                                       self._wind_now, self._drag)
+            self._log_wind.append(self._wind_now.copy())
+        if self._imu_every or self._wind is not None:
+            self._step_sampled(t, F_cmd, M_cmd, o1, o2)
+            return
         if self._lag_s <= 0.0:
             self._F_act[:] = F_cmd
             self._M_act[:] = M_cmd
@@ -186,6 +229,51 @@ class ReducedPlant(PlantBase):
         self._F_avg = F_sum / self.substeps
         self._M_avg = M_sum / self.substeps
 
+    def _step_sampled(self, t: float, F_cmd: Array, M_cmd: Array, o1: Array,
+                      o2: Array) -> None:
+        """One period sub-step by sub-step, sampling the IMU's truth at the start of every
+        `_imu_every`-th sub-step (if there is an IMU) and adding the wind drag (if there is
+        wind); the same arithmetic as :meth:`step` otherwise."""
+        m, g, (Ix, Iy, Iz) = self._m, self._g, self._I
+        lag = self._lag_s > 0.0
+        a = float(np.exp(-self._h / self._lag_s)) if lag else 0.0
+        every = self._imu_every or self.substeps + 1  # no IMU: never sampled
+        n_s = self.substeps // every if self._imu_every else 0
+        ts_, gyro, accel = np.empty(n_s), np.empty((n_s, 3)), np.empty((n_s, 3))
+        drag, drag_M = self._F_drag, self._M_drag
+        F_sum, M_sum = np.zeros(3), np.zeros(3)
+        if not lag:
+            self._F_act[:] = F_cmd
+            self._M_act[:] = M_cmd
+        for i in range(self.substeps):
+            if lag:
+                self._F_act[:] = a * self._F_act + (1 - a) * F_cmd
+                self._M_act[:] = a * self._M_act + (1 - a) * M_cmd
+            F_total = self._F_act + drag
+            M_total = self._M_act + drag_M
+            if self._imu_every and i % every == 0:
+                j = i // every
+                ts_[j] = t + i * self._h
+                gyro[j] = self._x[10:13]
+                o1_i = o1[2 * i]
+                accel[j] = F_total / m + (o1_i if self._o1_body
+                                          else quat_to_rotmat(self._x[6:10]).T @ o1_i)
+            rk4_substeps(self._x, F_total, M_total, o1[2 * i:2 * i + 3],
+                         o2[2 * i:2 * i + 3], self._o1_body, m, g, Ix, Iy, Iz, self._h, 1)
+            F_sum += self._F_act
+            M_sum += self._M_act
+        if lag:
+            self._F_avg = F_sum / self.substeps
+            self._M_avg = M_sum / self.substeps
+        else:
+            self._F_avg, self._M_avg = self._F_act.copy(), self._M_act.copy()
+        if self._imu_every:
+            self._imu = ImuSamples(ts_, gyro, accel)
+
+    def imu_samples(self) -> ImuSamples | None:
+        """The IMU's true samples of the last period (None without an IMU)."""
+        return self._imu
+
     _CHUNK = 200  # control periods of disturbance evaluated at once (one numpy call each)
 
     def _disturbance_at(self, t: float) -> tuple[Array, Array]:
@@ -205,7 +293,7 @@ class ReducedPlant(PlantBase):
         return PlantState(x[0:3].copy(), x[3:6].copy(), x[6:10].copy(), x[10:13].copy())
 
     def applied(self) -> tuple[Array, Array]:
-        if self._lag_s > 0.0:
+        if self._lag_s > 0.0 or self._imu_every or self._wind is not None:
             return self._F_avg.copy(), self._M_avg.copy()
         return self._F_act.copy(), self._M_act.copy()
 
@@ -215,8 +303,12 @@ class ReducedPlant(PlantBase):
         return None
 
     def history(self, n: int) -> dict[str, Any]:
-        """stroke_angle_rad (n,): the wing schedule at t_k, for drawing (see drawn_stroke)."""
+        """stroke_angle_rad (n,): the wing schedule at t_k, for drawing (see drawn_stroke);
+        wind_W (n, 3) m/s: the wind at t_k (only with wind)."""
+        out: dict[str, Any] = {}
+        if self._wind is not None:
+            out["wind_W"] = np.array(self._log_wind[:n]).reshape(-1, 3)
         if self._drawn_stroke is None:
-            return {}
+            return out
         t = np.arange(n, dtype=np.float64) * self.control_period_s
-        return {"stroke_angle_rad": stroke_angle(t, **self._drawn_stroke)}
+        return {**out, "stroke_angle_rad": stroke_angle(t, **self._drawn_stroke)}

@@ -1,0 +1,133 @@
+"""Wind on both plants (docs/design.md §13): Dryden turbulence against its formulas, the reduced
+plant's drag against the MuJoCo model it was derived from, the ``wind:`` section's checks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import make_scenario
+from scipy.signal import welch
+
+from fwa_mj.config import Scenario
+from fwa_mj.plants.reduced.drag import DRAG_NS_PER_M, derive_drag
+from fwa_mj.scenario import ConfigError
+from fwa_mj.sim import simulate
+from fwa_mj.wind import KT, DrydenTurbulence, analytic_psd, dryden_low_altitude
+
+
+def test_dryden_psd_and_sigma_match_the_formulas() -> None:
+    """A long seeded realisation (moderate, h = 3 m, V = 5 m/s, 50 Hz, 80000 s): Welch PSD in
+    five log bands over the decade around each break V / L within +-10 % of the analytic PSD,
+    sigma within +-5 %, for u, v and w."""
+    h, V, dt = 3.0, 5.0, 0.02
+    w20 = 30 * KT
+    L, sig = dryden_low_altitude(h, w20)
+    tb = DrydenTurbulence(w20_mps=w20, dt_s=dt, rng=np.random.default_rng(0),
+                          stationary_start=False)
+    y = tb.realisation(4_000_000, h, V)[10_000:]  # drop the start from rest
+    np.testing.assert_allclose(np.std(y, axis=0), sig, rtol=0.05)
+    for axis in range(3):
+        f, P = welch(y[:, axis], fs=1.0 / dt, nperseg=2 ** 13)
+        omega, Pw = 2 * np.pi * f, P / (2 * np.pi)  # one-sided, per rad/s
+        brk = V / L[axis]
+        edges = brk * np.logspace(-0.5, 0.5, 6)
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            sel = (omega >= a) & (omega < b)
+            ratio = Pw[sel].mean() / analytic_psd(axis, L[axis], sig[axis], V, omega[sel]).mean()
+            assert ratio == pytest.approx(1.0, abs=0.10), (axis, a, b)
+
+
+def test_dryden_formulas_at_known_points() -> None:
+    # h = 1000 ft: d = 1, so L_u = L_v = L_w = h and sigma_u = sigma_v = sigma_w = 0.1 W20
+    L, sig = dryden_low_altitude(1000 * 0.3048, 10.0)
+    np.testing.assert_allclose(L, 1000 * 0.3048, rtol=1e-12)
+    np.testing.assert_allclose(sig, 1.0, rtol=1e-12)
+
+
+def test_dryden_step_is_the_realisation() -> None:
+    """The per-period path the plants use equals the vectorised one the PSD test checks."""
+    a = DrydenTurbulence(w20_mps=10.0, dt_s=0.01, rng=np.random.default_rng(4),
+                         stationary_start=False)
+    b = DrydenTurbulence(w20_mps=10.0, dt_s=0.01, rng=np.random.default_rng(4),
+                         stationary_start=False)
+    np.testing.assert_allclose(np.array([a.step(5.0, 2.0) for _ in range(200)]),
+                               b.realisation(200, 5.0, 2.0), rtol=0, atol=1e-12)
+
+
+def test_dryden_floors_apply() -> None:
+    a = DrydenTurbulence(w20_mps=10.0, dt_s=0.01, rng=np.random.default_rng(1),
+                         stationary_start=False)
+    b = DrydenTurbulence(w20_mps=10.0, dt_s=0.01, rng=np.random.default_rng(1),
+                         stationary_start=False)
+    np.testing.assert_array_equal([a.step(0.2, 0.0) for _ in range(20)],
+                                  [b.step(3.0, 1.0) for _ in range(20)])
+
+
+@pytest.mark.slow
+def test_shipped_drag_is_what_the_model_gives() -> None:
+    np.testing.assert_allclose(derive_drag(Scenario()), DRAG_NS_PER_M, rtol=1e-3, atol=1e-6)
+
+
+HOVER = {"name": "wind", "duration_s": 8.0, "evaluation_start_s": 4.0,
+         "initial": {"position_m": [0.0, 0.0, 1.0]},
+         "reference": {"kind": "step", "start_m": [0, 0, 1], "target_m": [0, 0, 1]}}
+
+
+def _steady_force(plant: str, wind: list[float]) -> np.ndarray:
+    """Mean actuator force over the last 4 s of a hover in `wind` minus the same in still
+    air: what the controller pushes against the wind."""
+    out = []
+    for w in (np.zeros(3), np.asarray(wind)):
+        sc = make_scenario(HOVER, {"plant.kind": plant,
+                                   "wind.terms": [{"kind": "constant", "value": list(w)}]})
+        res = simulate(sc)
+        assert res.status.value == "completed"
+        out.append(res.F_applied[res.t >= 4.0].mean(axis=0))
+    return out[1] - out[0]
+
+
+@pytest.mark.slow
+def test_steady_headwind_both_plants_push_alike() -> None:
+    """3 m/s along body x: the along-wind force both plants' controllers hold against agrees
+    within 10 % (measured: reduced -1.47 N, MuJoCo -1.43 N)."""
+    r, m = _steady_force("reduced", [3.0, 0, 0]), _steady_force("mujoco", [3.0, 0, 0])
+    assert r[0] == pytest.approx(m[0], rel=0.10)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="docs/design.md §13: a 3 m/s side wind rolls the "
+                   "aircraft (-0.07 N m per m/s) to different steady angles on the two "
+                   "plants (reduced 5.4 deg, MuJoCo 1.9 deg), and the linear wind matrix "
+                   "then gives -1.61 N against MuJoCo's -0.89 N")
+def test_steady_side_wind_both_plants_push_alike() -> None:
+    r, m = _steady_force("reduced", [0, 3.0, 0]), _steady_force("mujoco", [0, 3.0, 0])
+    assert r[1] == pytest.approx(m[1], rel=0.10)
+
+
+def test_wind_reaches_the_reduced_plant_and_is_recorded() -> None:
+    sc = make_scenario(HOVER, {"duration_s": 1.0, "evaluation_start_s": 0.0,
+                               "wind.turbulence.severity": "moderate"})
+    res = simulate(sc)
+    assert res.extra["wind_W"].shape == (100, 3) and np.std(res.extra["wind_W"]) > 0
+    still = simulate(make_scenario(HOVER, {"duration_s": 1.0, "evaluation_start_s": 0.0}))
+    assert "wind_W" not in still.extra  # drawn only where there is wind
+    assert not np.array_equal(res.p_W, still.p_W)
+
+
+def test_wind_written_twice_is_refused() -> None:
+    with pytest.raises(ConfigError) as err:
+        make_scenario(HOVER, {"wind.terms": [{"kind": "constant", "value": [1, 0, 0]}],
+                              "plant.mujoco.wind.terms": [{"kind": "constant",
+                                                           "value": [1, 0, 0]}]})
+    assert any(i.path == "wind.terms" for i in err.value.issues)
+
+
+def test_turbulence_severity_sets_w20() -> None:
+    from fwa_mj.wind import WindModel
+
+    sc = make_scenario(HOVER, {"wind.turbulence.severity": "severe"})
+    wm = WindModel(sc.wind, sc.control_period_s, sc.seed)
+    assert wm.dryden is not None and wm.dryden.w20 == pytest.approx(45 * KT)
+    assert math.isclose(KT, 1852 / 3600, rel_tol=1e-5)
