@@ -13,6 +13,10 @@ Sections
            Targets: >= 15x real time, <= 4x the bare stepping time.
   record   wall time of a MuJoCo run with and without writing its Rerun recording.
            Target: recording <= 15 % of the run's wall time.
+  sensors  the estimators' cost per control period (kf and complementary against truth, on the
+           reduced plant, paper_spiral_imu_mocap for 10 s) and the IMU's cost inside the MuJoCo
+           physics loop (mujoco_hover 5 s with and without sensors.imu, estimator truth),
+           docs/design.md §13.
   sweep    Monte-Carlo samples per minute with 1 and 2 worker processes, parallel efficiency
            (throughput(2) / (2 throughput(1))), each a fresh `fwa-mj sweep`-like process timed
            from start to exit, medians of up to 3 alternating repeats. Target: >= 0.8.
@@ -167,16 +171,39 @@ def bench_sweep(samples: int, repeats: int) -> dict[str, Any]:
     return out
 
 
+def bench_sensors(repeats: int) -> dict[str, Any]:
+    imu_sc = ROOT / "scenarios" / "paper_spiral_imu_mocap.yaml"
+    walls: dict[str, float] = {}
+    for kind in ("truth", "complementary", "kf"):
+        ov: dict[str, Any] = {"duration_s": 10.0, "estimator.kind": kind}
+        sc = load_scenario(imu_sc, ov)
+        simulate(sc)  # warm-up
+        walls[kind] = _median([simulate(sc).wall_s for _ in range(repeats)])
+    n = 1000  # periods in 10 s
+    hover = ROOT / "scenarios" / "mujoco_hover.yaml"
+    mj: dict[str, float] = {}
+    for label, ov in (("no_imu", {}), ("imu", {"sensors.imu.enabled": True})):
+        sc = load_scenario(hover, {"duration_s": 5.0, **ov})
+        simulate(sc)
+        mj[label] = _median([simulate(sc).wall_s for _ in range(repeats)])
+    n_phys = int(round(5.0 / 0.0005))
+    return {"kf_us_per_period": (walls["kf"] - walls["truth"]) / n * 1e6,
+            "complementary_us_per_period": (walls["complementary"] - walls["truth"]) / n * 1e6,
+            "imu_us_per_physics_step": (mj["imu"] - mj["no_imu"]) / n_phys * 1e6,
+            "walls_s": {**walls, **{f"mujoco_{k}": v for k, v in mj.items()}}}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--only", choices=("reduced", "mujoco", "record", "sweep"), action="append")
+    ap.add_argument("--only", choices=("reduced", "mujoco", "record", "sensors", "sweep"),
+                    action="append")
     ap.add_argument("--sweep-samples", type=int, default=40,
                     help="samples per sweep on the reduced plant (half on MuJoCo); start-up "
                     "costs about 1 s per sweep, so small counts understate the efficiency")
     ap.add_argument("--json", help="also write the figures to this file")
     args = ap.parse_args()
-    sections = args.only or ["reduced", "mujoco", "record", "sweep"]
+    sections = args.only or ["reduced", "mujoco", "record", "sensors", "sweep"]
     results: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0],
                                            "numpy": np.__version__}}
     if "reduced" in sections:
@@ -199,6 +226,12 @@ def main() -> int:
             print(f"record   {plant}: recording {r['record_wall_s_median']:.3f} s vs run "
                   f"{r['run_wall_s_median']:.3f} s = {100 * r['record_fraction_of_run']:.1f} % "
                   f"(target <= 15 % on mujoco); {r['rrd_bytes'] / 1e6:.1f} MB")
+    if "sensors" in sections:
+        results["sensors"] = r = bench_sensors(args.repeats)
+        print(f"sensors  estimator cost per control period over truth: kf "
+              f"{r['kf_us_per_period']:.0f} us, complementary "
+              f"{r['complementary_us_per_period']:.0f} us; IMU inside the MuJoCo physics loop "
+              f"{r['imu_us_per_physics_step']:.2f} us per physics step (incl. the error model)")
     if "sweep" in sections:
         results["sweep"] = sw = bench_sweep(args.sweep_samples, min(args.repeats, 3))
         for plant, r in sw.items():

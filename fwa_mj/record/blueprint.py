@@ -64,7 +64,7 @@ def _overview_eye(res: RunResult) -> rrb.EyeControls3D | None:
 def build_blueprint(res: RunResult, active_tab: str = "Position") -> rrb.Blueprint:
     """The default layout: on top the whole flight, a close-up that follows the aircraft and
     the metrics / scenario documents; below, the time series in tabs (`active_tab` first
-    shown: Position, Attitude, Force & moment, LESO, MPC)."""
+    shown: Position, Attitude, Force & moment, LESO, MPC, Estimation)."""
 
     def ts(origin: str, name: str, legend: bool = True,
            y_range: tuple[float, float] | None = None,
@@ -110,6 +110,14 @@ def build_blueprint(res: RunResult, active_tab: str = "Position") -> rrb.Bluepri
                              ts("plots/mpc/iterations", "MPC iterations", False),
                              ts("plots/mpc/fallbacks", "MPC fallbacks so far", False),
                              grid_columns=3, name="MPC"))
+    if res.extra.get("imu_t") is not None:  # an IMU flew: estimate vs truth (§13)
+        tabs.append(rrb.Grid(
+            ts("plots/estimation/position_error", "position estimate - truth (m)"),
+            ts("plots/estimation/velocity_error", "velocity estimate - truth (m/s)"),
+            ts("plots/estimation/attitude_error", "attitude estimate - truth (deg)"),
+            ts("plots/imu/gyro", "IMU gyro (rad/s), one reading per period"),
+            ts("plots/imu/accel", "IMU accelerometer (m/s²), one reading per period"),
+            grid_columns=3, name="Estimation"))
     names = [str(t.name) for t in tabs]
     overview = rrb.Spatial3DView(
         origin="world", contents=["$origin/**", f"-{CHASE_CAMERA}/**"],

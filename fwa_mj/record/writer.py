@@ -304,6 +304,36 @@ class Writer:
             self.series("plots/mpc/fallbacks", np.cumsum(res.telemetry["mpc_fallback"]),
                         ["fallbacks so far"], [_RED], aggregation=_MAX)
 
+        self.estimation()
+
+    def estimation(self) -> None:
+        """The estimate the controller flew on against the truth (only when an estimator
+        other than the chain's truth flew: the run has IMU readings), and the IMU's raw
+        readings decimated to the control rate (every reading of period k's first sample;
+        docs/design.md §13)."""
+        res = self.res
+        imu_t = res.extra.get("imu_t")
+        if imu_t is None or res.n == 0:
+            return
+        v_hat = res.extra.get("meas_v_W")
+        pairs = [("position", res.meas_p, res.p_W, 1.0), ("attitude", res.meas_euler,
+                                                          res.euler, 180.0 / np.pi)]
+        if v_hat is not None:
+            pairs.insert(1, ("velocity", v_hat, res.v_W, 1.0))
+        for what, est, true, scale in pairs:
+            err = (est - true) * scale
+            if what == "attitude":
+                err = (err + 180.0) % 360.0 - 180.0
+            self.series(f"plots/estimation/{what}_error", err,
+                        [f"{a} estimate - truth" for a in (ANGLES if what == "attitude"
+                                                          else AXES)], _AXIS_COLORS)
+        # one raw IMU reading per control period (the first of each period), on its own time
+        k = np.clip(np.searchsorted(imu_t, res.t), 0, imu_t.size - 1)
+        for name, key in (("gyro", "imu_gyro_B"), ("accel", "imu_accel_B")):
+            vals = np.asarray(res.extra[key], float)[k]
+            self.series(f"plots/imu/{name}", vals, [f"{name} {a}" for a in AXES],
+                        _AXIS_COLORS)
+
     def _limits(self, path: str, limit: Array) -> None:
         """+/- limit lines over the run (two rows: start and end); one pair when the axes share
         a limit."""
