@@ -327,3 +327,30 @@ def test_bad_sensor_and_estimator_settings_are_named(overrides: dict[str, object
     with pytest.raises(ConfigError) as err:
         make_scenario(None, overrides)
     assert any(issue.path == key for issue in err.value.issues), str(err.value)
+
+
+def test_mujoco_accelerometer_integrates_to_the_flapping_aircrafts_velocity() -> None:
+    """On the flapping MuJoCo plant (RK4) the delta-velocity accelerometer, rotated with the
+    attitude, sums over a period to the true change of velocity (to the rotation within the
+    period, ~1e-3 m/s); the MJCF accelerometer's first-stage samples miss it by several
+    times more (docs/design.md §13)."""
+    sc = make_scenario("mujoco_hover", {"sensors.imu.enabled": True, **QUIET_IMU})
+    pl = make_plant(sc)
+    pl.reset(PlantState(np.array([0.0, 0.0, 1.0]), np.zeros(3), np.array([1.0, 0, 0, 0]),
+                        np.zeros(3)))
+    F = np.array([0.0, 0.0, 5.88])
+    miss, miss_instant = [], []
+    for k in range(30):
+        s0 = pl.state()
+        pl.step(0.01 * k, F, np.zeros(3))
+        s1 = pl.state()
+        imu = pl.imu_samples()
+        assert imu is not None
+        R = quat_to_rotmat(s0.q_WB)
+        g = np.array([0.0, 0.0, sc.aircraft.gravity_mps2])
+        dv = (s1.v_W - s0.v_W)
+        miss.append(np.abs(sum(R @ f - g for f in imu.accel_B) * 1e-3 - dv).max())
+        miss_instant.append(np.abs(sum(R @ f - g for f in pl.imu_accel_instant_B) * 1e-3
+                                   - dv).max())
+    assert max(miss[10:]) < 5e-3
+    assert np.median(miss_instant[10:]) > 5 * np.median(miss[10:])

@@ -50,7 +50,7 @@ from fwa_mj.plants.base import PlantBase, PlantState
 from fwa_mj.plants.mujoco import aero
 from fwa_mj.plants.mujoco.aero import wrench_compiled as _wrench_c
 from fwa_mj.plants.mujoco.files import model_file
-from fwa_mj.rotations import rotmat_to_quat
+from fwa_mj.rotations import quat_to_rotmat, rotmat_to_quat
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -596,6 +596,10 @@ class MujocoPlant(PlantBase):
             self._imu_every = int(round(every))
             n_imu = n_sub // self._imu_every
             self._imu_buf = (np.zeros(n_imu), np.zeros((n_imu, 3)), np.zeros((n_imu, 3)))
+            # free-joint velocity and attitude at the n_imu + 1 sample boundaries
+            self._imu_v = np.zeros((n_imu + 1, 3))
+            self._imu_q = np.zeros((n_imu + 1, 4))
+            self.imu_accel_instant_B = np.zeros((n_imu, 3))  # the MJCF accelerometer
         self.reset(PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3)))
 
     # -------------------------------------------------------------------------- set-up helpers
@@ -683,6 +687,11 @@ class MujocoPlant(PlantBase):
             self._sensor_adr[name] = int(m.sensor_adr[sid])
         self._imu_adr: tuple[int, int] | None = None
         if self.scenario.sensors.imu.enabled:
+            imu = m.site("imu")
+            if m.site_bodyid[imu.id] != self._body["fuselage"] or np.any(m.site_pos[imu.id]) \
+                    or np.any(m.site_quat[imu.id] != [1, 0, 0, 0]):
+                raise ValueError("the 'imu' site must sit at the fuselage frame's origin, "
+                                 "unrotated (its velocity is the free joint's)")
             gy, ac = (m.sensor(name) for name in _IMU_SENSORS)
             if int(m.sensor_dim[gy.id]) != 3 or int(m.sensor_dim[ac.id]) != 3:
                 raise ValueError("the IMU sensors imu_gyro and imu_accel must be 3-D")
@@ -786,13 +795,31 @@ class MujocoPlant(PlantBase):
         done = self._advance(t, self.substeps)
         if done:
             self._applied[:] = self._applied_sum / done
-        if self._imu_every:
+        if self._imu_every and done == self.substeps:
             tb, gb, ab = self._imu_buf
-            self._imu = ImuSamples(tb.copy(), gb.copy(), ab.copy())
+            d = self.data
+            self._imu_v[-1] = d.qvel[self._vadr:self._vadr + 3]
+            self._imu_q[-1] = d.qpos[self._qadr + 3:self._qadr + 7]
+            self.imu_accel_instant_B[:] = ab
+            dt_imu = self._imu_every * self.timestep_s
+            acc = np.empty_like(ab)
+            for j in range(acc.shape[0]):
+                q = self._imu_q[j] + self._imu_q[j + 1]  # the interval's middle (2nd order)
+                R = quat_to_rotmat(q / np.linalg.norm(q))
+                a_W = (self._imu_v[j + 1] - self._imu_v[j]) / dt_imu
+                a_W[2] += self.aircraft.gravity_mps2
+                acc[j] = R.T @ a_W
+            self._imu = ImuSamples(tb.copy(), gb.copy(), acc)
 
     def imu_samples(self) -> ImuSamples | None:
-        """The IMU's true samples of the last period: the MJCF gyro and accelerometer at the
-        imu site (specific force, body axes), one every `_imu_every` physics steps."""
+        """The IMU's true samples of the last period, one every `_imu_every` physics steps:
+        the MJCF gyro at the imu site (its rate at the sample's start) and the specific force
+        as a delta-velocity accelerometer, R^T ((v_{j+1} - v_j) / dt + g e_z) with v the imu
+        site's velocity (the free joint's origin) at the sample's bounds and R at its middle:
+        the interval's mean, whatever the integrator does within it. The MJCF accelerometer
+        (kept as imu_accel_instant_B) gives the acceleration at each step's first RK4 stage,
+        which on the flapping model differs from the step's mean by some 5 m/s^2
+        (docs/design.md §13)."""
         return self._imu
 
     def state(self) -> PlantState:
@@ -1019,6 +1046,9 @@ class MujocoPlant(PlantBase):
                 if k == 0:
                     self._snap_aero[:] = parts
                     self._snap_wind[:] = wind_tab[0]
+                if imu_every and k % imu_every == 0:
+                    self._imu_v[k // imu_every] = qvel[va:va + 3]
+                    self._imu_q[k // imu_every] = qpos[qa + 3:qa + 7]
                 mj_step(m, d)
                 if imu_every and k % imu_every == 0:
                     # mj_step's own mj_forward computed the sensors at this step's state and
