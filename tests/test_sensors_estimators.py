@@ -354,3 +354,25 @@ def test_mujoco_accelerometer_integrates_to_the_flapping_aircrafts_velocity() ->
                                    - dv).max())
     assert max(miss[10:]) < 5e-3
     assert np.median(miss_instant[10:]) > 5 * np.median(miss[10:])
+
+
+def test_sensordata_after_mj_step_is_the_steps_starting_state() -> None:
+    """Why the MuJoCo plant reads its gyro right after mj_step at no extra cost: with RK4 the
+    sensors after a step equal an independent mj_forward at the step's starting state and
+    inputs (a tiny inline model)."""
+    import mujoco
+
+    xml = """<mujoco><option timestep="0.001" integrator="RK4"/><worldbody>
+      <body name="b" pos="0 0 1"><freejoint/><geom size="0.1" mass="1" contype="0"
+      conaffinity="0"/><site name="imu" pos="0.1 0 0"/></body></worldbody>
+      <sensor><gyro site="imu"/><accelerometer site="imu"/></sensor></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    d.qvel[3:6] = [0.3, 2.0, 1.0]
+    for k in range(5):
+        d.xfrc_applied[1] = [1.0 * k, 0.0, 3.0, 0.1, 0.0, 0.0]
+        ref = mujoco.MjData(m)
+        ref.qpos[:], ref.qvel[:], ref.xfrc_applied[:] = d.qpos, d.qvel, d.xfrc_applied
+        mujoco.mj_forward(m, ref)
+        mujoco.mj_step(m, d)
+        np.testing.assert_array_equal(d.sensordata, ref.sensordata)
