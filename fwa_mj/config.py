@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from fwa_mj.outputs import name_problem
 from fwa_mj.registry import CONTROLLERS, ESTIMATORS, PLANTS
 from fwa_mj.schema import (
     choice,
@@ -114,7 +115,9 @@ class FigureEightRef:
 
     size_m: float = num(1.0, "half-width a of the figure-8", "m", lo=0, lo_open=True)
     period_s: float = num(20.0, "time for one figure-8", "s", lo=0, lo_open=True)
-    center_m: tuple[float, float, float] = vec((0.0, 0.0, 1.0), "centre", "m")
+    center_m: tuple[float, float, float] = vec((0.0, 0.0, 1.0), "centre, where the path starts "
+                                               "at t = 0 (set initial.position_m to it to "
+                                               "start on the path)", "m")
 
 
 @dataclass(frozen=True)
@@ -141,7 +144,12 @@ class AttitudeRefConfig:
 
     mode: str = choice("heading", "heading: yaw follows the reference's horizontal velocity; "
                        "constant: fixed angles; coordinated_turn: heading plus bank "
-                       "atan(V psi' / g)", ("heading", "constant", "coordinated_turn"))
+                       "atan(V psi' / g); force_direction: heading, pitch from constant_deg, "
+                       "roll that leaves the demanded force no body-y component "
+                       "(underactuated flight, docs/design.md §12)",
+                       ("heading", "constant", "coordinated_turn", "force_direction"))
+    max_bank_deg: float = num(60.0, "largest roll force_direction asks for", "deg", lo=0,
+                              lo_open=True, hi=89)
     constant_deg: tuple[float, float, float] = vec(
         (0.0, 0.0, 0.0), "(roll, pitch, yaw) for mode constant; roll/pitch for heading", "deg",
         lo=-90, hi=90)
@@ -539,6 +547,9 @@ class Scenario:
 
     def check(self) -> list[tuple[str, str]]:
         out: list[tuple[str, str]] = []
+        name_issue = name_problem(self.name)  # it becomes file names (docs/design.md, "Outputs")
+        if name_issue is not None:
+            out.append(("name", name_issue))
         if self.reference is None:
             out.append(("reference", "expected a reference section (kind: step, helix, "
                         "lissajous, figure8 or waypoints), got nothing"))

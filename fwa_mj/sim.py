@@ -26,8 +26,15 @@ from numpy.typing import NDArray
 
 from fwa_mj import divergence
 from fwa_mj.config import Scenario, resolved_aircraft
-from fwa_mj.control.base import Command, Controller, ControllerContext
-from fwa_mj.disturbances import Disturbance, Signal
+from fwa_mj.control.base import (
+    Command,
+    Controller,
+    ControllerContext,
+    Measurement,
+    Reference,
+    SignalInterrupt,
+)
+from fwa_mj.disturbances import Disturbance
 from fwa_mj.estimators.base import Estimator
 from fwa_mj.histories import TelemetryLog, true_disturbance
 from fwa_mj.plants.base import Plant, PlantState
@@ -43,8 +50,9 @@ from fwa_mj.sensors import MeasurementChain, SensorSuite
 
 Array = NDArray[np.float64]
 
-__all__ = ["ExitStatus", "RunResult", "simulate", "make_controller", "make_plant",
-           "controller_context", "initial_state", "true_aircraft", "Signal"]
+__all__ = ["ExitStatus", "RunResult", "BadCommand", "simulate", "make_controller", "make_plant",
+           "controller_context", "initial_state", "ClosedLoop", "Observation", "EstimatorError",
+           "make_estimator"]
 
 
 class ExitStatus(enum.Enum):
@@ -116,10 +124,6 @@ def make_controller(sc: Scenario) -> Controller:
     return controller_component(sc).build(sc, controller_context(sc))
 
 
-#: the aircraft a plant flies: nominal scaled by plant.mass_scale / inertia_scale
-true_aircraft = resolved_aircraft
-
-
 def make_estimator(sc: Scenario) -> Estimator:
     """The scenario's estimator, built by its registered component (docs/design.md §13)."""
     return estimator_component(sc).build(sc, controller_context(sc))
@@ -141,16 +145,177 @@ def initial_state(sc: Scenario) -> PlantState:
                       np.array(ini.body_rates_radps, float))
 
 
+class BadCommand(ValueError):
+    """A controller's output the runner cannot use (wrong type or shape, not numbers)."""
+
+
+def _vector(cmd: Any, name: str, *, optional: bool) -> Array | None:
+    value = getattr(cmd, name)
+    if value is None and optional:
+        return None
+    try:
+        v = np.array(value, dtype=np.float64)  # a copy: the controller may reuse its buffers
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise BadCommand(f"Command.{name}: expected 3 numbers, got {type(value).__name__} "
+                         f"({exc})") from None
+    if v.shape != (3,):
+        raise BadCommand(f"Command.{name}: expected 3 numbers, got shape {v.shape}")
+    return v
+
+
 def _checked(cmd: Any) -> Command:
-    """The controller's output as a Command of finite-shaped (3,) float vectors; TypeError or
-    ValueError for anything else (a broken controller ends the run as invalid)."""
+    """The controller's output as a Command of (3,) float vectors (copies; NaN is left for the
+    divergence check, docs/design.md §10); BadCommand for anything else: a broken controller
+    ends the run as invalid."""
     if not isinstance(cmd, Command):
-        raise TypeError(f"update() returned {type(cmd).__name__}, not a Command")
-    for name in ("F_B", "M_B"):
-        v = np.asarray(getattr(cmd, name), dtype=float)
-        if v.shape != (3,):
-            raise ValueError(f"Command.{name}: expected 3 numbers, got shape {v.shape}")
+        raise BadCommand(f"update() returned {type(cmd).__name__}, not a Command")
+    F_B, M_B = _vector(cmd, "F_B", optional=False), _vector(cmd, "M_B", optional=False)
+    assert F_B is not None and M_B is not None
+    telemetry = cmd.telemetry
+    if telemetry is not None and not isinstance(telemetry, Mapping):
+        raise BadCommand(f"Command.telemetry: expected a mapping of name to value, got "
+                         f"{type(telemetry).__name__}")
+    if cmd.failed is not None and not isinstance(cmd.failed, str):
+        raise BadCommand(f"Command.failed: expected a reason string or None, got "
+                         f"{type(cmd.failed).__name__}")
+    return Command(F_B, M_B, euler_ref=_vector(cmd, "euler_ref", optional=True),
+                   U_W=_vector(cmd, "U_W", optional=True), telemetry=telemetry,
+                   failed=cmd.failed)
+
+
+def _controller_step(ctrl: Controller, k: int, t: float, meas: Any, ref: Any,
+                     tel: TelemetryLog) -> Command:
+    """reset (at k = 0) and update, the output checked and its telemetry logged."""
+    if k == 0:
+        ctrl.reset(meas)
+    cmd = _checked(ctrl.update(t, meas, ref))
+    if cmd.telemetry:
+        try:
+            tel.put(k, cmd.telemetry)
+        except (TypeError, ValueError) as exc:
+            raise BadCommand(str(exc)) from None
     return cmd
+
+
+class EstimatorError(Exception):
+    """The scenario's estimator raised in :meth:`ClosedLoop.observe` (the message says what
+    and when; the estimator's own exception is its ``__cause__``)."""
+
+
+@dataclass
+class Observation:
+    """What the loop sees at the start of control period k (t = k ts).
+
+    state: the true state; euler: its (3,) Euler angles, rad, yaw unwrapped; measurement: the
+    controller's reading (the estimator's output, docs/design.md §13); reference: the
+    reference at t; diverged: the state checks' verdict (position error, attitude), or None.
+    """
+
+    k: int
+    t: float
+    state: PlantState
+    euler: Array
+    measurement: Measurement
+    reference: Reference
+    diverged: str | None
+
+
+class ClosedLoop:
+    """One period of the rig's closed loop without the controller: the plant, the measurement
+    chain, the §13 sensors and estimator, the reference, the actuator delay and the divergence
+    checks of a scenario.
+
+    :func:`simulate` and the Gymnasium environment (:mod:`fwa_mj.envs`) both fly through it,
+    so the two cannot drift apart. Per period k: ``obs = loop.observe(k)``, a command from the
+    controller (or a policy), ``loop.verdict(obs, cmd)`` (a reason to stop, or None), then
+    ``loop.fly(obs, cmd)`` (the plant's reason to stop, or None).
+    """
+
+    def __init__(self, sc: Scenario, *, plant: Plant | None = None,
+                 disturbance: Disturbance | None = None, estimator: Estimator | None = None):
+        self.scenario = sc
+        self.control_period_s = sc.control_period_s
+        self.n_periods = int(round(sc.duration_s / sc.control_period_s))
+        self.disturbance = disturbance if disturbance is not None else Disturbance(
+            sc.disturbance)
+        self.reference = make_reference(sc.reference)
+        self.plant = plant if plant is not None else make_plant(sc, self.disturbance)
+        self.sensors = MeasurementChain(sc, self.n_periods + 1)
+        self.suite = SensorSuite(sc)
+        self.estimator = estimator if estimator is not None else make_estimator(sc)
+        self._act_delay = sc.faults.actuator_delay_periods
+        self._cmd_queue: list[tuple[Array, Array]] = []
+        self._attitude_watch = divergence.AttitudeWatch(sc.divergence, sc.control_period_s)
+        self._zero3 = np.zeros(3)
+        self._s_next: PlantState | None = None
+        self._applied = (self._zero3, self._zero3)  # what the actuators delivered last period
+        self._yaw_prev: float | None = None
+        self.plant.reset(initial_state(sc))
+
+    def observe(self, k: int) -> Observation:
+        """State, reading, reference and state checks of period k (call once per period).
+
+        The measurement chain reads the true state (noise, faults), the §13 sensors add the
+        IMU's readings of the period just flown and the position fixes that arrived, and the
+        estimator turns them into the Measurement the controller flies on; an estimator that
+        raises is reported as :class:`EstimatorError`.
+        """
+        t = k * self.control_period_s
+        s = self._s_next if self._s_next is not None else self.plant.state()
+        e_true = quat_to_euler(s.q_WB)
+        if self._yaw_prev is not None:  # unwrap yaw for the histories
+            e_true[2] += 2 * math.pi * round((self._yaw_prev - e_true[2]) / (2 * math.pi))
+        self._yaw_prev = float(e_true[2])
+        F_app, M_app = self._applied if k > 0 else (self._zero3, self._zero3)
+        chain = self.sensors.read(k, t, s, e_true, F_app, M_app)
+        reading = self.suite.read(k, t, s, float(e_true[2]), chain,
+                                  self.plant.imu_samples() if k > 0 else None)
+        try:
+            if k == 0:
+                self.estimator.reset(reading)
+            meas = self.estimator.update(t, reading)
+        except (Exception, SystemExit, GeneratorExit) as exc:
+            # a bug in (a user's) estimator stops the run, never the rig (Ctrl-C passes)
+            raise EstimatorError(
+                f"the estimator raised {type(exc).__name__}: {exc} at t = {t:.3f} s") from exc
+        ref = self.reference.sample(t)
+        why = (divergence.position_error(s, ref.p_W,
+                                         self.scenario.divergence.max_position_error_m)
+               or self._attitude_watch(s, e_true))
+        return Observation(k, t, s, e_true, meas, ref, why)
+
+    def verdict(self, obs: Observation, cmd: Command) -> str | None:
+        """Why the run must stop before `cmd` is flown: the command checks, then the state's."""
+        return (divergence.non_finite_command(cmd) or divergence.controller_failed(cmd)
+                or obs.diverged)
+
+    def fly(self, obs: Observation, cmd: Command) -> str | None:
+        """Fly period k with `cmd` (it reaches the actuators act_delay periods late); the
+        plant's reason to stop, or None."""
+        pl = self.plant
+        if self._act_delay:
+            self._cmd_queue.append((cmd.F_B, cmd.M_B))
+            F_go, M_go = (self._cmd_queue.pop(0) if len(self._cmd_queue) > self._act_delay
+                          else (self._zero3, self._zero3))
+            pl.step(obs.t, F_go, M_go)
+        else:
+            pl.step(obs.t, cmd.F_B, cmd.M_B)
+        pl.log_step(obs.k)
+        self._applied = pl.applied()
+        warn = pl.warnings()
+        self._s_next = pl.state()
+        return warn
+
+    @property
+    def applied(self) -> tuple[Array, Array]:
+        """(F_B N, M_B N m) the actuators delivered over the last period flown."""
+        return self._applied
+
+    @property
+    def next_state(self) -> PlantState:
+        """The state the last period flown ended in."""
+        assert self._s_next is not None, "fly() has not been called"
+        return self._s_next
 
 
 def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = None,
@@ -170,19 +335,11 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
     """
     wall0 = time.perf_counter()
     ts = sc.control_period_s
-    n_max = int(round(sc.duration_s / ts))
     disturbance = Disturbance(sc.disturbance)
-    ref_fn = make_reference(sc.reference)
     component = controller_component(sc)
     ctrl = controller if controller is not None else make_controller(sc)
-    pl = plant if plant is not None else make_plant(sc, disturbance)
-    sensors = MeasurementChain(sc, n_max + 1)
-    suite = SensorSuite(sc)
-    est = estimator if estimator is not None else make_estimator(sc)
-    act_delay = sc.faults.actuator_delay_periods
-    cmd_queue: list[tuple[Array, Array]] = []
-    div = sc.divergence
-    attitude_watch = divergence.AttitudeWatch(div, ts)
+    loop = ClosedLoop(sc, plant=plant, disturbance=disturbance, estimator=estimator)
+    pl, n_max, est = loop.plant, loop.n_periods, loop.estimator
 
     H: dict[str, Array] = {
         k: np.full((n_max, 3), np.nan) for k in (
@@ -192,14 +349,9 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
     H["q_WB"] = np.full((n_max, 4), np.nan)
     tel = TelemetryLog(component.telemetry, n_max)
 
-    pl.reset(initial_state(sc))
-    zero3 = np.zeros(3)
     status, reason = ExitStatus.COMPLETED, ""
     filled = 0  # rows of the histories written so far
     extra_info: dict[str, Any] = {}
-    s_next: PlantState | None = None
-    F_done, M_done = zero3, zero3  # what the actuators delivered over the last period
-    yaw_prev = None
     next_progress = 1.0
     try:
         for k in range(n_max):
@@ -207,32 +359,30 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             if stop is not None and stop():
                 status, reason = ExitStatus.INTERRUPTED, "interrupted by signal"
                 break
-            s = s_next if s_next is not None else pl.state()  # the state the last step left
-            e_true = quat_to_euler(s.q_WB)
-            if yaw_prev is not None:  # unwrap yaw for the histories
-                e_true[2] += 2 * math.pi * round((yaw_prev - e_true[2]) / (2 * math.pi))
-            yaw_prev = float(e_true[2])
-            F_app, M_app = (F_done, M_done) if k > 0 else (zero3, zero3)  # last period's
-            chain = sensors.read(k, t, s, e_true, F_app, M_app)
-            reading = suite.read(k, t, s, float(e_true[2]), chain,
-                                 pl.imu_samples() if k > 0 else None)
-            ref = ref_fn.sample(t)
             try:
-                if k == 0:
-                    est.reset(reading)
-                meas = est.update(t, reading)
-            except Exception as exc:  # a bug in (a user's) estimator: stop, keep what flew
-                status = ExitStatus.INVALID
-                reason = f"the estimator raised {type(exc).__name__}: {exc} at t = {t:.3f} s"
+                obs = loop.observe(k)
+            except EstimatorError as exc:  # a bug in (a user's) estimator: keep what flew
+                status, reason = ExitStatus.INVALID, str(exc)
                 extra_info["traceback"] = traceback.format_exc()
                 break
+            s, e_true, meas, ref = obs.state, obs.euler, obs.measurement, obs.reference
             try:
-                if k == 0:
-                    ctrl.reset(meas)
-                cmd = _checked(ctrl.update(t, meas, ref))
-                if cmd.telemetry:
-                    tel.put(k, cmd.telemetry)
-            except Exception as exc:  # a bug in (a user's) controller: stop, keep what flew
+                cmd = _controller_step(ctrl, k, t, meas, ref, tel)
+            except BadCommand as exc:  # the controller's output is unusable: keep what flew
+                status = ExitStatus.INVALID
+                reason = f"the controller returned a bad command at t = {t:.3f} s: {exc}"
+                break
+            except KeyboardInterrupt as exc:
+                # a real Ctrl-C: the CLI's stop flag is set, or OSQP caught it (SignalInterrupt)
+                if stop is None or stop() or isinstance(exc, SignalInterrupt):
+                    raise
+                status, reason = ExitStatus.INVALID, (
+                    f"the controller raised KeyboardInterrupt at t = {t:.3f} s (no signal "
+                    f"arrived)")
+                extra_info["traceback"] = traceback.format_exc()
+                break
+            except BaseException as exc:  # noqa: B036 - SystemExit, GeneratorExit too: a bug
+                # in (a user's) controller stops the run, never the rig; keep what flew
                 status = ExitStatus.INVALID
                 reason = (f"the controller raised {type(exc).__name__}: {exc} at t = {t:.3f} s")
                 extra_info["traceback"] = traceback.format_exc()
@@ -250,25 +400,14 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             if cmd.U_W is not None:
                 H["U_W"][k] = cmd.U_W
             # ---- divergence checks on this period's state and command
-            why = (divergence.non_finite_command(cmd) or divergence.controller_failed(cmd)
-                   or divergence.position_error(s, ref.p_W, div.max_position_error_m)
-                   or attitude_watch(s, e_true))
+            why = loop.verdict(obs, cmd)
             if why:
                 status, reason = ExitStatus.DIVERGED, why
                 break
-            # ---- fly one period (the command reaches the actuators act_delay periods late)
-            if act_delay:
-                cmd_queue.append((cmd.F_B, cmd.M_B))
-                F_go, M_go = cmd_queue.pop(0) if len(cmd_queue) > act_delay else (zero3, zero3)
-                pl.step(t, F_go, M_go)
-            else:
-                pl.step(t, cmd.F_B, cmd.M_B)
-            pl.log_step(k)
-            F_done, M_done = pl.applied()
-            H["F_applied"][k], H["M_applied"][k] = F_done, M_done
-            warn = pl.warnings()
-            s_next = pl.state()
-            H["v_next"][k] = s_next.v_W
+            # ---- fly one period
+            warn = loop.fly(obs, cmd)
+            H["F_applied"][k], H["M_applied"][k] = loop.applied
+            H["v_next"][k] = loop.next_state.v_W
             if warn is not None:
                 status, reason = ExitStatus.DIVERGED, warn
                 break
@@ -295,5 +434,5 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
         M_applied=H["M_applied"][:n], U_W=H["U_W"][:n], disturbance_true=dist_true,
         o1=o1_h, o2=o2_h, wall_s=time.perf_counter() - wall0, t_end_s=n * ts,
         telemetry=tel.trimmed(n),
-        extra={**pl.history(n), **est.history(n), **suite.history(),
+        extra={**pl.history(n), **est.history(n), **loop.suite.history(),
                "meas_v_W": H["meas_v"][:n], **extra_info})

@@ -376,3 +376,53 @@ def test_sensordata_after_mj_step_is_the_steps_starting_state() -> None:
         mujoco.mj_forward(m, ref)
         mujoco.mj_step(m, d)
         np.testing.assert_array_equal(d.sensordata, ref.sensordata)
+
+
+# ------------------------------------------------------------------------------ merged with main
+
+
+@pytest.mark.parametrize("actuation", ["wrench", "flapping"])
+def test_the_mujoco_imu_samples_in_both_actuation_modes(actuation: str) -> None:
+    """The IMU sampling in the physics loop coexists with the actuation modes: a period
+    flown gives one finite sample per IMU period."""
+    ov: dict[str, object] = {"plant.kind": "mujoco", "sensors.imu.enabled": True,
+                             "sensors.imu.rate_hz": 1000.0, **QUIET_IMU,
+                             "plant.mujoco.actuation": actuation}
+    if actuation == "flapping":
+        ov["plant.mujoco.flapping.hold"] = False
+    sc = make_scenario(None, ov)
+    pl = make_plant(sc)
+    pl.reset(PlantState(np.array([0.0, 0.0, 1.0]), np.zeros(3), np.array([1.0, 0, 0, 0]),
+                        np.zeros(3)))
+    pl.step(0.0, np.array([0.0, 0.0, 5.0]), np.zeros(3))
+    imu = pl.imu_samples()
+    assert imu is not None
+    n = round(sc.control_period_s * sc.sensors.imu.rate_hz)
+    assert imu.t.shape == (n,) and imu.gyro_B.shape == imu.accel_B.shape == (n, 3)
+    assert np.all(np.isfinite(imu.gyro_B)) and np.all(np.isfinite(imu.accel_B))
+
+
+def test_model_check_needs_the_imu_names_only_when_the_imu_is_on(tmp_path) -> None:
+    """The shipped model passes the load-time name check with the IMU on and off; a model
+    without the imu site and sensors flies with the IMU off and is refused, naming them,
+    with it on."""
+    from fwa_mj.paths import data_root
+    from fwa_mj.plants.mujoco import checks
+
+    for on in (False, True):
+        assert checks(make_scenario(None, {"plant.kind": "mujoco",
+                                           "sensors.imu.enabled": on}), None) == []
+    xml = (data_root() / "models" / "ornithopter.xml").read_text()
+    for cut in ('<gyro name="imu_gyro" site="imu"/>', '<accelerometer name="imu_accel" '
+                'site="imu"/>'):
+        assert cut in xml
+        xml = xml.replace(cut, "")
+    xml = xml.replace('<site name="imu"', '<site name="not_the_imu"')
+    model = tmp_path / "no_imu.xml"
+    model.write_text(xml)
+    off = make_scenario(None, {"plant.kind": "mujoco", "plant.mujoco.model": str(model)})
+    assert checks(off, tmp_path) == []
+    make_plant(off).step(0.0, np.zeros(3), np.zeros(3))  # flies without an IMU
+    with pytest.raises(ConfigError, match="lacks: sensor imu_gyro, imu_accel; site imu"):
+        make_scenario(None, {"plant.kind": "mujoco", "plant.mujoco.model": str(model),
+                             "sensors.imu.enabled": True})

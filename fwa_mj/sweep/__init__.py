@@ -11,6 +11,7 @@ A sweep file (YAML, read by the same strict reader and schema builder as scenari
     overrides: {divergence.max_position_error_m: 2.0}   # optional fixed dotted-key overrides
     samples: 200                           # draws (per grid cell when there is a grid)
     seed: 2024
+    sampling: random                       # or latin_hypercube, sobol (scipy.stats.qmc)
     success_rmse_m: null                   # optional: a completed sample above it fails too
     worst: 5                               # worst cases listed per kind in the summary
     parameters:
@@ -31,12 +32,17 @@ in each cell, so a sweep has ``samples * prod(len(values))`` samples.
 Determinism: sample i's numbers come from ``np.random.SeedSequence(seed).spawn(...)[i]``
 (built directly as ``SeedSequence(seed, spawn_key=(i,))``), split into one child for the
 parameter draws (one draw per random parameter, in file order) and one for the run's seed.
+With ``sampling: latin_hypercube`` or ``sobol`` the uniform and normal parameters instead take
+row ``i mod samples`` of one scrambled QMC design per grid cell, itself seeded from
+``SeedSequence(seed, spawn_key=(MAX_SAMPLES + cell,))`` (disjoint from every sample's key) and
+mapped through each parameter's inverse CDF; the run seed is the sample's as before.
 Nothing depends on the global RNG, the order in which samples finish or the number of workers:
 the CSV is byte-identical whatever runs it.
 
 Files in the output folder, for a sweep named S:
-  S.rows.jsonl     journal: a header line, then one finished row per line, flushed as it lands
-                   (an interrupted sweep resumes from it with --resume)
+  S.rows.jsonl     journal: a header line, then one finished row per line with its sha256,
+                   flushed as it lands (an interrupted sweep resumes from it with --resume; a
+                   damaged one is refused naming the lines, --resume --repair re-flies them)
   S.csv            one row per sample, sorted by index, no wall-clock columns
   S.summary.json   success rate, RMSE percentiles, worst cases with the command that reflies
                    each, failure dependence per parameter, timing
@@ -51,6 +57,7 @@ from __future__ import annotations
 
 from fwa_mj.sweep.execute import (
     JOURNAL_VERSION,
+    JournalDamaged,
     ProgressBar,
     SchedulerError,
     SweepOutcome,
@@ -94,7 +101,7 @@ __all__ = ["SweepConfig", "UniformParam", "NormalParam", "GridParam", "Study", "
            # the rest of the package's public names
            "PARAMETER_KINDS", "Parameter", "MAX_SAMPLES", "sample_seqs", "sample_overrides",
            "METRIC_COLUMNS", "sample_row", "csv_text", "summarize", "summary_markdown",
-           "default_workers", "JOURNAL_VERSION"]
+           "default_workers", "JOURNAL_VERSION", "JournalDamaged"]
 
 #: The name sample_seqs had before the split (tests import it).
 _sample_seqs = sample_seqs

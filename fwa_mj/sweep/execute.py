@@ -10,10 +10,13 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import dataclasses
+import hashlib
 import itertools
 import json
 import multiprocessing
 import os
+import re
+import secrets
 import signal
 import sys
 import time
@@ -25,17 +28,30 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from fwa_mj.config import Scenario
-from fwa_mj.outputs import OutputError, atomic_write_json, atomic_write_text, check_targets
+from fwa_mj.outputs import (
+    DirLock,
+    OutputError,
+    RunFolder,
+    atomic_write_json,
+    atomic_write_text,
+    check_output_dir,
+    check_targets,
+    inside,
+    run_stem,
+    write_error,
+)
 from fwa_mj.scenario import read_yaml
 from fwa_mj.schema import ConfigError, Issue
+from fwa_mj.security import check_memory
 from fwa_mj.sweep.study import Study, load_sweep, sample_overrides, sample_scenario, sample_values
 from fwa_mj.sweep.summary import STATUSES, csv_text, sample_row, summarize, summary_markdown
 
-__all__ = ["run_sweep", "SweepOutcome", "fly_sample", "benchmark_throughput", "ProgressBar",
+__all__ = ["run_sweep", "SweepOutcome", "fly_sample", "new_sweep_folder", "newest_sweep_folder",
+           "benchmark_throughput", "ProgressBar",
            "sweep_paths", "default_workers", "SweepRunError", "SchedulerError",
-           "JOURNAL_VERSION"]
+           "JOURNAL_VERSION", "JournalDamaged"]
 
-JOURNAL_VERSION = 1
+JOURNAL_VERSION = 2  # 2: every row carries its sha256
 #: BLAS/OpenMP pools pinned to one thread in worker processes: one sample per core, no
 #: oversubscription (the models' matrices are tiny; threads only cost).
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
@@ -143,9 +159,45 @@ def _dask_client(address: str) -> Any:
 
 
 def sweep_paths(name: str, out: Path) -> dict[str, Path]:
-    return {"journal": out / f"{name}.rows.jsonl", "csv": out / f"{name}.csv",
-            "summary_json": out / f"{name}.summary.json",
-            "summary_md": out / f"{name}.summary.md"}
+    return {"journal": inside(out, f"{name}.rows.jsonl"), "csv": inside(out, f"{name}.csv"),
+            "summary_json": inside(out, f"{name}.summary.json"),
+            "summary_md": inside(out, f"{name}.summary.md")}
+
+
+#: a sweep's own folder under runs/ (no --out): <sweep>-sweep-<UTC>-<token>
+_SWEEP_FOLDER = "{name}-sweep-"
+_STAMP = re.compile(r"\d{8}T\d{6}Z-[0-9a-f]{6}")
+
+
+def new_sweep_folder(root: Path, name: str) -> Path:
+    """A new, empty folder ``root/<sweep>-sweep-<UTC>-<token>/`` for a sweep without --out
+    (docs/design.md, "Outputs"): the journal grows in it, so an interrupted sweep stays
+    resumable there; runs/latest points at it once the sweep is complete."""
+    root = check_output_dir(Path(root), create=True)
+    for _ in range(100):
+        folder = inside(root, f"{_SWEEP_FOLDER.format(name=name)}"
+                              f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-"
+                              f"{secrets.token_hex(3)}")
+        try:
+            folder.mkdir()
+            return folder
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise write_error(folder, exc) from exc
+    raise OutputError(f"{root}: no free sweep-folder name")  # pragma: no cover
+
+
+def newest_sweep_folder(root: Path, name: str) -> Path | None:
+    """The most recently started folder of sweep `name` under `root` (what --resume without
+    --out continues), or None."""
+    prefix = _SWEEP_FOLDER.format(name=name)
+    try:
+        found = [p for p in Path(root).iterdir() if p.is_dir() and p.name.startswith(prefix)
+                 and _STAMP.fullmatch(p.name[len(prefix):])]
+    except OSError:
+        return None
+    return max(found, key=lambda p: p.name[len(prefix):], default=None)
 
 
 def _journal_header(study: Study) -> dict[str, Any]:
@@ -153,44 +205,92 @@ def _journal_header(study: Study) -> dict[str, Any]:
             "definition_sha256": study.definition_sha256, "samples": study.total}
 
 
-def _read_journal(study: Study, path: Path) -> tuple[dict[int, dict[str, Any]], list[str]]:
-    """Rows already finished (by index) and the journal's intact lines."""
-    lines = path.read_text(encoding="utf-8").splitlines()
+def _row_checksum(row: Mapping[str, Any], wall_s: Any) -> str:
+    """sha256 of a journal row's canonical JSON (with its wall time): a hand-edited or
+    damaged row no longer matches it."""
+    blob = json.dumps({"row": row, "wall_s": wall_s}, sort_keys=True, allow_nan=False)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+class JournalDamaged(OutputError):
+    """A journal with lines that are not rows it wrote (bad JSON, bad checksum, edited)."""
+
+
+def _read_journal(study: Study, path: Path, *, repair: bool = False) -> tuple[
+        dict[int, dict[str, Any]], list[str]]:
+    """Rows already finished (by index) and the journal's intact lines.
+
+    A last line without its newline is a write cut short by a kill: that sample flies again.
+    Any other damaged line (bad JSON, a checksum that does not match, a sample index out of
+    range or repeated) raises JournalDamaged naming the line numbers, unless `repair`: then
+    the damaged rows are dropped and their samples fly again."""
+    text = path.read_text(encoding="utf-8", errors="replace")
+    lines = text.splitlines()
     try:
         header = json.loads(lines[0]) if lines else None
     except json.JSONDecodeError:
         header = None
     if not isinstance(header, dict) or "fwa_mj_sweep_journal" not in header:
         raise OutputError(f"{path}: not a fwa-mj sweep journal; use --force to start over")
+    if header.get("fwa_mj_sweep_journal") != JOURNAL_VERSION:
+        raise OutputError(f"{path}: a journal of version "
+                          f"{header.get('fwa_mj_sweep_journal')!r}, this fwa-mj writes "
+                          f"{JOURNAL_VERSION}; use --force to start over")
     if header.get("definition_sha256") != study.definition_sha256:
         raise OutputError(f"{path}: the journal belongs to another definition of this sweep "
                           f"(the sweep or its base scenario changed since it was started); "
                           f"use --force to start over")
     rows: dict[int, dict[str, Any]] = {}
     good = [lines[0]]
-    for line in lines[1:]:
+    damaged: list[str] = []
+    cut_short = not text.endswith("\n")
+    for number, line in enumerate(lines[1:], start=2):
+        why = None
         try:
             entry = json.loads(line)
             row = entry["row"]
             index = int(row["sample"])
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-            continue  # a line cut short by a kill: that sample flies again
-        if 0 <= index < study.total and index not in rows:
-            rows[index] = entry
-            good.append(line)
+            if entry.get("sha256") != _row_checksum(row, entry.get("wall_s")):
+                why = "checksum does not match (edited?)"
+            elif not 0 <= index < study.total:
+                why = f"sample {index} is not in this sweep of {study.total}"
+            elif index in rows:
+                why = f"sample {index} appears twice"
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError):
+            if number == len(lines) and cut_short:
+                continue  # a line cut short by a kill: that sample flies again
+            why = "not a journal row (bad JSON or missing fields)"
+        if why is not None:
+            damaged.append(f"line {number}: {why}")
+            continue
+        rows[index] = entry
+        good.append(line)
+    if damaged and not repair:
+        shown = "; ".join(damaged[:10]) + (f"; and {len(damaged) - 10} more"
+                                            if len(damaged) > 10 else "")
+        raise JournalDamaged(f"{path}: damaged journal: {shown}. Resume with --repair to drop "
+                             f"those rows and fly their samples again, or --force to start "
+                             f"over")
     return rows, good
 
 
 class _Journal:
     def __init__(self, path: Path, lines: Sequence[str]):
         self.path = path
-        atomic_write_text(path, "".join(line + "\n" for line in lines))
-        self._fh: TextIO = open(path, "a", encoding="utf-8")  # noqa: SIM115 - long-lived
+        try:
+            atomic_write_text(path, "".join(line + "\n" for line in lines))
+            self._fh: TextIO = open(path, "a", encoding="utf-8")  # noqa: SIM115 - long-lived
+        except OSError as exc:
+            raise write_error(path, exc) from exc
 
     def append(self, row: Mapping[str, Any], wall_s: float) -> None:
-        self._fh.write(json.dumps({"row": row, "wall_s": wall_s}, allow_nan=False) + "\n")
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        entry = {"row": row, "wall_s": wall_s, "sha256": _row_checksum(row, wall_s)}
+        try:
+            self._fh.write(json.dumps(entry, allow_nan=False) + "\n")
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:  # a full disk: the rows so far stay, --resume goes on later
+            raise write_error(self.path, exc) from exc
 
     def close(self) -> None:
         self._fh.close()
@@ -259,7 +359,8 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, force: bool = False,
               progress: Callable[[int, int, int, float | None], None] | None = None,
               stop: Callable[[], bool] | None = None,
-              command: str | None = None) -> SweepOutcome:
+              command: str | None = None, repair: bool = False,
+              memory_limit_bytes: int | None = None) -> SweepOutcome:
     """Fly every sample of `study` not yet in the journal and write CSV and summary.
 
     workers: local processes (default: the CPUs; 1 flies in this process). scheduler: a Dask
@@ -268,18 +369,34 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None,
     refused (OutputError). stop() true ends the sweep early: finished rows stay in the journal,
     samples in flight are dropped (they fly again on --resume); the outcome is not complete.
     progress(done, total, failed, eta_s) after every row. command: how the summary's refly
-    commands start (default ``fwa-mj sweep <sweep file>``).
+    commands start (default ``fwa-mj sweep <sweep file>``). repair: with resume, drop the
+    journal's damaged rows and fly those samples again (without it a damaged journal is
+    refused, JournalDamaged, naming the lines). memory_limit_bytes: a sample whose histories
+    would take more (fwa_mj.security.history_bytes) lands as invalid without flying.
     The returned timing dict holds wall_s, samples_flown, samples_per_minute, workers, backend.
     """
-    files = sweep_paths(study.name, out)
     if resume and force:
         raise OutputError("--resume and --force contradict each other: choose one")
+    if repair and not resume:
+        raise OutputError("--repair mends a journal on --resume: add --resume")
+    with DirLock(out):  # one writer per folder: a second sweep or --resume is refused
+        return _run_sweep(study, out, workers=workers, scheduler=scheduler, resume=resume,
+                          force=force, progress=progress, stop=stop, command=command,
+                          repair=repair, memory_limit_bytes=memory_limit_bytes)
+
+
+def _run_sweep(study: Study, out: Path, *, workers: int | None, scheduler: str | None,
+               resume: bool, force: bool,
+               progress: Callable[[int, int, int, float | None], None] | None,
+               stop: Callable[[], bool] | None, command: str | None, repair: bool,
+               memory_limit_bytes: int | None) -> SweepOutcome:
+    files = sweep_paths(study.name, out)
     # --resume may rewrite the CSV and summary; nothing ever overwrites an input file
     check_targets(files.values(), force or resume, [study.path, study.scenario_path])
     done_entries: dict[int, dict[str, Any]] = {}
     lines = [json.dumps(_journal_header(study))]
     if resume and files["journal"].exists():
-        done_entries, lines = _read_journal(study, files["journal"])
+        done_entries, lines = _read_journal(study, files["journal"], repair=repair)
     rows: dict[int, dict[str, Any]] = {i: e["row"] for i, e in done_entries.items()}
     resumed = len(rows)
     stop_fn: Callable[[], bool] = stop if stop is not None else (lambda: False)
@@ -316,6 +433,7 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None,
             meta[i] = (seed, values)
             try:
                 sc = sample_scenario(study, i)
+                check_memory([sc], study.name, limit_bytes=memory_limit_bytes)
             except ConfigError as exc:
                 land(_Outcome(i, "invalid", "; ".join(str(x) for x in exc.issues), None),
                      flew=False)
@@ -353,12 +471,18 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None,
     complete = len(rows) == study.total
     summary = None
     if complete:
-        atomic_write_text(files["csv"], csv_text(study, all_rows))
         summary = summarize(study, all_rows, timing,
                             {k: str(v) for k, v in files.items()},
                             command or f"fwa-mj sweep {study.path}")
-        atomic_write_json(files["summary_json"], summary)
-        atomic_write_text(files["summary_md"], summary_markdown(summary))
+        writing = files["csv"]
+        try:
+            atomic_write_text(writing, csv_text(study, all_rows))
+            writing = files["summary_json"]
+            atomic_write_json(writing, summary)
+            writing = files["summary_md"]
+            atomic_write_text(writing, summary_markdown(summary))
+        except OSError as exc:
+            raise write_error(writing, exc) from exc
     return SweepOutcome(study, all_rows, complete, files, summary, timing)
 
 
@@ -509,23 +633,34 @@ def _run_dask(address: str, tasks: Iterator[_Task], land: _Land,
 # ------------------------------------------------------------------------------ one sample
 
 
-def fly_sample(study: Study, index: int, out: Path, *, force: bool = False,
+def fly_sample(study: Study, index: int, out: Path | None, *, force: bool = False,
                record: bool = True, progress: Callable[[float, float], None] | None = None,
-               stop: Callable[[], bool] | None = None) -> tuple[Any, dict[str, Any], Any,
-                                                                 dict[str, Any]]:
+               stop: Callable[[], bool] | None = None,
+               runs_root: Path = Path("runs")) -> tuple[Any, dict[str, Any], Any,
+                                                        dict[str, Any]]:
     """Fly sample `index` alone as a normal run with its files (`fwa-mj sweep --sample K`):
-    returns (RunResult, metrics, RunFiles, parameter values). ConfigError when its parameters
-    make an invalid scenario."""
-    from fwa_mj.jobs import fly_and_write
+    into a new run folder under `runs_root` when `out` is None, else into `out` (locked) under
+    the run's exact names. Returns (RunResult, metrics, RunFiles, parameter values).
+    ConfigError when its parameters make an invalid scenario."""
+    from fwa_mj.jobs import fly_and_write, out_set
 
     if not 0 <= index < study.total:
         raise ConfigError(str(study.path), [Issue("", (
             f"--sample {index}: expected a sample index in 0..{study.total - 1}"))])
     _, values = sample_values(study, index)
     sc = sample_scenario(study, index)
-    res, metrics, files = fly_and_write(sc, out, scenario_path=study.scenario_path,
-                                        inputs=[study.path, study.scenario_path], force=force,
-                                        record=record, progress=progress, stop=stop)
+    inputs = [study.path, study.scenario_path]
+    if out is None:
+        dest = RunFolder(runs_root, run_stem(sc.name, sc.plant.kind, sc.controller.kind))
+        res, metrics, files = fly_and_write(sc, dest, scenario_path=study.scenario_path,
+                                            inputs=inputs, record=record, progress=progress,
+                                            stop=stop)
+        return res, metrics, files, values
+    out = check_output_dir(Path(out), create=False)
+    with DirLock(out):
+        res, metrics, files = fly_and_write(sc, out_set(sc, out, force=force, inputs=inputs),
+                                            scenario_path=study.scenario_path, inputs=inputs,
+                                            record=record, progress=progress, stop=stop)
     return res, metrics, files, values
 
 

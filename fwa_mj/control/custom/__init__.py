@@ -56,7 +56,9 @@ def load_custom_controller(entry: str, params: dict[str, Any],
     else:
         try:
             module = importlib.import_module(mod_name)
-        except ImportError as exc:
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # noqa: B036 - ImportError, or the module's own error
             raise ValueError(f"controller.entry: cannot import module {mod_name!r}: "
                              f"{exc}") from exc
     cls = getattr(module, attr, None)
@@ -64,7 +66,10 @@ def load_custom_controller(entry: str, params: dict[str, Any],
         raise ValueError(f"controller.entry: module {mod_name!r} has no {attr!r}")
     try:
         ctrl = cls(params, ctx)
-    except Exception as exc:  # the user's constructor refused its params: bad input
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # noqa: B036 - the user's constructor refused its params
+        # (or called sys.exit): bad input, never the end of the rig
         raise ValueError(f"controller.entry: {entry} could not be built with params "
                          f"{params}: {type(exc).__name__}: {exc}") from exc
     if not isinstance(ctrl, Controller):
@@ -75,8 +80,9 @@ def load_custom_controller(entry: str, params: dict[str, Any],
 
 def _import_file(path: Path) -> Any:
     """Import a controller from a .py file (the scenario loader made the path absolute)."""
-    if not path.is_file():
-        raise ValueError(f"controller.entry: no such file {str(path)!r}")
+    if not path.is_file():  # a FIFO or device would block the import
+        what = "not a regular file" if path.exists() else "no such file"
+        raise ValueError(f"controller.entry: {what} {str(path)!r}")
     name = f"fwa_mj_user_{abs(hash(str(path.resolve())))}"
     spec = importlib.util.spec_from_file_location(name, path)
     if spec is None or spec.loader is None:
@@ -85,7 +91,11 @@ def _import_file(path: Path) -> Any:
     sys.modules[name] = module
     try:
         spec.loader.exec_module(module)
-    except Exception as exc:  # the user's file failed to import: say so, with its error
+    except KeyboardInterrupt:
+        del sys.modules[name]
+        raise
+    except BaseException as exc:  # noqa: B036 - the user's file failed to import (or called
+        # sys.exit): say so, with its error
         del sys.modules[name]
         raise ValueError(f"controller.entry: importing {str(path)!r} failed: "
                          f"{type(exc).__name__}: {exc}") from exc
@@ -98,9 +108,19 @@ def build(sc: Scenario, ctx: ControllerContext) -> Controller:
 
 
 def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
-    if not sc.controller.entry:
+    entry = sc.controller.entry
+    if not entry:
         return [Issue("controller.entry",
                       "expected 'package.module:Class' for kind custom, got nothing")]
+    file = entry.rpartition(":")[0]
+    if file.endswith(".py"):  # checked without importing it (README "Security")
+        path = Path(file)
+        if not path.is_absolute():
+            path = (scenario_dir if scenario_dir is not None else Path.cwd()) / path
+        if not path.is_file():
+            what = "is not a regular file" if path.exists() else "does not exist"
+            return [Issue("controller.entry", f"expected a Python file, got {str(path)!r}, "
+                                              f"which {what}")]
     return []
 
 
@@ -119,8 +139,18 @@ def resolve(sc: Scenario, scenario_dir: Path | None) -> Scenario:
                                                                           entry=resolved))
 
 
+def input_files(sc: Scenario) -> list[Path]:
+    """The controller's .py file when the entry names one (an importable module is recorded by
+    its name in the resolved scenario; its files belong to an installed package)."""
+    entry = sc.controller.entry
+    if not entry or ":" not in entry:
+        return []
+    file = entry.rpartition(":")[0]
+    return [Path(file)] if file.endswith(".py") else []
+
+
 register_controller(ControllerComponent(
     name="custom", doc="your own controller class, named by controller.entry",
     settings=CustomSettings, build=build, checks=checks, resolve=resolve,
     metrics=lambda res, win: {"eso": eso_metrics(res, win)},
-    code=lambda sc: sc.controller.entry, compare_by_default=False))
+    code=lambda sc: sc.controller.entry, input_files=input_files, compare_by_default=False))

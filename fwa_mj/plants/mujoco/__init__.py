@@ -23,6 +23,7 @@ from fwa_mj.plants.mujoco.config import (
     WindConfig,
 )
 from fwa_mj.plants.mujoco.files import model_file
+from fwa_mj.plants.mujoco.model_check import check_files, check_names, model_files
 from fwa_mj.registry import PlantBuild, PlantComponent, register_plant
 from fwa_mj.schema import Issue
 
@@ -34,6 +35,8 @@ __all__ = ["AeroConfig", "FlappingConfig", "MujocoPlantConfig", "MujocoSettings"
            "DEFAULT_MODEL", "model_file", "build", "checks", "resolve"]
 
 _KEY = "plant.mujoco.model"
+#: physics steps per control period, at most (the reduced plant's substeps have the same cap)
+MAX_STEPS_PER_PERIOD = 10_000
 
 
 def build(b: PlantBuild) -> MujocoPlant:
@@ -71,6 +74,10 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
         issues.append(Issue("plant.mujoco.timestep_s", (
             f"expected a timestep that divides control_period_s = {ts:g} s a whole number of "
             f"times, got {dt:g} s (ratio {ratio:.6g})")))
+    elif ratio > MAX_STEPS_PER_PERIOD:  # a resource limit (docs/design.md, "Hostile input")
+        issues.append(Issue("plant.mujoco.timestep_s", (
+            f"expected at most {MAX_STEPS_PER_PERIOD} physics steps per control period, got "
+            f"{ratio:.6g} (control_period_s = {ts:g} s / timestep_s = {dt:g} s)")))
     imu = sc.sensors.imu
     if imu.enabled:
         every = 1.0 / (imu.rate_hz * dt)
@@ -81,11 +88,12 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
                 f"{imu.rate_hz:g} Hz")))
     issues.extend(_check_inertia(sc))
     path = model_file(cfg.model, scenario_dir)
-    if not path.is_file():
+    if not path.exists():
         issues.append(Issue(_KEY, f"expected an MJCF file, got {str(path)!r} which does not "
                                   f"exist"))
     else:
-        issues.extend(_check_model(path))
+        files = check_files(path)  # before MuJoCo opens anything: a FIFO would hang it
+        issues.extend(files or _check_model(path, cfg.aero, imu=sc.sensors.imu.enabled))
     return issues
 
 
@@ -106,8 +114,10 @@ def _check_inertia(sc: Scenario) -> list[Issue]:
     return []
 
 
-def _check_model(path: Path) -> list[Issue]:
-    """Compile the MJCF once at load, so a broken model is bad input, not a crash mid-run."""
+def _check_model(path: Path, aero: AeroConfig, *, imu: bool = False) -> list[Issue]:
+    """Compile the MJCF once at load, so a broken model is bad input, not a crash mid-run; a
+    model that lacks the rig's names is refused with them listed (model_check; the IMU's
+    site and sensors only when `imu` is on)."""
     import mujoco
 
     try:
@@ -120,17 +130,23 @@ def _check_model(path: Path) -> list[Issue]:
         return [Issue(_KEY, f"expected a model whose <option timestep> is > 0, got "
                             f"{model.opt.timestep:g} in {str(path)!r} (the rig steps it at "
                             f"plant.mujoco.timestep_s, but a model file this wrong is refused)")]
-    return []
+    return check_names(model, path, aero, imu)
 
 
 def _input_files(sc: Scenario) -> list[Path]:
-    return [model_file(sc.plant.mujoco.model)]
+    """The MJCF, its includes and its assets: what a run reads (hashed into the manifest)."""
+    path = model_file(sc.plant.mujoco.model)
+    return model_files(path) if path.is_file() else [path]
 
 
 def _metrics(res: Any, window: Any) -> dict[str, Any]:
-    from fwa_mj.plants.mujoco.metrics import wingbeat
+    from fwa_mj.plants.mujoco.metrics import actuation, wingbeat
 
-    return {"wingbeat": wingbeat(res, window)}
+    out: dict[str, Any] = {"wingbeat": wingbeat(res, window)}
+    act = actuation(res, window)
+    if act is not None:  # flapping mode only: wrench-mode metrics keep their keys
+        out["actuation"] = act
+    return out
 
 
 def _warm_up() -> None:
@@ -140,4 +156,6 @@ def _warm_up() -> None:
 register_plant(PlantComponent(
     name="mujoco", doc="the MJCF ornithopter: flapping wings, blade-element aerodynamics",
     settings=MujocoSettings, build=build, checks=checks, resolve=resolve,
-    input_files=_input_files, metrics=_metrics, warm_up=_warm_up))
+    input_files=_input_files, metrics=_metrics, warm_up=_warm_up,
+    variants={"wrench": {"plant.mujoco.actuation": "wrench"},
+              "flapping": {"plant.mujoco.actuation": "flapping"}}))
