@@ -35,17 +35,24 @@ from fwa_mj.control.base import (
     SignalInterrupt,
 )
 from fwa_mj.disturbances import Disturbance
+from fwa_mj.estimators.base import Estimator
 from fwa_mj.histories import TelemetryLog, true_disturbance
 from fwa_mj.plants.base import Plant, PlantState
 from fwa_mj.references import make_reference
-from fwa_mj.registry import PlantBuild, controller_component, plant_component
+from fwa_mj.registry import (
+    PlantBuild,
+    controller_component,
+    estimator_component,
+    plant_component,
+)
 from fwa_mj.rotations import euler_to_quat, quat_to_euler
-from fwa_mj.sensors import MeasurementChain
+from fwa_mj.sensors import MeasurementChain, SensorSuite
 
 Array = NDArray[np.float64]
 
 __all__ = ["ExitStatus", "RunResult", "BadCommand", "simulate", "make_controller", "make_plant",
-           "controller_context", "initial_state", "ClosedLoop", "Observation"]
+           "controller_context", "initial_state", "ClosedLoop", "Observation", "EstimatorError",
+           "make_estimator"]
 
 
 class ExitStatus(enum.Enum):
@@ -117,6 +124,11 @@ def make_controller(sc: Scenario) -> Controller:
     return controller_component(sc).build(sc, controller_context(sc))
 
 
+def make_estimator(sc: Scenario) -> Estimator:
+    """The scenario's estimator, built by its registered component (docs/design.md §13)."""
+    return estimator_component(sc).build(sc, controller_context(sc))
+
+
 def make_plant(sc: Scenario, disturbance: Disturbance | None = None) -> Plant:
     """The scenario's plant, built by its registered component for the resolved aircraft."""
     if disturbance is None:
@@ -185,13 +197,18 @@ def _controller_step(ctrl: Controller, k: int, t: float, meas: Any, ref: Any,
     return cmd
 
 
+class EstimatorError(Exception):
+    """The scenario's estimator raised in :meth:`ClosedLoop.observe` (the message says what
+    and when; the estimator's own exception is its ``__cause__``)."""
+
+
 @dataclass
 class Observation:
     """What the loop sees at the start of control period k (t = k ts).
 
     state: the true state; euler: its (3,) Euler angles, rad, yaw unwrapped; measurement: the
-    controller's reading; reference: the reference at t; diverged: the state checks' verdict
-    (position error, attitude), or None.
+    controller's reading (the estimator's output, docs/design.md §13); reference: the
+    reference at t; diverged: the state checks' verdict (position error, attitude), or None.
     """
 
     k: int
@@ -205,7 +222,8 @@ class Observation:
 
 class ClosedLoop:
     """One period of the rig's closed loop without the controller: the plant, the measurement
-    chain, the reference, the actuator delay and the divergence checks of a scenario.
+    chain, the §13 sensors and estimator, the reference, the actuator delay and the divergence
+    checks of a scenario.
 
     :func:`simulate` and the Gymnasium environment (:mod:`fwa_mj.envs`) both fly through it,
     so the two cannot drift apart. Per period k: ``obs = loop.observe(k)``, a command from the
@@ -214,7 +232,7 @@ class ClosedLoop:
     """
 
     def __init__(self, sc: Scenario, *, plant: Plant | None = None,
-                 disturbance: Disturbance | None = None):
+                 disturbance: Disturbance | None = None, estimator: Estimator | None = None):
         self.scenario = sc
         self.control_period_s = sc.control_period_s
         self.n_periods = int(round(sc.duration_s / sc.control_period_s))
@@ -223,6 +241,8 @@ class ClosedLoop:
         self.reference = make_reference(sc.reference)
         self.plant = plant if plant is not None else make_plant(sc, self.disturbance)
         self.sensors = MeasurementChain(sc, self.n_periods + 1)
+        self.suite = SensorSuite(sc)
+        self.estimator = estimator if estimator is not None else make_estimator(sc)
         self._act_delay = sc.faults.actuator_delay_periods
         self._cmd_queue: list[tuple[Array, Array]] = []
         self._attitude_watch = divergence.AttitudeWatch(sc.divergence, sc.control_period_s)
@@ -233,7 +253,13 @@ class ClosedLoop:
         self.plant.reset(initial_state(sc))
 
     def observe(self, k: int) -> Observation:
-        """State, reading, reference and state checks of period k (call once per period)."""
+        """State, reading, reference and state checks of period k (call once per period).
+
+        The measurement chain reads the true state (noise, faults), the §13 sensors add the
+        IMU's readings of the period just flown and the position fixes that arrived, and the
+        estimator turns them into the Measurement the controller flies on; an estimator that
+        raises is reported as :class:`EstimatorError`.
+        """
         t = k * self.control_period_s
         s = self._s_next if self._s_next is not None else self.plant.state()
         e_true = quat_to_euler(s.q_WB)
@@ -241,7 +267,17 @@ class ClosedLoop:
             e_true[2] += 2 * math.pi * round((self._yaw_prev - e_true[2]) / (2 * math.pi))
         self._yaw_prev = float(e_true[2])
         F_app, M_app = self._applied if k > 0 else (self._zero3, self._zero3)
-        meas = self.sensors.read(k, t, s, e_true, F_app, M_app)
+        chain = self.sensors.read(k, t, s, e_true, F_app, M_app)
+        reading = self.suite.read(k, t, s, float(e_true[2]), chain,
+                                  self.plant.imu_samples() if k > 0 else None)
+        try:
+            if k == 0:
+                self.estimator.reset(reading)
+            meas = self.estimator.update(t, reading)
+        except (Exception, SystemExit, GeneratorExit) as exc:
+            # a bug in (a user's) estimator stops the run, never the rig (Ctrl-C passes)
+            raise EstimatorError(
+                f"the estimator raised {type(exc).__name__}: {exc} at t = {t:.3f} s") from exc
         ref = self.reference.sample(t)
         why = (divergence.position_error(s, ref.p_W,
                                          self.scenario.divergence.max_position_error_m)
@@ -284,27 +320,32 @@ class ClosedLoop:
 
 def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = None,
              stop: Callable[[], bool] | None = None,
-             plant: Plant | None = None, controller: Controller | None = None) -> RunResult:
+             plant: Plant | None = None, controller: Controller | None = None,
+             estimator: Estimator | None = None) -> RunResult:
     """Fly `sc` and return its histories.
 
     progress(t, duration) is called about every simulated second. stop() is polled every
     period: when it returns true the run ends as interrupted (the CLI wires it to SIGINT and
     SIGTERM). A KeyboardInterrupt raised inside the loop (e.g. from OSQP) has the same effect.
-    plant / controller: pre-built instances (tests), else built from the scenario.
+    plant / controller / estimator: pre-built instances (tests), else built from the scenario.
+
+    Each period: the measurement chain reads the true state (noise, faults), the §13 sensors
+    add the IMU's readings of the period just flown and the position fixes that arrived, the
+    estimator turns them into the Measurement the controller flies on (docs/design.md §13).
     """
     wall0 = time.perf_counter()
     ts = sc.control_period_s
     disturbance = Disturbance(sc.disturbance)
     component = controller_component(sc)
     ctrl = controller if controller is not None else make_controller(sc)
-    loop = ClosedLoop(sc, plant=plant, disturbance=disturbance)
-    pl, n_max = loop.plant, loop.n_periods
+    loop = ClosedLoop(sc, plant=plant, disturbance=disturbance, estimator=estimator)
+    pl, n_max, est = loop.plant, loop.n_periods, loop.estimator
 
     H: dict[str, Array] = {
         k: np.full((n_max, 3), np.nan) for k in (
             "p_W", "v_W", "euler", "omega_B", "p_ref", "v_ref", "a_ref", "euler_ref",
-            "meas_p", "meas_euler", "meas_omega", "F_cmd", "M_cmd", "F_applied", "M_applied",
-            "U_W", "v_next")}
+            "meas_p", "meas_v", "meas_euler", "meas_omega", "F_cmd", "M_cmd", "F_applied",
+            "M_applied", "U_W", "v_next")}
     H["q_WB"] = np.full((n_max, 4), np.nan)
     tel = TelemetryLog(component.telemetry, n_max)
 
@@ -318,7 +359,12 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             if stop is not None and stop():
                 status, reason = ExitStatus.INTERRUPTED, "interrupted by signal"
                 break
-            obs = loop.observe(k)
+            try:
+                obs = loop.observe(k)
+            except EstimatorError as exc:  # a bug in (a user's) estimator: keep what flew
+                status, reason = ExitStatus.INVALID, str(exc)
+                extra_info["traceback"] = traceback.format_exc()
+                break
             s, e_true, meas, ref = obs.state, obs.euler, obs.measurement, obs.reference
             try:
                 cmd = _controller_step(ctrl, k, t, meas, ref, tel)
@@ -347,6 +393,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             H["p_ref"][k], H["v_ref"][k], H["a_ref"][k] = ref.p_W, ref.v_W, ref.a_W
             H["meas_p"][k], H["meas_euler"][k], H["meas_omega"][k] = (
                 meas.p_W, meas.euler, meas.omega_B)
+            H["meas_v"][k] = meas.v_W
             H["F_cmd"][k], H["M_cmd"][k] = cmd.F_B, cmd.M_B
             if cmd.euler_ref is not None:
                 H["euler_ref"][k] = cmd.euler_ref
@@ -391,4 +438,6 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
         F_cmd=H["F_cmd"][:n], M_cmd=H["M_cmd"][:n], F_applied=H["F_applied"][:n],
         M_applied=H["M_applied"][:n], U_W=H["U_W"][:n], disturbance_true=dist_true,
         o1=o1_h, o2=o2_h, wall_s=time.perf_counter() - wall0, t_end_s=n * ts,
-        telemetry=tel.trimmed(n), extra={**pl.history(n), **extra_info})
+        telemetry=tel.trimmed(n),
+        extra={**pl.history(n), **est.history(n), **loop.suite.history(),
+               "meas_v_W": H["meas_v"][:n], **extra_info})

@@ -68,6 +68,9 @@ def _fly_controller(env: FlightEnv, ctrl: Any) -> tuple[np.ndarray, dict[str, An
     ("paper_spiral_disturbed", "reduced", 4.0),
     ("paper_spiral_noise", "reduced", 2.0),     # noisy readings: the same seed, the same noise
     ("mujoco_hover", "mujoco", 0.5),
+    # the estimator is part of the loop: the env's observation is the KF's / Mahony's output
+    ("paper_spiral_imu_mocap", "reduced", 2.0),
+    ("mujoco_hover_imu", "mujoco", 0.5),
 ])
 def test_the_rigs_controller_through_the_env_reproduces_simulate(
         scenario: str, plant: str, duration: float) -> None:

@@ -19,7 +19,8 @@ index  what                                           unit
 18     1 when the reading is present, 0 when missing  -
 ====== ============================================== ======
 
-The readings are what the rig's controllers get (``Measurement``: truth plus the scenario's
+The readings are what the rig's controllers get (``Measurement``: the scenario's estimator's
+output, docs/design.md §13; with the default ``estimator: truth``, truth plus the scenario's
 seeded noise, outliers, dropout and latency, docs/design.md §9). A missing reading
 (``faults.dropout_mode: missing``) is reported as zeros with element 18 at 0; the yaw is
 unwrapped, so it is not confined to [-pi, pi].

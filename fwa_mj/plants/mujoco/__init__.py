@@ -43,7 +43,13 @@ def build(b: PlantBuild) -> MujocoPlant:
     """The MuJoCo plant of a scenario, fitted to the resolved (mismatched) aircraft."""
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
-    return MujocoPlant(b.scenario, disturbance=b.disturbance, wind=None, aircraft=b.aircraft)
+    sc = b.scenario
+    wind = None
+    if sc.wind.active:  # the top-level wind: section (docs/design.md §13)
+        from fwa_mj.wind import WindModel
+
+        wind = WindModel(sc.wind, sc.control_period_s, sc.seed).field
+    return MujocoPlant(sc, disturbance=b.disturbance, wind=wind, aircraft=b.aircraft)
 
 
 def resolve(sc: Scenario, scenario_dir: Path | None) -> Scenario:
@@ -72,6 +78,14 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
         issues.append(Issue("plant.mujoco.timestep_s", (
             f"expected at most {MAX_STEPS_PER_PERIOD} physics steps per control period, got "
             f"{ratio:.6g} (control_period_s = {ts:g} s / timestep_s = {dt:g} s)")))
+    imu = sc.sensors.imu
+    if imu.enabled:
+        every = 1.0 / (imu.rate_hz * dt)
+        if abs(every - round(every)) > 1e-9 * every or round(every) < 1:
+            issues.append(Issue("sensors.imu.rate_hz", (
+                f"expected a rate giving a whole number of physics steps "
+                f"(plant.mujoco.timestep_s = {dt:g} s) per IMU sample, got "
+                f"{imu.rate_hz:g} Hz")))
     issues.extend(_check_inertia(sc))
     path = model_file(cfg.model, scenario_dir)
     if not path.exists():
@@ -79,7 +93,7 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
                                   f"exist"))
     else:
         files = check_files(path)  # before MuJoCo opens anything: a FIFO would hang it
-        issues.extend(files or _check_model(path, cfg.aero))
+        issues.extend(files or _check_model(path, cfg.aero, imu=sc.sensors.imu.enabled))
     return issues
 
 
@@ -100,9 +114,10 @@ def _check_inertia(sc: Scenario) -> list[Issue]:
     return []
 
 
-def _check_model(path: Path, aero: AeroConfig) -> list[Issue]:
+def _check_model(path: Path, aero: AeroConfig, *, imu: bool = False) -> list[Issue]:
     """Compile the MJCF once at load, so a broken model is bad input, not a crash mid-run; a
-    model that lacks the rig's names is refused with them listed (model_check)."""
+    model that lacks the rig's names is refused with them listed (model_check; the IMU's
+    site and sensors only when `imu` is on)."""
     import mujoco
 
     try:
@@ -115,7 +130,7 @@ def _check_model(path: Path, aero: AeroConfig) -> list[Issue]:
         return [Issue(_KEY, f"expected a model whose <option timestep> is > 0, got "
                             f"{model.opt.timestep:g} in {str(path)!r} (the rig steps it at "
                             f"plant.mujoco.timestep_s, but a model file this wrong is refused)")]
-    return check_names(model, path, aero)
+    return check_names(model, path, aero, imu)
 
 
 def _input_files(sc: Scenario) -> list[Path]:

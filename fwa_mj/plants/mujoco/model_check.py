@@ -10,7 +10,9 @@ Two checks, both returning problems as :class:`~fwa_mj.schema.Issue` and never r
   must not ask for more cells than the limits (a 10^5 x 10^5 ``<hfield nrow ncol>`` is 40 GB).
 * :func:`check_names`, on the compiled model: the bodies, joints, actuators, sensors, sites and
   geoms the plant looks up by name (the constants below; :mod:`fwa_mj.plants.mujoco.plant`
-  uses the same ones) exist, with the missing names listed.
+  uses the same ones) exist, with the missing names listed. The IMU's site and sensors
+  (docs/design.md §13) are optional: required only when ``sensors.imu`` is on (the plant
+  deletes the sensors when it is off, and a model without them flies without an IMU).
 
 No MuJoCo import at module level: reading a scenario stays cheap.
 """
@@ -28,7 +30,8 @@ from typing import Any
 
 from fwa_mj.schema import Issue
 
-__all__ = ["BODIES", "SERVO_JOINTS", "MOTORS", "SENSORS", "ROOT_JOINT", "COM_SITE",
+__all__ = ["BODIES", "SERVO_JOINTS", "MOTORS", "SENSORS", "ROOT_JOINT", "COM_SITE", "IMU_SITE",
+           "IMU_SENSORS",
            "required_names", "check_files", "check_names", "model_files", "MAX_MODEL_BYTES",
            "MAX_ASSET_BYTES", "MAX_GRID_CELLS"]
 
@@ -42,6 +45,10 @@ MOTORS = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")
 SENSORS = {"com_pos": 3, "com_linvel": 3, "com_quat": 4, "com_gyro": 3}
 ROOT_JOINT = "root"
 COM_SITE = "com"
+#: the IMU's site and its MJCF sensors with their dimensions (docs/design.md §13); optional:
+#: needed only when sensors.imu is on
+IMU_SITE = "imu"
+IMU_SENSORS = {"imu_gyro": 3, "imu_accel": 3}
 
 #: the model and its includes, together
 MAX_MODEL_BYTES = 10_000_000
@@ -64,10 +71,15 @@ _MESH_DIR = ("mesh", "hfield", "skin")
 _TEXTURE_DIR = ("texture",)
 
 
-def required_names(aero: Any) -> dict[str, tuple[str, ...]]:
+def required_names(aero: Any, imu: bool = False) -> dict[str, tuple[str, ...]]:
     """Names per MJCF element type that the plant looks up, for aerodynamics settings `aero`
-    (plant.mujoco.aero: the fuselage and tail parts need their centre-of-pressure sites)."""
+    (plant.mujoco.aero: the fuselage and tail parts need their centre-of-pressure sites) and
+    an IMU that is on (`imu`: its site and sensors) or off (not needed)."""
     sites = [COM_SITE]
+    sensors = list(SENSORS)
+    if imu:
+        sites.append(IMU_SITE)
+        sensors += list(IMU_SENSORS)
     geoms = ["wing_left_membrane"]
     if aero.fuselage:
         sites.append("fuselage_cp")
@@ -76,7 +88,7 @@ def required_names(aero: Any) -> dict[str, tuple[str, ...]]:
         geoms += ["tail_horizontal", "tail_vertical"]
     return {"body": BODIES, "joint": (ROOT_JOINT, *SERVO_JOINTS),
             "actuator": (*MOTORS, *(f"{j}_servo" for j in SERVO_JOINTS)),
-            "sensor": tuple(SENSORS), "site": tuple(sites), "geom": tuple(geoms)}
+            "sensor": tuple(sensors), "site": tuple(sites), "geom": tuple(geoms)}
 
 
 # ------------------------------------------------------------------------------ files
@@ -263,17 +275,17 @@ def model_files(model: Path) -> list[Path]:
 # ------------------------------------------------------------------------------ names
 
 
-def check_names(model: Any, path: Path, aero: Any) -> list[Issue]:
+def check_names(model: Any, path: Path, aero: Any, imu: bool = False) -> list[Issue]:
     """The names the plant needs, missing from the compiled MjModel `model`, listed per type;
-    and the root joint free, the sensors of the right dimension, the com site at the fuselage
-    frame's origin."""
+    and the root joint free, the sensors of the right dimension, the com site (and with `imu`
+    the imu site) at the fuselage frame's origin."""
     import mujoco
 
     types = {"body": mujoco.mjtObj.mjOBJ_BODY, "joint": mujoco.mjtObj.mjOBJ_JOINT,
              "actuator": mujoco.mjtObj.mjOBJ_ACTUATOR, "sensor": mujoco.mjtObj.mjOBJ_SENSOR,
              "site": mujoco.mjtObj.mjOBJ_SITE, "geom": mujoco.mjtObj.mjOBJ_GEOM}
     missing: list[str] = []
-    for kind, names in required_names(aero).items():
+    for kind, names in required_names(aero, imu).items():
         gone = [n for n in names if mujoco.mj_name2id(model, types[kind], n) < 0]
         if gone:
             missing.append(f"{kind} {', '.join(gone)}")
@@ -284,12 +296,13 @@ def check_names(model: Any, path: Path, aero: Any) -> list[Issue]:
     root = model.joint(ROOT_JOINT)
     if int(root.type[0]) != int(mujoco.mjtJoint.mjJNT_FREE):
         issues.append(f"joint {ROOT_JOINT!r} must be a free joint")
-    for name, dim in SENSORS.items():
+    for name, dim in {**SENSORS, **(IMU_SENSORS if imu else {})}.items():
         got = int(model.sensor(name).dim[0])
         if got != dim:
             issues.append(f"sensor {name!r} must have dimension {dim}, has {got}")
-    site = model.site(COM_SITE)
-    if int(site.bodyid[0]) != model.body("fuselage").id or any(site.pos) or \
-            list(site.quat) != [1, 0, 0, 0]:
-        issues.append(f"site {COM_SITE!r} must sit at the fuselage frame's origin, unrotated")
+    for name in (COM_SITE, IMU_SITE) if imu else (COM_SITE,):
+        site = model.site(name)
+        if int(site.bodyid[0]) != model.body("fuselage").id or any(site.pos) or \
+                list(site.quat) != [1, 0, 0, 0]:
+            issues.append(f"site {name!r} must sit at the fuselage frame's origin, unrotated")
     return [Issue(_KEY, f"{str(path)!r}: {p}") for p in issues]

@@ -45,11 +45,18 @@ from numpy.typing import NDArray
 
 from fwa_mj._jit import jit
 from fwa_mj.config import AircraftConfig, Scenario, resolved_aircraft
+from fwa_mj.imu import ImuSamples
 from fwa_mj.plants.base import PlantBase, PlantState
 from fwa_mj.plants.mujoco import aero
 from fwa_mj.plants.mujoco.aero import wrench_compiled as _wrench_c
 from fwa_mj.plants.mujoco.files import model_file
-from fwa_mj.plants.mujoco.model_check import BODIES, SENSORS, SERVO_JOINTS
+from fwa_mj.plants.mujoco.model_check import (
+    BODIES,
+    IMU_SENSORS,
+    IMU_SITE,
+    SENSORS,
+    SERVO_JOINTS,
+)
 from fwa_mj.rotations import quat_to_rotmat, rotmat_to_quat
 
 Array = NDArray[np.float64]
@@ -78,6 +85,8 @@ PITCH_TRANSITION_SHARPNESS = 3.0
 # the names the plant looks up, shared with the load-time check (model_check.py)
 _BODIES, _SERVO_JOINTS, _SENSORS = BODIES, SERVO_JOINTS, SENSORS
 _WINGS = ("wing_left", "wing_right")
+#: MJCF sensors of the IMU at the "imu" site (docs/design.md §13)
+_IMU_SENSORS = tuple(IMU_SENSORS)
 _INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
                 "RK4": mujoco.mjtIntegrator.mjINT_RK4,
                 "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -583,6 +592,21 @@ class MujocoPlant(PlantBase):
         self._log_angles = np.zeros((1024, 4))
         self._log_aero = np.zeros((1024, len(aero.PART_NAMES), 6))
         self._substep = self.actuation.substep(self.aero_backend)
+        # IMU: sampled every _imu_every physics steps from the MJCF sensors (docs/design.md §13)
+        self._imu_every = 0
+        self._imu: ImuSamples | None = None
+        if self._imu_adr is not None:
+            every = 1.0 / (scenario.sensors.imu.rate_hz * dt)
+            if abs(every - round(every)) > 1e-9 * every or round(every) < 1:
+                raise ValueError(f"an IMU at {scenario.sensors.imu.rate_hz:g} Hz needs a whole "
+                                 f"number of physics steps ({dt:g} s) per sample")
+            self._imu_every = int(round(every))
+            n_imu = n_sub // self._imu_every
+            self._imu_buf = (np.zeros(n_imu), np.zeros((n_imu, 3)), np.zeros((n_imu, 3)))
+            # free-joint velocity and attitude at the n_imu + 1 sample boundaries
+            self._imu_v = np.zeros((n_imu + 1, 3))
+            self._imu_q = np.zeros((n_imu + 1, 4))
+            self.imu_accel_instant_B = np.zeros((n_imu, 3))  # the MJCF accelerometer
         self.reset(PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3)))
 
     # -------------------------------------------------------------------------- set-up helpers
@@ -601,6 +625,11 @@ class MujocoPlant(PlantBase):
             # visual geoms only: skip collision detection (~0.5 us per RK4 stage); a model
             # with a collidable ground keeps its contacts
             opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        if not sc.sensors.imu.enabled:  # an accelerometer costs mj_rnePostConstraint per step
+            for name in _IMU_SENSORS:
+                sensor = spec.sensor(name)
+                if sensor is not None:  # a model without an IMU flies without one
+                    spec.delete(sensor)
         self.actuation.configure(spec, sc)
 
         # wing planform from the membrane geoms, checked against AircraftConfig (docs/design.md §2)
@@ -661,6 +690,17 @@ class MujocoPlant(PlantBase):
             if int(m.sensor_dim[sid]) != dim:
                 raise ValueError(f"sensor {name!r} must have dimension {dim}")
             self._sensor_adr[name] = int(m.sensor_adr[sid])
+        self._imu_adr: tuple[int, int] | None = None
+        if self.scenario.sensors.imu.enabled:
+            imu = m.site(IMU_SITE)
+            if m.site_bodyid[imu.id] != self._body["fuselage"] or np.any(m.site_pos[imu.id]) \
+                    or np.any(m.site_quat[imu.id] != [1, 0, 0, 0]):
+                raise ValueError("the 'imu' site must sit at the fuselage frame's origin, "
+                                 "unrotated (its velocity is the free joint's)")
+            gy, ac = (m.sensor(name) for name in _IMU_SENSORS)
+            if int(m.sensor_dim[gy.id]) != 3 or int(m.sensor_dim[ac.id]) != 3:
+                raise ValueError("the IMU sensors imu_gyro and imu_accel must be 3-D")
+            self._imu_adr = (int(m.sensor_adr[gy.id]), int(m.sensor_adr[ac.id]))
         self._motor_act = self.actuation.motor_ids(m)
         self._joint_qadr: dict[str, int] = {}
         self._joint_dadr: dict[str, int] = {}
@@ -757,6 +797,32 @@ class MujocoPlant(PlantBase):
         self.actuation.command(t, F, M)
         done = self._advance(t, self.substeps)
         self.actuation.finish(done)
+        if self._imu_every and done == self.substeps:
+            tb, gb, ab = self._imu_buf
+            d = self.data
+            self._imu_v[-1] = d.qvel[self._vadr:self._vadr + 3]
+            self._imu_q[-1] = d.qpos[self._qadr + 3:self._qadr + 7]
+            self.imu_accel_instant_B[:] = ab
+            dt_imu = self._imu_every * self.timestep_s
+            acc = np.empty_like(ab)
+            for j in range(acc.shape[0]):
+                q = self._imu_q[j] + self._imu_q[j + 1]  # the interval's middle (2nd order)
+                R = quat_to_rotmat(q / np.linalg.norm(q))
+                a_W = (self._imu_v[j + 1] - self._imu_v[j]) / dt_imu
+                a_W[2] += self.aircraft.gravity_mps2
+                acc[j] = R.T @ a_W
+            self._imu = ImuSamples(tb.copy(), gb.copy(), acc)
+
+    def imu_samples(self) -> ImuSamples | None:
+        """The IMU's true samples of the last period, one every `_imu_every` physics steps:
+        the MJCF gyro at the imu site (its rate at the sample's start) and the specific force
+        as a delta-velocity accelerometer, R^T ((v_{j+1} - v_j) / dt + g e_z) with v the imu
+        site's velocity (the free joint's origin) at the sample's bounds and R at its middle:
+        the interval's mean, whatever the integrator does within it. The MJCF accelerometer
+        (kept as imu_accel_instant_B) gives the acceleration at each step's first RK4 stage,
+        which on the flapping model differs from the step's mean by some 5 m/s^2
+        (docs/design.md §13)."""
+        return self._imu
 
     def state(self) -> PlantState:
         """State of the com site read from the MJCF sensors (framepos, framelinvel, framequat,
@@ -969,6 +1035,11 @@ class MujocoPlant(PlantBase):
         wind_each = bool(ib[_IB_WIND_EACH])
         if wind_W is not None:
             ib[_IB_WIND_EACH] = 0
+        imu_every = self._imu_every if pin is None else 0
+        if imu_every:
+            imu_t, imu_g, imu_a = self._imu_buf
+            sd = d.sensordata
+            ga, aa = self._imu_adr  # type: ignore[misc]  # set with _imu_every
         d.time = t0
         try:
             for k in range(n):
@@ -999,7 +1070,17 @@ class MujocoPlant(PlantBase):
                 if k == 0:
                     self._snap_aero[:] = parts
                     self._snap_wind[:] = wind_tab[0]
+                if imu_every and k % imu_every == 0:
+                    self._imu_v[k // imu_every] = qvel[va:va + 3]
+                    self._imu_q[k // imu_every] = qpos[qa + 3:qa + 7]
                 mj_step(m, d)
+                if imu_every and k % imu_every == 0:
+                    # mj_step's own mj_forward computed the sensors at this step's state and
+                    # inputs (before integrating): the sample at tk, at no extra cost
+                    j = k // imu_every
+                    imu_t[j] = tk
+                    imu_g[j] = sd[ga:ga + 3]
+                    imu_a[j] = sd[aa:aa + 3]
         finally:
             ib[_IB_WIND_EACH] = int(wind_each)
             self.actuation.after_steps()
