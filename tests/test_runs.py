@@ -312,7 +312,9 @@ def test_a_real_full_disk_on_a_small_tmpfs(tmp_path, explicit_out):
 @pytest.mark.parametrize("delay_s", [0.4, 1.5, 4.0])
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_at_any_stage_is_exit_130_with_a_complete_set_or_none(tmp_path, delay_s, sig):
-    proc = _cli("run", STEP, "--set", "duration_s=60", cwd=tmp_path)
+    # 600 s of flight (tens of seconds of wall time even on an idle machine): the signal
+    # always lands before the run could end by itself
+    proc = _cli("run", STEP, "--set", "duration_s=600", cwd=tmp_path)
     time.sleep(delay_s)  # imports, start-up or flight, depending on the load
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=300)

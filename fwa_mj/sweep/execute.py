@@ -166,7 +166,8 @@ def sweep_paths(name: str, out: Path) -> dict[str, Path]:
 
 #: a sweep's own folder under runs/ (no --out): <sweep>-sweep-<UTC>-<token>
 _SWEEP_FOLDER = "{name}-sweep-"
-_STAMP = re.compile(r"\d{8}T\d{6}Z-[0-9a-f]{6}")
+#: UTC to the microsecond (two sweeps started in one second are still ordered), then a token
+_STAMP = re.compile(r"(\d{8}T\d{6})(?:\.(\d{6}))?Z-[0-9a-f]{6}")
 
 
 def new_sweep_folder(root: Path, name: str) -> Path:
@@ -175,8 +176,9 @@ def new_sweep_folder(root: Path, name: str) -> Path:
     resumable there; runs/latest points at it once the sweep is complete."""
     root = check_output_dir(Path(root), create=True)
     for _ in range(100):
-        folder = inside(root, f"{_SWEEP_FOLDER.format(name=name)}"
-                              f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-"
+        now = time.time()
+        stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(now)) + f".{int(now % 1 * 1e6):06d}Z"
+        folder = inside(root, f"{_SWEEP_FOLDER.format(name=name)}{stamp}-"
                               f"{secrets.token_hex(3)}")
         try:
             folder.mkdir()
@@ -197,7 +199,12 @@ def newest_sweep_folder(root: Path, name: str) -> Path | None:
                  and _STAMP.fullmatch(p.name[len(prefix):])]
     except OSError:
         return None
-    return max(found, key=lambda p: p.name[len(prefix):], default=None)
+    def started(p: Path) -> tuple[str, str]:
+        m = _STAMP.fullmatch(p.name[len(prefix):])
+        assert m is not None  # filtered above
+        return m.group(1), m.group(2) or "000000"
+
+    return max(found, key=started, default=None)
 
 
 def _journal_header(study: Study) -> dict[str, Any]:
