@@ -41,6 +41,10 @@ class TelemetryLog:
         refused value is written."""
         arrays = self.arrays
         for name, v in values.items():
+            arr = arrays.get(name)
+            if arr is not None and arr.ndim == 1 and _plain_scalar_fits(v, arr.dtype.kind):
+                arr[k] = v  # the common case, once per period: a Python number into its channel
+                continue
             if not isinstance(name, str):
                 raise TypeError(f"telemetry: expected channel names that are strings, got "
                                 f"{name!r}")
@@ -71,6 +75,14 @@ class TelemetryLog:
 
     def trimmed(self, n: int) -> dict[str, NDArray[Any]]:
         return {name: a[:n] for name, a in self.arrays.items()}
+
+
+def _plain_scalar_fits(v: Any, kind: str) -> bool:
+    """A Python float, int or bool that its scalar channel of dtype kind `kind` takes as it is
+    (the checks of :meth:`TelemetryLog.put` would all pass)."""
+    tv = type(v)
+    return ((tv is float and kind == "f") or (tv is int and kind in "if" and -2**62 < v < 2**62)
+            or (tv is bool and kind == "b"))
 
 
 def true_disturbance(q_WB: Array, v_W: Array, v_next: Array, F_applied: Array, *, mass_kg: float,
