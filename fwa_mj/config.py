@@ -192,6 +192,33 @@ class StepGustDist:
 DISTURBANCES = {"sinusoid": SinusoidDist, "constant": ConstantDist, "step_gust": StepGustDist}
 
 
+# The wind's terms are the same three shapes, in m/s (velocities, not accelerations): their
+# own classes, so the schema, `fwa-mj schema` and the README give their fields the right unit;
+# subclasses, so the code that evaluates a term (fwa_mj/disturbances.py) serves both.
+@dataclass(frozen=True)
+class WindSinusoid(SinusoidDist):
+    """amplitude * sin(2 pi f t + phase) per axis, a wind velocity."""
+
+    amplitude: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "amplitude per axis", "m/s")
+
+
+@dataclass(frozen=True)
+class WindConstant(ConstantDist):
+    """A steady wind velocity per axis."""
+
+    value: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "wind velocity per axis", "m/s")
+
+
+@dataclass(frozen=True)
+class WindStepGust(StepGustDist):
+    """`amplitude` (a wind velocity) from `onset_s` for `duration_s`, zero otherwise."""
+
+    amplitude: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "amplitude per axis", "m/s")
+
+
+WIND_TERMS = {"sinusoid": WindSinusoid, "constant": WindConstant, "step_gust": WindStepGust}
+
+
 @dataclass(frozen=True)
 class DisturbanceConfig:
     """Article Eq. 9/29: o1 (acceleration, m/s^2) and o2 (angular acceleration, rad/s^2)."""
@@ -351,7 +378,7 @@ class WindSectionConfig:
     plus Dryden turbulence. The MuJoCo plant's own ``plant.mujoco.wind.terms`` stays as an
     alias acting on that plant only; a scenario may not write both."""
 
-    terms: tuple[object, ...] = tagged_list("wind velocity terms (m/s), summed", DISTURBANCES)
+    terms: tuple[object, ...] = tagged_list("wind velocity terms (m/s), summed", WIND_TERMS)
     turbulence: TurbulenceConfig = section(TurbulenceConfig, "Dryden turbulence")
 
     @property

@@ -340,12 +340,12 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
     """A plain, YAML/JSON-serialisable dict of the resolved scenario (tagged sections keep
     their `kind`)."""
 
-    from fwa_mj.config import DISTURBANCES, REFERENCES
+    from fwa_mj.config import DISTURBANCES, REFERENCES, WIND_TERMS
 
     def conv(obj: Any) -> Any:
         if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
             out: dict[str, Any] = {}
-            for table in (REFERENCES, DISTURBANCES):
+            for table in (REFERENCES, DISTURBANCES, WIND_TERMS):
                 for kind, cls in table.items():
                     if type(obj) is cls:
                         out["kind"] = kind

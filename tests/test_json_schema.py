@@ -186,3 +186,18 @@ def test_bad_sweeps_are_refused_by_loader_and_schema(case: str, tmp_path: Path) 
         load_sweep(f)
     v = jsonschema.Draft202012Validator(sweep_json_schema())
     assert not v.is_valid(yaml.safe_load(f.read_text()))
+
+
+def test_every_wind_term_is_a_velocity_and_every_disturbance_term_an_acceleration() -> None:
+    """The wind's terms (both sections) are in m/s, o1/o2's in m/s^2 or rad/s^2: the three
+    term shapes are shared code, but not shared units (docs/design.md §13)."""
+    rows = {key: unit for key, _, unit, _ in describe(Scenario)}
+    for prefix in ("wind.terms[].", "plant.mujoco.wind.terms[]."):
+        keys = [k for k in rows if k.startswith(prefix)
+                and k.rsplit(".", 1)[1] in ("amplitude", "value")]
+        assert len(keys) == 3, keys
+        assert all(rows[k] == "m/s" for k in keys), {k: rows[k] for k in keys}
+    for prefix in ("disturbance.force[].", "disturbance.torque[]."):
+        keys = [k for k in rows if k.startswith(prefix)
+                and k.rsplit(".", 1)[1] in ("amplitude", "value")]
+        assert len(keys) == 3 and all("m/s^2" in rows[k] for k in keys), keys

@@ -35,19 +35,10 @@ written `[kind=...]` are chosen by their `kind:` key; list sections (`disturbanc
 """
 
 
-#: The disturbance term classes are shared by o1/o2 (accelerations) and the winds
-#: (velocities); their specs carry the o1/o2 unit, so the wind's rows get theirs here.
-SECTION_UNITS = {prefix: ("m/s^2 (force) or rad/s^2 (torque)", "m/s")
-                 for prefix in ("plant.mujoco.wind.terms[].", "wind.terms[].")}
-
-
 def render() -> str:
     rows = describe(Scenario)
     lines = [HEADER.rstrip("\n")]
     for key, default, unit, doc in rows:
-        for prefix, (shared, own) in SECTION_UNITS.items():
-            if key.startswith(prefix):
-                unit = unit.replace(shared, own)
         d = f"`{default}`" if default else ""
         unit, doc = unit.replace("|", "\\|"), doc.replace("|", "\\|")
         lines.append(f"| `{key}` | {d} | {unit} | {doc} |")

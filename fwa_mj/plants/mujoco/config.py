@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fwa_mj.config import DISTURBANCES
+from fwa_mj.config import WIND_TERMS
 from fwa_mj.schema import choice, flag, integer, num, section, tagged_list, text, vec
 
 #: the shipped model, as scenarios name it (found through fwa_mj.paths: checkout or package)
@@ -15,7 +15,7 @@ DEFAULT_MODEL = "models/ornithopter.xml"
 class WindConfig:
     """Wind field read by the MuJoCo plant's aerodynamics (world frame, m/s). Terms summed."""
 
-    terms: tuple[object, ...] = tagged_list("wind velocity terms (m/s)", DISTURBANCES)
+    terms: tuple[object, ...] = tagged_list("wind velocity terms (m/s)", WIND_TERMS)
 
 
 @dataclass(frozen=True)
