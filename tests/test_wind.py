@@ -11,7 +11,17 @@ from conftest import make_scenario
 from scipy.signal import welch
 
 from fwa_mj.config import Scenario
-from fwa_mj.plants.reduced.drag import DRAG, derive_drag, drag_wrench_B
+from fwa_mj.plants.reduced.drag import (
+    DERIVATION_WINDS_MPS,
+    DRAG,
+    DragModel,
+    derive_drag,
+    drag_terms,
+    drag_wrench_B,
+    fit_drag,
+    flying_wrench,
+    hover_frame_wrench,
+)
 from fwa_mj.rotations import euler_to_quat, quat_to_rotmat
 from fwa_mj.scenario import ConfigError
 from fwa_mj.sim import simulate
@@ -71,28 +81,71 @@ def test_shipped_drag_is_what_the_model_gives() -> None:
     """The block in drag.py is what tools/derive_drag.py derives from today's MuJoCo model
     (rerun `python tools/derive_drag.py --write` after changing the wing model)."""
     got, shipped = derive_drag(Scenario()), DRAG
-    for a, b in ((got.linear, shipped.linear), (got.quadratic, shipped.quadratic)):
+    for a, b in zip(got.arrays(), shipped.arrays(), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-5)
 
 
-def test_drag_model_is_exact_at_the_derivation_points() -> None:
-    """W(u) - W(0) = D u + C (u * u) at +-V along each axis: the odd part of the pair is D V,
-    the even part C V^2 (an analytic check of drag_wrench_B against its own definition)."""
-    D, C = DRAG.arrays()
-    V = 3.0
-    for axis in range(3):
-        e = np.zeros(3)
-        e[axis] = V
-        Fp, Mp = drag_wrench_B(np.eye(3), np.zeros(3), e)
-        Fm, Mm = drag_wrench_B(np.eye(3), np.zeros(3), -e)
-        wp, wm = np.concatenate([Fp, Mp]), np.concatenate([Fm, Mm])
-        np.testing.assert_allclose((wp - wm) / (2 * V), D[:, axis], atol=1e-12)
-        np.testing.assert_allclose((wp + wm) / (2 * V * V), C[:, axis], atol=1e-12)
+def test_drag_wrench_is_its_definition() -> None:
+    """drag_wrench_B against the model's own terms (docs/design.md §13): along an axis the odd
+    part of the +-V pair is D V + E V^3 and the even part C V^2; a wind in the x-z plane adds
+    K u_x u_z to the sum of its two axial winds' wrenches."""
+    D, C, E, K = DRAG.arrays()
+    for V in (1.0, 3.0):
+        for axis in range(3):
+            e = np.zeros(3)
+            e[axis] = V
+            wp = np.concatenate(drag_wrench_B(np.eye(3), np.zeros(3), e))
+            wm = np.concatenate(drag_wrench_B(np.eye(3), np.zeros(3), -e))
+            np.testing.assert_allclose((wp - wm) / 2, D[:, axis] * V + E[:, axis] * V ** 3,
+                                       atol=1e-12)
+            np.testing.assert_allclose((wp + wm) / 2, C[:, axis] * V * V, atol=1e-12)
+    ux, uz = -2.0, 0.5
+    both = np.concatenate(drag_wrench_B(np.eye(3), np.zeros(3), np.array([ux, 0.0, uz])))
+    x = np.concatenate(drag_wrench_B(np.eye(3), np.zeros(3), np.array([ux, 0.0, 0.0])))
+    z = np.concatenate(drag_wrench_B(np.eye(3), np.zeros(3), np.array([0.0, 0.0, uz])))
+    np.testing.assert_allclose(both - x - z, K * ux * uz, atol=1e-12)
     # the aircraft moving at v in still air feels what still air moving at -v gives
     R = quat_to_rotmat(euler_to_quat(0.1, -0.2, 0.7))
     a = drag_wrench_B(R, np.array([1.0, -2.0, 0.5]), np.zeros(3))
     b = drag_wrench_B(R, np.zeros(3), np.array([-1.0, 2.0, -0.5]))
     np.testing.assert_allclose(np.concatenate(a), np.concatenate(b), atol=1e-12)
+
+
+def test_fit_recovers_a_known_model_and_refuses_too_few_winds() -> None:
+    """fit_drag on increments a known model generates at the derivation's winds (tilted a few
+    degrees, as the flying runs' relative air is) returns that model; six winds cannot fix
+    ten terms per row."""
+    rng = np.random.default_rng(3)
+    truth = DragModel(linear=tuple(map(tuple, rng.normal(size=(6, 3)))),
+                      quadratic=tuple(map(tuple, rng.normal(size=(6, 3)))),
+                      cubic=tuple(map(tuple, rng.normal(size=(6, 3)))),
+                      cross_xz=tuple(rng.normal(size=6)))
+    tilt = quat_to_rotmat(euler_to_quat(0.02, 0.1, 0.0))
+    U = np.array([tilt @ np.array(w) for w in DERIVATION_WINDS_MPS])
+    dW = np.array([np.concatenate(drag_wrench_B(np.eye(3), np.zeros(3), u, truth)) for u in U])
+    for a, b in zip(fit_drag(U, dW).arrays(), truth.arrays(), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-9)
+    with pytest.raises(ValueError, match="do not determine"):
+        fit_drag(U[:6], dW[:6])
+
+
+@pytest.mark.slow
+def test_fit_reproduces_the_flying_map_off_its_winds() -> None:
+    """Oracle: the flying MuJoCo hover's beat-mean wrench increment at winds the fit never saw
+    (between its airspeeds, beyond them, diagonals it has no term for) against the model at
+    the run's own relative air, in the hover frame (measured: along-wind force within 1.6 %,
+    moments within 0.045 N m, the worst the y-z diagonal's)."""
+    sc = Scenario()
+    D, C, E, K = DRAG.arrays()
+    still = flying_wrench(sc, np.zeros(3))
+    for w in ([-2.0, 0.0, 0.0], [0.0, 2.5, 0.0], [0.0, 0.0, -2.0], [-1.06, 0.0, -1.06],
+              [0.0, 1.41, 1.41]):
+        wind = np.array(w)
+        u, dW = hover_frame_wrench(still, flying_wrench(sc, wind), wind)
+        model = np.hstack([D, C, E, K[:, None]]) @ drag_terms(u)
+        e = wind / np.linalg.norm(wind)
+        assert model[0:3] @ e == pytest.approx(dW[0:3] @ e, rel=0.05), w
+        np.testing.assert_allclose(model[3:6], dW[3:6], atol=0.05, err_msg=str(w))
 
 
 HOVER = {"name": "wind", "duration_s": 8.0, "evaluation_start_s": 4.0,
@@ -101,14 +154,19 @@ HOVER = {"name": "wind", "duration_s": 8.0, "evaluation_start_s": 4.0,
 
 
 def _steady_force(plant: str, wind: list[float]) -> tuple[np.ndarray, np.ndarray]:
-    """What the controller pushes against the wind over the last 4 s of a hover, minus the
-    same in still air: (world-frame actuator force (3,) N, mean Euler angles (3,) deg).
+    """What the aircraft's propulsion holds against the wind over the last 4 s of a hover,
+    minus the same in still air: (world-frame force (3,) N, mean Euler angles (3,) deg).
 
+    Propulsion: on the reduced plant its actuators; on the MuJoCo plant its motors plus the
+    wings' still-air beat-mean force, which in still air is fixed in the body (it does not
+    depend on the attitude) and which the reduced plant's actuators carry (docs/design.md
+    §13, "The same steady response"). Without it the MuJoCo figure also holds the turning of
+    that 1.9 N force with the attitude the wind sets, which is no wind force.
     The world frame, because there the beat-mean momentum balance holds exactly (actuators +
     aerodynamics + weight = 0, on both plants); the body-frame mean also carries m g sin(roll)
     of whatever roll the attitude loop settles at, and on the MuJoCo plant the correlation of
-    the wingbeat's attitude oscillation with its force oscillation (docs/design.md §13)."""
-    out = []
+    the wingbeat's attitude oscillation with its force oscillation."""
+    out, wings_B = [], np.zeros(3)
     for w in (np.zeros(3), np.asarray(wind)):
         sc = make_scenario(HOVER, {"plant.kind": plant,
                                    "wind.terms": [{"kind": "constant", "value": list(w)}]})
@@ -116,36 +174,74 @@ def _steady_force(plant: str, wind: list[float]) -> tuple[np.ndarray, np.ndarray
         assert res.status.value == "completed"
         sel = res.t >= 4.0
         R = np.array([quat_to_rotmat(q) for q in res.q_WB[sel]])
-        out.append((np.einsum("nij,nj->ni", R, res.F_applied[sel]).mean(axis=0),
-                    np.degrees(res.euler[sel].mean(axis=0))))
+        q = res.q_WB[sel].mean(axis=0)
+        R_mean = quat_to_rotmat(q / np.linalg.norm(q))
+        if "aero_wrench_W" in res.extra and not w.any():
+            wings_B = R_mean.T @ sum(res.extra["aero_wrench_W"].values())[sel, 0:3].mean(axis=0)
+        out.append((np.einsum("nij,nj->ni", R, res.F_applied[sel]).mean(axis=0)
+                    + R_mean @ wings_B, np.degrees(res.euler[sel].mean(axis=0))))
     return out[1][0] - out[0][0], out[1][1] - out[0][1]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("wind", [
-    pytest.param([3.0, 0.0, 0.0], id="headwind", marks=pytest.mark.xfail(
-        strict=True, reason="docs/design.md §9, §12: with the moving centre of pressure (the "
-        "default) the MuJoCo aircraft tumbles in a 3 m/s headwind even with its motors, also "
-        "with the wing placed by the pitch balance (it holds 2.5 m/s at 19 deg nose-up, which "
-        "tumbled before); with the quarter-chord force it holds (measured)")),
-    pytest.param([-3.0, 0.0, 0.0], id="tailwind", marks=pytest.mark.xfail(
-        strict=True, reason="docs/design.md §12, 'Pitch balance': with the wing 10.4 mm forward "
-        "the MuJoCo aircraft holds 1.09 N against a 3 m/s tailwind (1.16 before) and the drag "
-        "re-derived at +-2 m/s (tools/derive_drag.py) gives 1.23 N: 13 % apart. Not an "
-        "extrapolation error: derived at 3 m/s (exact at the MuJoCo run's own u) the gap grows "
-        "to 1.35 against 1.09 N, the reduced aircraft settling at -4.3 deg of pitch against "
-        "the MuJoCo aircraft's -6.0 (measured; cause not isolated, see design §13)")),
-    pytest.param([0.0, 3.0, 0.0], id="side")])
+    pytest.param([-3.0, 0.0, 0.0], id="headwind"),
+    pytest.param([0.0, 3.0, 0.0], id="side"),
+    pytest.param([3.0, 0.0, 0.0], id="tailwind", marks=pytest.mark.xfail(
+        strict=True, reason="docs/design.md §13, 'Wind from behind': the MuJoCo aircraft "
+        "tumbles in a 3 m/s wind from behind. Not the motors' authority: held level it needs "
+        "0.30 N m nose-up of the 0.5, and with a -12 deg pitch reference it holds; the "
+        "attitude law has no integral action, so the wings' nose-down moment tips it until "
+        "the reversed flow's instability (+0.53 N m/rad) and the 5.5 Hz ripple rail the "
+        "motor (measured)")),
+    pytest.param([2.0, 0.0, 0.0], id="tailwind-2", marks=pytest.mark.xfail(
+        strict=True, reason="docs/design.md §13, 'The same steady response': in a 2 m/s wind "
+        "from behind the MuJoCo hover settles 8.3 deg further nose-down, the reduced 1.6 deg "
+        "(the attitude law's stiffness on the flapping plant, 0.9 N m/rad nose-down against "
+        "2.3, not the drag), so the two hovers meet the wind at different attitudes: -0.47 "
+        "N (reduced) against -0.36 N (measured)"))])
 def test_steady_wind_both_plants_push_alike(wind: list[float]) -> None:
-    """A steady 3 m/s wind: the along-wind force both plants' controllers hold against agrees
-    within 10 % (measured with the wing as first placed, reduced / MuJoCo: headwind -1.40 /
-    -1.41 N, tailwind 1.20 / 1.16 N, side -0.95 / -0.90 N; with the balanced wing the tailwind
-    is 1.23 / 1.09 N, an expected failure). The side wind's steady roll does not agree (-2.7
-    and -1.9 deg), nor need it: see docs/design.md §13."""
+    """A steady wind: the along-wind force both plants' propulsion holds against it agrees
+    within 10 % (measured, reduced / MuJoCo: headwind 0.92 / 0.97 N, side -0.96 / -0.93 N).
+    The steady attitude need not agree: see docs/design.md §13."""
     axis = int(np.argmax(np.abs(wind)))
     (r, _), (m, _) = _steady_force("reduced", wind), _steady_force("mujoco", wind)
     assert r[axis] == pytest.approx(m[axis], rel=0.10)
-    assert np.sign(m[axis]) == -np.sign(wind[axis])  # the actuators push against the wind
+    assert np.sign(m[axis]) == -np.sign(wind[axis])  # the propulsion pushes against the wind
+
+
+@pytest.mark.slow
+def test_wind_from_behind_tips_the_hover_through_its_attitude_law() -> None:
+    """Why the 3 m/s wind from behind tumbles the MuJoCo hover (docs/design.md §13): held at
+    a pitch, the aircraft's beat-mean pitching moment is fixed in the body in still air and in
+    that wind grows as the nose goes down (statically unstable: the tail is upwind); flown with
+    a pitch reference of -12 deg, which stands in for the integral action the attitude law
+    lacks, the same hover holds, its mean pitch motor moment inside the 0.5 N m limit."""
+    from fwa_mj.plants.base import PlantState
+    from fwa_mj.plants.mujoco.plant import MujocoPlant
+
+    plant = MujocoPlant(Scenario())
+    steps = int(round(1.0 / (5.5 * plant.timestep_s)))  # one beat (0.25 ms steps)
+
+    def held_My(pitch_deg: float, wind_W: list[float]) -> float:
+        q = euler_to_quat(0.0, math.radians(pitch_deg), 0.0)
+        plant.reset(PlantState(np.array([0.0, 0.0, 1.0]), np.zeros(3), q, np.zeros(3)))
+        plant.hold_run(steps, wind_W=np.asarray(wind_W))
+        return float(plant.hold_run(2 * steps, wind_W=np.asarray(wind_W)).sum(axis=1)[:, 4]
+                     .mean())
+
+    still = [held_My(p, [0.0, 0.0, 0.0]) for p in (0.0, 20.0)]
+    behind = [held_My(p, [3.0, 0.0, 0.0]) for p in (0.0, 20.0)]
+    assert still[1] == pytest.approx(still[0], abs=1e-3)
+    slope = (behind[1] - behind[0]) / math.radians(20.0)
+    assert slope > 0.3  # N m/rad, nose-down moment growing nose-down (measured 0.53)
+    assert behind[0] < 0.5  # level, the motors could hold it (measured 0.30)
+    sc = make_scenario(HOVER, {"plant.kind": "mujoco",
+                               "controller.attitude_reference.constant_deg": [0, -12, 0],
+                               "wind.terms": [{"kind": "constant", "value": [3.0, 0, 0]}]})
+    res = simulate(sc)
+    assert res.status.value == "completed"
+    assert abs(res.M_applied[res.t >= 4.0, 1].mean()) < 0.5
 
 
 def test_wind_reaches_the_reduced_plant_and_is_recorded() -> None:

@@ -1,11 +1,14 @@
 """Derive the reduced plant's wind-drag coefficients from the MuJoCo model
 (fwa_mj/plants/reduced/drag.py, docs/design.md §13): the one place that regenerates them.
 
-    python tools/derive_drag.py            # print the derived D and C beside the shipped ones
+    python tools/derive_drag.py            # fly the derivation, print it beside the shipped block
     python tools/derive_drag.py --write    # rewrite the shipped block in drag.py
 
-Rerun with --write after any change to the MuJoCo wing model, the wing schedule or the default
-controller (they move the flying aircraft's beat-mean map); the slow test
+It flies the MuJoCo hover in still air and in each wind of DERIVATION_WINDS_MPS (17 short
+closed-loop runs), prints every run's relative air and wrench increment in the hover frame and
+the fit's residual there, and the fitted D, C, E, K. Rerun with --write after any change to
+the MuJoCo wing model, the wing schedule or the default controller (they move the flying
+aircraft's beat-mean map); the slow test
 tests/test_wind.py::test_shipped_drag_is_what_the_model_gives fails until then.
 """
 
@@ -20,10 +23,13 @@ import numpy as np
 
 from fwa_mj.config import Scenario
 from fwa_mj.plants.reduced import drag as drag_module
-from fwa_mj.plants.reduced.drag import DERIVATION_AIRSPEED_MPS, DRAG, DragModel, derive_drag
+from fwa_mj.plants.reduced.drag import DRAG, Derivation, DragModel, derivation, drag_terms
+from fwa_mj.rotations import quat_to_euler, rotmat_to_quat
 
-_BLOCK = re.compile(r"(# BEGIN derived[^\n]*\n(?:#[^\n]*\n)*)DRAG = DragModel\(.*?\n\)\n"
-                    r"(# END derived)", re.S)
+_BLOCK = re.compile(r"# BEGIN derived[^\n]*\n(?:#[^\n]*\n)*DRAG = DragModel\(.*?\n\)\n"
+                    r"# END derived", re.S)
+
+_Rows = tuple[tuple[float, float, float], ...]
 
 
 def _fmt(v: float) -> str:
@@ -32,35 +38,58 @@ def _fmt(v: float) -> str:
 
 def render(model: DragModel) -> str:
     """The ``DRAG = DragModel(...)`` source of the shipped block."""
-    def rows(a: tuple[tuple[float, float, float], ...]) -> str:
+    def rows(a: _Rows) -> str:
         return "".join(f"        ({', '.join(_fmt(x) for x in r)}),\n" for r in a)
+    k = ", ".join(_fmt(x) for x in model.cross_xz)
     return (f"DRAG = DragModel(\n    linear=(\n{rows(model.linear)}    ),\n"
-            f"    quadratic=(\n{rows(model.quadratic)}    ),\n)\n")
+            f"    quadratic=(\n{rows(model.quadratic)}    ),\n"
+            f"    cubic=(\n{rows(model.cubic)}    ),\n"
+            f"    cross_xz=({k}),\n)\n")
+
+
+def provenance(d: Derivation) -> str:
+    """The comment lines that open the shipped block: how it was made."""
+    roll, pitch, _ = np.degrees(quat_to_euler(rotmat_to_quat(d.hover_R_WB)))
+    return ("# BEGIN derived: python tools/derive_drag.py --write (default model, flat plate, "
+            "5.5 Hz,\n# 30 deg stroke, the article controller) from "
+            f"{len(d.winds_W)} winds (DERIVATION_WINDS_MPS), in the hover frame\n"
+            f"# of the MuJoCo hover at pitch {pitch:.2f} deg, roll {roll:.2f} deg in still "
+            "air; 4 significant\n# digits, |x| < 1e-6 written as 0\n")
 
 
 def rounded(model: DragModel) -> DragModel:
     """The model as the shipped block stores it (4 significant digits, tiny entries 0)."""
-    def r(a: tuple[tuple[float, float, float], ...]) -> tuple[tuple[float, float, float], ...]:
+    def r(a: _Rows) -> _Rows:
         return tuple((float(_fmt(x[0])), float(_fmt(x[1])), float(_fmt(x[2]))) for x in a)
-    return DragModel(linear=r(model.linear), quadratic=r(model.quadratic))
+    return DragModel(linear=r(model.linear), quadratic=r(model.quadratic),
+                     cubic=r(model.cubic),
+                     cross_xz=tuple(float(_fmt(x)) for x in model.cross_xz))
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help="rewrite the block in drag.py")
     args = ap.parse_args(argv)
-    model = derive_drag(Scenario())
-    print(f"# derived at {DERIVATION_AIRSPEED_MPS:g} m/s; rows F_x..M_z, columns u_x, u_y, u_z")
+    d = derivation(Scenario())
+    model = d.model
+    D, C, E, K = model.arrays()
+    print(provenance(d), end="")
+    print("# runs: wind_W m/s | u in the hover frame m/s | W(u) - W(0): F N, M N m | fit - W")
+    for w, u, dW in zip(d.winds_W, d.u_H, d.dW_H, strict=True):
+        fit = np.hstack([D, C, E, K[:, None]]) @ drag_terms(u)
+        print(f"#   {np.array2string(w, precision=2)} | "
+              f"{np.array2string(u, precision=3, suppress_small=True)} | "
+              f"{np.array2string(dW, precision=4, suppress_small=True)} | "
+              f"{np.array2string(fit - dW, precision=4, suppress_small=True)}")
     print(render(model), end="")
-    D0, C0 = DRAG.arrays()
-    D1, C1 = rounded(model).arrays()
-    print(f"# largest change from the shipped block: D {np.abs(D1 - D0).max():.3g}, "
-          f"C {np.abs(C1 - C0).max():.3g}")
+    change = max(float(np.abs(a - b).max())
+                 for a, b in zip(rounded(model).arrays(), DRAG.arrays(), strict=True))
+    print(f"# largest change from the shipped block: {change:.3g}")
     if not args.write:
         return 0
     path = Path(drag_module.__file__)
     text = path.read_text()
-    new, n = _BLOCK.subn(lambda m: m.group(1) + render(model) + m.group(2), text)
+    new, n = _BLOCK.subn(lambda m: provenance(d) + render(model) + "# END derived", text)
     if n != 1:
         print(f"{path}: expected one '# BEGIN derived' ... '# END derived' block, found {n}",
               file=sys.stderr)
