@@ -1,6 +1,6 @@
 # The article's helix in moderate Dryden turbulence (MIL-HDBK-1797 low altitude, W20 = 30 kt),
 # on either plant (fwa-mj run paper_spiral_turbulence --plant mujoco): the MuJoCo wings feel
-# the gusts through their blade elements, the reduced plant through the linear wind wrench
+# the gusts through their blade elements, the reduced plant through the quasi-steady wind wrench
 # derived from them (docs/design.md §13). The helix climbs from 0 to 7.5 m, so the altitude
 # floor of 3 m sets the scale lengths for the first 12 s; the airspeed (0.5 m/s along the
 # helix) sits below the 1 m/s floor, where frozen turbulence is a modelling choice.

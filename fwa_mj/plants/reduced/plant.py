@@ -142,7 +142,7 @@ class ReducedPlant(PlantBase):
     f_B = R_WB^T (a_W + g e_z) = F_B / m + R_WB^T o1 (o1 in W), exact at each sample: the
     wrench is held over the sub-step (docs/design.md §13).
     wind: a :class:`fwa_mj.wind.WindModel`; the aircraft then feels the quasi-steady wind
-    wrench D u_B + C (u_B * u_B), u_B = R_WB^T (w_W - v_W), of
+    wrench D u_B + C u_B^2 + E u_B^3 + K u_x u_z (per axis), u_B = R_WB^T (w_W - v_W), of
     :mod:`fwa_mj.plants.reduced.drag` (drag: a DragModel, default the coefficients derived
     from the flying MuJoCo model), evaluated at the period's start and held over it like the
     command (its time constant m / D, 0.3 s and more, is far above the period). The drag is
