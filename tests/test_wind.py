@@ -85,6 +85,22 @@ def test_shipped_drag_is_what_the_model_gives() -> None:
         np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-5)
 
 
+def test_the_tool_rewrites_exactly_the_shipped_block() -> None:
+    """tools/derive_drag.py --write finds the one marked block in drag.py, and the block holds
+    what the tool writes for the shipped model (4 significant digits)."""
+    from pathlib import Path
+
+    from toolmod import load_tool
+
+    from fwa_mj.plants.reduced import drag as drag_module
+
+    tool = load_tool("derive_drag")
+    text = Path(drag_module.__file__).read_text()
+    blocks = tool._BLOCK.findall(text)
+    assert len(blocks) == 1 and tool.render(DRAG) in blocks[0]
+    assert tool.rounded(DRAG) == DRAG  # the shipped numbers are what the tool's rounding keeps
+
+
 def test_drag_wrench_is_its_definition() -> None:
     """drag_wrench_B against the model's own terms (docs/design.md §13): along an axis the odd
     part of the +-V pair is D V + E V^3 and the even part C V^2; a wind in the x-z plane adds

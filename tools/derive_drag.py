@@ -52,9 +52,9 @@ def provenance(d: Derivation) -> str:
     roll, pitch, _ = np.degrees(quat_to_euler(rotmat_to_quat(d.hover_R_WB)))
     return ("# BEGIN derived: python tools/derive_drag.py --write (default model, flat plate, "
             "5.5 Hz,\n# 30 deg stroke, the article controller) from "
-            f"{len(d.winds_W)} winds (DERIVATION_WINDS_MPS), in the hover frame\n"
-            f"# of the MuJoCo hover at pitch {pitch:.2f} deg, roll {roll:.2f} deg in still "
-            "air; 4 significant\n# digits, |x| < 1e-6 written as 0\n")
+            f"{len(d.winds_W)} winds (DERIVATION_WINDS_MPS) in the\n"
+            f"# hover frame of the MuJoCo hover at pitch {pitch:.2f} deg, roll {roll:.2f} deg "
+            "in still air; 4\n# significant digits, |x| < 1e-6 written as 0\n")
 
 
 def rounded(model: DragModel) -> DragModel:

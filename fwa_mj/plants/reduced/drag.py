@@ -104,9 +104,9 @@ class DragModel:
 
 
 # BEGIN derived: python tools/derive_drag.py --write (default model, flat plate, 5.5 Hz,
-# 30 deg stroke, the article controller) from 16 winds (DERIVATION_WINDS_MPS), in the hover frame
-# of the MuJoCo hover at pitch 6.97 deg, roll 0.00 deg in still air; 4 significant
-# digits, |x| < 1e-6 written as 0
+# 30 deg stroke, the article controller) from 16 winds (DERIVATION_WINDS_MPS) in the
+# hover frame of the MuJoCo hover at pitch 6.97 deg, roll 0.00 deg in still air; 4
+# significant digits, |x| < 1e-6 written as 0
 DRAG = DragModel(
     linear=(
         (0.1899, 0.0, -0.4738),
