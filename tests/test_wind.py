@@ -230,14 +230,14 @@ def test_steady_wind_both_plants_push_alike(wind: list[float]) -> None:
 def test_wind_from_behind_tips_the_hover_through_its_attitude_law() -> None:
     """Why the 3 m/s wind from behind tumbles the MuJoCo hover (docs/design.md §13): held at
     a pitch, the aircraft's beat-mean pitching moment is fixed in the body in still air and in
-    that wind grows as the nose goes down (statically unstable: the tail is upwind); flown with
-    a pitch reference of -12 deg, which stands in for the integral action the attitude law
-    lacks, the same hover holds, its mean pitch motor moment inside the 0.5 N m limit."""
+    that wind grows as the nose goes down (statically unstable); flown with a pitch reference
+    of -12 deg, which stands in for the integral action the attitude law lacks, the same hover
+    holds, its mean pitch motor moment inside the 0.5 N m limit."""
     from fwa_mj.plants.base import PlantState
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
     plant = MujocoPlant(Scenario())
-    steps = int(round(1.0 / (5.5 * plant.timestep_s)))  # one beat (0.25 ms steps)
+    steps = int(round(1.0 / (Scenario().aircraft.flap_frequency_hz * plant.timestep_s)))  # a beat
 
     def held_My(pitch_deg: float, wind_W: list[float]) -> float:
         q = euler_to_quat(0.0, math.radians(pitch_deg), 0.0)
