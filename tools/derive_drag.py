@@ -3,6 +3,7 @@
 
     python tools/derive_drag.py            # fly the derivation, print it beside the shipped block
     python tools/derive_drag.py --write    # rewrite the shipped block in drag.py
+    python tools/derive_drag.py --grid     # the shipped model against 53 flown winds
 
 It flies the MuJoCo hover in still air and in each wind of DERIVATION_WINDS_MPS (17 short
 closed-loop runs), prints every run's relative air and wrench increment in the hover frame and
@@ -23,7 +24,16 @@ import numpy as np
 
 from fwa_mj.config import Scenario
 from fwa_mj.plants.reduced import drag as drag_module
-from fwa_mj.plants.reduced.drag import DRAG, Derivation, DragModel, derivation, drag_terms
+from fwa_mj.plants.reduced.drag import (
+    DERIVATION_WINDS_MPS,
+    DRAG,
+    Derivation,
+    DragModel,
+    derivation,
+    drag_terms,
+    flying_wrench,
+    hover_frame_wrench,
+)
 from fwa_mj.rotations import quat_to_euler, rotmat_to_quat
 
 _BLOCK = re.compile(r"# BEGIN derived[^\n]*\n(?:#[^\n]*\n)*DRAG = DragModel\(.*?\n\)\n"
@@ -66,10 +76,58 @@ def rounded(model: DragModel) -> DragModel:
                      cross_xz=tuple(float(_fmt(x)) for x in model.cross_xz))
 
 
+def grid_winds() -> list[tuple[float, float, float]]:
+    """The 53 winds of docs/design.md §13's check (m/s, world): along each axis both ways at 1,
+    1.5, 2, 2.5, 3 and 4 m/s (+x, from behind, only to 2 m/s: beyond, the hover does not
+    hold), and at 1.5, 2 and 3 m/s on the x-z, x-y and y-z diagonals (not the +x +z one)."""
+    out: list[tuple[float, float, float]] = []
+    for s in (1.0, 1.5, 2.0, 2.5, 3.0, 4.0):
+        out += [(-s, 0.0, 0.0), (0.0, s, 0.0), (0.0, -s, 0.0), (0.0, 0.0, s), (0.0, 0.0, -s)]
+        if s <= 2.0:
+            out.append((s, 0.0, 0.0))
+    for s in (1.5, 2.0, 3.0):
+        c = s / 2.0 ** 0.5
+        out += [(-c, 0.0, c), (-c, 0.0, -c), (-c, c, 0.0), (0.0, c, c), (0.0, c, -c),
+                (c, 0.0, -c)]
+        if s < 3.0:  # at 3 m/s from behind and below the hover does not hold
+            out.append((c, 0.0, c))
+    return out
+
+
+def check_grid() -> int:
+    """Fly every grid wind, print the shipped model's error there (force along the wind, %,
+    and the largest moment error, N m), marking the winds it was fitted on."""
+    sc = Scenario()
+    D, C, E, K = DRAG.arrays()
+    still = flying_wrench(sc, np.zeros(3))
+    fitted = {tuple(round(x, 6) for x in w) for w in DERIVATION_WINDS_MPS}
+    worst = {True: [0.0, 0.0], False: [0.0, 0.0]}
+    print("# wind_W m/s | fitted | force along the wind: model - flown, % | max |M error| N m")
+    for w in grid_winds():
+        wind = np.asarray(w, dtype=float)
+        u, dW = hover_frame_wrench(still, flying_wrench(sc, wind), wind)
+        model = np.hstack([D, C, E, K[:, None]]) @ drag_terms(u)
+        e = wind / np.linalg.norm(wind)
+        along = 100.0 * float((model[0:3] - dW[0:3]) @ e / abs(dW[0:3] @ e))
+        m_err = float(np.abs(model[3:6] - dW[3:6]).max())
+        key = tuple(round(x, 6) for x in w) in fitted
+        worst[key] = [max(worst[key][0], abs(along)), max(worst[key][1], m_err)]
+        print(f"  {np.array2string(wind, precision=2)} | {'fit' if key else '   '} | "
+              f"{along:+6.1f} | {m_err:.3f}")
+    for key, name in ((True, "fitted"), (False, "held out")):
+        print(f"# {name}: worst along-wind {worst[key][0]:.1f} %, worst moment "
+              f"{worst[key][1]:.3f} N m")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help="rewrite the block in drag.py")
+    ap.add_argument("--grid", action="store_true",
+                    help="check the shipped model against 53 flown winds instead")
     args = ap.parse_args(argv)
+    if args.grid:
+        return check_grid()
     d = derivation(Scenario())
     model = d.model
     D, C, E, K = model.arrays()
