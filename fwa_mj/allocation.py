@@ -72,7 +72,7 @@ __all__ = ["WrenchMap", "Allocator", "Allocation", "build_wrench_map", "load_or_
            "cache_dir"]
 
 #: format of the cached file; bump when the tables change meaning
-MAP_VERSION = 2
+MAP_VERSION = 3  # 3: servo power of the semi-implicit integrators booked as they apply it
 #: priority weights per axis (F_x, F_y, F_z, M_x, M_y, M_z): lift, then roll/pitch, then
 #: thrust, then yaw; body-y force cannot be made (docs/design.md §12)
 PRIORITY_WEIGHTS = (3.0, 0.0, 10.0, 6.0, 6.0, 1.0)

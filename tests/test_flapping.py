@@ -22,6 +22,7 @@ from fwa_mj.allocation import (
 )
 from fwa_mj.plants.base import PlantState
 from fwa_mj.plants.mujoco.actuation import FlappingActuation
+from fwa_mj.plants.mujoco.config import MujocoPlantConfig
 from fwa_mj.plants.mujoco.plant import MujocoPlant
 from fwa_mj.plants.mujoco.trim import zoh_mean
 
@@ -206,20 +207,31 @@ def test_allocator_returns_the_weighted_least_squares_optimum_of_an_infeasible_d
     assert np.any(np.isclose(out.settings, lo) | np.isclose(out.settings, hi))  # on a bound
 
 
-def test_power_balance_over_a_held_beat(tmp_path) -> None:
-    """Drive work over one held beat = work done on the air + change of the wings' energy.
+@pytest.mark.parametrize(("integrator", "timestep_s"), [
+    ("RK4", 0.000125), ("Euler", None), ("implicit", None), ("implicitfast", None)])
+def test_power_balance_over_a_held_beat(tmp_path, integrator: str,
+                                        timestep_s: float | None) -> None:
+    """Drive work over one held beat = work done on the air + change of the wings' energy,
+    within 2 %, under each integrator the plant accepts.
 
     The fuselage is made a thousand times heavier: the hold pins it between physics steps, but
     within a step the wings' reaction moves a 0.5 kg fuselage enough (and the pin then throws
     that motion away) to blur the balance by several per cent; a 600 kg one does not move.
     The wings, their servos and their aerodynamics are the same. The servo work is booked per
-    physics step (exact for the spring, mean rate for the damping), and the balance closes as
-    dt^2: at the shipped 0.5 ms the drive's work is 13 % above the energy balance (0.84 J of
-    6.2 J per beat; measured: 0.21 J at 0.25 ms, 0.05 J at 0.125 ms), so this check runs at
-    0.125 ms."""
-    sc = _scenario(tmp_path, **{"aircraft.mass_kg": 600.0,
-                                "aircraft.inertia_kgm2": [15.0, 15.0, 30.0],
-                                "plant.mujoco.timestep_s": 0.000125})
+    physics step as the integrator applied it (fwa_mj.plants.mujoco.actuation._book_work).
+    The semi-implicit integrators (Euler, implicit, implicitfast) book the held torque times
+    the mean rate, the torque's exact share of the step's kinetic energy, and close the
+    balance to about 0.01 % at the shipped step (None: plant.mujoco.timestep_s's default).
+    Under RK4 the path integral's balance closes as dt^2: 15 % off at 0.5 ms, 3.7 % at
+    0.25 ms, 0.9 % at 0.125 ms, so RK4 is checked at 0.125 ms."""
+    ov: dict[str, object] = {"aircraft.mass_kg": 600.0,
+                             "aircraft.inertia_kgm2": [15.0, 15.0, 30.0],
+                             "plant.mujoco.integrator": integrator}
+    if timestep_s is not None:
+        ov["plant.mujoco.timestep_s"] = timestep_s
+    sc = _scenario(tmp_path, **ov)
+    if timestep_s is None:
+        assert sc.plant.mujoco.timestep_s == MujocoPlantConfig().timestep_s
     plant, act = _tunnel(sc)
     f = 5.5
     act.set_settings(np.array([f, 30 * DEG, 30 * DEG, 0.0, 0.0]), immediate=True)

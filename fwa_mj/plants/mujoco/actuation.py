@@ -71,7 +71,8 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 __all__ = ["Actuation", "WrenchActuation", "FlappingActuation", "make_actuation", "MODES",
-           "SETTINGS", "TAIL_SURFACES", "actuator_history", "ServoPower", "servo_power_now"]
+           "SETTINGS", "TAIL_SURFACES", "actuator_history", "ServoPower", "servo_power_now",
+           "servo_scheme", "held_servo_torque"]
 
 _MOTORS = MOTORS  # the six body-wrench motors (names shared with model_check)
 
@@ -94,12 +95,18 @@ _D_PREV_Q = 28  # (4,) joint angle at the start of the last step (for its work)
 _D_PREV_V = 32  # (4,) joint rate there
 _D_PREV_U = 36  # (4,) servo target held over that step
 _D_HAVE_PREV = 40  # 1 while a step's work is still to be booked
-_D_LEN = 41
+_D_SCHEME = 41  # how the integrator moves the servos: SCHEME_* (servo_scheme)
+_D_LEN = 42
 # drive buffer, ints: tail servo actuator ids, then the 4 wing joints' qpos and dof addresses
 _DI_ELEV, _DI_RUD = 0, 1
 _DI_QADR = 2   # (4,)
 _DI_DADR = 6   # (4,)
 _DI_LEN = 10
+#: How MuJoCo's integrator applies a position servo's torque kp (u - q) - kv q' over a step
+#: (:func:`servo_scheme`): RK4 integrates it along the path; Euler, implicit and implicitfast
+#: are semi-implicit Euler (v1 = v0 + dt M^-1 f, q1 = q0 + dt v1) with the spring held at q0 and
+#: the damping at v0 (Euler) or at v1 (implicit, implicitfast: linearised backward Euler in kv).
+SCHEME_PATH, SCHEME_HELD_EXPLICIT_KV, SCHEME_HELD_IMPLICIT_KV = 0.0, 1.0, 2.0
 #: kernel numbers of the compiled period loop (fwa_mj/plants/mujoco/loop.py)
 KERNEL_WRENCH, KERNEL_FLAPPING = 0, 1
 
@@ -246,14 +253,65 @@ class WrenchActuation:
                                               self._rows, n)}
 
 
+def servo_scheme(model: mujoco.MjModel) -> float:
+    """The SCHEME_* by which `model`'s integrator applies the wing servos' torque over a step.
+
+    MuJoCo (src/engine/engine_forward.c, mj_implicitSkip and mj_EulerSkip; "Numerical
+    integration" in the Computation chapter of its documentation): implicit and implicitfast
+    solve (M - dt qDeriv) qacc = qfrc_smooth + qfrc_constraint, where qDeriv holds the actuators'
+    velocity derivatives (mjd_actuator_vel, src/engine/engine_derivative.c: -kv for a position
+    servo, left out while its force is clamped at its forcerange), then v1 = v0 + dt qacc and
+    q1 = q0 + dt v1 (mj_advance). The servo's torque over the step is therefore
+    kp (u - q0) - kv v1, or the bound while clamped. Euler makes only the joints' own damping
+    implicit (eulerdamp), so its servo torque is kp (u - q0) - kv v0. RK4 evaluates the torque
+    at its four stages. tests/test_servo_work.py checks each against one MuJoCo step.
+    """
+    integ = int(model.opt.integrator)
+    if integ == int(mujoco.mjtIntegrator.mjINT_RK4):
+        return SCHEME_PATH
+    if integ == int(mujoco.mjtIntegrator.mjINT_EULER):
+        return SCHEME_HELD_EXPLICIT_KV
+    if integ in (int(mujoco.mjtIntegrator.mjINT_IMPLICIT),
+                 int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)):
+        return SCHEME_HELD_IMPLICIT_KV
+    raise ValueError(f"plant.mujoco.integrator: no servo work booking for MuJoCo integrator "
+                     f"{integ}")
+
+
+def held_servo_torque(scheme: float, kp: float, kv: float, u: float, q0: float, v0: float,
+                      v1: float, lo: float, hi: float) -> float:
+    """The servo torque a semi-implicit MuJoCo step held from (q0, v0) to its end rate v1
+    (:func:`servo_scheme`): the bound if the torque at (q0, v0) is at or past it (MuJoCo clamps
+    it there and drops its velocity derivative), else kp (u - q0) - kv v0 (Euler) or
+    kp (u - q0) - kv v1 (implicit, implicitfast)."""
+    f0 = kp * (u - q0) - kv * v0
+    if f0 <= lo:
+        return lo
+    if f0 >= hi:
+        return hi
+    if scheme == SCHEME_HELD_IMPLICIT_KV:
+        return kp * (u - q0) - kv * v1
+    return f0
+
+
+_held_servo_torque_nb = jit(held_servo_torque)
+
+
 class ServoPower:
     """(2,) mechanical power of the left and right wing's servos (flap + feathering), W, over
-    the physics step about to be taken (``power()``): the servo's torque kp (u - q) - kv q'
-    (clipped to its force range) times the joint rate q', both at the step's middle
-    (q + q' dt / 2, q' + q_s'' dt / 2 with q_s'' the schedule's acceleration, which the servo
-    follows), at the target u the schedule gives for that step (docs/design.md §12). The
-    target is held over the step, so the torque at the step's start would overstate the power
-    by kp q'^2 dt / 2 (about 16 W per wing at 0.5 ms); this form leaves an O(dt^2) error.
+    the physics step about to be taken (``power()``), at the target u the schedule gives for
+    that step (docs/design.md §12), for the plant's integrator (:func:`servo_scheme`):
+
+    - RK4: the servo's torque kp (u - q) - kv q' (clipped to its force range) times the joint
+      rate q', both at the step's middle (q + q' dt / 2, q' + q_s'' dt / 2 with q_s'' the
+      schedule's acceleration, which the servo follows). The target is held over the step, so
+      the torque at the step's start would overstate the power by kp q'^2 dt / 2 (about 16 W
+      per wing at 0.5 ms); this form leaves an O(dt^2) error.
+    - Euler, implicit, implicitfast: the torque the step holds (:func:`held_servo_torque`, at
+      the end rate v1 = q' + q_s'' dt) times the mean rate q' + q_s'' dt / 2, the same
+      accounting as :func:`_book_work`. Here the held spring kp (u - q0) really does deliver the
+      kp q'^2 dt / 2 more.
+
     Zeros when the wings are held. Gains and ids are read once, from the compiled model."""
 
     def __init__(self, plant: MujocoPlant):
@@ -269,6 +327,7 @@ class ServoPower:
         self._kv = [-float(a.biasprm[2]) for a in acts]
         self._lo = [float(a.forcerange[0]) if a.forcelimited else -math.inf for a in acts]
         self._hi = [float(a.forcerange[1]) if a.forcelimited else math.inf for a in acts]
+        self._scheme = servo_scheme(m)
 
     def power(self) -> Array:
         p = self._plant
@@ -281,9 +340,14 @@ class ServoPower:
             j = self._sel[i]
             u = sched[j] + ff[i, 0] * sched[j + 1] + ff[i, 1] * sched[j + 2]
             q, v = d.qpos[self._qadr[i]], d.qvel[self._dadr[i]]
-            q_mid, v_mid = q + 0.5 * dt * v, v + 0.5 * dt * sched[j + 2]
-            tau = self._kp[i] * (u - q_mid) - self._kv[i] * v_mid
-            out[self._side[i]] += min(max(tau, self._lo[i]), self._hi[i]) * v_mid
+            v_mid = v + 0.5 * dt * sched[j + 2]
+            if self._scheme == SCHEME_PATH:
+                tau = self._kp[i] * (u - (q + 0.5 * dt * v)) - self._kv[i] * v_mid
+                tau = min(max(tau, self._lo[i]), self._hi[i])
+            else:
+                tau = held_servo_torque(self._scheme, self._kp[i], self._kv[i], u, q, v,
+                                        v + dt * sched[j + 2], self._lo[i], self._hi[i])
+            out[self._side[i]] += tau * v_mid
         return out
 
 
@@ -296,22 +360,38 @@ def servo_power_now(plant: MujocoPlant) -> Array:
 
 
 def _book_work(fd: Array, di: IntArray, qpos: Array, qvel: Array) -> None:
-    """Book the work the wing servos did over the step just taken (docs/design.md §12).
+    """Book the work the wing servos did over the step just taken (docs/design.md §12): the
+    work the integrator did with them (fd[_D_SCHEME], :func:`servo_scheme`).
 
-    The target u is held over the step while the joint moves from q0 to q1, so the spring part
-    is exact, int kp (u - q) dq = kp (u (q1 - q0) - (q1^2 - q0^2) / 2), and the damping part
-    -kv q'^2 dt uses the mean rate; a step whose mid-step torque exceeds the flap limit books
-    the limit times (q1 - q0). (The torque at the start of a step would overstate the work by
-    ~80 %: kp q' dt is ~2 N m at 5.5 Hz.)
+    RK4 (SCHEME_PATH) moves the joint along a path from q0 to q1 under the target u held over
+    the step, so the spring part is exact, int kp (u - q) dq = kp (u (q1 - q0) - (q1^2 - q0^2)
+    / 2), and the damping part -kv q'^2 dt uses the mean rate; a step whose mid-step torque
+    exceeds the flap limit books the limit times (q1 - q0). (The torque at the start of a step
+    would overstate the work by ~80 %: kp q' dt is ~2 N m at 5.5 Hz.)
+
+    A semi-implicit step (Euler, implicit, implicitfast) holds one torque tau over the step
+    (:func:`held_servo_torque`) and changes the rates by M (v1 - v0) = dt sum_i tau_i, so the
+    kinetic energy it adds, (v0 + v1)' M (v1 - v0) / 2, is the sum over the torques of
+    tau_i (v0 + v1) / 2 dt: each servo's share is its torque times the mean rate times dt (M
+    is the step's, M(q0)). The spring held at q0 books kp (q1 - q0)^2 / 2 per step more than
+    RK4's path integral, about 0.9 J per wing and beat at 0.25 ms and 5.5 Hz, and that is the
+    energy such a step really gives the wing: booked as for RK4, the held-beat balance of
+    tests/test_flapping.py is 48 % short at 0.25 ms.
     """
     if fd[_D_HAVE_PREV] == 0.0:
         return
-    dt, tlim = fd[_D_DT], fd[_D_TLIM]
+    dt, tlim, scheme = fd[_D_DT], fd[_D_TLIM], fd[_D_SCHEME]
     for i in range(4):
         qa, va = di[_DI_QADR + i], di[_DI_DADR + i]
         q0, q1 = fd[_D_PREV_Q + i], qpos[qa]
-        v = 0.5 * (fd[_D_PREV_V + i] + qvel[va])
+        v0, v1 = fd[_D_PREV_V + i], qvel[va]
+        v = 0.5 * (v0 + v1)
         kp, kv, u = fd[_D_KP + i], fd[_D_KV + i], fd[_D_PREV_U + i]
+        if scheme != SCHEME_PATH:
+            lim = tlim if i < 2 else math.inf  # the flap hinges are torque-limited
+            fd[_D_WORK + i] += _held_servo_torque_nb(scheme, kp, kv, u, q0, v0, v1, -lim,
+                                                     lim) * v * dt
+            continue
         tau_mid = kp * (u - 0.5 * (q0 + q1)) - kv * v
         if i < 2 and abs(tau_mid) > tlim:  # the flap hinges are torque-limited
             fd[_D_WORK + i] += math.copysign(tlim, tau_mid) * (q1 - q0)
@@ -554,6 +634,7 @@ class FlappingActuation:
         fd[_D_DMAX] = math.radians(self._tail_cfg.rate_degps) * self._dt
         fd[_D_DT] = self._dt
         fd[_D_TLIM] = float(d.torque_limit_Nm)
+        fd[_D_SCHEME] = servo_scheme(m)
 
     def substep(self, backend: str) -> Callable[..., int]:
         return _substep_flapping_nb if backend == "numba" else _substep_flapping_numpy
