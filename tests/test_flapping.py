@@ -221,7 +221,7 @@ def test_power_balance_over_a_held_beat(tmp_path, integrator: str,
     physics step as the integrator applied it (fwa_mj.plants.mujoco.actuation._book_work).
     The semi-implicit integrators (Euler, implicit, implicitfast) book the held torque times
     the mean rate, the torque's exact share of the step's kinetic energy, and close the
-    balance to about 0.01 % at the shipped step (None: plant.mujoco.timestep_s's default).
+    balance to about 0.01 % at the shipped 0.25 ms (None: plant.mujoco.timestep_s's default).
     Under RK4 the path integral's balance closes as dt^2: 15 % off at 0.5 ms, 3.7 % at
     0.25 ms, 0.9 % at 0.125 ms, so RK4 is checked at 0.125 ms."""
     ov: dict[str, object] = {"aircraft.mass_kg": 600.0,
@@ -383,12 +383,14 @@ def test_envelope_is_reproducible_from_a_fresh_and_a_cached_map(cruise_map, tmp_
 
 def test_an_unstable_wind_tunnel_is_bad_input_not_a_traceback(tmp_path, capsys) -> None:
     """At a 2 ms RK4 step the held wings' wind tunnel goes unstable and the map is NaN: the
-    run is refused with the key named (exit 2), and nothing is cached."""
+    run is refused with the key named (exit 2), and nothing is cached. (RK4 pinned:
+    implicitfast makes the servo damping implicit and stays stable at 2 ms.)"""
     from fwa_mj.cli import main
 
     (tmp_path / "runs").mkdir()
     rc = main(["run", str(SCENARIOS / "flapping_cruise.yaml"), "--out", str(tmp_path / "runs"),
-               "--set", "plant.mujoco.timestep_s=0.002", "--set", "duration_s=0.1",
+               "--set", "plant.mujoco.timestep_s=0.002", "--set", "plant.mujoco.integrator=RK4",
+               "--set", "duration_s=0.1",
                "--set", "evaluation_start_s=0",
                "--set", f"plant.mujoco.allocation.cache_dir={tmp_path / 'maps'}"])
     err = capsys.readouterr().err

@@ -117,11 +117,11 @@ def test_accelerometer_at_rest_reads_g_up_to_its_noise() -> None:
     assert np.all(np.abs(y.mean(axis=0) - [0, 0, 9.8]) < 4 * sigma / math.sqrt(n))
 
 
-def test_mujoco_imu_equals_reduced_imu_for_one_rigid_body() -> None:
-    """Reference implementation: MJCF gyro/accelerometer sampled in the physics loop against
-    f_B = R^T (a_W + g e_z) from the reduced plant's state (docs/design.md §9 cross-check)."""
-    sc_mj, sc_r = _imu_plant("mujoco"), _imu_plant("reduced")
-    mj, rp = make_plant(sc_mj), make_plant(sc_r)
+def _imu_gap(**mujoco_settings: object) -> tuple[float, float]:
+    """Largest accelerometer and gyro difference, MuJoCo IMU against the reduced plant's, over
+    1 s of one rigid body under a smooth wrench (the reduced plant integrates with RK4)."""
+    ov = {f"plant.mujoco.{k}": v for k, v in mujoco_settings.items()}
+    mj, rp = make_plant(_imu_plant("mujoco", **ov)), make_plant(_imu_plant("reduced"))
     x0 = PlantState(np.array([0.0, 1.0, 0.5]), np.array([0.3, -0.2, 0.1]),
                     euler_to_quat(0.1, -0.05, 0.3), np.array([0.3, -0.2, 0.5]))
     mj.reset(x0)
@@ -138,7 +138,26 @@ def test_mujoco_imu_equals_reduced_imu_for_one_rigid_body() -> None:
         np.testing.assert_allclose(a.t, b.t, atol=1e-12)
         worst_a = max(worst_a, float(np.abs(a.accel_B - b.accel_B).max()))
         worst_w = max(worst_w, float(np.abs(a.gyro_B - b.gyro_B).max()))
+    return worst_a, worst_w
+
+
+def test_mujoco_imu_equals_reduced_imu_for_one_rigid_body() -> None:
+    """Reference implementation: MJCF gyro/accelerometer sampled in the physics loop against
+    f_B = R^T (a_W + g e_z) from the reduced plant's state (docs/design.md §9 cross-check).
+    Both integrate with RK4, the cross-check's integrator (as tests/test_crosscheck.py)."""
+    worst_a, worst_w = _imu_gap(integrator="RK4")
     assert worst_a < 1e-6 and worst_w < 1e-6
+
+
+def test_implicitfast_imu_differs_from_rk4_by_a_first_order_error() -> None:
+    """Under implicitfast (semi-implicit Euler, first order) the same body's IMU is
+    6.7e-4 m/s^2 and 2.4e-5 rad/s from the RK4 reference at 0.25 ms: the integrator's error,
+    not the sensor's, so halving the step halves it."""
+    a1, w1 = _imu_gap(integrator="implicitfast", timestep_s=0.00025)
+    a2, w2 = _imu_gap(integrator="implicitfast", timestep_s=0.000125)
+    assert a1 > 1e-5 and w1 > 1e-7  # well above the RK4 agreement: a real difference
+    assert a1 / a2 == pytest.approx(2.0, rel=0.05)
+    assert w1 / w2 == pytest.approx(2.0, rel=0.05)
 
 
 def test_a_new_source_does_not_change_another_sources_draws() -> None:
