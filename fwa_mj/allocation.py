@@ -131,43 +131,50 @@ def _cubic(grid: Array, x: float) -> tuple[NDArray[np.int64], Array]:
     return idx, w
 
 
+def _catmull_rom(grid: Array, x: float) -> tuple[tuple[int, int, int, int],
+                                                  tuple[float, float, float, float]]:
+    """:func:`_cubic` written out for numba, as scalars (no array per call: the allocator
+    interpolates the wing table some 30 times a period): the four node indices and weights."""
+    n = grid.shape[0]
+    x = min(max(x, grid[0]), grid[n - 1])
+    i = 0
+    while i < n - 2 and x >= grid[i + 1]:
+        i += 1
+    t = (x - grid[i]) / (grid[i + 1] - grid[i])
+    w0 = (-t + 2 * t * t - t ** 3) / 2
+    w1 = (2 - 5 * t * t + 3 * t ** 3) / 2
+    w2 = (t + 4 * t * t - 3 * t ** 3) / 2
+    w3 = (-t * t + t ** 3) / 2
+    i0, i3 = i - 1, i + 2
+    if i0 < 0:  # ghost p_-1 = 2 p_0 - p_1
+        w1 += 2 * w0
+        w2 -= w0
+        w0 = 0.0
+        i0 = 0
+    if i3 > n - 1:  # ghost p_n = 2 p_(n-1) - p_(n-2)
+        w2 += 2 * w3
+        w1 -= w3
+        w3 = 0.0
+        i3 = n - 1
+    return (i0, i, i + 1, i3), (w0, w1, w2, w3)
+
+
+_catmull_rom_nb = jit(_catmull_rom)
+
+
 def _interp_wing(Vg: Array, fg: Array, Ag: Array, table: Array, V: float, f: float, A: float,
                  out: Array) -> None:
     """out (6,) = the wing table at (V, f, A): linear in V, Catmull-Rom in f and A (as
-    :func:`_bracket` and :func:`_cubic`, written out for numba: this runs ~50 times a
+    :func:`_bracket` and :func:`_cubic`, written out for numba: this runs ~30 times a
     period)."""
-    nv, nf, na = Vg.shape[0], fg.shape[0], Ag.shape[0]
+    nv = Vg.shape[0]
     V = min(max(V, Vg[0]), Vg[nv - 1])
     iv = 0
     while iv < nv - 2 and V >= Vg[iv + 1]:
         iv += 1
     wv = (V - Vg[iv]) / (Vg[iv + 1] - Vg[iv])
-    idx_f = np.empty(4, dtype=np.int64)
-    w_f = np.empty(4)
-    idx_a = np.empty(4, dtype=np.int64)
-    w_a = np.empty(4)
-    for grid, n, x, idx, w in ((fg, nf, f, idx_f, w_f), (Ag, na, A, idx_a, w_a)):
-        x = min(max(x, grid[0]), grid[n - 1])
-        i = 0
-        while i < n - 2 and x >= grid[i + 1]:
-            i += 1
-        t = (x - grid[i]) / (grid[i + 1] - grid[i])
-        w[0] = (-t + 2 * t * t - t ** 3) / 2
-        w[1] = (2 - 5 * t * t + 3 * t ** 3) / 2
-        w[2] = (t + 4 * t * t - 3 * t ** 3) / 2
-        w[3] = (-t * t + t ** 3) / 2
-        for j in range(4):
-            idx[j] = i - 1 + j
-        if idx[0] < 0:
-            w[1] += 2 * w[0]
-            w[2] -= w[0]
-            w[0] = 0.0
-            idx[0] = 0
-        if idx[3] > n - 1:
-            w[2] += 2 * w[3]
-            w[1] -= w[3]
-            w[3] = 0.0
-            idx[3] = n - 1
+    idx_f, w_f = _catmull_rom_nb(fg, f)
+    idx_a, w_a = _catmull_rom_nb(Ag, A)
     for c in range(6):
         out[c] = 0.0
     for a in range(4):
@@ -223,6 +230,33 @@ def _wrench_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: A
         out[c] += _MIRROR_T[c] * tmp[c] + fus[iv, c] * (1 - wv) + fus[iv + 1, c] * wv
     _surface_nb(Vg, dg, elev, V, u[3], out, 1.0)
     _surface_nb(Vg, dg, rud, V, u[4], out, 1.0)
+
+
+def _wrench_sum(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: Array,
+                rud: Array, fus: Array, V: float, u: Array, out: Array, tmp: Array) -> None:
+    """out (6,) = W(V, u) summed part by part in the order of :meth:`WrenchMap.parts`
+    (wing_left, wing_right, elevator, rudder, fuselage), so that it equals the numpy sum of
+    the parts bit for bit (:func:`_wrench_map` associates the sum differently and is the
+    allocator's own: changing it would move every flapping flight's last digits); tmp (6,)
+    scratch. What the plant reports as delivered each period (:meth:`WrenchMap.wrench`)."""
+    _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[1], out)
+    _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[2], tmp)
+    for c in range(6):
+        out[c] = (0.0 + out[c]) + _MIRROR_T[c] * tmp[c]
+    for table, delta in ((elev, u[3]), (rud, u[4])):
+        for c in range(6):
+            tmp[c] = 0.0
+        _surface_nb(Vg, dg, table, V, delta, tmp, 1.0)
+        for c in range(6):
+            out[c] += tmp[c]
+    nv = Vg.shape[0]
+    Vc = min(max(V, Vg[0]), Vg[nv - 1])
+    iv = 0
+    while iv < nv - 2 and Vc >= Vg[iv + 1]:
+        iv += 1
+    wv = (Vc - Vg[iv]) / (Vg[iv + 1] - Vg[iv])
+    for c in range(6):
+        out[c] += fus[iv, c] * (1 - wv) + fus[iv + 1, c] * wv
 
 
 def _jacobian_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: Array,
@@ -359,11 +393,9 @@ def _box_qp(H: Array, g: Array, lo: Array, hi: Array, x: Array) -> None:
         free[release] = True
 
 
-def _objective_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: Array,
-                   rud: Array, fus: Array, scale: Array, span: Array, lam: float, d: Array,
-                   V: float, u: Array, u_prev: Array, w: Array, tmp: Array) -> float:
-    """:meth:`Allocator.objective` (w, tmp (6,) scratch)."""
-    _wrench_map(Vg, fg, Ag, dg, wing, elev, rud, fus, V, u, w, tmp)
+def _cost(scale: Array, span: Array, lam: float, d: Array, w: Array, u: Array,
+          u_prev: Array) -> float:
+    """:meth:`Allocator.objective` at settings u whose wrench W(V, u) is w (6,)."""
     cost = 0.0
     for c in range(6):
         r = scale[c] * (w[c] - d[c])
@@ -379,10 +411,14 @@ def _allocate_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev:
                   span: Array, lam: float, fd: Array, d: Array, V: float, u_prev: Array,
                   u: Array, W: Array) -> int:
     """The allocator's loop (:meth:`Allocator.allocate_reference`, compiled): u (5,) receives
-    the settings, W (6,) the achievable wrench; returns the iterations taken."""
+    the settings, W (6,) the achievable wrench; returns the iterations taken. u_prev is
+    clipped to the bounds first. W(V, u) is evaluated once per point: the accepted trial's
+    wrench is the next iteration's (and the answer's), the same numbers a fresh evaluation
+    gives (the map is a pure function of its arguments)."""
     J = np.empty((6, 5))
     t1 = np.empty(6)
     t2 = np.empty(6)
+    W_new = np.empty(6)
     H = np.empty((5, 5))
     g = np.empty(5)
     lo = np.empty(5)
@@ -390,12 +426,13 @@ def _allocate_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev:
     du = np.empty(5)
     u_new = np.empty(5)
     for j in range(5):
+        u_prev[j] = min(max(u_prev[j], lower[j]), upper[j])
         u[j] = u_prev[j]
+    _wrench_map(Vg, fg, Ag, dg, wing, elev, rud, fus, V, u, W, t1)
     iterations = 0
     while iterations < MAX_ITERATIONS:
         iterations += 1
         _jacobian_map(Vg, fg, Ag, dg, wing, elev, rud, V, u, lower, upper, fd, J, t1, t2)
-        _wrench_map(Vg, fg, Ag, dg, wing, elev, rud, fus, V, u, W, t1)
         # normal equations of [S J; D] du = [S r; -D (u - u_prev)], D = sqrt(lam) / span
         for i in range(5):
             gi = 0.0
@@ -412,14 +449,13 @@ def _allocate_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev:
             hi[i] = upper[i] - u[i]
         _box_qp(H, g, lo, hi, du)
         # backtrack: the map is piecewise smooth, a full step may overshoot a cell
-        cost = _objective_map(Vg, fg, Ag, dg, wing, elev, rud, fus, scale, span, lam, d, V, u,
-                              u_prev, t1, t2)
+        cost = _cost(scale, span, lam, d, W, u, u_prev)
         improved = False
         for _ in range(_BACKTRACK):
             for j in range(5):
                 u_new[j] = min(max(u[j] + du[j], lower[j]), upper[j])
-            if _objective_map(Vg, fg, Ag, dg, wing, elev, rud, fus, scale, span, lam, d, V,
-                              u_new, u_prev, t1, t2) < cost:
+            _wrench_map(Vg, fg, Ag, dg, wing, elev, rud, fus, V, u_new, W_new, t1)
+            if _cost(scale, span, lam, d, W_new, u_new, u_prev) < cost:
                 improved = True
                 break
             for j in range(5):
@@ -431,18 +467,20 @@ def _allocate_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev:
             u[j] = u_new[j]
             if abs(du[j]) > 1e-6 * span[j]:
                 small = False
+        for c in range(6):
+            W[c] = W_new[c]
         if small:
             break
-    _wrench_map(Vg, fg, Ag, dg, wing, elev, rud, fus, V, u, W, t1)
     return iterations
 
 
 _surface_nb = jit(_surface_nb)
 _wrench_map = jit(_wrench_map)
+_wrench_sum = jit(_wrench_sum)
 _jacobian_map = jit(_jacobian_map)
 _solve_spd = jit(_solve_spd)
 _box_qp = jit(_box_qp)
-_objective_map = jit(_objective_map)
+_cost = jit(_cost)
 _allocate_map = jit(_allocate_map)
 
 
@@ -517,7 +555,16 @@ class WrenchMap:
                 "rudder": self._surface(self.rudder, V, u[4]), "fuselage": np.asarray(fus)}
 
     def wrench(self, V: float, u: Array) -> Array:
-        """(6,) W(V, u): the whole aircraft's mean wrench (F_B N, M_B N m)."""
+        """(6,) W(V, u): the whole aircraft's mean wrench (F_B N, M_B N m); compiled, equal
+        bit for bit to :meth:`wrench_reference` (the sum of :meth:`parts`)."""
+        out = np.empty(6)
+        _wrench_sum(self.airspeeds, self.frequencies, self.amplitudes, self.deflections,
+                    self.wing_left, self.elevator, self.rudder, self.fuselage, float(V),
+                    np.asarray(u, dtype=float), out, np.empty(6))
+        return out
+
+    def wrench_reference(self, V: float, u: Array) -> Array:
+        """:meth:`wrench` as the numpy sum of :meth:`parts` (its reference)."""
         return np.asarray(sum(self.parts(V, u).values()))
 
     def jacobian(self, V: float, u: Array, lower: Array, upper: Array) -> Array:
@@ -777,13 +824,12 @@ class Allocator:
         m = self.map
         V = m.airspeed(v_air_B)
         d = np.asarray(demand, dtype=float)
-        u_prev = np.clip(np.asarray(u_prev, dtype=float), self.lower, self.upper)
         u = np.empty(5)
         W = np.empty(6)
         iterations = _allocate_map(m.airspeeds, m.frequencies, m.amplitudes, m.deflections,
                                    m.wing_left, m.elevator, m.rudder, m.fuselage, self.scale,
                                    self.lower, self.upper, self.span, self.lam, _FD_STEP, d,
-                                   V, u_prev, u, W)
+                                   V, np.array(u_prev, dtype=float), u, W)
         return Allocation(u, W, d - W, V, int(iterations), time.perf_counter() - t0)
 
     def allocate_reference(self, demand: Array, v_air_B: Array, u_prev: Array) -> Allocation:

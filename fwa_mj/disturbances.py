@@ -52,8 +52,16 @@ class Signal:
         return out
 
     def at_scalar(self, t: float) -> Array:
-        """(3,) value at one time."""
-        return self.at(np.array([t]))[0]
+        """(3,) value at one time: row 0 of :meth:`at`, bit for bit. Without sinusoids it is
+        the same sum in the same order without building (1, n) arrays (the MuJoCo plant asks
+        for the wind at the com twice a control period, docs/performance.md)."""
+        if self._sin:
+            return self.at(np.array([t]))[0]
+        out = self._const.copy()
+        for A, t0, t1 in self._gusts:
+            if t0 <= t < t1:
+                out += A
+        return out
 
 
 class Disturbance:

@@ -64,3 +64,35 @@ def test_compiled_allocation_equals_the_reference(allocator) -> None:
                                | np.isclose(got.settings, allocator.upper)))
         u = got.settings
     assert at_bound > 5  # the bounds were really exercised
+
+
+def test_compiled_map_wrench_is_the_sum_of_its_parts_bit_for_bit(allocator) -> None:
+    """WrenchMap.wrench (compiled, what the plant reports as delivered every period) adds the
+    parts in the order of WrenchMap.parts, so it equals their numpy sum exactly, inside the
+    grid, on its nodes and clipped beyond it."""
+    m = allocator.map
+    rng = np.random.default_rng(5)
+    lo, hi = allocator.lower, allocator.upper
+    points = [(float(V), rng.uniform(lo - 0.1 * allocator.span, hi + 0.1 * allocator.span))
+              for V in rng.uniform(-1.0, m.airspeeds[-1] + 1.0, 400)]
+    points += [(float(V), np.array([f, a, a, d, -d])) for V in m.airspeeds
+               for f in m.frequencies for a in m.amplitudes[::3] for d in m.deflections[::3]]
+    for V, u in points:
+        got, want = m.wrench(V, u), m.wrench_reference(V, u)
+        assert np.array_equal(got, want), (V, u, got - want)
+
+
+def test_signal_at_scalar_is_row_zero_of_at_bit_for_bit() -> None:
+    """The scalar path of a wind signal (the plant's air velocity, twice a period) gives what
+    the array path gives, at and around the gusts' edges and with a constant term."""
+    from fwa_mj.config import ConstantDist, SinusoidDist, StepGustDist
+    from fwa_mj.disturbances import Signal
+
+    gusts = (StepGustDist((0.1, 1.5, -0.3), 1.0, 0.5), StepGustDist((0.7, -0.2, 0.05), 1.25, 2.0),
+             ConstantDist((0.3, 0.0, -0.1)))
+    times = [0.0, 1.0, np.nextafter(1.0, 0.0), 1.25, 1.5, np.nextafter(1.5, 2.0), 3.25, 9.0]
+    times += list(np.random.default_rng(2).uniform(0.0, 4.0, 200))
+    for terms in (gusts, (*gusts, SinusoidDist((0.2, 0.1, 0.0), (0.5, 1.0, 2.0), (0.0, 1.0, 2.0)))):
+        s = Signal(terms)
+        for t in times:
+            assert np.array_equal(s.at_scalar(float(t)), s.at(np.array([t]))[0]), t

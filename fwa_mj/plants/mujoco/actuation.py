@@ -547,7 +547,8 @@ class FlappingActuation:
             fd[_D_KV + i] = -float(a.biasprm[2])
         self._tail_qadr = [int(m.jnt_qposadr[m.joint(f"{s}_hinge").id]) for s in TAIL_SURFACES]
         self._tail_dadr = [int(m.jnt_dofadr[m.joint(f"{s}_hinge").id]) for s in TAIL_SURFACES]
-        self._tail_body = [m.body(s).id for s in TAIL_SURFACES]
+        self._tail_body = np.array([m.body(s).id for s in TAIL_SURFACES], dtype=np.int64)
+        self._tail_qadr_ix = np.array(self._tail_qadr, dtype=np.int64)
         d = self._drive_cfg
         fd[_D_AF] = math.exp(-self._dt / d.frequency_tau_s)
         fd[_D_AA] = math.exp(-self._dt / d.amplitude_tau_s)
@@ -562,13 +563,11 @@ class FlappingActuation:
 
     def settings(self) -> Array:
         """(5,) the actuators' state now (f Hz, A_L, A_R, elevator, rudder rad)."""
-        fd = self._fd
-        return np.array([fd[_D_F], fd[_D_AL], fd[_D_AR], fd[_D_DE], fd[_D_DR]])
+        return self._fd[_D_F:_D_DR + 1].copy()
 
     def commanded(self) -> Array:
         """(5,) the settings last commanded."""
-        fd = self._fd
-        return np.array([fd[_D_FC], fd[_D_ALC], fd[_D_ARC], fd[_D_DEC], fd[_D_DRC]])
+        return self._fd[_D_FC:_D_DRC + 1].copy()
 
     def phase(self) -> float:
         """The wing phase now, rad in [0, 2 pi)."""
@@ -587,9 +586,9 @@ class FlappingActuation:
         there at once (the wind tunnel; the tail hinges are moved too)."""
         u = np.clip(np.asarray(u, dtype=float), self.lower, self.upper)
         fd = self._fd
-        fd[_D_FC], fd[_D_ALC], fd[_D_ARC], fd[_D_DEC], fd[_D_DRC] = u
+        fd[_D_FC:_D_DRC + 1] = u
         if immediate:
-            fd[_D_F], fd[_D_AL], fd[_D_AR], fd[_D_DE], fd[_D_DR] = u
+            fd[_D_F:_D_DR + 1] = u
             d = self._plant.data
             for j in range(2):
                 d.qpos[self._tail_qadr[j]] = u[3 + j]
@@ -638,16 +637,20 @@ class FlappingActuation:
         n = self._plant.substeps
         dmax = float(self._fd[_D_DMAX])
         out = np.full(5, np.nan)
-        gap = np.abs(cmd[3:5] - target[3:5])
-        out[3:5] = (np.minimum(n, np.floor(gap / dmax * (1 + 1e-12))) / n if dmax > 0
-                    else np.where(gap > 0, 1.0, 0.0))
+        for j in (3, 4):  # Python floats: the same IEEE arithmetic as numpy's, cheaper
+            gap = abs(float(cmd[j]) - float(target[j]))
+            out[j] = (min(n, math.floor(gap / dmax * (1 + 1e-12))) / n if dmax > 0
+                      else (1.0 if gap > 0 else 0.0))
         return out
 
     def _surface_poses(self) -> Array:
         """(2, 7) world poses [x y z qw qx qy qz] of the elevator and rudder bodies now (the
         kinematics are current at the start of a period: the plant's snapshot)."""
         d = self._plant.data
-        return np.array([np.r_[d.xpos[b], d.xquat[b]] for b in self._tail_body])
+        out = np.empty((2, 7))
+        out[:, 0:3] = d.xpos[self._tail_body]
+        out[:, 3:7] = d.xquat[self._tail_body]
+        return out
 
     def finish(self, steps: int) -> None:
         u = self.settings()
@@ -656,7 +659,7 @@ class FlappingActuation:
         if self._act:
             d = self._plant.data
             achieved = u.copy()
-            achieved[3:5] = [d.qpos[a] for a in self._tail_qadr]  # the hinges, not targets
+            achieved[3:5] = d.qpos[self._tail_qadr_ix]  # the hinges, not targets
             self._act["achieved"] = achieved
         if self.allocator is not None:
             p = self._plant

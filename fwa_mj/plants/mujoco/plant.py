@@ -1041,7 +1041,7 @@ class MujocoPlant(PlantBase):
         """(3,) air velocity relative to the com in the body frame, m/s: the plant's wind at
         the com at t minus the com's velocity (a headwind V gives (-V, 0, 0))."""
         if self._wind_signal is not None:
-            w = np.asarray(self._wind_signal.at(np.array([t])), dtype=float)[0]
+            w = self._wind_signal.at_scalar(t)
         elif self._wind_fn is not None:
             w = np.asarray(self._wind_fn(t, state.p_W), dtype=float)
         else:
