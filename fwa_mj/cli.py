@@ -159,16 +159,19 @@ def summary_table(m: dict[str, Any], end_to_end_s: float | None = None) -> str:
 
 def _actuation_rows(m: dict[str, Any], col: Any) -> list[tuple[str, str]]:
     """The run summary's lines on the actuators (the MuJoCo plant's ``actuation`` metrics,
-    docs/design.md §12): the worst actuator at a bound and at its rate limit, the residual
-    wrench, the wings' power, the tail and the bank."""
+    docs/design.md §12): the worst actuator at a bound, at its rate limit and (flapping
+    mode) the flap hinge longest at the drive's torque limit, the residual wrench, the wings'
+    power, the tail and the bank."""
     a = m["actuation"]
 
     def worst(what: str) -> str:
         name = a[f"{what}_max_actuator"]
         return "-" if name is None else f"{col(f'actuator_{what}_max_fraction')} ({name})"
 
-    rows = [(f"actuators ({a['mode']})", f"worst at bound {worst('saturation')}, worst "
-                                         f"rate-limited {worst('rate_limit')}"),
+    limits = f"worst at bound {worst('saturation')}, worst rate-limited {worst('rate_limit')}"
+    if a.get("torque_limit_max_actuator") is not None:
+        limits += f", worst torque-limited {worst('torque_limit')}"
+    rows = [(f"actuators ({a['mode']})", limits),
             ("residual wrench RMS", f"force {col('residual_force_rms_N')}, moment "
                                     f"{col('residual_moment_rms_Nm')}"),
             ("wing power (mean)", f"left {col('wing_power_left_W')}, right "

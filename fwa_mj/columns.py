@@ -118,6 +118,8 @@ METRICS: Mapping[str, Column] = {c.name: c for c in (
            "worst at bound", digits=3, scale=100.0),
     Column("actuator_rate_limit_max_fraction", ("actuation", "rate_limit_max_fraction"), "%",
            "worst rate-limited", digits=3, scale=100.0),
+    Column("actuator_torque_limit_max_fraction", ("actuation", "torque_limit_max_fraction"),
+           "%", "worst torque-limited", digits=3, scale=100.0),
     Column("residual_force_rms_N", ("actuation", "residual_force_rms_N"), "N",
            "residual F RMS", digits=3),
     Column("residual_moment_rms_Nm", ("actuation", "residual_moment_rms_Nm"), "N m",

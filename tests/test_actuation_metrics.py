@@ -222,3 +222,90 @@ def test_metrics_of_a_diverging_flapping_run_count_only_what_flew() -> None:
     for key in ("residual_force_rms_N", "bank_mean_deg", "bank_rms_deg"):
         assert m[key] is not None and math.isfinite(m[key])
     assert m["mean_power_W"]["wing_left"] > 0
+
+
+class _FixedSettings:
+    """An allocator that ignores the demand and commands fixed settings."""
+
+    def __init__(self, u: np.ndarray):
+        self.u = np.asarray(u, float)
+        self.map = SimpleNamespace(airspeed=lambda v: 0.0, wrench=lambda V, u: np.zeros(6))
+
+    def allocate(self, demand: np.ndarray, v_air_B: np.ndarray, u_prev: np.ndarray) -> _Out:
+        return _Out(self.u.copy(), np.zeros(6), np.asarray(demand, float).copy(), 0.0)
+
+
+def _drive_at(u: np.ndarray, torque_limit_Nm: float, monkeypatch: pytest.MonkeyPatch
+              ) -> tuple[Any, np.ndarray, Any]:
+    """A 1 s free flight of the flapping plant (implicitfast) with the settings fixed at u,
+    stepped one physics step at a time; (run, (n_steps, 2) whether MuJoCo's force of the
+    left and right flap servo over each step was at +-limit, scenario). With implicitfast
+    mj_step computes the actuator forces once, at the step's start, and leaves them in
+    data.actuator_force: an oracle independent of the drive kernel's own count."""
+    import mujoco
+
+    from fwa_mj.plants.mujoco.plant import MujocoPlant
+
+    sc = load_scenario("flapping_cruise", {
+        "duration_s": 1.0, "evaluation_start_s": 0.2, "plant.mujoco.wind.terms": [],
+        "plant.mujoco.integrator": "implicitfast",
+        "plant.mujoco.flapping_drive.torque_limit_Nm": torque_limit_Nm,
+        "divergence.max_position_error_m": 1e6, "divergence.max_tilt_deg": 180.0,
+        "divergence.max_rate_radps": 1e6})
+    plant = MujocoPlant(sc, wind_tunnel=True)
+    act = plant.actuation
+    act.allocator = _FixedSettings(u)  # type: ignore[assignment]
+    plant._loop = None  # the per-step path: every mj_step is a Python call we can watch
+    ids = [plant.model.actuator(f"flap_{s}_servo").id for s in ("left", "right")]
+    lim = plant.model.actuator_forcerange[ids, 1]
+    assert np.allclose(lim, torque_limit_Nm)
+    hits: list[np.ndarray] = []
+    step = mujoco.mj_step
+
+    def watched(m: Any, d: Any) -> None:
+        step(m, d)
+        hits.append(np.abs(d.actuator_force[ids]) >= lim * (1 - 1e-12))
+
+    monkeypatch.setattr(mujoco, "mj_step", watched)
+    res = simulate(sc, plant=plant)
+    return res, np.array(hits, dtype=float), sc
+
+
+def test_drive_torque_limit_share_is_the_share_of_steps_mujoco_clamps(monkeypatch) -> None:
+    """The drive at its upper bounds, 9 Hz and 60 deg: the wings' inertial torque alone peaks
+    near 6.7 N m (docs/design.md §12), above the shipped 6 N m limit, and the air adds to it:
+    the flap servos are at their limit most of the time (98 %, measured), with the few steps
+    in between inside each beat. The per-period share each hinge spent there is MuJoCo's own
+    clamped force counted step by step, exactly, and the metric is its mean over the window;
+    with a 100 N m limit the drive never reaches it."""
+    from fwa_mj.plants.mujoco.actuation import FlappingActuation
+
+    _, up = FlappingActuation(load_scenario("flapping_cruise"), None).bounds()
+    u = np.array([up[0], up[1], up[2], 0.0, 0.0])
+    res, hits, sc = _drive_at(u, 6.0, monkeypatch)
+    n_sub = round(sc.control_period_s / sc.plant.mujoco.timestep_s)
+    assert hits.shape == (res.n * n_sub, 2)
+    per_period = hits.reshape(res.n, n_sub, 2).mean(axis=1)
+    got = res.extra["actuators"]["torque_limited"]
+    assert np.array_equal(got, per_period)
+    m = compute_metrics(res)["actuation"]
+    win = res.t >= sc.evaluation_start_s
+    for i, side in enumerate(("flap_left", "flap_right")):
+        assert m["torque_limit_fraction"][side] == pytest.approx(per_period[win, i].mean(),
+                                                                 abs=1e-12)
+        assert 0.5 < m["torque_limit_fraction"][side] < 1.0  # hit, but not on every step
+    assert m["torque_limit_max_actuator"] in ("flap_left", "flap_right")
+    res_free, hits_free, _ = _drive_at(u, 100.0, monkeypatch)
+    assert not hits_free.any()
+    assert compute_metrics(res_free)["actuation"]["torque_limit_fraction"] == {
+        "flap_left": 0.0, "flap_right": 0.0}
+
+
+def test_wrench_mode_has_no_drive_torque_limit() -> None:
+    """The schedule's servos in wrench mode have no forcerange: the share is null."""
+    res = simulate(load_scenario("mujoco_hover", {"duration_s": 1.0,
+                                                  "evaluation_start_s": 0.2}))
+    m = compute_metrics(res)["actuation"]
+    assert np.all(np.isnan(res.extra["actuators"]["torque_limited"]))
+    assert m["torque_limit_fraction"] == {"flap_left": None, "flap_right": None}
+    assert m["torque_limit_max_fraction"] is None and m["torque_limit_max_actuator"] is None

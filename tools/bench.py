@@ -46,7 +46,10 @@ Sections
            flapping_cruise (--flapping-duration s of it), the allocation's cost per control
            period inside those runs (median, p99), the wrench map's build time cold (a fresh
            cache folder) and cached (read back), and the wall-time ratio of the flapping mode to
-           the wrench mode on the same scenario. Target: ratio <= 1.3x.
+           the wrench mode on the same scenario (the modes alternate), with where the extra
+           time per period goes (the allocator's solve; the attitude MPC's QP in each mode).
+           --set KEY=VALUE sets a scenario key in both modes, e.g.
+           --set plant.mujoco.integrator=implicitfast. Target: ratio <= 1.3x.
   scale    (docs/scaling.md) parallel efficiency at 2 workers on each plant with enough
            samples that the one-off start-up (about 2 s per process: imports, numba cache
            loads) is a small share, split into the parent's start-up and the sweep itself;
@@ -80,8 +83,15 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from fwa_mj import compute_metrics, load_scenario, simulate  # noqa: E402
+from fwa_mj.cli import _set_value, _yaml_value  # noqa: E402
+from fwa_mj.schema import ConfigError  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "paper_spiral_disturbed.yaml"
+
+
+def _flapping_set_value(key: str, text: str) -> Any:
+    """A --set value, read as ``fwa-mj run --set`` reads it."""
+    return _yaml_value(key, text, "--set")
 
 
 def _median(xs: list[float]) -> float:
@@ -538,14 +548,19 @@ def _print_startup(r: dict[str, Any]) -> None:
               f">= 0.9")
 
 
-def bench_flapping(repeats: int, duration_s: float) -> dict[str, Any]:
-    """The flapping section (module docstring): flapping_cruise in both actuation modes, the
-    allocator's per-period solve times, the map build cold and cached."""
+def bench_flapping(repeats: int, duration_s: float,
+                   overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The flapping section (module docstring): flapping_cruise in both actuation modes (the
+    two alternate, so a load that comes and goes falls on both), the allocator's per-period
+    solve times, the map build cold and cached, and where the flapping mode's extra time per
+    period goes: the allocator's solve, and the attitude MPC's QP, which works harder on the
+    flapping plant (its mean solve time in each mode). overrides: dotted keys set on the
+    scenario of both modes (``--set plant.mujoco.integrator=implicitfast``)."""
     from fwa_mj.allocation import load_or_build
 
     cruise = ROOT / "scenarios" / "flapping_cruise.yaml"
     with tempfile.TemporaryDirectory() as cache:
-        ov: dict[str, Any] = {"duration_s": duration_s,
+        ov: dict[str, Any] = {**(overrides or {}), "duration_s": duration_s,
                               "plant.mujoco.allocation.cache_dir": cache}
         sc = load_scenario(cruise, ov)
         t0 = time.perf_counter()
@@ -557,26 +572,36 @@ def bench_flapping(repeats: int, duration_s: float) -> dict[str, Any]:
             load_or_build(sc)
             cached.append(time.perf_counter() - t0)
         walls: dict[str, list[float]] = {"flapping": [], "wrench": []}
+        qp_us: dict[str, list[float]] = {"flapping": [], "wrench": []}
         solve_us: list[float] = []
         status = {}
-        for mode in walls:
-            msc = load_scenario(cruise, {**ov, "plant.mujoco.actuation": mode})
+        scs = {mode: load_scenario(cruise, {**ov, "plant.mujoco.actuation": mode})
+               for mode in walls}
+        for msc in scs.values():
             simulate(msc)  # warm-up
-            for _ in range(repeats):
+        for _ in range(repeats):
+            for mode, msc in scs.items():
                 res = simulate(msc)
                 walls[mode].append(res.wall_s)
                 status[mode] = res.status.value
+                qp = np.asarray(res.telemetry.get("mpc_solve_s", np.zeros(0)), float)
+                qp_us[mode].append(float(np.mean(qp[np.isfinite(qp)])) * 1e6 if qp.size
+                                   else float("nan"))
                 al = res.extra.get("allocation")
                 if al is not None:
                     s_ = al["solve_s"][:, 0]
                     solve_us += list(s_[np.isfinite(s_)] * 1e6)
+        n_periods = res.n
     wall = {mode: _median(w) for mode, w in walls.items()}
-    sim_s = load_scenario(cruise, {"duration_s": duration_s}).duration_s
-    return {"scenario": "flapping_cruise", "sim_s": sim_s, "status": status,
-            "realtime_factor_median": sim_s / wall["flapping"],
+    sim_s = sc.duration_s
+    return {"scenario": "flapping_cruise", "overrides": dict(overrides or {}), "sim_s": sim_s,
+            "status": status, "realtime_factor_median": sim_s / wall["flapping"],
             "wall_s_median": wall, "ratio_flapping_to_wrench": wall["flapping"] / wall["wrench"],
+            "extra_us_per_period": (wall["flapping"] - wall["wrench"]) / n_periods * 1e6,
+            "allocation_mean_us": float(np.mean(solve_us)),
             "allocation_median_us": float(np.median(solve_us)),
             "allocation_p99_us": float(np.percentile(solve_us, 99)),
+            "mpc_qp_mean_us": {mode: _median(v) for mode, v in qp_us.items()},
             "map_build_cold_s": cold_s, "map_load_cached_s_median": _median(cached),
             "target_ratio": 1.3}
 
@@ -633,6 +658,9 @@ def main() -> int:
                     action="append")
     ap.add_argument("--flapping-duration", type=float, default=10.0,
                     help="seconds of flapping_cruise per run in the flapping section")
+    ap.add_argument("--set", action="append", type=_set_value, metavar="KEY=VALUE",
+                    help="flapping section: a dotted scenario key set in both modes, as "
+                    "fwa-mj run --set (e.g. plant.mujoco.integrator=implicitfast)")
     ap.add_argument("--cold", action="store_true",
                     help="speed: also time a cold start (empty kernel cache; tens of seconds)")
     ap.add_argument("--sweep-samples", type=int, default=40,
@@ -698,15 +726,26 @@ def main() -> int:
                   f"worker, {r['samples_per_minute_2_workers']:.1f} with 2: efficiency "
                   f"{r['parallel_efficiency']:.2f} (target >= 0.8)")
     if "flapping" in sections:
-        results["flapping"] = r = bench_flapping(args.repeats, args.flapping_duration)
+        try:
+            flap_ov = {key: _flapping_set_value(key, text) for key, text in args.set or ()}
+            results["flapping"] = r = bench_flapping(args.repeats, args.flapping_duration,
+                                                     flap_ov)
+        except ConfigError as exc:  # a bad --set: the schema's message, exit 2
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
         ratio = r["ratio_flapping_to_wrench"]
-        print(f"flapping {r['scenario']} ({r['sim_s']:g} s, {r['status']['flapping']}): "
+        sets = "".join(f", {k}={v}" for k, v in flap_ov.items())
+        print(f"flapping {r['scenario']} ({r['sim_s']:g} s{sets}, {r['status']['flapping']}): "
               f"{r['realtime_factor_median']:.2f}x real time; flapping / wrench wall time "
               f"{ratio:.2f}x (target <= {r['target_ratio']:g}x: "
               f"{'met' if ratio <= r['target_ratio'] else 'NOT met'}); allocation per period "
               f"median {r['allocation_median_us']:.0f} us, p99 {r['allocation_p99_us']:.0f} us; "
               f"wrench map built cold in {r['map_build_cold_s']:.1f} s, read from the cache in "
               f"{1e3 * r['map_load_cached_s_median']:.1f} ms")
+        qp = r["mpc_qp_mean_us"]
+        print(f"flapping extra wall time per period {r['extra_us_per_period']:.0f} us: the "
+              f"allocator's solve {r['allocation_mean_us']:.0f} us (mean); the attitude MPC's QP "
+              f"{qp['flapping']:.0f} us against {qp['wrench']:.0f} us in wrench mode (mean)")
     if "scale" in sections or args.thousand:
         if "scale" in sections:
             results["scale"] = sc = bench_scale(tuple(args.scale_samples),

@@ -94,7 +94,8 @@ _D_PREV_Q = 28  # (4,) joint angle at the start of the last step (for its work)
 _D_PREV_V = 32  # (4,) joint rate there
 _D_PREV_U = 36  # (4,) servo target held over that step
 _D_HAVE_PREV = 40  # 1 while a step's work is still to be booked
-_D_LEN = 41
+_D_TORQUE_LIMITED = 41  # (2,) physics steps since the period began at the flap torque limit
+_D_LEN = 43
 # drive buffer, ints: tail servo actuator ids, then the 4 wing joints' qpos and dof addresses
 _DI_ELEV, _DI_RUD = 0, 1
 _DI_QADR = 2   # (4,)
@@ -157,14 +158,16 @@ def actuator_history(names: tuple[str, ...], units: tuple[str, ...], lower: Arra
     its range; command (n, k): what was commanded over period k; achieved (n, k): the
     actuator's state at the end of period k (a motor: its period mean); rate_limited (n, k):
     the fraction of period k the actuator moved at its rate limit (NaN: it has none);
+    torque_limited (n, 2): the fraction of period k's physics steps in which the left and the
+    right flap hinge's servo torque was at the drive's torque limit (NaN: the mode has none);
     residual (n, 6): demanded body wrench minus what the actuators can give at their command
     (F N, M N m); wing_power_W (n, 2): mechanical power of each wing's servos (flap and
     feathering, joint torque x joint rate), left then right. NaN in rows not flown."""
     out: dict[str, Any] = {"names": names, "units": units, "lower": np.asarray(lower, float),
                            "upper": np.asarray(upper, float)}
     k = len(names)
-    shapes = {"command": (k,), "achieved": (k,), "rate_limited": (k,), "residual": (6,),
-              "wing_power_W": (2,)}
+    shapes = {"command": (k,), "achieved": (k,), "rate_limited": (k,), "torque_limited": (2,),
+              "residual": (6,), "wing_power_W": (2,)}
     for key, shape in shapes.items():
         got = rows.get(key)
         out[key] = (_rows_padded(got, n) if got else np.full((n, *shape), np.nan))
@@ -329,7 +332,10 @@ def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: I
 
     Books the last step's servo work (:func:`_book_work`), writes the wing servo targets at the
     current phase with each side's amplitude (velocity and acceleration feedforward as in the
-    wrench mode's schedule) and the tail servo targets, then advances the drive: frequency and
+    wrench mode's schedule) and the tail servo targets, counts each flap hinge whose servo
+    torque kp (u - q) - kv q' at this step's start is at the drive's torque limit (what MuJoCo
+    clamps to ``forcerange``; the whole step's torque with Euler and implicitfast, RK4's first
+    stage), then advances the drive: frequency and
     amplitudes first order (exact step), tail targets rate-limited, phase by the trapezoid of f.
     sp: the schedule parameters of :func:`fwa_mj.plants.mujoco.plant.flap_schedule` (bias,
     feathering, kappa); its amplitude and frequency are not used here.
@@ -357,6 +363,11 @@ def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: I
             q0, q1, q2 = pitch, pitch_d, pitch_dd
         u = q0 + servo_ff[i, 0] * q1 + servo_ff[i, 1] * q2
         ctrl[servo_act[i]] = u
+        if i < 2:  # the flap hinges: MuJoCo clamps this step's servo torque to the limit
+            tau = fd[_D_KP + i] * (u - qpos[di[_DI_QADR + i]]) - fd[_D_KV + i] * qvel[
+                di[_DI_DADR + i]]
+            if abs(tau) >= fd[_D_TLIM]:
+                fd[_D_TORQUE_LIMITED + i] += 1.0
         fd[_D_PREV_Q + i] = qpos[di[_DI_QADR + i]]
         fd[_D_PREV_V + i] = qvel[di[_DI_DADR + i]]
         fd[_D_PREV_U + i] = u
@@ -602,6 +613,7 @@ class FlappingActuation:
     def reset(self) -> None:
         self._fd[_D_HAVE_PREV] = 0.0
         self._fd[_D_PHASE] = 0.0
+        self._fd[_D_TORQUE_LIMITED:_D_TORQUE_LIMITED + 2] = 0.0
         self.set_settings(self.nominal(), immediate=True)
         self.clear_work()
         self._applied[:] = 0.0
@@ -611,8 +623,14 @@ class FlappingActuation:
 
     # ---- per period
 
+    def torque_limited_steps(self) -> Array:
+        """(2,) physics steps since the last period began (or :meth:`reset`) in which the
+        left and the right flap hinge's servo torque was at the drive's torque limit."""
+        return self._fd[_D_TORQUE_LIMITED:_D_TORQUE_LIMITED + 2].copy()
+
     def command(self, t: float, F_B: Array, M_B: Array) -> None:
         self.clear_work()
+        self._fd[_D_TORQUE_LIMITED:_D_TORQUE_LIMITED + 2] = 0.0
         if self.allocator is None:
             return
         p = self._plant
@@ -661,6 +679,7 @@ class FlappingActuation:
             achieved = u.copy()
             achieved[3:5] = d.qpos[self._tail_qadr_ix]  # the hinges, not targets
             self._act["achieved"] = achieved
+            self._act["torque_limited"] = self.torque_limited_steps() / max(steps, 1)
         if self.allocator is not None:
             p = self._plant
             v_air_B = p.air_velocity_B(float(p.data.time), p.true_state())
@@ -681,7 +700,7 @@ class FlappingActuation:
             np.array([d.qpos[a] for a in self._tail_qadr]))
         if self._act:
             act = self._act
-            for key in ("rate_limited", "achieved", "surface_poses"):
+            for key in ("rate_limited", "torque_limited", "achieved", "surface_poses"):
                 self._rows.setdefault(f"act_{key}", []).append(act[key])
             pw = self._last["power_W"]
             self._rows.setdefault("act_wing_power_W", []).append(
@@ -695,7 +714,8 @@ class FlappingActuation:
         period k, rad; surface_poses {elevator, rudder: (n, 7) world [x y z qw qx qy qz] at
         t_k} (drawn by the recording); actuators (:func:`actuator_history`): the five
         settings, achieved = the drive's state and the tail hinge angles at the end of the
-        period, wing_power_W the booked work of the period over its length."""
+        period, torque_limited the share of the period's steps each flap hinge spent at the
+        drive's torque limit, wing_power_W the booked work of the period over its length."""
         out: dict[str, Any] = {}
         act_rows = {key[4:]: rows for key, rows in self._rows.items() if key.startswith("act_")}
         padded = {key: _rows_padded(rows, n) for key, rows in self._rows.items()

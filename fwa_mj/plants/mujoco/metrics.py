@@ -16,7 +16,8 @@ from fwa_mj.rotations import wrap_angle
 if TYPE_CHECKING:
     from fwa_mj.sim import RunResult
 
-__all__ = ["wingbeat", "tracking_error_amplitudes", "actuation", "bank", "ACTUATORS", "WRENCH_AXES"]
+__all__ = ["wingbeat", "tracking_error_amplitudes", "actuation", "bank", "ACTUATORS", "WRENCH_AXES",
+           "DRIVE_HINGES"]
 
 
 def tracking_error_amplitudes(res: RunResult, ok: NDArray[np.bool_],
@@ -71,6 +72,8 @@ def wingbeat(res: RunResult, win: NDArray[np.bool_]) -> dict[str, Any] | None:
 ACTUATORS = MOTORS + SETTINGS
 #: the axes of a residual body wrench
 WRENCH_AXES = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+#: the torque-limited drive hinges (the flap servos' ``forcerange``, flapping mode)
+DRIVE_HINGES = ("flap_left", "flap_right")
 
 
 def _share(mask: NDArray[np.bool_]) -> float | None:
@@ -85,8 +88,10 @@ def actuation(res: RunResult, win: NDArray[np.bool_]) -> dict[str, Any] | None:
     - saturation_fraction {actuator}: share of periods whose command is at a bound (within
       SATURATION_TOL of its half range: a motor's demand at or beyond its limit, as
       ``control.saturation_fraction`` counts it); rate_limit_fraction {actuator}: share of
-      the time it moved at its rate limit (null for an actuator without one); each with the
-      worst actuator (``*_max``, ``*_max_actuator``);
+      the time it moved at its rate limit (null for an actuator without one);
+      torque_limit_fraction {flap_left, flap_right}: share of the physics steps whose flap
+      servo torque was at the drive's torque limit (null in wrench mode, whose schedule
+      servos have none); each with the worst actuator (``*_max``, ``*_max_actuator``);
     - residual_rms {Fx..Mz}: demanded minus achievable body wrench (the allocator's per-period
       residual; a motor's demand beyond its limit), with the force and moment norms;
     - mean_power_W {wing_left, wing_right}: mean mechanical power of each wing's servos;
@@ -119,6 +124,13 @@ def actuation(res: RunResult, win: NDArray[np.bool_]) -> dict[str, Any] | None:
     out: dict[str, Any] = {"mode": sc.plant.mujoco.actuation}
     out.update(_worst("saturation", sat))
     out.update(_worst("rate_limit", lim))
+    torque = np.asarray(act.get("torque_limited", np.full((cmd.shape[0], 2), np.nan)),
+                        float)[flown]
+    tq: dict[str, float | None] = dict.fromkeys(DRIVE_HINGES)
+    for i, name in enumerate(DRIVE_HINGES):
+        r = torque[:, i]
+        tq[name] = finite(float(np.mean(r))) if r.size and np.all(np.isfinite(r)) else None
+    out.update(_worst("torque_limit", tq))
     resid = np.asarray(act["residual"], float)[flown]
     resid = resid[np.all(np.isfinite(resid), axis=1)]
     rms = np.sqrt(np.mean(resid ** 2, axis=0)) if resid.shape[0] else np.full(6, np.nan)
