@@ -72,7 +72,10 @@ __all__ = ["WrenchMap", "Allocator", "Allocation", "build_wrench_map", "load_or_
            "cache_dir"]
 
 #: format of the cached file; bump when the tables change meaning
-MAP_VERSION = 2
+MAP_VERSION = 3
+#: the body rate of the rotary balance the rate derivatives are measured with (+- about
+#: each body axis), rad/s: about the rates of the shipped turn (yaw 0.5 rad/s)
+RATE_STEP_RADPS = 0.5
 #: priority weights per axis (F_x, F_y, F_z, M_x, M_y, M_z): lift, then roll/pitch, then
 #: thrust, then yaw; body-y force cannot be made (docs/design.md §12)
 PRIORITY_WEIGHTS = (3.0, 0.0, 10.0, 6.0, 6.0, 1.0)
@@ -504,6 +507,7 @@ class WrenchMap:
     power: Array
     key: str = ""
     build_s: float = 0.0
+    rates: Array | None = None
 
     def airspeed(self, v_air_B: Array) -> float:
         """The map's airspeed of a body-frame air velocity: its forward component -v_x."""
@@ -515,6 +519,21 @@ class WrenchMap:
         _interp_wing_nb(self.airspeeds, self.frequencies, self.amplitudes, self.wing_left,
                         float(V), float(f), float(A), out)
         return out
+
+    def rate_derivatives(self, V: float) -> Array:
+        """(6, 3) dW/d omega_B at airspeed V (linear in V, as the fuselage table): the mean
+        wrench per body rate p, q, r of the whole aircraft at the nominal drive settings
+        (zeros for a map without them)."""
+        if self.rates is None:
+            return np.zeros((6, 3))
+        iv, wv = _bracket(self.airspeeds, V)
+        return np.asarray(self.rates[iv] * (1 - wv) + self.rates[iv + 1] * wv)
+
+    def rate_wrench(self, V: float, omega_B: Array) -> Array:
+        """(6,) the mean aerodynamic wrench of body rotation at the (3,) body rate omega_B,
+        rad/s (:meth:`rate_derivatives` times omega_B): what W(V, u) leaves out when the body
+        turns."""
+        return np.asarray(self.rate_derivatives(V) @ np.asarray(omega_B, dtype=float))
 
     def wing_power(self, V: float, f: float, A: float) -> float:
         """Mean servo power of one wing at (V, f, A), W (interpolated as :meth:`wing`)."""
@@ -594,6 +613,7 @@ class WrenchMap:
                  amplitudes=self.amplitudes, deflections=self.deflections,
                  wing_left=self.wing_left, elevator=self.elevator, rudder=self.rudder,
                  fuselage=self.fuselage, power=self.power, key=np.array(self.key),
+                 rates=self.rates if self.rates is not None else np.zeros((0, 6, 3)),
                  build_s=np.array(self.build_s), version=np.array(MAP_VERSION))
         os.replace(tmp, path)  # atomic: parallel sweep workers never read half a file
 
@@ -607,7 +627,7 @@ class WrenchMap:
                 return WrenchMap(z["airspeeds"], z["frequencies"], z["amplitudes"],
                                  z["deflections"], z["wing_left"], z["elevator"], z["rudder"],
                                  z["fuselage"], z["power"], str(z["key"]),
-                                 float(z["build_s"]))
+                                 float(z["build_s"]), z["rates"] if z["rates"].size else None)
         except (OSError, KeyError, ValueError):
             return None
 
@@ -657,7 +677,7 @@ def map_key(sc: Scenario) -> str:
         "aero": dataclasses.asdict(mj.aero), "flapping": dataclasses.asdict(mj.flapping),
         "drive": dataclasses.asdict(mj.flapping_drive), "tail": dataclasses.asdict(mj.tail),
         "grid": {k: v for k, v in dataclasses.asdict(mj.allocation).items()
-                 if k != "cache_dir"},
+                 if k not in ("cache_dir", "body_rates")},  # how the map is used, not built
         "timestep_s": mj.timestep_s, "integrator": mj.integrator,
         "control_period_s": t.control_period_s,
     }
@@ -749,8 +769,43 @@ def build_wrench_map(sc: Scenario) -> WrenchMap:
             elev[i, j] = element_wrench(rec, masks["elevator"])[-1]
             rud[i, j] = element_wrench(rec, masks["rudder"])[-1]
             fus[i] = element_wrench(rec, masks["fuselage"])[-1]
+    rates = _rate_derivatives(plant, act, Vg, u0)
     return WrenchMap(Vg, fg, Ag, dg, wing, elev, rud, fus, power, map_key(sc),
-                     time.perf_counter() - t0)
+                     time.perf_counter() - t0, rates)
+
+
+def _rate_derivatives(plant: Any, act: Any, Vg: Array, u0: Array) -> Array:
+    """(nV, 6, 3) dW/d omega_B per airspeed: the whole aircraft's beat-mean aerodynamic wrench
+    with the body held level in the headwind V and turning at +-RATE_STEP_RADPS about each
+    body axis (a rotary balance, :meth:`MujocoPlant.hold_run` with ``omega_B``), by central
+    differences, at the nominal drive settings u0 (the second beat, as the wing table)."""
+    from fwa_mj.plants.base import PlantState
+    from fwa_mj.plants.mujoco.trim import zoh_mean
+
+    dt = plant.timestep_s
+    ne = plant.elements.count
+    every = np.ones(ne, dtype=bool)
+    rest = PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
+    beat = 1.0 / float(u0[0])
+    n = int(math.ceil(2.0 * beat / dt)) + 1
+    k0 = int(math.floor(beat / dt))
+    rec = np.zeros((n - k0, ne, 6))
+    rates = np.zeros((Vg.size, 6, 3))
+    for i, V in enumerate(Vg):
+        wind = np.array([-V, 0.0, 0.0])
+        for axis in range(3):
+            means = []
+            for sign in (1.0, -1.0):
+                omega = np.zeros(3)
+                omega[axis] = sign * RATE_STEP_RADPS
+                plant.reset(rest)
+                act.set_settings(u0, immediate=True)
+                plant.hold_run(k0, wind_W=wind, omega_B=omega)
+                plant.hold_run(n - k0, wind_W=wind, elements=rec, omega_B=omega)
+                means.append(zoh_mean(element_wrench(rec, every), dt, beat - k0 * dt,
+                                      2.0 * beat - k0 * dt))
+            rates[i, :, axis] = (means[0] - means[1]) / (2.0 * RATE_STEP_RADPS)
+    return rates
 
 
 def load_or_build(sc: Scenario, *, use_cache: bool = True) -> WrenchMap:
@@ -762,7 +817,7 @@ def load_or_build(sc: Scenario, *, use_cache: bool = True) -> WrenchMap:
         if cached is not None and cached.key == key:
             return cached
     wmap = build_wrench_map(sc)
-    bad = [name for name in ("wing_left", "elevator", "rudder", "fuselage", "power")
+    bad = [name for name in ("wing_left", "elevator", "rudder", "fuselage", "power", "rates")
            if not np.all(np.isfinite(getattr(wmap, name)))]
     if bad:  # never cached, never handed to the allocator (whose solve would raise)
         raise _unstable_tunnel(sc, bad)
@@ -815,29 +870,39 @@ class Allocator:
         g = (u - u_prev) / self.span
         return float(r @ r + self.lam * (g @ g))
 
-    def allocate(self, demand: Array, v_air_B: Array, u_prev: Array) -> Allocation:
+    def allocate(self, demand: Array, v_air_B: Array, u_prev: Array,
+                 omega_B: Array | None = None) -> Allocation:
         """Settings for the (6,) body wrench demand at the (3,) body air velocity, starting
         from the (5,) settings commanded last period (compiled; the same steps as
         :meth:`allocate_reference`, with a box-constrained QP solved exactly by an active-set
-        method in place of scipy's BVLS)."""
+        method in place of scipy's BVLS). omega_B (3,) rad/s: the body rate, whose wrench
+        (:meth:`WrenchMap.rate_wrench`) the settings need not make: the demand on W(V, u) is
+        the demand minus it, and it is part of what is achievable; None: not counted."""
         t0 = time.perf_counter()
         m = self.map
         V = m.airspeed(v_air_B)
         d = np.asarray(demand, dtype=float)
+        rate = None if omega_B is None else m.rate_wrench(V, omega_B)
+        d_map = d if rate is None else d - rate
         u = np.empty(5)
         W = np.empty(6)
         iterations = _allocate_map(m.airspeeds, m.frequencies, m.amplitudes, m.deflections,
                                    m.wing_left, m.elevator, m.rudder, m.fuselage, self.scale,
-                                   self.lower, self.upper, self.span, self.lam, _FD_STEP, d,
-                                   V, np.array(u_prev, dtype=float), u, W)
+                                   self.lower, self.upper, self.span, self.lam, _FD_STEP,
+                                   d_map, V, np.array(u_prev, dtype=float), u, W)
+        if rate is not None:
+            W += rate
         return Allocation(u, W, d - W, V, int(iterations), time.perf_counter() - t0)
 
-    def allocate_reference(self, demand: Array, v_air_B: Array, u_prev: Array) -> Allocation:
+    def allocate_reference(self, demand: Array, v_air_B: Array, u_prev: Array,
+                           omega_B: Array | None = None) -> Allocation:
         """:meth:`allocate` in numpy and scipy (``lsq_linear``, trust-region reflective): the
         reference the compiled allocation is tested against (about 40 times slower)."""
         t0 = time.perf_counter()
         V = self.map.airspeed(v_air_B)
-        d = np.asarray(demand, dtype=float)
+        d_all = np.asarray(demand, dtype=float)
+        rate = np.zeros(6) if omega_B is None else self.map.rate_wrench(V, omega_B)
+        d = d_all - rate
         u_prev = np.clip(np.asarray(u_prev, dtype=float), self.lower, self.upper)
         u = u_prev.copy()
         sq = math.sqrt(self.lam)
@@ -866,8 +931,8 @@ class Allocator:
             u = u_new
             if np.all(np.abs(du) <= 1e-6 * self.span):
                 break
-        W = self.map.wrench(V, u)
-        return Allocation(u, W, d - W, V, iterations, time.perf_counter() - t0)
+        W = self.map.wrench(V, u) + rate
+        return Allocation(u, W, d_all - W, V, iterations, time.perf_counter() - t0)
 
 
 def allocator_for(sc: Scenario) -> Allocator:

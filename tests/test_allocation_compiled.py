@@ -35,13 +35,17 @@ def test_box_qp_is_the_bounded_least_squares_optimum() -> None:
 
 
 @pytest.fixture(scope="module")
-def allocator(tmp_path_factory):
-    sc = make_scenario(SCENARIOS / "flapping_cruise.yaml",
-                       {"plant.mujoco.allocation.cache_dir": str(tmp_path_factory.mktemp("m")),
-                        "plant.mujoco.allocation.airspeed_points": 5,
-                        "plant.mujoco.allocation.frequency_points": 4,
-                        "plant.mujoco.allocation.amplitude_points": 5})
-    return allocator_for(sc)
+def small_map_scenario(tmp_path_factory):
+    return make_scenario(SCENARIOS / "flapping_cruise.yaml",
+                         {"plant.mujoco.allocation.cache_dir": str(tmp_path_factory.mktemp("m")),
+                          "plant.mujoco.allocation.airspeed_points": 5,
+                          "plant.mujoco.allocation.frequency_points": 4,
+                          "plant.mujoco.allocation.amplitude_points": 5})
+
+
+@pytest.fixture(scope="module")
+def allocator(small_map_scenario):
+    return allocator_for(small_map_scenario)
 
 
 def test_compiled_allocation_equals_the_reference(allocator) -> None:
@@ -96,3 +100,74 @@ def test_signal_at_scalar_is_row_zero_of_at_bit_for_bit() -> None:
         s = Signal(terms)
         for t in times:
             assert np.array_equal(s.at_scalar(float(t)), s.at(np.array([t]))[0]), t
+
+
+def _held_turning_mean(sc, V: float, omega_B: np.ndarray) -> np.ndarray:
+    """(6,) beat-mean aerodynamic wrench of the whole aircraft held level in a headwind V,
+    turning at the body rate omega_B, at the nominal drive settings (second beat), measured
+    here with the plant's own hold_run, not through the map's build."""
+    from fwa_mj.allocation import element_wrench
+    from fwa_mj.plants.base import PlantState
+    from fwa_mj.plants.mujoco.plant import MujocoPlant
+    from fwa_mj.plants.mujoco.trim import zoh_mean
+
+    plant = MujocoPlant(sc, wind_tunnel=True)
+    act = plant.actuation
+    u0 = act.nominal()
+    dt = plant.timestep_s
+    beat = 1.0 / float(u0[0])
+    n, k0 = int(np.ceil(2.0 * beat / dt)) + 1, int(np.floor(beat / dt))
+    rec = np.zeros((n - k0, plant.elements.count, 6))
+    plant.reset(PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3)))
+    act.set_settings(u0, immediate=True)
+    wind = np.array([-V, 0.0, 0.0])
+    plant.hold_run(k0, wind_W=wind, omega_B=omega_B)
+    plant.hold_run(n - k0, wind_W=wind, elements=rec, omega_B=omega_B)
+    every = np.ones(plant.elements.count, dtype=bool)
+    return zoh_mean(element_wrench(rec, every), dt, beat - k0 * dt, 2.0 * beat - k0 * dt)
+
+
+def test_rate_derivatives_are_damping_and_predict_a_held_turning_body(
+        small_map_scenario, allocator) -> None:
+    """The map's body-rate derivatives (a rotary balance in the wind tunnel): the aircraft
+    damps rotation about every axis (dM_x/dp, dM_y/dq, dM_z/dr < 0; roll about -0.3 N m s/rad,
+    the figure fitted in free flight, docs/design.md §12); a mirror-symmetric aircraft's pitch
+    rate makes no lateral wrench and its roll and yaw rates no longitudinal one; and a body
+    held at a combined rate it was not measured at (p = 0.3, q = -0.2, r = 0.4 rad/s) at a
+    speed between grid points feels the rate-free beat mean plus D(V) omega, within 2 % of
+    the weight (linear and additive)."""
+    m = allocator.map
+    ac = small_map_scenario.aircraft
+    weight = ac.mass_kg * ac.gravity_mps2
+    D = m.rate_derivatives(5.0)
+    assert D[3, 0] < -0.2 and D[4, 1] < 0.0 and D[5, 2] < 0.0
+    assert D[3, 0] == pytest.approx(-0.3, abs=0.05)
+    lateral, longitudinal = [1, 3, 5], [0, 2, 4]
+    assert np.abs(D[lateral, 1]).max() < 1e-6 * np.abs(D).max() + 1e-9
+    assert np.abs(D[np.ix_(longitudinal, [0, 2])]).max() < 1e-6 * np.abs(D).max() + 1e-9
+    V, omega = 4.3, np.array([0.3, -0.2, 0.4])
+    still = _held_turning_mean(small_map_scenario, V, np.zeros(3))
+    turning = _held_turning_mean(small_map_scenario, V, omega)
+    predicted = m.rate_wrench(V, omega)
+    assert np.abs(predicted[3:]).max() > 0.05  # a real moment, not noise
+    assert np.abs((turning - still) - predicted).max() < 0.02 * weight
+
+
+def test_allocation_with_body_rates_meets_the_demand_less_the_rate_wrench(allocator) -> None:
+    """With the body rate given, the settings are those for the demand minus the rate wrench,
+    what is achievable includes it, and the compiled allocation still equals the reference."""
+    m = allocator.map
+    u = np.array([5.5, 0.5, 0.5, 0.0, 0.0])
+    d = np.array([0.8, 0.0, 5.9, 0.02, -0.01, 0.03])
+    v = np.array([-5.0, 0.0, 0.0])
+    omega = np.array([0.4, 0.1, -0.5])
+    rate = m.rate_wrench(5.0, omega)
+    with_rates = allocator.allocate(d, v, u, omega)
+    shifted = allocator.allocate(d - rate, v, u)
+    assert np.array_equal(with_rates.settings, shifted.settings)
+    np.testing.assert_allclose(with_rates.achievable, shifted.achievable + rate, atol=1e-12)
+    np.testing.assert_allclose(with_rates.residual, d - with_rates.achievable, atol=1e-15)
+    ref = allocator.allocate_reference(d, v, u, omega)
+    np.testing.assert_allclose(with_rates.settings, ref.settings, rtol=0,
+                               atol=1e-8 * allocator.span.max())
+    np.testing.assert_allclose(with_rates.residual, ref.residual, rtol=0, atol=1e-8)

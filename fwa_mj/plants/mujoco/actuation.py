@@ -457,6 +457,7 @@ class FlappingActuation:
         self._f0 = float(sc.aircraft.flap_frequency_hz)
         self._A0 = math.radians(cfg.flapping.amplitude_deg)
         self._dt = float(cfg.timestep_s)
+        self._body_rates = bool(cfg.allocation.body_rates)
         self.allocator = allocator
         self.lower, self.upper = self.bounds()
         self._applied = np.zeros(6)
@@ -637,7 +638,8 @@ class FlappingActuation:
         s = p.true_state()
         v_air_B = p.air_velocity_B(t, s)
         demand = np.concatenate([F_B, M_B])
-        out = self.allocator.allocate(demand, v_air_B, self.commanded())
+        out = self.allocator.allocate(demand, v_air_B, self.commanded(),
+                                      s.omega_B if self._body_rates else None)
         target = self.settings()  # the tail servos' rate-limited targets before the period
         self.set_settings(out.settings)
         self._act = {"rate_limited": self._rate_limited(target, self.commanded()),
@@ -682,14 +684,18 @@ class FlappingActuation:
             self._act["torque_limited"] = self.torque_limited_steps() / max(steps, 1)
         if self.allocator is not None:
             p = self._plant
-            v_air_B = p.air_velocity_B(float(p.data.time), p.true_state())
-            self._applied[:] = self.allocator.map.wrench(self.allocator.map.airspeed(v_air_B),
-                                                         u)
+            s = p.true_state()
+            wmap = self.allocator.map
+            V = wmap.airspeed(p.air_velocity_B(float(p.data.time), s))
+            self._applied[:] = wmap.wrench(V, u)
+            if self._body_rates:
+                self._applied += wmap.rate_wrench(V, s.omega_B)
 
     def applied(self) -> tuple[Array, Array]:
-        """The map's beat-averaged wrench at the actuators' state at the end of the period:
-        what the controller's actuators give on average (the wingbeat ripple and the map's
-        error are left to the disturbance, as the wings' whole wrench is in wrench mode)."""
+        """The map's beat-averaged wrench at the actuators' state at the end of the period,
+        with the body-rate wrench there (``allocation.body_rates``): what the controller's
+        actuators give on average (the wingbeat ripple and the map's error are left to the
+        disturbance, as the wings' whole wrench is in wrench mode)."""
         return self._applied[0:3].copy(), self._applied[3:6].copy()
 
     def log_step(self, k: int) -> None:

@@ -100,6 +100,11 @@ class AllocationConfig:
                                     nullable=True)
     cache_dir: str | None = text(None, "where built maps are cached; null: the user cache "
                                  "(~/.cache/fwa-mj/wrench_maps or $FWA_MJ_CACHE)", nullable=True)
+    body_rates: bool = flag(False, "count the aerodynamic wrench of the body's rotation (the "
+                            "map's body-rate derivatives, measured in the wind tunnel) in "
+                            "each period's allocation and in the delivered wrench; off: it "
+                            "cancels the airframe's own rate damping, and the shipped turn "
+                            "then diverges (docs/design.md §12)")
 
 
 @dataclass(frozen=True)

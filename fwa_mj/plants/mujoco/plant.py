@@ -1050,7 +1050,7 @@ class MujocoPlant(PlantBase):
         return quat_to_rotmat(q / np.linalg.norm(q)).T @ (w - state.v_W)
 
     def hold_run(self, n_steps: int, wind_W: Array | None = None,
-                 elements: Array | None = None) -> Array:
+                 elements: Array | None = None, omega_B: Array | None = None) -> Array:
         """Advance n physics steps with the fuselage pinned at its current pose and at rest.
 
         The wings flap on their schedule; the free joint's qpos/qvel are restored before every
@@ -1059,7 +1059,10 @@ class MujocoPlant(PlantBase):
         headwind standing in for airspeed); None: still air.
         Returns (n, 3, 6): per step and part (wings, fuselage, tail) the aerodynamic force and
         moment about the com site, world frame (as :meth:`wing_forces`). elements: (n, ne, 6)
-        receives each element's force (world, N) and point (world, m) per step.
+        receives each element's force (world, N) and point (world, m) per step. omega_B: (3,)
+        rad/s, the held body turns at this constant body rate about the com site instead of
+        resting: its pose stays pinned, so the air sees the rotation at that instant (a
+        rotary balance: the body-rate derivatives of the wrench map, docs/design.md §12).
         """
         qa, va = self._qadr, self._vadr
         pin = self.data.qpos[qa:qa + 7].copy()
@@ -1067,7 +1070,7 @@ class MujocoPlant(PlantBase):
         self._cmd[:] = 0.0
         wind = np.zeros(3) if wind_W is None else np.asarray(wind_W, dtype=float)
         self._advance(float(self.data.time), n_steps, pin=pin, record=out, wind_W=wind,
-                      elements=elements)
+                      elements=elements, pin_omega_B=omega_B)
         self.data.qpos[qa:qa + 7] = pin
         self.data.qvel[va:va + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)
@@ -1130,10 +1133,12 @@ class MujocoPlant(PlantBase):
 
     def _advance(self, t0: float, n: int, pin: Array | None = None,
                  record: Array | None = None, wind_W: Array | None = None,
-                 elements: Array | None = None) -> int:
+                 elements: Array | None = None, pin_omega_B: Array | None = None) -> int:
         """n physics steps from t0; returns how many were taken (fewer when the run broke).
 
-        pin: hold the free joint at this qpos (7,) and at rest (no disturbance then); record:
+        pin: hold the free joint at this qpos (7,) and at rest (no disturbance then), or
+        turning at the body rate pin_omega_B (3,) rad/s about the com site (the free joint's
+        origin; the pose stays pinned); record:
         (n, 3, 6) receives the per-part aerodynamic wrench of every step; wind_W: uniform wind
         overriding the plant's wind for these steps.
         """
@@ -1173,6 +1178,8 @@ class MujocoPlant(PlantBase):
                 if pin is not None:
                     qpos[qa:qa + 7] = pin
                     qvel[va:va + 6] = 0.0
+                    if pin_omega_B is not None:  # MuJoCo: a free joint's rate is local
+                        qvel[va + 3:va + 6] = pin_omega_B
                 kin(m, d)  # bring MuJoCo's derived arrays up to the current state
                 com_pos(m, d)
                 com_vel(m, d)
