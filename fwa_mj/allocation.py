@@ -134,16 +134,26 @@ def _cubic(grid: Array, x: float) -> tuple[NDArray[np.int64], Array]:
     return idx, w
 
 
-def _catmull_rom(grid: Array, x: float) -> tuple[tuple[int, int, int, int],
-                                                  tuple[float, float, float, float]]:
-    """:func:`_cubic` written out for numba, as scalars (no array per call: the allocator
-    interpolates the wing table some 30 times a period): the four node indices and weights."""
+def _cell(grid: Array, x: float) -> tuple[int, float]:
+    """:func:`_bracket` written out for numba: (i, w), x clipped to the grid lies between
+    grid[i] and grid[i + 1] at weight w."""
     n = grid.shape[0]
     x = min(max(x, grid[0]), grid[n - 1])
     i = 0
     while i < n - 2 and x >= grid[i + 1]:
         i += 1
-    t = (x - grid[i]) / (grid[i + 1] - grid[i])
+    return i, (x - grid[i]) / (grid[i + 1] - grid[i])
+
+
+_cell_nb = jit(_cell)
+
+
+def _catmull_rom(grid: Array, x: float) -> tuple[tuple[int, int, int, int],
+                                                  tuple[float, float, float, float]]:
+    """:func:`_cubic` written out for numba, as scalars (no array per call: the allocator
+    interpolates the wing table some 30 times a period): the four node indices and weights."""
+    n = grid.shape[0]
+    i, t = _cell_nb(grid, x)
     w0 = (-t + 2 * t * t - t ** 3) / 2
     w1 = (2 - 5 * t * t + 3 * t ** 3) / 2
     w2 = (t + 4 * t * t - 3 * t ** 3) / 2
@@ -170,12 +180,7 @@ def _interp_wing(Vg: Array, fg: Array, Ag: Array, table: Array, V: float, f: flo
     """out (6,) = the wing table at (V, f, A): linear in V, Catmull-Rom in f and A (as
     :func:`_bracket` and :func:`_cubic`, written out for numba: this runs ~30 times a
     period)."""
-    nv = Vg.shape[0]
-    V = min(max(V, Vg[0]), Vg[nv - 1])
-    iv = 0
-    while iv < nv - 2 and V >= Vg[iv + 1]:
-        iv += 1
-    wv = (V - Vg[iv]) / (Vg[iv + 1] - Vg[iv])
+    iv, wv = _cell_nb(Vg, V)
     idx_f, w_f = _catmull_rom_nb(fg, f)
     idx_a, w_a = _catmull_rom_nb(Ag, A)
     for c in range(6):
@@ -201,17 +206,8 @@ _interp_wing_nb = jit(_interp_wing)
 def _surface_nb(Vg: Array, dg: Array, table: Array, V: float, delta: float, out: Array,
                 sign: float) -> None:
     """out (6,) += sign * the surface table at (V, delta), bilinear (as WrenchMap._surface)."""
-    nv, nd = Vg.shape[0], dg.shape[0]
-    V = min(max(V, Vg[0]), Vg[nv - 1])
-    iv = 0
-    while iv < nv - 2 and V >= Vg[iv + 1]:
-        iv += 1
-    wv = (V - Vg[iv]) / (Vg[iv + 1] - Vg[iv])
-    x = min(max(delta, dg[0]), dg[nd - 1])
-    jd = 0
-    while jd < nd - 2 and x >= dg[jd + 1]:
-        jd += 1
-    wd = (x - dg[jd]) / (dg[jd + 1] - dg[jd])
+    iv, wv = _cell_nb(Vg, V)
+    jd, wd = _cell_nb(dg, delta)
     for c in range(6):
         t0 = table[iv, jd, c] * (1 - wv) + table[iv + 1, jd, c] * wv
         t1 = table[iv, jd + 1, c] * (1 - wv) + table[iv + 1, jd + 1, c] * wv
@@ -221,12 +217,7 @@ def _surface_nb(Vg: Array, dg: Array, table: Array, V: float, delta: float, out:
 def _wrench_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: Array,
                 rud: Array, fus: Array, V: float, u: Array, out: Array, tmp: Array) -> None:
     """out (6,) = W(V, u), the sum of parts of :meth:`WrenchMap.parts` (tmp (6,) scratch)."""
-    nv = Vg.shape[0]
-    Vc = min(max(V, Vg[0]), Vg[nv - 1])
-    iv = 0
-    while iv < nv - 2 and Vc >= Vg[iv + 1]:
-        iv += 1
-    wv = (Vc - Vg[iv]) / (Vg[iv + 1] - Vg[iv])
+    iv, wv = _cell_nb(Vg, V)
     _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[1], out)
     _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[2], tmp)
     for c in range(6):
@@ -252,12 +243,7 @@ def _wrench_sum(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: A
         _surface_nb(Vg, dg, table, V, delta, tmp, 1.0)
         for c in range(6):
             out[c] += tmp[c]
-    nv = Vg.shape[0]
-    Vc = min(max(V, Vg[0]), Vg[nv - 1])
-    iv = 0
-    while iv < nv - 2 and Vc >= Vg[iv + 1]:
-        iv += 1
-    wv = (Vc - Vg[iv]) / (Vg[iv + 1] - Vg[iv])
+    iv, wv = _cell_nb(Vg, V)
     for c in range(6):
         out[c] += fus[iv, c] * (1 - wv) + fus[iv + 1, c] * wv
 

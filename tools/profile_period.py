@@ -3,6 +3,8 @@
 
     python tools/profile_period.py                    # paper_spiral_disturbed, both plants
     python tools/profile_period.py --plant mujoco --duration 10
+    python tools/profile_period.py --flapping --duration 10   # flapping_cruise, both modes
+    python tools/profile_period.py --flapping --set plant.mujoco.integrator=implicitfast
 
 Flies the scenario with a timer around each stage of the closed loop (the runner's
 observe / controller / checks / fly, and inside them the LESO, the MPC and its QP, the plant's
@@ -13,7 +15,11 @@ loop's two paths (compiled, per-step) in the same process. The timers cost about
 each (a handful per period), so the stage figures add up to slightly more than a flight
 without them. The clock is this thread's CPU time (--clock wall for wall time): on a machine
 shared with other work it counts only this process's, though caches shared with the others
-still slow it; figures measured under load are good as ratios.
+still slow it; figures measured under load are good as ratios. --flapping profiles
+flapping_cruise in both actuation modes instead (docs/design.md §12): the same stages, and in
+the flapping mode the actuation's per-period command (the air velocity, the allocator's solve,
+the settings) and finish (the delivered wrench), so the two columns show where the flapping
+mode's extra time goes; --set KEY=VALUE sets a scenario key in both (e.g. the integrator).
 """
 
 from __future__ import annotations
@@ -39,6 +45,8 @@ sys.path.insert(0, str(ROOT))
 
 from fwa_mj import load_scenario, simulate  # noqa: E402
 from fwa_mj import sim as sim_mod  # noqa: E402
+from fwa_mj.cli import _set_value, _yaml_value  # noqa: E402
+from fwa_mj.schema import ConfigError  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "paper_spiral_disturbed.yaml"
 #: CPU time of this thread by default: on a shared machine it counts only this process's work
@@ -67,6 +75,21 @@ class _Timers:
         return lambda: setattr(owner, attr, orig)
 
 
+def _actuation_timers(timers: _Timers, plant: Any) -> list[Callable[[], None]]:
+    """Timers on a MuJoCo plant's actuation mode (its command and finish) and, in flapping
+    mode, inside them: the air velocity and the allocator's solve."""
+    act = getattr(plant, "actuation", None)
+    if act is None:
+        return []
+    undo = [timers.wrap(act, "command", "plant: actuation command (period start)"),
+            timers.wrap(act, "finish", "plant: actuation finish (delivered wrench)")]
+    allocator = getattr(act, "allocator", None)
+    if allocator is not None:
+        undo += [timers.wrap(allocator, "allocate", "  allocator solve (compiled)"),
+                 timers.wrap(plant, "air_velocity_B", "  air velocity at the com (x2)")]
+    return undo
+
+
 def _stage_flight(sc: Any, compiled: bool) -> tuple[dict[str, float], int]:
     """One flight with timers; seconds per stage and the number of periods."""
     from fwa_mj.sim import ClosedLoop, make_controller
@@ -83,7 +106,8 @@ def _stage_flight(sc: Any, compiled: bool) -> tuple[dict[str, float], int]:
             timers.wrap(loop.plant, "log_step", "plant: telemetry (log_step)"),
             timers.wrap(sim_mod, "_checked", "runner: command copied and checked"),
             timers.wrap(sim_mod.TelemetryLog, "put", "runner: controller telemetry"),
-            timers.wrap(ctrl, "update", "controller: total")]
+            timers.wrap(ctrl, "update", "controller: total"),
+            *_actuation_timers(timers, loop.plant)]
     pos = getattr(ctrl, "position", None)
     att = getattr(ctrl, "attitude", None)
     if getattr(ctrl, "compiled", False):  # LadrcMpc's compiled kernels, by module attribute
@@ -111,10 +135,12 @@ def _stage_flight(sc: Any, compiled: bool) -> tuple[dict[str, float], int]:
     return dict(timers.s), res.n
 
 
-def stage_table(plant: str, duration: float, repeats: int, compiled: bool = True
-                ) -> dict[str, float]:
-    """us per control period by stage, medians over `repeats` flights (after a warm-up)."""
-    sc = load_scenario(SCENARIO, {"plant.kind": plant, "duration_s": duration})
+def stage_table(plant: str, duration: float, repeats: int, compiled: bool = True,
+                sc: Any = None) -> dict[str, float]:
+    """us per control period by stage, medians over `repeats` flights (after a warm-up);
+    of SCENARIO on `plant`, or of the scenario sc when given."""
+    if sc is None:
+        sc = load_scenario(SCENARIO, {"plant.kind": plant, "duration_s": duration})
     _stage_flight(sc, compiled)  # warm-up: numba cache load, OSQP
     rows: dict[str, list[float]] = defaultdict(list)
     for _ in range(repeats):
@@ -301,15 +327,45 @@ def reduced_period_parts() -> dict[str, tuple[float, float]]:
     return out
 
 
+def flapping_tables(duration: float, repeats: int, overrides: dict[str, Any],
+                    clock: str) -> int:
+    """Print the stage table of flapping_cruise in wrench and flapping mode side by side."""
+    path = ROOT / "scenarios" / "flapping_cruise.yaml"
+    tables = {mode: stage_table("mujoco", duration, repeats, True, load_scenario(
+        path, {**overrides, "duration_s": duration, "plant.mujoco.actuation": mode}))
+        for mode in ("wrench", "flapping")}
+    sets = "".join(f", {k}={v}" for k, v in overrides.items())
+    print(f"\nflapping_cruise{sets}: us per control period ({clock} time, median of {repeats} "
+          f"flights of {duration:g} s)      wrench  flapping")
+    keys = list(tables["flapping"]) + [k for k in tables["wrench"] if k not in tables["flapping"]]
+    for k in keys:
+        print(f"  {k:<58}" + "".join(f"{tables[m].get(k, float('nan')):10.1f}"
+                                      for m in ("wrench", "flapping")))
+    w, f = tables["wrench"]["total (simulate)"], tables["flapping"]["total (simulate)"]
+    print(f"  flapping / wrench: {f / w:.2f}x")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plant", choices=("reduced", "mujoco"), action="append")
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
+    ap.add_argument("--flapping", action="store_true",
+                    help="flapping_cruise in both actuation modes (module doc)")
+    ap.add_argument("--set", action="append", type=_set_value, metavar="KEY=VALUE",
+                    help="with --flapping: a scenario key set in both modes")
     args = ap.parse_args()
     global _clock
     _clock = time.thread_time if args.clock == "cpu" else time.perf_counter
+    if args.flapping:
+        try:
+            ov = {key: _yaml_value(key, text, "--set") for key, text in args.set or ()}
+            return flapping_tables(args.duration, args.repeats, ov, args.clock)
+        except ConfigError as exc:  # a bad --set: the schema's message, exit 2
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     for plant in args.plant or ["reduced", "mujoco"]:
         paths = [True, False] if plant == "mujoco" else [True]
         tables = [stage_table(plant, args.duration, args.repeats, c) for c in paths]

@@ -638,8 +638,10 @@ class FlappingActuation:
         s = p.true_state()
         v_air_B = p.air_velocity_B(t, s)
         demand = np.concatenate([F_B, M_B])
-        out = self.allocator.allocate(demand, v_air_B, self.commanded(),
-                                      s.omega_B if self._body_rates else None)
+        if self._body_rates:
+            out = self.allocator.allocate(demand, v_air_B, self.commanded(), s.omega_B)
+        else:  # the three-argument call an allocator without rate terms answers too
+            out = self.allocator.allocate(demand, v_air_B, self.commanded())
         target = self.settings()  # the tail servos' rate-limited targets before the period
         self.set_settings(out.settings)
         self._act = {"rate_limited": self._rate_limited(target, self.commanded()),
