@@ -23,6 +23,14 @@ frequency and amplitude (the wrench grows about as (A f)^2, which a multilinear 
 misses by several per cent of the weight on the default grid) and linearly in airspeed; the
 tail tables linearly.
 
+Body rates. The map also carries D(V) = dW/d omega_B (:meth:`WrenchMap.rate_derivatives`),
+the whole aircraft's beat-mean wrench per body rate, measured in the wind tunnel as a rotary
+balance (the body held level, its free joint turning at +-RATE_STEP_RADPS about each axis) at
+the nominal drive settings. With ``allocation.body_rates`` the allocator meets
+``demand - D(V) omega_B`` with the settings and counts D omega_B as achievable; off by default,
+because cancelling the airframe's own rate damping destabilises the shipped flights
+(docs/design.md §12, "Body-rate derivatives").
+
 Built at load and cached on disk (``.npz``) under a key that hashes everything it depends on:
 the model file's bytes, the aircraft, the aerodynamic settings, the wing schedule, the drive and
 tail settings, the timestep and integrator and the grid. ``allocation.coefficients`` builds the
