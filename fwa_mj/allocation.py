@@ -23,6 +23,14 @@ frequency and amplitude (the wrench grows about as (A f)^2, which a multilinear 
 misses by several per cent of the weight on the default grid) and linearly in airspeed; the
 tail tables linearly.
 
+Body rates. The map also carries D(V) = dW/d omega_B (:meth:`WrenchMap.rate_derivatives`),
+the whole aircraft's beat-mean wrench per body rate, measured in the wind tunnel as a rotary
+balance (the body held level, its free joint turning at +-RATE_STEP_RADPS about each axis) at
+the nominal drive settings. With ``allocation.body_rates`` the allocator meets
+``demand - D(V) omega_B`` with the settings and counts D omega_B as achievable; off by default,
+because cancelling the airframe's own rate damping destabilises the shipped flights
+(docs/design.md §12, "Body-rate derivatives").
+
 Built at load and cached on disk (``.npz``) under a key that hashes everything it depends on:
 the model file's bytes, the aircraft, the aerodynamic settings, the wing schedule, the drive and
 tail settings, the timestep and integrator and the grid. ``allocation.coefficients`` builds the
@@ -72,7 +80,10 @@ __all__ = ["WrenchMap", "Allocator", "Allocation", "build_wrench_map", "load_or_
            "cache_dir"]
 
 #: format of the cached file; bump when the tables change meaning
-MAP_VERSION = 3  # 3: servo power of the semi-implicit integrators booked as they apply it
+MAP_VERSION = 4  # 3: semi-implicit servo power booked as applied; 4: and body-rate derivatives
+#: the body rate of the rotary balance the rate derivatives are measured with (+- about
+#: each body axis), rad/s: about the rates of the shipped turn (yaw 0.5 rad/s)
+RATE_STEP_RADPS = 0.5
 #: priority weights per axis (F_x, F_y, F_z, M_x, M_y, M_z): lift, then roll/pitch, then
 #: thrust, then yaw; body-y force cannot be made (docs/design.md §12)
 PRIORITY_WEIGHTS = (3.0, 0.0, 10.0, 6.0, 6.0, 1.0)
@@ -131,43 +142,55 @@ def _cubic(grid: Array, x: float) -> tuple[NDArray[np.int64], Array]:
     return idx, w
 
 
+def _cell(grid: Array, x: float) -> tuple[int, float]:
+    """:func:`_bracket` written out for numba: (i, w), x clipped to the grid lies between
+    grid[i] and grid[i + 1] at weight w."""
+    n = grid.shape[0]
+    x = min(max(x, grid[0]), grid[n - 1])
+    i = 0
+    while i < n - 2 and x >= grid[i + 1]:
+        i += 1
+    return i, (x - grid[i]) / (grid[i + 1] - grid[i])
+
+
+_cell_nb = jit(_cell)
+
+
+def _catmull_rom(grid: Array, x: float) -> tuple[tuple[int, int, int, int],
+                                                  tuple[float, float, float, float]]:
+    """:func:`_cubic` written out for numba, as scalars (no array per call: the allocator
+    interpolates the wing table some 30 times a period): the four node indices and weights."""
+    n = grid.shape[0]
+    i, t = _cell_nb(grid, x)
+    w0 = (-t + 2 * t * t - t ** 3) / 2
+    w1 = (2 - 5 * t * t + 3 * t ** 3) / 2
+    w2 = (t + 4 * t * t - 3 * t ** 3) / 2
+    w3 = (-t * t + t ** 3) / 2
+    i0, i3 = i - 1, i + 2
+    if i0 < 0:  # ghost p_-1 = 2 p_0 - p_1
+        w1 += 2 * w0
+        w2 -= w0
+        w0 = 0.0
+        i0 = 0
+    if i3 > n - 1:  # ghost p_n = 2 p_(n-1) - p_(n-2)
+        w2 += 2 * w3
+        w1 -= w3
+        w3 = 0.0
+        i3 = n - 1
+    return (i0, i, i + 1, i3), (w0, w1, w2, w3)
+
+
+_catmull_rom_nb = jit(_catmull_rom)
+
+
 def _interp_wing(Vg: Array, fg: Array, Ag: Array, table: Array, V: float, f: float, A: float,
                  out: Array) -> None:
     """out (6,) = the wing table at (V, f, A): linear in V, Catmull-Rom in f and A (as
-    :func:`_bracket` and :func:`_cubic`, written out for numba: this runs ~50 times a
+    :func:`_bracket` and :func:`_cubic`, written out for numba: this runs ~30 times a
     period)."""
-    nv, nf, na = Vg.shape[0], fg.shape[0], Ag.shape[0]
-    V = min(max(V, Vg[0]), Vg[nv - 1])
-    iv = 0
-    while iv < nv - 2 and V >= Vg[iv + 1]:
-        iv += 1
-    wv = (V - Vg[iv]) / (Vg[iv + 1] - Vg[iv])
-    idx_f = np.empty(4, dtype=np.int64)
-    w_f = np.empty(4)
-    idx_a = np.empty(4, dtype=np.int64)
-    w_a = np.empty(4)
-    for grid, n, x, idx, w in ((fg, nf, f, idx_f, w_f), (Ag, na, A, idx_a, w_a)):
-        x = min(max(x, grid[0]), grid[n - 1])
-        i = 0
-        while i < n - 2 and x >= grid[i + 1]:
-            i += 1
-        t = (x - grid[i]) / (grid[i + 1] - grid[i])
-        w[0] = (-t + 2 * t * t - t ** 3) / 2
-        w[1] = (2 - 5 * t * t + 3 * t ** 3) / 2
-        w[2] = (t + 4 * t * t - 3 * t ** 3) / 2
-        w[3] = (-t * t + t ** 3) / 2
-        for j in range(4):
-            idx[j] = i - 1 + j
-        if idx[0] < 0:
-            w[1] += 2 * w[0]
-            w[2] -= w[0]
-            w[0] = 0.0
-            idx[0] = 0
-        if idx[3] > n - 1:
-            w[2] += 2 * w[3]
-            w[1] -= w[3]
-            w[3] = 0.0
-            idx[3] = n - 1
+    iv, wv = _cell_nb(Vg, V)
+    idx_f, w_f = _catmull_rom_nb(fg, f)
+    idx_a, w_a = _catmull_rom_nb(Ag, A)
     for c in range(6):
         out[c] = 0.0
     for a in range(4):
@@ -191,17 +214,8 @@ _interp_wing_nb = jit(_interp_wing)
 def _surface_nb(Vg: Array, dg: Array, table: Array, V: float, delta: float, out: Array,
                 sign: float) -> None:
     """out (6,) += sign * the surface table at (V, delta), bilinear (as WrenchMap._surface)."""
-    nv, nd = Vg.shape[0], dg.shape[0]
-    V = min(max(V, Vg[0]), Vg[nv - 1])
-    iv = 0
-    while iv < nv - 2 and V >= Vg[iv + 1]:
-        iv += 1
-    wv = (V - Vg[iv]) / (Vg[iv + 1] - Vg[iv])
-    x = min(max(delta, dg[0]), dg[nd - 1])
-    jd = 0
-    while jd < nd - 2 and x >= dg[jd + 1]:
-        jd += 1
-    wd = (x - dg[jd]) / (dg[jd + 1] - dg[jd])
+    iv, wv = _cell_nb(Vg, V)
+    jd, wd = _cell_nb(dg, delta)
     for c in range(6):
         t0 = table[iv, jd, c] * (1 - wv) + table[iv + 1, jd, c] * wv
         t1 = table[iv, jd + 1, c] * (1 - wv) + table[iv + 1, jd + 1, c] * wv
@@ -211,18 +225,35 @@ def _surface_nb(Vg: Array, dg: Array, table: Array, V: float, delta: float, out:
 def _wrench_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: Array,
                 rud: Array, fus: Array, V: float, u: Array, out: Array, tmp: Array) -> None:
     """out (6,) = W(V, u), the sum of parts of :meth:`WrenchMap.parts` (tmp (6,) scratch)."""
-    nv = Vg.shape[0]
-    Vc = min(max(V, Vg[0]), Vg[nv - 1])
-    iv = 0
-    while iv < nv - 2 and Vc >= Vg[iv + 1]:
-        iv += 1
-    wv = (Vc - Vg[iv]) / (Vg[iv + 1] - Vg[iv])
+    iv, wv = _cell_nb(Vg, V)
     _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[1], out)
     _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[2], tmp)
     for c in range(6):
         out[c] += _MIRROR_T[c] * tmp[c] + fus[iv, c] * (1 - wv) + fus[iv + 1, c] * wv
     _surface_nb(Vg, dg, elev, V, u[3], out, 1.0)
     _surface_nb(Vg, dg, rud, V, u[4], out, 1.0)
+
+
+def _wrench_sum(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: Array,
+                rud: Array, fus: Array, V: float, u: Array, out: Array, tmp: Array) -> None:
+    """out (6,) = W(V, u) summed part by part in the order of :meth:`WrenchMap.parts`
+    (wing_left, wing_right, elevator, rudder, fuselage), so that it equals the numpy sum of
+    the parts bit for bit (:func:`_wrench_map` associates the sum differently and is the
+    allocator's own: changing it would move every flapping flight's last digits); tmp (6,)
+    scratch. What the plant reports as delivered each period (:meth:`WrenchMap.wrench`)."""
+    _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[1], out)
+    _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[2], tmp)
+    for c in range(6):
+        out[c] = (0.0 + out[c]) + _MIRROR_T[c] * tmp[c]
+    for table, delta in ((elev, u[3]), (rud, u[4])):
+        for c in range(6):
+            tmp[c] = 0.0
+        _surface_nb(Vg, dg, table, V, delta, tmp, 1.0)
+        for c in range(6):
+            out[c] += tmp[c]
+    iv, wv = _cell_nb(Vg, V)
+    for c in range(6):
+        out[c] += fus[iv, c] * (1 - wv) + fus[iv + 1, c] * wv
 
 
 def _jacobian_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: Array,
@@ -359,11 +390,9 @@ def _box_qp(H: Array, g: Array, lo: Array, hi: Array, x: Array) -> None:
         free[release] = True
 
 
-def _objective_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: Array,
-                   rud: Array, fus: Array, scale: Array, span: Array, lam: float, d: Array,
-                   V: float, u: Array, u_prev: Array, w: Array, tmp: Array) -> float:
-    """:meth:`Allocator.objective` (w, tmp (6,) scratch)."""
-    _wrench_map(Vg, fg, Ag, dg, wing, elev, rud, fus, V, u, w, tmp)
+def _cost(scale: Array, span: Array, lam: float, d: Array, w: Array, u: Array,
+          u_prev: Array) -> float:
+    """:meth:`Allocator.objective` at settings u whose wrench W(V, u) is w (6,)."""
     cost = 0.0
     for c in range(6):
         r = scale[c] * (w[c] - d[c])
@@ -379,10 +408,14 @@ def _allocate_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev:
                   span: Array, lam: float, fd: Array, d: Array, V: float, u_prev: Array,
                   u: Array, W: Array) -> int:
     """The allocator's loop (:meth:`Allocator.allocate_reference`, compiled): u (5,) receives
-    the settings, W (6,) the achievable wrench; returns the iterations taken."""
+    the settings, W (6,) the achievable wrench; returns the iterations taken. u_prev is
+    clipped to the bounds first. W(V, u) is evaluated once per point: the accepted trial's
+    wrench is the next iteration's (and the answer's), the same numbers a fresh evaluation
+    gives (the map is a pure function of its arguments)."""
     J = np.empty((6, 5))
     t1 = np.empty(6)
     t2 = np.empty(6)
+    W_new = np.empty(6)
     H = np.empty((5, 5))
     g = np.empty(5)
     lo = np.empty(5)
@@ -390,12 +423,13 @@ def _allocate_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev:
     du = np.empty(5)
     u_new = np.empty(5)
     for j in range(5):
+        u_prev[j] = min(max(u_prev[j], lower[j]), upper[j])
         u[j] = u_prev[j]
+    _wrench_map(Vg, fg, Ag, dg, wing, elev, rud, fus, V, u, W, t1)
     iterations = 0
     while iterations < MAX_ITERATIONS:
         iterations += 1
         _jacobian_map(Vg, fg, Ag, dg, wing, elev, rud, V, u, lower, upper, fd, J, t1, t2)
-        _wrench_map(Vg, fg, Ag, dg, wing, elev, rud, fus, V, u, W, t1)
         # normal equations of [S J; D] du = [S r; -D (u - u_prev)], D = sqrt(lam) / span
         for i in range(5):
             gi = 0.0
@@ -412,14 +446,13 @@ def _allocate_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev:
             hi[i] = upper[i] - u[i]
         _box_qp(H, g, lo, hi, du)
         # backtrack: the map is piecewise smooth, a full step may overshoot a cell
-        cost = _objective_map(Vg, fg, Ag, dg, wing, elev, rud, fus, scale, span, lam, d, V, u,
-                              u_prev, t1, t2)
+        cost = _cost(scale, span, lam, d, W, u, u_prev)
         improved = False
         for _ in range(_BACKTRACK):
             for j in range(5):
                 u_new[j] = min(max(u[j] + du[j], lower[j]), upper[j])
-            if _objective_map(Vg, fg, Ag, dg, wing, elev, rud, fus, scale, span, lam, d, V,
-                              u_new, u_prev, t1, t2) < cost:
+            _wrench_map(Vg, fg, Ag, dg, wing, elev, rud, fus, V, u_new, W_new, t1)
+            if _cost(scale, span, lam, d, W_new, u_new, u_prev) < cost:
                 improved = True
                 break
             for j in range(5):
@@ -431,18 +464,20 @@ def _allocate_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev:
             u[j] = u_new[j]
             if abs(du[j]) > 1e-6 * span[j]:
                 small = False
+        for c in range(6):
+            W[c] = W_new[c]
         if small:
             break
-    _wrench_map(Vg, fg, Ag, dg, wing, elev, rud, fus, V, u, W, t1)
     return iterations
 
 
 _surface_nb = jit(_surface_nb)
 _wrench_map = jit(_wrench_map)
+_wrench_sum = jit(_wrench_sum)
 _jacobian_map = jit(_jacobian_map)
 _solve_spd = jit(_solve_spd)
 _box_qp = jit(_box_qp)
-_objective_map = jit(_objective_map)
+_cost = jit(_cost)
 _allocate_map = jit(_allocate_map)
 
 
@@ -466,6 +501,7 @@ class WrenchMap:
     power: Array
     key: str = ""
     build_s: float = 0.0
+    rates: Array | None = None
 
     def airspeed(self, v_air_B: Array) -> float:
         """The map's airspeed of a body-frame air velocity: its forward component -v_x."""
@@ -477,6 +513,21 @@ class WrenchMap:
         _interp_wing_nb(self.airspeeds, self.frequencies, self.amplitudes, self.wing_left,
                         float(V), float(f), float(A), out)
         return out
+
+    def rate_derivatives(self, V: float) -> Array:
+        """(6, 3) dW/d omega_B at airspeed V (linear in V, as the fuselage table): the mean
+        wrench per body rate p, q, r of the whole aircraft at the nominal drive settings
+        (zeros for a map without them)."""
+        if self.rates is None:
+            return np.zeros((6, 3))
+        iv, wv = _bracket(self.airspeeds, V)
+        return np.asarray(self.rates[iv] * (1 - wv) + self.rates[iv + 1] * wv)
+
+    def rate_wrench(self, V: float, omega_B: Array) -> Array:
+        """(6,) the mean aerodynamic wrench of body rotation at the (3,) body rate omega_B,
+        rad/s (:meth:`rate_derivatives` times omega_B): what W(V, u) leaves out when the body
+        turns."""
+        return np.asarray(self.rate_derivatives(V) @ np.asarray(omega_B, dtype=float))
 
     def wing_power(self, V: float, f: float, A: float) -> float:
         """Mean servo power of one wing at (V, f, A), W (interpolated as :meth:`wing`)."""
@@ -517,7 +568,16 @@ class WrenchMap:
                 "rudder": self._surface(self.rudder, V, u[4]), "fuselage": np.asarray(fus)}
 
     def wrench(self, V: float, u: Array) -> Array:
-        """(6,) W(V, u): the whole aircraft's mean wrench (F_B N, M_B N m)."""
+        """(6,) W(V, u): the whole aircraft's mean wrench (F_B N, M_B N m); compiled, equal
+        bit for bit to :meth:`wrench_reference` (the sum of :meth:`parts`)."""
+        out = np.empty(6)
+        _wrench_sum(self.airspeeds, self.frequencies, self.amplitudes, self.deflections,
+                    self.wing_left, self.elevator, self.rudder, self.fuselage, float(V),
+                    np.asarray(u, dtype=float), out, np.empty(6))
+        return out
+
+    def wrench_reference(self, V: float, u: Array) -> Array:
+        """:meth:`wrench` as the numpy sum of :meth:`parts` (its reference)."""
         return np.asarray(sum(self.parts(V, u).values()))
 
     def jacobian(self, V: float, u: Array, lower: Array, upper: Array) -> Array:
@@ -547,6 +607,7 @@ class WrenchMap:
                  amplitudes=self.amplitudes, deflections=self.deflections,
                  wing_left=self.wing_left, elevator=self.elevator, rudder=self.rudder,
                  fuselage=self.fuselage, power=self.power, key=np.array(self.key),
+                 rates=self.rates if self.rates is not None else np.zeros((0, 6, 3)),
                  build_s=np.array(self.build_s), version=np.array(MAP_VERSION))
         os.replace(tmp, path)  # atomic: parallel sweep workers never read half a file
 
@@ -560,7 +621,7 @@ class WrenchMap:
                 return WrenchMap(z["airspeeds"], z["frequencies"], z["amplitudes"],
                                  z["deflections"], z["wing_left"], z["elevator"], z["rudder"],
                                  z["fuselage"], z["power"], str(z["key"]),
-                                 float(z["build_s"]))
+                                 float(z["build_s"]), z["rates"] if z["rates"].size else None)
         except (OSError, KeyError, ValueError):
             return None
 
@@ -610,7 +671,7 @@ def map_key(sc: Scenario) -> str:
         "aero": dataclasses.asdict(mj.aero), "flapping": dataclasses.asdict(mj.flapping),
         "drive": dataclasses.asdict(mj.flapping_drive), "tail": dataclasses.asdict(mj.tail),
         "grid": {k: v for k, v in dataclasses.asdict(mj.allocation).items()
-                 if k != "cache_dir"},
+                 if k not in ("cache_dir", "body_rates")},  # how the map is used, not built
         "timestep_s": mj.timestep_s, "integrator": mj.integrator,
         "control_period_s": t.control_period_s,
     }
@@ -702,8 +763,43 @@ def build_wrench_map(sc: Scenario) -> WrenchMap:
             elev[i, j] = element_wrench(rec, masks["elevator"])[-1]
             rud[i, j] = element_wrench(rec, masks["rudder"])[-1]
             fus[i] = element_wrench(rec, masks["fuselage"])[-1]
+    rates = _rate_derivatives(plant, act, Vg, u0)
     return WrenchMap(Vg, fg, Ag, dg, wing, elev, rud, fus, power, map_key(sc),
-                     time.perf_counter() - t0)
+                     time.perf_counter() - t0, rates)
+
+
+def _rate_derivatives(plant: Any, act: Any, Vg: Array, u0: Array) -> Array:
+    """(nV, 6, 3) dW/d omega_B per airspeed: the whole aircraft's beat-mean aerodynamic wrench
+    with the body held level in the headwind V and turning at +-RATE_STEP_RADPS about each
+    body axis (a rotary balance, :meth:`MujocoPlant.hold_run` with ``omega_B``), by central
+    differences, at the nominal drive settings u0 (the second beat, as the wing table)."""
+    from fwa_mj.plants.base import PlantState
+    from fwa_mj.plants.mujoco.trim import zoh_mean
+
+    dt = plant.timestep_s
+    ne = plant.elements.count
+    every = np.ones(ne, dtype=bool)
+    rest = PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
+    beat = 1.0 / float(u0[0])
+    n = int(math.ceil(2.0 * beat / dt)) + 1
+    k0 = int(math.floor(beat / dt))
+    rec = np.zeros((n - k0, ne, 6))
+    rates = np.zeros((Vg.size, 6, 3))
+    for i, V in enumerate(Vg):
+        wind = np.array([-V, 0.0, 0.0])
+        for axis in range(3):
+            means = []
+            for sign in (1.0, -1.0):
+                omega = np.zeros(3)
+                omega[axis] = sign * RATE_STEP_RADPS
+                plant.reset(rest)
+                act.set_settings(u0, immediate=True)
+                plant.hold_run(k0, wind_W=wind, omega_B=omega)
+                plant.hold_run(n - k0, wind_W=wind, elements=rec, omega_B=omega)
+                means.append(zoh_mean(element_wrench(rec, every), dt, beat - k0 * dt,
+                                      2.0 * beat - k0 * dt))
+            rates[i, :, axis] = (means[0] - means[1]) / (2.0 * RATE_STEP_RADPS)
+    return rates
 
 
 def load_or_build(sc: Scenario, *, use_cache: bool = True) -> WrenchMap:
@@ -715,7 +811,7 @@ def load_or_build(sc: Scenario, *, use_cache: bool = True) -> WrenchMap:
         if cached is not None and cached.key == key:
             return cached
     wmap = build_wrench_map(sc)
-    bad = [name for name in ("wing_left", "elevator", "rudder", "fuselage", "power")
+    bad = [name for name in ("wing_left", "elevator", "rudder", "fuselage", "power", "rates")
            if not np.all(np.isfinite(getattr(wmap, name)))]
     if bad:  # never cached, never handed to the allocator (whose solve would raise)
         raise _unstable_tunnel(sc, bad)
@@ -768,30 +864,39 @@ class Allocator:
         g = (u - u_prev) / self.span
         return float(r @ r + self.lam * (g @ g))
 
-    def allocate(self, demand: Array, v_air_B: Array, u_prev: Array) -> Allocation:
+    def allocate(self, demand: Array, v_air_B: Array, u_prev: Array,
+                 omega_B: Array | None = None) -> Allocation:
         """Settings for the (6,) body wrench demand at the (3,) body air velocity, starting
         from the (5,) settings commanded last period (compiled; the same steps as
         :meth:`allocate_reference`, with a box-constrained QP solved exactly by an active-set
-        method in place of scipy's BVLS)."""
+        method in place of scipy's BVLS). omega_B (3,) rad/s: the body rate, whose wrench
+        (:meth:`WrenchMap.rate_wrench`) the settings need not make: the demand on W(V, u) is
+        the demand minus it, and it is part of what is achievable; None: not counted."""
         t0 = time.perf_counter()
         m = self.map
         V = m.airspeed(v_air_B)
         d = np.asarray(demand, dtype=float)
-        u_prev = np.clip(np.asarray(u_prev, dtype=float), self.lower, self.upper)
+        rate = None if omega_B is None else m.rate_wrench(V, omega_B)
+        d_map = d if rate is None else d - rate
         u = np.empty(5)
         W = np.empty(6)
         iterations = _allocate_map(m.airspeeds, m.frequencies, m.amplitudes, m.deflections,
                                    m.wing_left, m.elevator, m.rudder, m.fuselage, self.scale,
-                                   self.lower, self.upper, self.span, self.lam, _FD_STEP, d,
-                                   V, u_prev, u, W)
+                                   self.lower, self.upper, self.span, self.lam, _FD_STEP,
+                                   d_map, V, np.array(u_prev, dtype=float), u, W)
+        if rate is not None:
+            W += rate
         return Allocation(u, W, d - W, V, int(iterations), time.perf_counter() - t0)
 
-    def allocate_reference(self, demand: Array, v_air_B: Array, u_prev: Array) -> Allocation:
+    def allocate_reference(self, demand: Array, v_air_B: Array, u_prev: Array,
+                           omega_B: Array | None = None) -> Allocation:
         """:meth:`allocate` in numpy and scipy (``lsq_linear``, trust-region reflective): the
         reference the compiled allocation is tested against (about 40 times slower)."""
         t0 = time.perf_counter()
         V = self.map.airspeed(v_air_B)
-        d = np.asarray(demand, dtype=float)
+        d_all = np.asarray(demand, dtype=float)
+        rate = np.zeros(6) if omega_B is None else self.map.rate_wrench(V, omega_B)
+        d = d_all - rate
         u_prev = np.clip(np.asarray(u_prev, dtype=float), self.lower, self.upper)
         u = u_prev.copy()
         sq = math.sqrt(self.lam)
@@ -820,8 +925,8 @@ class Allocator:
             u = u_new
             if np.all(np.abs(du) <= 1e-6 * self.span):
                 break
-        W = self.map.wrench(V, u)
-        return Allocation(u, W, d - W, V, iterations, time.perf_counter() - t0)
+        W = self.map.wrench(V, u) + rate
+        return Allocation(u, W, d_all - W, V, iterations, time.perf_counter() - t0)
 
 
 def allocator_for(sc: Scenario) -> Allocator:

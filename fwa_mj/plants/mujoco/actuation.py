@@ -96,7 +96,8 @@ _D_PREV_V = 32  # (4,) joint rate there
 _D_PREV_U = 36  # (4,) servo target held over that step
 _D_HAVE_PREV = 40  # 1 while a step's work is still to be booked
 _D_SCHEME = 41  # how the integrator moves the servos: SCHEME_* (servo_scheme)
-_D_LEN = 42
+_D_TORQUE_LIMITED = 42  # (2,) physics steps since the period began at the flap torque limit
+_D_LEN = 44
 # drive buffer, ints: tail servo actuator ids, then the 4 wing joints' qpos and dof addresses
 _DI_ELEV, _DI_RUD = 0, 1
 _DI_QADR = 2   # (4,)
@@ -164,14 +165,16 @@ def actuator_history(names: tuple[str, ...], units: tuple[str, ...], lower: Arra
     its range; command (n, k): what was commanded over period k; achieved (n, k): the
     actuator's state at the end of period k (a motor: its period mean); rate_limited (n, k):
     the fraction of period k the actuator moved at its rate limit (NaN: it has none);
+    torque_limited (n, 2): the fraction of period k's physics steps in which the left and the
+    right flap hinge's servo torque was at the drive's torque limit (NaN: the mode has none);
     residual (n, 6): demanded body wrench minus what the actuators can give at their command
     (F N, M N m); wing_power_W (n, 2): mechanical power of each wing's servos (flap and
     feathering, joint torque x joint rate), left then right. NaN in rows not flown."""
     out: dict[str, Any] = {"names": names, "units": units, "lower": np.asarray(lower, float),
                            "upper": np.asarray(upper, float)}
     k = len(names)
-    shapes = {"command": (k,), "achieved": (k,), "rate_limited": (k,), "residual": (6,),
-              "wing_power_W": (2,)}
+    shapes = {"command": (k,), "achieved": (k,), "rate_limited": (k,), "torque_limited": (2,),
+              "residual": (6,), "wing_power_W": (2,)}
     for key, shape in shapes.items():
         got = rows.get(key)
         out[key] = (_rows_padded(got, n) if got else np.full((n, *shape), np.nan))
@@ -409,7 +412,10 @@ def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: I
 
     Books the last step's servo work (:func:`_book_work`), writes the wing servo targets at the
     current phase with each side's amplitude (velocity and acceleration feedforward as in the
-    wrench mode's schedule) and the tail servo targets, then advances the drive: frequency and
+    wrench mode's schedule) and the tail servo targets, counts each flap hinge whose servo
+    torque kp (u - q) - kv q' at this step's start is at the drive's torque limit (what MuJoCo
+    clamps to ``forcerange``; the whole step's torque with Euler and implicitfast, RK4's first
+    stage), then advances the drive: frequency and
     amplitudes first order (exact step), tail targets rate-limited, phase by the trapezoid of f.
     sp: the schedule parameters of :func:`fwa_mj.plants.mujoco.plant.flap_schedule` (bias,
     feathering, kappa); its amplitude and frequency are not used here.
@@ -437,6 +443,11 @@ def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: I
             q0, q1, q2 = pitch, pitch_d, pitch_dd
         u = q0 + servo_ff[i, 0] * q1 + servo_ff[i, 1] * q2
         ctrl[servo_act[i]] = u
+        if i < 2:  # the flap hinges: MuJoCo clamps this step's servo torque to the limit
+            tau = fd[_D_KP + i] * (u - qpos[di[_DI_QADR + i]]) - fd[_D_KV + i] * qvel[
+                di[_DI_DADR + i]]
+            if abs(tau) >= fd[_D_TLIM]:
+                fd[_D_TORQUE_LIMITED + i] += 1.0
         fd[_D_PREV_Q + i] = qpos[di[_DI_QADR + i]]
         fd[_D_PREV_V + i] = qvel[di[_DI_DADR + i]]
         fd[_D_PREV_U + i] = u
@@ -526,6 +537,7 @@ class FlappingActuation:
         self._f0 = float(sc.aircraft.flap_frequency_hz)
         self._A0 = math.radians(cfg.flapping.amplitude_deg)
         self._dt = float(cfg.timestep_s)
+        self._body_rates = bool(cfg.allocation.body_rates)
         self.allocator = allocator
         self.lower, self.upper = self.bounds()
         self._applied = np.zeros(6)
@@ -627,7 +639,8 @@ class FlappingActuation:
             fd[_D_KV + i] = -float(a.biasprm[2])
         self._tail_qadr = [int(m.jnt_qposadr[m.joint(f"{s}_hinge").id]) for s in TAIL_SURFACES]
         self._tail_dadr = [int(m.jnt_dofadr[m.joint(f"{s}_hinge").id]) for s in TAIL_SURFACES]
-        self._tail_body = [m.body(s).id for s in TAIL_SURFACES]
+        self._tail_body = np.array([m.body(s).id for s in TAIL_SURFACES], dtype=np.int64)
+        self._tail_qadr_ix = np.array(self._tail_qadr, dtype=np.int64)
         d = self._drive_cfg
         fd[_D_AF] = math.exp(-self._dt / d.frequency_tau_s)
         fd[_D_AA] = math.exp(-self._dt / d.amplitude_tau_s)
@@ -643,13 +656,11 @@ class FlappingActuation:
 
     def settings(self) -> Array:
         """(5,) the actuators' state now (f Hz, A_L, A_R, elevator, rudder rad)."""
-        fd = self._fd
-        return np.array([fd[_D_F], fd[_D_AL], fd[_D_AR], fd[_D_DE], fd[_D_DR]])
+        return self._fd[_D_F:_D_DR + 1].copy()
 
     def commanded(self) -> Array:
         """(5,) the settings last commanded."""
-        fd = self._fd
-        return np.array([fd[_D_FC], fd[_D_ALC], fd[_D_ARC], fd[_D_DEC], fd[_D_DRC]])
+        return self._fd[_D_FC:_D_DRC + 1].copy()
 
     def phase(self) -> float:
         """The wing phase now, rad in [0, 2 pi)."""
@@ -668,9 +679,9 @@ class FlappingActuation:
         there at once (the wind tunnel; the tail hinges are moved too)."""
         u = np.clip(np.asarray(u, dtype=float), self.lower, self.upper)
         fd = self._fd
-        fd[_D_FC], fd[_D_ALC], fd[_D_ARC], fd[_D_DEC], fd[_D_DRC] = u
+        fd[_D_FC:_D_DRC + 1] = u
         if immediate:
-            fd[_D_F], fd[_D_AL], fd[_D_AR], fd[_D_DE], fd[_D_DR] = u
+            fd[_D_F:_D_DR + 1] = u
             d = self._plant.data
             for j in range(2):
                 d.qpos[self._tail_qadr[j]] = u[3 + j]
@@ -684,6 +695,7 @@ class FlappingActuation:
     def reset(self) -> None:
         self._fd[_D_HAVE_PREV] = 0.0
         self._fd[_D_PHASE] = 0.0
+        self._fd[_D_TORQUE_LIMITED:_D_TORQUE_LIMITED + 2] = 0.0
         self.set_settings(self.nominal(), immediate=True)
         self.clear_work()
         self._applied[:] = 0.0
@@ -693,15 +705,24 @@ class FlappingActuation:
 
     # ---- per period
 
+    def torque_limited_steps(self) -> Array:
+        """(2,) physics steps since the last period began (or :meth:`reset`) in which the
+        left and the right flap hinge's servo torque was at the drive's torque limit."""
+        return self._fd[_D_TORQUE_LIMITED:_D_TORQUE_LIMITED + 2].copy()
+
     def command(self, t: float, F_B: Array, M_B: Array) -> None:
         self.clear_work()
+        self._fd[_D_TORQUE_LIMITED:_D_TORQUE_LIMITED + 2] = 0.0
         if self.allocator is None:
             return
         p = self._plant
         s = p.true_state()
         v_air_B = p.air_velocity_B(t, s)
         demand = np.concatenate([F_B, M_B])
-        out = self.allocator.allocate(demand, v_air_B, self.commanded())
+        if self._body_rates:
+            out = self.allocator.allocate(demand, v_air_B, self.commanded(), s.omega_B)
+        else:  # the three-argument call an allocator without rate terms answers too
+            out = self.allocator.allocate(demand, v_air_B, self.commanded())
         target = self.settings()  # the tail servos' rate-limited targets before the period
         self.set_settings(out.settings)
         self._act = {"rate_limited": self._rate_limited(target, self.commanded()),
@@ -719,16 +740,20 @@ class FlappingActuation:
         n = self._plant.substeps
         dmax = float(self._fd[_D_DMAX])
         out = np.full(5, np.nan)
-        gap = np.abs(cmd[3:5] - target[3:5])
-        out[3:5] = (np.minimum(n, np.floor(gap / dmax * (1 + 1e-12))) / n if dmax > 0
-                    else np.where(gap > 0, 1.0, 0.0))
+        for j in (3, 4):  # Python floats: the same IEEE arithmetic as numpy's, cheaper
+            gap = abs(float(cmd[j]) - float(target[j]))
+            out[j] = (min(n, math.floor(gap / dmax * (1 + 1e-12))) / n if dmax > 0
+                      else (1.0 if gap > 0 else 0.0))
         return out
 
     def _surface_poses(self) -> Array:
         """(2, 7) world poses [x y z qw qx qy qz] of the elevator and rudder bodies now (the
         kinematics are current at the start of a period: the plant's snapshot)."""
         d = self._plant.data
-        return np.array([np.r_[d.xpos[b], d.xquat[b]] for b in self._tail_body])
+        out = np.empty((2, 7))
+        out[:, 0:3] = d.xpos[self._tail_body]
+        out[:, 3:7] = d.xquat[self._tail_body]
+        return out
 
     def finish(self, steps: int) -> None:
         u = self.settings()
@@ -737,18 +762,23 @@ class FlappingActuation:
         if self._act:
             d = self._plant.data
             achieved = u.copy()
-            achieved[3:5] = [d.qpos[a] for a in self._tail_qadr]  # the hinges, not targets
+            achieved[3:5] = d.qpos[self._tail_qadr_ix]  # the hinges, not targets
             self._act["achieved"] = achieved
+            self._act["torque_limited"] = self.torque_limited_steps() / max(steps, 1)
         if self.allocator is not None:
             p = self._plant
-            v_air_B = p.air_velocity_B(float(p.data.time), p.true_state())
-            self._applied[:] = self.allocator.map.wrench(self.allocator.map.airspeed(v_air_B),
-                                                         u)
+            s = p.true_state()
+            wmap = self.allocator.map
+            V = wmap.airspeed(p.air_velocity_B(float(p.data.time), s))
+            self._applied[:] = wmap.wrench(V, u)
+            if self._body_rates:
+                self._applied += wmap.rate_wrench(V, s.omega_B)
 
     def applied(self) -> tuple[Array, Array]:
-        """The map's beat-averaged wrench at the actuators' state at the end of the period:
-        what the controller's actuators give on average (the wingbeat ripple and the map's
-        error are left to the disturbance, as the wings' whole wrench is in wrench mode)."""
+        """The map's beat-averaged wrench at the actuators' state at the end of the period,
+        with the body-rate wrench there (``allocation.body_rates``): what the controller's
+        actuators give on average (the wingbeat ripple and the map's error are left to the
+        disturbance, as the wings' whole wrench is in wrench mode)."""
         return self._applied[0:3].copy(), self._applied[3:6].copy()
 
     def log_step(self, k: int) -> None:
@@ -759,7 +789,7 @@ class FlappingActuation:
             np.array([d.qpos[a] for a in self._tail_qadr]))
         if self._act:
             act = self._act
-            for key in ("rate_limited", "achieved", "surface_poses"):
+            for key in ("rate_limited", "torque_limited", "achieved", "surface_poses"):
                 self._rows.setdefault(f"act_{key}", []).append(act[key])
             pw = self._last["power_W"]
             self._rows.setdefault("act_wing_power_W", []).append(
@@ -773,7 +803,8 @@ class FlappingActuation:
         period k, rad; surface_poses {elevator, rudder: (n, 7) world [x y z qw qx qy qz] at
         t_k} (drawn by the recording); actuators (:func:`actuator_history`): the five
         settings, achieved = the drive's state and the tail hinge angles at the end of the
-        period, wing_power_W the booked work of the period over its length."""
+        period, torque_limited the share of the period's steps each flap hinge spent at the
+        drive's torque limit, wing_power_W the booked work of the period over its length."""
         out: dict[str, Any] = {}
         act_rows = {key[4:]: rows for key, rows in self._rows.items() if key.startswith("act_")}
         padded = {key: _rows_padded(rows, n) for key, rows in self._rows.items()
