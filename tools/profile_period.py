@@ -183,7 +183,7 @@ def physics_step_parts(reps: int = 4000) -> dict[str, float]:
     t0 = _clock()
     for _ in range(reps):
         mujoco.mj_step(m, d)
-    out["bare mj_step (RK4)"] = (_clock() - t0) / reps * 1e6
+    out[f"bare mj_step ({sc.plant.mujoco.integrator})"] = (_clock() - t0) / reps * 1e6
     for label, compiled in (("compiled period loop", True), ("per-step path", False)):
         q: Any = make_plant(sc)
         if not compiled:

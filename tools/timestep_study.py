@@ -218,6 +218,13 @@ def evaluate(runs: Mapping[str, Mapping[str, dict[str, Any]]], settings: Sequenc
             "cheapest_loose": cheapest("loose")}
 
 
+def _evaluation_start_s(path: str) -> float:
+    """The scenario file's own start of the metrics window, s."""
+    from fwa_mj import load_scenario
+
+    return float(load_scenario(ROOT / path).evaluation_start_s)
+
+
 def fly(path: str, setting: Setting, duration_s: float | None,
         extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """One flight on the MuJoCo plant at `setting`: status, compared metrics, CPU seconds."""
@@ -279,13 +286,21 @@ def run_study(scenarios: Sequence[str], settings: Sequence[Setting], *,
         ref = by[reference.label]
         if ref["status"] == "diverged" and ref["t_end_s"]:
             window = round(WINDOW_SHARE * ref["t_end_s"], 1)
+            # a window that ends before the scenario's metrics window begins would be refused
+            # at every setting: compare over the whole shortened flight instead, and say so
+            extra: dict[str, Any] = {}
+            if window <= _evaluation_start_s(scen):
+                extra = {"evaluation_start_s": 0.0}
             say(f"  {Path(scen).stem}: the reference diverged at {ref['t_end_s']:.2f} s: "
-                f"flying every setting again over the first {window:g} s")
+                f"flying every setting again over the first {window:g} s"
+                + (" (metrics from t = 0: the window ends before the scenario's "
+                   "evaluation_start_s)" if extra else ""))
             full = by
             by = {}
             for s in order:
-                r = fly(scen, s, window)
+                r = fly(scen, s, window, extra)
                 r["window_s"] = window
+                r["window_extra"] = extra
                 r["full"] = {k: full[s.label][k] for k in ("status", "reason", "t_end_s")}
                 say(f"  {Path(scen).stem:<24} {s.label:<20} {r['status']:<9} over {window:g} s")
                 by[s.label] = r
@@ -296,7 +311,7 @@ def run_study(scenarios: Sequence[str], settings: Sequence[Setting], *,
                 r0 = runs[scen][s.label]
                 if r0["status"] == "invalid":
                     continue
-                r = fly(scen, s, r0.get("window_s", duration_s))
+                r = fly(scen, s, r0.get("window_s", duration_s), r0.get("window_extra"))
                 r0.setdefault("cpu_s_repeats", [r0["cpu_s"]]).append(r["cpu_s"])
             say(f"  cost repeat {rep + 2}/{cost_repeats}: {Path(scen).stem} done")
     for by in runs.values():
