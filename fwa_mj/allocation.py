@@ -71,8 +71,10 @@ __all__ = ["WrenchMap", "Allocator", "Allocation", "build_wrench_map", "load_or_
            "allocator_for", "map_key", "PRIORITY_WEIGHTS", "MOMENT_ARM_M", "MIRROR",
            "cache_dir"]
 
-#: format of the cached file; bump when the tables change meaning
-MAP_VERSION = 3  # 3: servo power of the semi-implicit integrators booked as they apply it
+#: format of the cached file; bump when the tables change meaning (3: servo power of the
+#: semi-implicit integrators booked as they apply it; 4: RK4's servo damping booked along
+#: the step's path, not at the mean rate)
+MAP_VERSION = 4
 #: priority weights per axis (F_x, F_y, F_z, M_x, M_y, M_z): lift, then roll/pitch, then
 #: thrust, then yaw; body-y force cannot be made (docs/design.md §12)
 PRIORITY_WEIGHTS = (3.0, 0.0, 10.0, 6.0, 6.0, 1.0)

@@ -208,7 +208,7 @@ def test_allocator_returns_the_weighted_least_squares_optimum_of_an_infeasible_d
 
 
 @pytest.mark.parametrize(("integrator", "timestep_s"), [
-    ("RK4", 0.000125), ("Euler", None), ("implicit", None), ("implicitfast", None)])
+    ("RK4", None), ("RK4", 0.0005), ("Euler", None), ("implicit", None), ("implicitfast", None)])
 def test_power_balance_over_a_held_beat(tmp_path, integrator: str,
                                         timestep_s: float | None) -> None:
     """Drive work over one held beat = work done on the air + change of the wings' energy,
@@ -222,8 +222,10 @@ def test_power_balance_over_a_held_beat(tmp_path, integrator: str,
     The semi-implicit integrators (Euler, implicit, implicitfast) book the held torque times
     the mean rate, the torque's exact share of the step's kinetic energy, and close the
     balance to about 0.01 % at the shipped 0.25 ms (None: plant.mujoco.timestep_s's default).
-    Under RK4 the path integral's balance closes as dt^2: 15 % off at 0.5 ms, 3.7 % at
-    0.25 ms, 0.9 % at 0.125 ms, so RK4 is checked at 0.125 ms."""
+    RK4 books the spring's path integral and the damping along the step's Hermite path, and
+    closes to about 0.02 % at 0.25 ms (0.04 % at 0.5 ms, also checked). Booked at the mean
+    rate, the damping missed the dissipation of the rate bending under the held target, and
+    the balance was 3.7 % high at 0.25 ms, 15 % at 0.5 ms."""
     ov: dict[str, object] = {"aircraft.mass_kg": 600.0,
                              "aircraft.inertia_kgm2": [15.0, 15.0, 30.0],
                              "plant.mujoco.integrator": integrator}

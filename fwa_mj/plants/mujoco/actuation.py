@@ -365,9 +365,20 @@ def _book_work(fd: Array, di: IntArray, qpos: Array, qvel: Array) -> None:
 
     RK4 (SCHEME_PATH) moves the joint along a path from q0 to q1 under the target u held over
     the step, so the spring part is exact, int kp (u - q) dq = kp (u (q1 - q0) - (q1^2 - q0^2)
-    / 2), and the damping part -kv q'^2 dt uses the mean rate; a step whose mid-step torque
-    exceeds the flap limit books the limit times (q1 - q0). (The torque at the start of a step
-    would overstate the work by ~80 %: kp q' dt is ~2 N m at 5.5 Hz.)
+    / 2), and the damping part -kv int q'^2 dt is integrated along the cubic Hermite path
+    through (q0, v0) and (q1, v1): with D = (q1 - q0) / dt, int q'^2 dt = dt (18 D^2
+    - 3 D (v0 + v1) + 2 v0^2 - v0 v1 + 2 v1^2) / 15 = dt (vm^2 + 2 vm e + 6 e^2 / 5
+    + (v1 - v0)^2 / 12), vm = (v0 + v1) / 2, e = D - vm. It agrees with RK4's own quadrature
+    of the stage powers, dt (P1 + 2 P2 + 2 P3 + P4) / 6, to about 1e-4 of a held beat's servo
+    work at 0.25 ms (measured). The mean rate alone, kv vm^2 dt, drops the 2 vm e term, which
+    is not small: the target is held over the step, so the spring torque falls by kp q' dt as
+    the joint moves, the rate bends (third derivative about -(kp / I) q', kp / I = 1.2e5 s^-2
+    on the flap hinge) and the joint travels faster than its mean end rate by e = dt^2
+    (kp / I) q' / 12 (6e-4 q' at 0.25 ms, measured). Booked at the mean rate, the dissipation
+    kv (kp / I) q'^2 dt^2 / 6 was left out: the held-beat balance of tests/test_flapping.py
+    was 3.7 % high at 0.25 ms (0.21 J a beat) and 15 % at 0.5 ms. A step whose
+    mid-step torque exceeds the flap limit books the limit times (q1 - q0). (The torque at the
+    start of a step would overstate the work by ~80 %: kp q' dt is ~2 N m at 5.5 Hz.)
 
     A semi-implicit step (Euler, implicit, implicitfast) holds one torque tau over the step
     (:func:`held_servo_torque`) and changes the rates by M (v1 - v0) = dt sum_i tau_i, so the
@@ -396,7 +407,10 @@ def _book_work(fd: Array, di: IntArray, qpos: Array, qvel: Array) -> None:
         if i < 2 and abs(tau_mid) > tlim:  # the flap hinges are torque-limited
             fd[_D_WORK + i] += math.copysign(tlim, tau_mid) * (q1 - q0)
         else:
-            fd[_D_WORK + i] += kp * (u * (q1 - q0) - 0.5 * (q1 * q1 - q0 * q0)) - kv * v * v * dt
+            rate = (q1 - q0) / dt
+            sq = (18.0 * rate * rate - 3.0 * rate * (v0 + v1) + 2.0 * v0 * v0 - v0 * v1
+                  + 2.0 * v1 * v1) / 15.0  # mean of q'^2 along the Hermite path
+            fd[_D_WORK + i] += kp * (u * (q1 - q0) - 0.5 * (q1 * q1 - q0 * q0)) - kv * sq * dt
     fd[_D_HAVE_PREV] = 0.0
 
 
