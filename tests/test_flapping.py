@@ -207,10 +207,12 @@ def test_allocator_returns_the_weighted_least_squares_optimum_of_an_infeasible_d
     assert np.any(np.isclose(out.settings, lo) | np.isclose(out.settings, hi))  # on a bound
 
 
-@pytest.mark.parametrize(("integrator", "timestep_s"), [
-    ("RK4", None), ("RK4", 0.0005), ("Euler", None), ("implicit", None), ("implicitfast", None)])
-def test_power_balance_over_a_held_beat(tmp_path, integrator: str,
-                                        timestep_s: float | None) -> None:
+@pytest.mark.parametrize(("integrator", "timestep_s", "f", "amplitude_deg"), [
+    ("RK4", None, 5.5, 30.0), ("RK4", 0.0005, 5.5, 30.0), ("Euler", None, 5.5, 30.0),
+    ("implicit", None, 5.5, 30.0), ("implicitfast", None, 5.5, 30.0),
+    ("RK4", None, 9.0, 45.0), ("implicitfast", None, 9.0, 45.0)])
+def test_power_balance_over_a_held_beat(tmp_path, integrator: str, timestep_s: float | None,
+                                        f: float, amplitude_deg: float) -> None:
     """Drive work over one held beat = work done on the air + change of the wings' energy,
     within 2 %, under each integrator the plant accepts.
 
@@ -225,7 +227,8 @@ def test_power_balance_over_a_held_beat(tmp_path, integrator: str,
     RK4 books the spring's path integral and the damping along the step's Hermite path, and
     closes to about 0.02 % at 0.25 ms (0.04 % at 0.5 ms, also checked). Booked at the mean
     rate, the damping missed the dissipation of the rate bending under the held target, and
-    the balance was 3.7 % high at 0.25 ms, 15 % at 0.5 ms."""
+    the balance was 3.7 % high at 0.25 ms, 15 % at 0.5 ms. At 9 Hz and 45 deg the flap
+    servos sit at their torque limit for nearly the whole beat (the limit's booking)."""
     ov: dict[str, object] = {"aircraft.mass_kg": 600.0,
                              "aircraft.inertia_kgm2": [15.0, 15.0, 30.0],
                              "plant.mujoco.integrator": integrator}
@@ -235,8 +238,8 @@ def test_power_balance_over_a_held_beat(tmp_path, integrator: str,
     if timestep_s is None:
         assert sc.plant.mujoco.timestep_s == MujocoPlantConfig().timestep_s
     plant, act = _tunnel(sc)
-    f = 5.5
-    act.set_settings(np.array([f, 30 * DEG, 30 * DEG, 0.0, 0.0]), immediate=True)
+    A = amplitude_deg * DEG
+    act.set_settings(np.array([f, A, A, 0.0, 0.0]), immediate=True)
     dt = plant.timestep_s
     n_beat = int(round(1.0 / f / dt))
     plant.hold_run(n_beat, wind_W=np.array([-3.0, 0.0, 0.0]))  # settle
@@ -259,6 +262,15 @@ def test_power_balance_over_a_held_beat(tmp_path, integrator: str,
     air = -float(np.sum(rec[:, wing, 0:3] * np.diff(pts, axis=0)))
     assert drive > 0
     assert drive == pytest.approx(air + (E1 - E0), rel=0.02)
+    # the regime each case claims: flap torque at its limit on most steps at 9 Hz, 45 deg (MuJoCo
+    # clamps actuator_force to the force range), on none at 5.5 Hz, 30 deg
+    flap = [plant.model.actuator(f"flap_{side}_servo").id for side in ("left", "right")]
+    tlim = float(plant.model.actuator_forcerange[flap[0], 1])
+    at_limit = 0
+    for _ in range(n):
+        plant.hold_run(1, wind_W=np.array([-3.0, 0.0, 0.0]))
+        at_limit += bool(np.any(np.abs(plant.data.actuator_force[flap]) >= tlim - 1e-9))
+    assert (at_limit > n // 2) if f > 6.0 else (at_limit == 0)
 
 
 def _wing_energy(plant: MujocoPlant) -> float:
