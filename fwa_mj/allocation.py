@@ -72,9 +72,9 @@ __all__ = ["WrenchMap", "Allocator", "Allocation", "build_wrench_map", "load_or_
            "cache_dir"]
 
 #: format of the cached file; bump when the tables change meaning (3: servo power of the
-#: semi-implicit integrators booked as they apply it; 4: RK4's servo damping booked along
+#: semi-implicit integrators booked as they apply it; 5: RK4's servo damping booked along
 #: the step's path, not at the mean rate)
-MAP_VERSION = 4
+MAP_VERSION = 5
 #: priority weights per axis (F_x, F_y, F_z, M_x, M_y, M_z): lift, then roll/pitch, then
 #: thrust, then yaw; body-y force cannot be made (docs/design.md §12)
 PRIORITY_WEIGHTS = (3.0, 0.0, 10.0, 6.0, 6.0, 1.0)
