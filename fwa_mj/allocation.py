@@ -79,8 +79,10 @@ __all__ = ["WrenchMap", "Allocator", "Allocation", "build_wrench_map", "load_or_
            "allocator_for", "map_key", "PRIORITY_WEIGHTS", "MOMENT_ARM_M", "MIRROR",
            "cache_dir"]
 
-#: format of the cached file; bump when the tables change meaning
-MAP_VERSION = 4  # 3: semi-implicit servo power booked as applied; 4: and body-rate derivatives
+#: format of the cached file; bump when the tables change meaning (3: servo power of the
+#: semi-implicit integrators booked as they apply it; 4: body-rate derivatives; 5: RK4's
+#: servo damping booked along the step's path, not at the mean rate)
+MAP_VERSION = 5
 #: the body rate of the rotary balance the rate derivatives are measured with (+- about
 #: each body axis), rad/s: about the rates of the shipped turn (yaw 0.5 rad/s)
 RATE_STEP_RADPS = 0.5
