@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from fwa_mj import compute_metrics, load_scenario, simulate
+from fwa_mj.plants.mujoco.config import MujocoPlantConfig
 from fwa_mj.plants.mujoco.metrics import ACTUATORS, actuation, bank
 
 DEG = math.pi / 180.0
@@ -147,12 +148,12 @@ def test_rate_limit_share_of_a_square_wave_through_the_tail_servos() -> None:
 
 
 def _held_power(damping: float, timestep_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per-period samples over 11 whole beats (2 s at 5.5 Hz, after 0.5 s) of the wrench-mode
-    wing power (:func:`servo_power_now`) and of the joints' dissipation c (q_f'^2 + q_p'^2)
-    per wing; no air, no gravity, the fuselage 1e6 times heavier (held by its own inertia:
-    pinning it by resetting its state every step would throw the wings' energy away), damping
-    c on the four wing joints."""
-    from fwa_mj.plants.mujoco.actuation import servo_power_now
+    """Per period over 11 whole beats (2 s at 5.5 Hz, after 0.5 s): the wrench-mode wing
+    power (the servo work booked per physics step over the period, over its length) and the
+    joints' dissipation c (q_f'^2 + q_p'^2) per wing sampled at the period's end; no air, no
+    gravity, the fuselage 1e6 times heavier (held by its own inertia: pinning it by
+    resetting its state every step would throw the wings' energy away), damping c on the four
+    wing joints."""
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
     sc = load_scenario("mujoco_hover", {
@@ -173,7 +174,7 @@ def _held_power(damping: float, timestep_s: float) -> tuple[np.ndarray, np.ndarr
         plant.step(k * sc.control_period_s, zero, zero)
         if k < 50:
             continue
-        drive.append(servo_power_now(plant))
+        drive.append(plant.actuation.power_W())
         v = plant.data.qvel
         dissipated.append([damping * (v[dadr["flap_left"]] ** 2 + v[dadr["pitch_left"]] ** 2),
                            damping * (v[dadr["flap_right"]] ** 2
@@ -182,23 +183,28 @@ def _held_power(damping: float, timestep_s: float) -> tuple[np.ndarray, np.ndarr
 
 
 @pytest.mark.slow
-def test_held_beat_drive_power_equals_the_joint_damping_dissipation() -> None:
+@pytest.mark.parametrize("timestep_s", [1.25e-4, None])
+def test_held_beat_drive_power_equals_the_joint_damping_dissipation(
+        timestep_s: float | None) -> None:
     """Energy balance over whole beats, no air: the wing's energy returns to its value every
-    beat, so the drive's mean power is the joints' mean dissipation c q'^2. The period samples
-    200 phases of 11 beats. At 0.125 ms: the damping's share of the drive power is its
-    dissipation within 1 %, and the undamped wings take no mean power (within 2 % of the mean
-    |power|); at the shipped 0.5 ms the sample's O(dt^2) error leaves about 1.2 W of the
-    ~8 W mean |power| per wing (docstring of servo_power_now)."""
-    drive, dissipated = _held_power(0.002, 1.25e-4)
-    drive0, _ = _held_power(0.0, 1.25e-4)
+    beat, so the drive's mean power is the joints' mean dissipation c q'^2 (sampled at 200
+    phases of 11 beats), and undamped wings take no mean power. The wrench mode books the
+    servo work per step as the flapping mode does (actuation._book_work), so this holds at
+    the shipped step (None) as at 0.125 ms: the damping's share within 1 % of its
+    dissipation, the undamped mean within 0.5 % of the mean |power|. (At 0.5 ms the two are
+    1.6 % apart, measured; there the oracle itself is not exact: the dissipation sampled at
+    the steps' ends leaves out the rate's bending within a step, about dt^2 (kp / I) / 6 =
+    0.5 % of q'^2. The instantaneous sample the wrench mode reported before, torque times
+    rate at the step's middle, was +1.7 % high at 0.25 ms on mujoco_hover.)"""
+    step = timestep_s if timestep_s is not None else MujocoPlantConfig().timestep_s
+    drive, dissipated = _held_power(0.002, step)
+    drive0, _ = _held_power(0.0, step)
     assert dissipated.mean() > 0.5  # a real load: watts, not noise
     assert np.allclose(drive.mean(axis=0) - drive0.mean(axis=0), dissipated.mean(axis=0),
                        rtol=0.01)
-    assert np.abs(drive0.mean(axis=0)).max() < 0.02 * np.abs(drive0).mean()
-    # the samples are not the dissipation one by one: the reactive power is large
+    assert np.abs(drive0.mean(axis=0)).max() < 0.005 * np.abs(drive0).mean()
+    # the periods are not the dissipation one by one: the reactive power is large
     assert np.abs(drive - dissipated).max() > 5 * dissipated.mean()
-    coarse, _ = _held_power(0.0, 5e-4)
-    assert np.abs(coarse.mean(axis=0)).max() < 0.2 * np.abs(coarse).mean()
 
 
 @pytest.mark.slow

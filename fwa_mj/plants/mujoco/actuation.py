@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from fwa_mj._jit import jit
 from fwa_mj.plants.mujoco import aero
-from fwa_mj.plants.mujoco.model_check import MOTORS, SETTINGS, TAIL_SURFACES
+from fwa_mj.plants.mujoco.model_check import MOTORS, SERVO_JOINTS, SETTINGS, TAIL_SURFACES
 
 # the shared pieces of the plant's kernel (this module is imported by the plant at build time,
 # after plant.py is loaded; numba reads these as globals when it compiles the flapping kernel;
@@ -71,7 +71,7 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 __all__ = ["Actuation", "WrenchActuation", "FlappingActuation", "make_actuation", "MODES",
-           "SETTINGS", "TAIL_SURFACES", "actuator_history", "ServoPower", "servo_power_now",
+           "SETTINGS", "TAIL_SURFACES", "actuator_history",
            "servo_scheme", "held_servo_torque"]
 
 _MOTORS = MOTORS  # the six body-wrench motors (names shared with model_check)
@@ -103,6 +103,12 @@ _DI_ELEV, _DI_RUD = 0, 1
 _DI_QADR = 2   # (4,)
 _DI_DADR = 6   # (4,)
 _DI_LEN = 10
+# the wrench mode keeps the work-booking slots of the drive buffer (_D_DT, _D_TLIM, _D_KP ...
+# _D_SCHEME; _DI_QADR, _DI_DADR) and, after them, the wing servos' actuator ids and their count
+# (0 when the wings are held: no servos, nothing booked)
+_DI_SERVO = _DI_LEN  # (4,)
+_DI_NSERVO = _DI_LEN + 4
+_DI_WRENCH_LEN = _DI_LEN + 5
 #: How MuJoCo's integrator applies a position servo's torque kp (u - q) - kv q' over a step
 #: (:func:`servo_scheme`): RK4 integrates it along the path; Euler, implicit and implicitfast
 #: are semi-implicit Euler (v1 = v0 + dt M^-1 f, q1 = q0 + dt v1) with the spring held at q0 and
@@ -185,10 +191,15 @@ def actuator_history(names: tuple[str, ...], units: tuple[str, ...], lower: Arra
 
 
 class WrenchActuation:
-    """Six ideal motors at the com (docs/design.md §9): limits and optional first-order lag."""
+    """Six ideal motors at the com (docs/design.md §9): limits and optional first-order lag.
 
-    n_float = 0
-    n_int = 0
+    The wings flap on the schedule's servos; their work is booked per physics step as the
+    flapping mode books it (:func:`_book_work`, in the kernel :func:`_substep_wrench`), so the
+    wing power both modes report is the same accounting: the work of the period's steps over
+    its length."""
+
+    n_float = _D_LEN
+    n_int = _DI_WRENCH_LEN
     loop_kernel: int | None = KERNEL_WRENCH
 
     def __init__(self, sc: Scenario):
@@ -212,45 +223,78 @@ class WrenchActuation:
     def bind(self, plant: MujocoPlant, fd: Array, di: IntArray) -> None:
         self._cmd = plant._cmd
         self._applied_sum = plant._applied_sum
-        self._power = ServoPower(plant)
+        self._plant, self._fd, self._di = plant, fd, di
+        self._dt = plant.timestep_s
+        self._power_W = np.zeros(2)
+        m = plant.model
+        names = list(plant._joint_qadr)  # empty when the wings are held
+        if names and names != list(SERVO_JOINTS):
+            raise ValueError(f"the wing servos must be {', '.join(SERVO_JOINTS)}, in this "
+                             "order (the work booking indexes them)")
+        di[_DI_NSERVO] = len(names)
+        for i, name in enumerate(names):
+            a = m.actuator(f"{name}_servo")
+            if int(plant._servo_act[i]) != a.id:
+                raise ValueError("the schedule's servo actuators are not in joint order")
+            di[_DI_SERVO + i] = a.id
+            di[_DI_QADR + i] = plant._joint_qadr[name]
+            di[_DI_DADR + i] = plant._joint_dadr[name]
+            fd[_D_KP + i] = float(a.gainprm[0])
+            fd[_D_KV + i] = -float(a.biasprm[2])
+        fd[_D_DT] = self._dt
+        fd[_D_TLIM] = math.inf  # the schedule's servos have no torque limit
+        fd[_D_SCHEME] = servo_scheme(m)
 
     def substep(self, backend: str) -> Callable[..., int]:
-        return _substep_nb if backend == "numba" else _substep_numpy
+        return _substep_wrench_nb if backend == "numba" else _substep_wrench_numpy
 
     def reset(self) -> None:
         self._applied[:] = 0.0
         self._rows = {}
+        self._fd[_D_HAVE_PREV] = 0.0
+        self._fd[_D_WORK:_D_WORK + 4] = 0.0
+        self._power_W[:] = 0.0
 
     def after_steps(self) -> None:
-        """Nothing to finish."""
+        """Book the work of the last step taken."""
+        p = self._plant
+        _book_work_nb(self._fd, self._di, p.data.qpos, p.data.qvel)
 
     def command(self, t: float, F_B: Array, M_B: Array) -> None:
         self._demand[0:3], self._demand[3:6] = F_B, M_B
         np.minimum(np.maximum(F_B, -self._F_lim), self._F_lim, out=self._cmd[0:3])
         np.minimum(np.maximum(M_B, -self._M_lim), self._M_lim, out=self._cmd[3:6])
         self._applied_sum[:] = 0.0
+        self._fd[_D_WORK:_D_WORK + 4] = 0.0
 
     def finish(self, steps: int) -> None:
         if steps:
             self._applied[:] = self._applied_sum / steps
+            w = self._fd[_D_WORK:_D_WORK + 4]
+            scale = 1.0 / (steps * self._dt)
+            self._power_W[0] = (w[0] + w[2]) * scale  # left wing: flap + feathering servo
+            self._power_W[1] = (w[1] + w[3]) * scale
 
     def applied(self) -> tuple[Array, Array]:
         return self._applied[0:3].copy(), self._applied[3:6].copy()
 
+    def power_W(self) -> Array:
+        """(2,) the left and right wing servos' mean power over the last period, W."""
+        return self._power_W.copy()
+
     def log_step(self, k: int) -> None:
         """The motors' demand, delivered wrench and residual (demand beyond the limits) of
-        the period, and the wing servos' power sampled now (:class:`ServoPower`)."""
+        the period, and each wing's servo power over it (work booked per step / period)."""
         rows = self._rows
         rows.setdefault("command", []).append(self._demand.copy())
         rows.setdefault("achieved", []).append(self._applied.copy())
         rows.setdefault("residual", []).append(self._demand - self._cmd)
-        rows.setdefault("wing_power_W", []).append(self._power.power())
+        rows.setdefault("wing_power_W", []).append(self._power_W.copy())
 
     def history(self, n: int) -> dict[str, Any]:
         """actuators (:func:`actuator_history`): the six motors Fx ... Mz, no rate limits;
-        wing_power_W sampled once per period at its end (the schedule drive books no work per
-        step in this mode: the mean over many periods is the beat average when the period
-        does not divide the beat, 5.5 Hz against 100 Hz: 200 phases in 11 beats)."""
+        wing_power_W: each wing's servo work over the period (booked per physics step,
+        :func:`_book_work`) divided by its length, as in the flapping mode."""
         lim = np.r_[self._F_lim, self._M_lim]
         return {"actuators": actuator_history(_MOTORS, ("N",) * 3 + ("N m",) * 3, -lim, lim,
                                               self._rows, n)}
@@ -298,65 +342,6 @@ def held_servo_torque(scheme: float, kp: float, kv: float, u: float, q0: float, 
 
 
 _held_servo_torque_nb = jit(held_servo_torque)
-
-
-class ServoPower:
-    """(2,) mechanical power of the left and right wing's servos (flap + feathering), W, over
-    the physics step about to be taken (``power()``), at the target u the schedule gives for
-    that step (docs/design.md §12), for the plant's integrator (:func:`servo_scheme`):
-
-    - RK4: the servo's torque kp (u - q) - kv q' (clipped to its force range) times the joint
-      rate q', both at the step's middle (q + q' dt / 2, q' + q_s'' dt / 2 with q_s'' the
-      schedule's acceleration, which the servo follows). The target is held over the step, so
-      the torque at the step's start would overstate the power by kp q'^2 dt / 2 (about 16 W
-      per wing at 0.5 ms); this form leaves an O(dt^2) error.
-    - Euler, implicit, implicitfast: the torque the step holds (:func:`held_servo_torque`, at
-      the end rate v1 = q' + q_s'' dt) times the mean rate q' + q_s'' dt / 2, the same
-      accounting as :func:`_book_work`. Here the held spring kp (u - q0) really does deliver the
-      kp q'^2 dt / 2 more.
-
-    Zeros when the wings are held. Gains and ids are read once, from the compiled model."""
-
-    def __init__(self, plant: MujocoPlant):
-        m = plant.model
-        self._plant = plant
-        names = list(plant._joint_qadr)
-        acts = [m.actuator(f"{n}_servo") for n in names]
-        self._qadr = [plant._joint_qadr[n] for n in names]
-        self._dadr = [plant._joint_dadr[n] for n in names]
-        self._side = [0 if n.endswith("left") else 1 for n in names]
-        self._sel = [3 * int(x) for x in plant._servo_sel]
-        self._kp = [float(a.gainprm[0]) for a in acts]
-        self._kv = [-float(a.biasprm[2]) for a in acts]
-        self._lo = [float(a.forcerange[0]) if a.forcelimited else -math.inf for a in acts]
-        self._hi = [float(a.forcerange[1]) if a.forcelimited else math.inf for a in acts]
-        self._scheme = servo_scheme(m)
-
-    def power(self) -> Array:
-        p = self._plant
-        out = np.zeros(2)
-        if p.hold:
-            return out
-        d, dt, ff = p.data, p.timestep_s, p._servo_ff
-        sched = p.schedule(float(d.time))
-        for i in range(len(self._qadr)):
-            j = self._sel[i]
-            u = sched[j] + ff[i, 0] * sched[j + 1] + ff[i, 1] * sched[j + 2]
-            q, v = d.qpos[self._qadr[i]], d.qvel[self._dadr[i]]
-            v_mid = v + 0.5 * dt * sched[j + 2]
-            if self._scheme == SCHEME_PATH:
-                tau = self._kp[i] * (u - (q + 0.5 * dt * v)) - self._kv[i] * v_mid
-                tau = min(max(tau, self._lo[i]), self._hi[i])
-            else:
-                tau = held_servo_torque(self._scheme, self._kp[i], self._kv[i], u, q, v,
-                                        v + dt * sched[j + 2], self._lo[i], self._hi[i])
-            out[self._side[i]] += tau * v_mid
-        return out
-
-
-def servo_power_now(plant: MujocoPlant) -> Array:
-    """:meth:`ServoPower.power` of `plant` (looks the servos up on every call)."""
-    return ServoPower(plant).power()
 
 
 # ------------------------------------------------------------------------------ flapping
@@ -420,6 +405,64 @@ def _book_work(fd: Array, di: IntArray, qpos: Array, qvel: Array) -> None:
 _book_work_nb = jit(_book_work)
 
 
+def _hold_target(fd: Array, di: IntArray, i: int, u: float, qpos: Array, qvel: Array) -> None:
+    """Keep wing servo i's target u for the step about to be taken and its joint's state at
+    the step's start, for :func:`_book_work` after it."""
+    fd[_D_PREV_Q + i] = qpos[di[_DI_QADR + i]]
+    fd[_D_PREV_V + i] = qvel[di[_DI_DADR + i]]
+    fd[_D_PREV_U + i] = u
+
+
+_hold_target_nb = jit(_hold_target)
+
+
+def _book_schedule_servos(fb: Array, ib: IntArray, ctrl: Array, qpos: Array,
+                          qvel: Array) -> None:
+    """The wrench mode's servo work: book the last step's (:func:`_book_work`) and keep the
+    targets the schedule wrote into ctrl for this step (nothing when the wings are held)."""
+    ne = ib[_IB_NE]
+    fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
+    di = ib[_IB_HEAD + 6 * ne:]
+    if di[_DI_NSERVO] == 0:
+        return
+    _book_work_nb(fd, di, qpos, qvel)
+    for i in range(4):
+        _hold_target_nb(fd, di, i, ctrl[di[_DI_SERVO + i]], qpos, qvel)
+    fd[_D_HAVE_PREV] = 1.0
+
+
+_book_schedule_servos_nb = jit(_book_schedule_servos)
+
+
+def _substep_wrench(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
+                    wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
+                    warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array, xipos: Array,
+                    cvel: Array, subtree_com: Array, xfrc: Array) -> int:
+    """The plant's per-step kernel (:func:`fwa_mj.plants.mujoco.plant._substep_numba`: checks,
+    schedule and motors, aerodynamics, disturbance) and the wing servos' work booking
+    (compiled)."""
+    code = _substep_nb(k, t, fb, ib, dist_tab, wind_tab, ctrl, qpos, qvel, warn, site_xpos,
+                       site_xmat, xipos, cvel, subtree_com, xfrc)
+    if code == _OK:
+        _book_schedule_servos_nb(fb, ib, ctrl, qpos, qvel)
+    return code
+
+
+def _substep_wrench_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
+                          wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
+                          warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array,
+                          xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array) -> int:
+    """:func:`_substep_wrench` with the vectorised numpy aerodynamics (called from Python)."""
+    code = _substep_numpy(k, t, fb, ib, dist_tab, wind_tab, ctrl, qpos, qvel, warn,
+                          site_xpos, site_xmat, xipos, cvel, subtree_com, xfrc)
+    if code == _OK:
+        _book_schedule_servos_nb(fb, ib, ctrl, qpos, qvel)
+    return code
+
+
+_substep_wrench_nb = jit(_substep_wrench)
+
+
 def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: IntArray,
            servo_ff: Array, ctrl: Array, qpos: Array, qvel: Array) -> None:
     """Flap drive and tail servos for one physics step (docs/design.md §12).
@@ -462,9 +505,7 @@ def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: I
                 di[_DI_DADR + i]]
             if abs(tau) >= fd[_D_TLIM]:
                 fd[_D_TORQUE_LIMITED + i] += 1.0
-        fd[_D_PREV_Q + i] = qpos[di[_DI_QADR + i]]
-        fd[_D_PREV_V + i] = qvel[di[_DI_DADR + i]]
-        fd[_D_PREV_U + i] = u
+        _hold_target_nb(fd, di, i, u, qpos, qvel)
     fd[_D_HAVE_PREV] = 1.0
     ctrl[di[_DI_ELEV]] = fd[_D_DE]
     ctrl[di[_DI_RUD]] = fd[_D_DR]

@@ -37,8 +37,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj._jit import HAVE_NUMBA, jit
-from fwa_mj.plants.mujoco.actuation import KERNEL_FLAPPING, KERNEL_WRENCH, _substep_flapping_nb
-from fwa_mj.plants.mujoco.plant import _OK, _substep_nb
+from fwa_mj.plants.mujoco.actuation import (
+    KERNEL_FLAPPING,
+    KERNEL_WRENCH,
+    _substep_flapping_nb,
+    _substep_wrench_nb,
+)
+from fwa_mj.plants.mujoco.plant import _OK
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -102,8 +107,9 @@ def _period_loop(kernel: int, m: int, d: int, t0: float, dt: float, n: int, fb: 
         _mj_comPos(m, d)
         _mj_comVel(m, d)
         if kernel == KERNEL_WRENCH:
-            code = _substep_nb(k, tk, fb, ib, dist_tab, wind_tab, ctrl, qpos, qvel, warn,
-                               site_xpos, site_xmat, xipos, cvel, subtree_com, xfrc)
+            code = _substep_wrench_nb(k, tk, fb, ib, dist_tab, wind_tab, ctrl, qpos, qvel,
+                                      warn, site_xpos, site_xmat, xipos, cvel, subtree_com,
+                                      xfrc)
         else:
             code = _substep_flapping_nb(k, tk, fb, ib, dist_tab, wind_tab, ctrl, qpos, qvel,
                                         warn, site_xpos, site_xmat, xipos, cvel, subtree_com,
