@@ -24,6 +24,11 @@ model turns a spatial field into time through Taylor's frozen-turbulence hypothe
 aircraft flies through a frozen field at V), which fails near hover, where the aircraft sits in
 the air mass and the field's own evolution sets the time scale. The floor keeps the filters'
 time constant L / V finite; near hover the result is a modelling choice, not the standard.
+The airspeed is also capped at AIRSPEED_CEILING_MPS, far beyond any flight this rig models:
+above it the filters' time constants are under a microsecond per metre of scale length and the
+exact discretisation overflows (V dt / L past ~700 at the 3 m altitude floor is e^700). A
+non-finite altitude or airspeed (a state that has already blown up) gives a NaN gust, so the
+plant's non-finite-state check stops the run rather than the wind model raising.
 """
 
 from __future__ import annotations
@@ -135,8 +140,10 @@ class DrydenTurbulence:
             self._mats.append((Ad, np.asarray(np.linalg.cholesky(Qd), dtype=float), C))
 
     def step(self, altitude_m: float, airspeed_mps: float) -> Array:
+        if not (math.isfinite(altitude_m) and math.isfinite(airspeed_mps)):
+            return np.full(3, np.nan)  # a blown-up state: the plant stops the run (module doc)
         h = max(float(altitude_m), self.h_floor)
-        V = max(float(airspeed_mps), self.v_floor)
+        V = min(max(float(airspeed_mps), self.v_floor), AIRSPEED_CEILING_MPS)
         self._matrices(h, V)
         if not self._started:  # start in the stationary distribution
             e0 = self._rng.standard_normal(5)
@@ -158,7 +165,7 @@ class DrydenTurbulence:
         import scipy.signal  # here only: a flight never needs it (~0.1 s to import)
 
         h = max(float(altitude_m), self.h_floor)
-        V = max(float(airspeed_mps), self.v_floor)
+        V = min(max(float(airspeed_mps), self.v_floor), AIRSPEED_CEILING_MPS)
         self._matrices(h, V)
         e = self._rng.standard_normal((n, 5))
         out = np.zeros((n, 3))
@@ -171,6 +178,8 @@ class DrydenTurbulence:
 
 
 _SLICES = (slice(0, 1), slice(1, 3), slice(3, 5))
+#: the airspeed the Dryden filters are discretised at is held at or below this (module doc)
+AIRSPEED_CEILING_MPS = 1000.0
 
 
 class WindModel:

@@ -4,6 +4,7 @@ message naming the file and key, and either no files or a complete set of them."
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 from pathlib import Path
@@ -694,3 +695,42 @@ def test_a_huge_height_field_is_refused_unless_limits_are_lifted(tmp_path: Path,
     assert main(["run", str(f), "--no-limits", "--no-record", "--quiet", "--out",
                  str(_out(tmp_path)), "--set", "duration_s=0.02",
                  "--set", "evaluation_start_s=0"]) in (0, 3)
+
+
+@pytest.mark.parametrize(("plant", "extra"), [
+    ("reduced", "wind: {terms: [{kind: constant, value: [1.0e6, 0, 0]}]}"),
+    ("reduced", "wind: {terms: [{kind: constant, value: [1.0e6, 0, 0]}], "
+                "turbulence: {severity: severe}}"),
+    ("mujoco", "wind: {terms: [{kind: constant, value: [400, 0, 0]}]}"),
+])
+def test_a_run_stopped_in_its_first_period_keeps_a_complete_set(tmp_path: Path, capsys,
+                                                                 plant: str, extra: str) -> None:
+    """A wind no aircraft survives stops the run in its first control period: the histories
+    the recording draws have a row for every stored period (the unflown one NaN), and the
+    run answers with its exit code and a complete set, never a traceback (a reduced run's
+    wind history once had one row fewer, and the recorder's arrows raised IndexError)."""
+    f = tmp_path / "s.yaml"
+    f.write_text(BASE + f"plant: {{kind: {plant}}}\n{extra}\n")
+    out = _out(tmp_path)
+    assert main(["run", str(f), "--out", str(out), "--quiet"]) == 3
+    stem = f"t-{plant}-ladrc_mpc"
+    assert _files(out) == sorted(f"{stem}.{x}" for x in ("manifest.json", "metrics.json",
+                                                          "rrd"))
+    assert json.loads((out / f"{stem}.metrics.json").read_text())["status"] == "diverged"
+    res = simulate(load_scenario(f))
+    assert res.extra["wind_W"].shape == (res.n, 3)
+
+
+def test_dryden_answers_any_airspeed() -> None:
+    """The Dryden filters take the state's airspeed: a blown-up state gives a NaN gust (the
+    plant then stops the run), an absurd but finite one a finite gust (the filters are
+    discretised at AIRSPEED_CEILING_MPS), never an exception from the discretisation."""
+    from fwa_mj.wind import AIRSPEED_CEILING_MPS, DrydenTurbulence
+
+    tb = DrydenTurbulence(w20_mps=20.0, dt_s=0.01, rng=np.random.default_rng(0))
+    for bad in (math.inf, -math.inf, math.nan):
+        assert np.isnan(tb.step(3.0, bad)).all() and np.isnan(tb.step(bad, 5.0)).all()
+    assert np.isfinite(tb.step(3.0, 1.0e9)).all()
+    a = DrydenTurbulence(w20_mps=20.0, dt_s=0.01, rng=np.random.default_rng(1))
+    b = DrydenTurbulence(w20_mps=20.0, dt_s=0.01, rng=np.random.default_rng(1))
+    np.testing.assert_array_equal(a.step(3.0, 1.0e9), b.step(3.0, AIRSPEED_CEILING_MPS))

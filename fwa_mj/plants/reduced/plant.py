@@ -346,10 +346,14 @@ class ReducedPlant(PlantBase):
 
     def history(self, n: int) -> dict[str, Any]:
         """stroke_angle_rad (n,): the wing schedule at t_k, for drawing (see drawn_stroke);
-        wind_W (n, 3) m/s: the wind at t_k (only with wind)."""
+        wind_W (n, 3) m/s: the wind at t_k (only with wind; NaN at the rows of a run stopped
+        before it flew them, as the state history has them)."""
         out: dict[str, Any] = {}
         if self._wind is not None:
-            out["wind_W"] = np.array(self._log_wind[:n]).reshape(-1, 3)
+            wind = np.full((n, 3), np.nan)
+            got = np.array(self._log_wind[:n]).reshape(-1, 3)
+            wind[:got.shape[0]] = got
+            out["wind_W"] = wind
         if self._drawn_stroke is None:
             return out
         t = np.arange(n, dtype=np.float64) * self.control_period_s
