@@ -12,15 +12,16 @@ from scipy.signal import welch
 
 from fwa_mj.config import Scenario
 from fwa_mj.plants.reduced.drag import (
-    DERIVATION_WINDS_MPS,
+    DERIVATION_RUNS,
     DRAG,
     DragModel,
-    derive_drag,
+    body_frame_increment,
+    body_wrench,
+    derivation,
     drag_terms,
     drag_wrench_B,
     fit_drag,
     flying_wrench,
-    hover_frame_wrench,
 )
 from fwa_mj.rotations import euler_to_quat, quat_to_rotmat
 from fwa_mj.scenario import ConfigError
@@ -79,10 +80,13 @@ def test_dryden_floors_apply() -> None:
 @pytest.mark.slow
 def test_shipped_drag_is_what_the_model_gives() -> None:
     """The block in drag.py is what tools/derive_drag.py derives from today's MuJoCo model
-    (rerun `python tools/derive_drag.py --write` after changing the wing model)."""
-    got, shipped = derive_drag(Scenario()), DRAG
-    for a, b in zip(got.arrays(), shipped.arrays(), strict=True):
+    (rerun `python tools/derive_drag.py --write` after changing the wing model); and flying,
+    the still-air body-frame wrench does not depend on the held pitch (measured: 0.5 mN, 0.4
+    mN m apart between -10 and +5 deg), so one W(0) serves every attitude."""
+    d = derivation(Scenario())
+    for a, b in zip(d.model.arrays(), DRAG.arrays(), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-5)
+    assert np.ptp(d.still_B, axis=0).max() < 2e-3
 
 
 def test_the_tool_rewrites_exactly_the_shipped_block() -> None:
@@ -128,16 +132,17 @@ def test_drag_wrench_is_its_definition() -> None:
 
 
 def test_fit_recovers_a_known_model_and_refuses_too_few_winds() -> None:
-    """fit_drag on increments a known model generates at the derivation's winds (tilted a few
-    degrees, as the flying runs' relative air is) returns that model; six winds cannot fix
-    ten terms per row."""
+    """fit_drag on increments a known model generates at the derivation's runs (each wind in
+    the body axes of its pitch reference, tilted a little more, as the flying runs' relative
+    air is) returns that model; six winds cannot fix ten terms per row."""
     rng = np.random.default_rng(3)
     truth = DragModel(linear=tuple(map(tuple, rng.normal(size=(6, 3)))),
                       quadratic=tuple(map(tuple, rng.normal(size=(6, 3)))),
                       cubic=tuple(map(tuple, rng.normal(size=(6, 3)))),
                       cross_xz=tuple(rng.normal(size=6)))
-    tilt = quat_to_rotmat(euler_to_quat(0.02, 0.1, 0.0))
-    U = np.array([tilt @ np.array(w) for w in DERIVATION_WINDS_MPS])
+    tilt = quat_to_rotmat(euler_to_quat(0.02, 0.03, 0.0))
+    U = np.array([(quat_to_rotmat(euler_to_quat(*np.radians(a))) @ tilt).T @ np.array(w)
+                  for w, a in DERIVATION_RUNS])
     dW = np.array([np.concatenate(drag_wrench_B(np.eye(3), np.zeros(3), u, truth)) for u in U])
     for a, b in zip(fit_drag(U, dW).arrays(), truth.arrays(), strict=True):
         np.testing.assert_allclose(a, b, atol=1e-9)
@@ -146,20 +151,23 @@ def test_fit_recovers_a_known_model_and_refuses_too_few_winds() -> None:
 
 
 @pytest.mark.slow
-def test_fit_reproduces_the_flying_map_off_its_winds() -> None:
-    """Oracle: the flying MuJoCo hover's beat-mean wrench increment at winds the fit never saw
-    (between its airspeeds, beyond them, diagonals it has no term for) against the model at
-    the run's own relative air, in the hover frame (measured: along-wind force within 1.6 %,
-    moments within 0.045 N m, the worst the y-z diagonal's)."""
+@pytest.mark.parametrize("pitch_deg", [-5.0, 10.0])
+def test_fit_reproduces_the_flying_map_off_its_runs(pitch_deg: float) -> None:
+    """Oracle: the flying MuJoCo hover's beat-mean wrench increment at winds (between its
+    airspeeds, beyond them, diagonals it has no term for) and pitch references (5 deg nose-up,
+    10 deg nose-down) the fit never saw, against the model at the run's own relative air, in
+    the run's mean body axes (PLACEHOLDER)."""
     sc = Scenario()
     D, C, E, K = DRAG.arrays()
-    still = flying_wrench(sc, np.zeros(3))
+    att = (0.0, pitch_deg, 0.0)
+    still = body_wrench(flying_wrench(sc, np.zeros(3), att))
     for w in ([-2.0, 0.0, 0.0], [0.0, 2.5, 0.0], [0.0, 0.0, -2.0], [-1.06, 0.0, -1.06],
               [0.0, 1.41, 1.41]):
         wind = np.array(w)
-        u, dW = hover_frame_wrench(still, flying_wrench(sc, wind), wind)
+        run = flying_wrench(sc, wind, att)
+        u, dW = body_frame_increment(still, run, wind)
         model = np.hstack([D, C, E, K[:, None]]) @ drag_terms(u)
-        e = wind / np.linalg.norm(wind)
+        e = run[1].T @ (wind / np.linalg.norm(wind))
         assert model[0:3] @ e == pytest.approx(dW[0:3] @ e, rel=0.05), w
         np.testing.assert_allclose(model[3:6], dW[3:6], atol=0.05, err_msg=str(w))
 
@@ -169,9 +177,13 @@ HOVER = {"name": "wind", "duration_s": 8.0, "evaluation_start_s": 4.0,
          "reference": {"kind": "step", "start_m": [0, 0, 1], "target_m": [0, 0, 1]}}
 
 
-def _steady_force(plant: str, wind: list[float]) -> tuple[np.ndarray, np.ndarray]:
+def _steady_force(plant: str, wind: list[float], controller: str = "pid",
+                  attitude_deg: list[float] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """What the aircraft's propulsion holds against the wind over the last 4 s of a hover,
-    minus the same in still air: (world-frame force (3,) N, mean Euler angles (3,) deg).
+    minus the same in still air: (world-frame force (3,) N, the windy hover's mean Euler
+    angles (3,) deg); attitude_deg: a constant (roll, pitch, yaw) reference for the
+    controller, else the scenario's (level).
 
     Propulsion: on the reduced plant its actuators; on the MuJoCo plant its motors plus the
     wings' still-air beat-mean force, which in still air is fixed in the body (it does not
@@ -184,9 +196,11 @@ def _steady_force(plant: str, wind: list[float]) -> tuple[np.ndarray, np.ndarray
     the wingbeat's attitude oscillation with its force oscillation."""
     out, wings_B = [], np.zeros(3)
     for w in (np.zeros(3), np.asarray(wind)):
-        sc = make_scenario(HOVER, {"plant.kind": plant,
-                                   "wind.terms": [{"kind": "constant", "value": list(w)}]})
-        res = simulate(sc)
+        over: dict[str, object] = {"plant.kind": plant, "controller.kind": controller,
+                                   "wind.terms": [{"kind": "constant", "value": list(w)}]}
+        if attitude_deg is not None:
+            over["controller.attitude_reference.constant_deg"] = list(attitude_deg)
+        res = simulate(make_scenario(HOVER, over))
         assert res.status.value == "completed"
         sel = res.t >= 4.0
         R = np.array([quat_to_rotmat(q) for q in res.q_WB[sel]])
@@ -196,34 +210,97 @@ def _steady_force(plant: str, wind: list[float]) -> tuple[np.ndarray, np.ndarray
             wings_B = R_mean.T @ sum(res.extra["aero_wrench_W"].values())[sel, 0:3].mean(axis=0)
         out.append((np.einsum("nij,nj->ni", R, res.F_applied[sel]).mean(axis=0)
                     + R_mean @ wings_B, np.degrees(res.euler[sel].mean(axis=0))))
-    return out[1][0] - out[0][0], out[1][1] - out[0][1]
+    return out[1][0] - out[0][0], out[1][1]
+
+
+def _push_alike(wind: list[float], controller: str) -> None:
+    """The along-wind force both plants' propulsion holds against a steady wind, flown by
+    controller on each, agrees within 10 %, and pushes against the wind."""
+    axis = int(np.argmax(np.abs(wind)))
+    (r, _), (m, _) = (_steady_force("reduced", wind, controller),
+                      _steady_force("mujoco", wind, controller))
+    assert r[axis] == pytest.approx(m[axis], rel=0.10)
+    assert np.sign(m[axis]) == -np.sign(wind[axis])
+
+
+_PID_BEHIND = ("docs/design.md §13, 'The same steady response': flown by the PID the MuJoCo "
+               "hover does not settle at its level reference in a wind from behind: its pitch "
+               "motor sits at the 0.5 N m limit on 84-88 % of the ticks (the wingbeat's "
+               "ripple), the integrator integrates only on the others, and the mean pitch "
+               "settles {pitch} deg nose-down (on the unsaturated ticks {unsat} deg) where the "
+               "reduced hover is level; from behind the force along the wind falls 0.08 N per "
+               "degree nose-down (the derivation's runs), so reduced {r} N against MuJoCo {m} N "
+               "({d} more); at the MuJoCo hover's attitude the reduced plant holds {match} N "
+               "(test_at_one_attitude_both_plants_push_alike, measured)")
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("wind", [
     pytest.param([-3.0, 0.0, 0.0], id="headwind"),
     pytest.param([0.0, 3.0, 0.0], id="side"),
-    pytest.param([3.0, 0.0, 0.0], id="tailwind", marks=pytest.mark.xfail(
-        strict=True, reason="docs/design.md §13, 'Wind from behind': the MuJoCo aircraft "
-        "tumbles in a 3 m/s wind from behind. Not the motors' authority: held level it needs "
-        "0.30 N m nose-up of the 0.5, and with a -12 deg pitch reference it holds; the "
-        "attitude law has no integral action, so the wings' nose-down moment tips it until "
-        "the reversed flow's instability (+0.53 N m/rad) and the 5.5 Hz ripple rail the "
-        "motor (measured)")),
-    pytest.param([2.0, 0.0, 0.0], id="tailwind-2", marks=pytest.mark.xfail(
-        strict=True, reason="docs/design.md §13, 'The same steady response': in a 2 m/s wind "
-        "from behind the MuJoCo hover settles 8.3 deg further nose-down, the reduced 1.6 deg "
-        "(the attitude law's stiffness on the flapping plant, 0.9 N m/rad nose-down against "
-        "2.3, not the drag), so the two hovers meet the wind at different attitudes: -0.47 "
-        "N (reduced) against -0.36 N (measured)"))])
+    pytest.param([3.0, 0.0, 0.0], id="behind", marks=pytest.mark.xfail(
+        strict=True, reason=_PID_BEHIND.format(pitch="3.7", unsat="0.8", r="-1.31",
+                                               m="-1.03", d="27 %", match="-1.07"))),
+    pytest.param([2.0, 0.0, 0.0], id="behind-2", marks=pytest.mark.xfail(
+        strict=True, reason=_PID_BEHIND.format(pitch="2.8", unsat="0.4", r="-0.73",
+                                               m="-0.61", d="20 %", match="-0.62"))),
+    pytest.param([0.0, 0.0, 1.0], id="up-1"),
+    pytest.param([0.0, 0.0, 3.0], id="up"),
+    pytest.param([0.0, 0.0, -3.0], id="down")])
 def test_steady_wind_both_plants_push_alike(wind: list[float]) -> None:
-    """A steady wind: the along-wind force both plants' propulsion holds against it agrees
-    within 10 % (measured, reduced / MuJoCo: headwind 0.92 / 0.97 N, side -0.96 / -0.93 N).
-    The steady attitude need not agree: see docs/design.md §13."""
+    """A steady wind, both plants flown by the cascaded PID (its integral action holds both
+    hovers near one attitude): the along-wind force their propulsion holds against it agrees
+    within 10 % (measured, reduced / MuJoCo, N: headwind 1.05 / 1.02, side -0.96 / -0.96,
+    up 1 m/s -1.82 / -1.78, up -6.18 / -6.46, down 5.45 / 5.46). docs/design.md §13."""
+    _push_alike(wind, "pid")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("wind", [[3.0, 0.0, 0.0], [2.0, 0.0, 0.0], [-3.0, 0.0, 0.0]],
+                         ids=["behind", "behind-2", "headwind"])
+def test_at_one_attitude_both_plants_push_alike(wind: list[float]) -> None:
+    """The same wind met at the same attitude: the MuJoCo hover flown by the PID with a level
+    reference, the reduced one with the constant reference of the MuJoCo hover's measured mean
+    roll and pitch; the along-wind forces agree within 10 % (measured, reduced / MuJoCo, N:
+    from behind -1.07 / -1.03 at 3.7 deg, 2 m/s -0.62 / -0.61 at 2.8 deg, headwind 1.06 /
+    1.02 at -0.1 deg). docs/design.md §13."""
     axis = int(np.argmax(np.abs(wind)))
-    (r, _), (m, _) = _steady_force("reduced", wind), _steady_force("mujoco", wind)
+    m, euler = _steady_force("mujoco", wind)
+    r, r_euler = _steady_force("reduced", wind, attitude_deg=[euler[0], euler[1], 0.0])
+    np.testing.assert_allclose(r_euler[:2], euler[:2], atol=0.1)  # one attitude
     assert r[axis] == pytest.approx(m[axis], rel=0.10)
-    assert np.sign(m[axis]) == -np.sign(wind[axis])  # the propulsion pushes against the wind
+
+
+_LADRC = ("docs/design.md §13, 'The same steady response': the article's LADRC-MPC, whose "
+          "attitude law has no integral action, settles the two plants at different pitches "
+          "(the MuJoCo one carries the wings' still-air nose-down moment, the reduced one does "
+          "not): {why} (measured)")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("wind", [
+    pytest.param([-3.0, 0.0, 0.0], id="headwind", marks=pytest.mark.xfail(
+        strict=True, reason=_LADRC.format(why="in the 3 m/s headwind the reduced hover at "
+                                          "-5.4 deg, the MuJoCo one at +1.0 deg; 1.37 N "
+                                          "against 0.97 N, 42 % more"))),
+    pytest.param([0.0, 3.0, 0.0], id="side"),
+    pytest.param([3.0, 0.0, 0.0], id="behind", marks=pytest.mark.xfail(
+        strict=True, reason="docs/design.md §13, 'Wind from behind': the MuJoCo aircraft "
+        "flown by the LADRC-MPC tumbles in a 3 m/s wind from behind. Not the motors' "
+        "authority: held level it needs 0.30 N m nose-up of the 0.5, and with a -12 deg "
+        "pitch reference it holds; the attitude law has no integral action, so the wings' "
+        "nose-down moment tips it until the reversed flow's instability (+0.53 N m/rad) and "
+        "the 5.5 Hz ripple rail the motor (measured)")),
+    pytest.param([2.0, 0.0, 0.0], id="behind-2", marks=pytest.mark.xfail(
+        strict=True, reason=_LADRC.format(why="in 2 m/s from behind the reduced hover at "
+                                          "+0.7 deg, the MuJoCo one at +15.3 deg; -0.70 N "
+                                          "against -0.36 N, 95 % more"))),
+    pytest.param([0.0, 0.0, 1.0], id="up-1")])
+def test_steady_wind_the_article_controller_on_both_plants(wind: list[float]) -> None:
+    """The same comparison flown by the article's LADRC-MPC (measured, reduced / MuJoCo, N:
+    side -0.99 / -0.93, up 1 m/s -1.86 / -1.92); its misses are a property of that
+    controller's settling attitudes on the two plants, not of the drag (docs/design.md §13)."""
+    _push_alike(wind, "ladrc_mpc")
 
 
 @pytest.mark.slow

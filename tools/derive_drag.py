@@ -3,14 +3,15 @@
 
     python tools/derive_drag.py            # fly the derivation, print it beside the shipped block
     python tools/derive_drag.py --write    # rewrite the shipped block in drag.py
-    python tools/derive_drag.py --grid     # the shipped model against 53 flown winds
+    python tools/derive_drag.py --grid     # the shipped model against 53 winds x 4 attitudes
 
-It flies the MuJoCo hover in still air and in each wind of DERIVATION_WINDS_MPS (17 short
-closed-loop runs), prints every run's relative air and wrench increment in the hover frame and
-the fit's residual there, and the fitted D, C, E, K. Rerun with --write after any change to
-the MuJoCo wing model, the wing schedule or the default controller (they move the flying
-aircraft's beat-mean map); the slow test
-tests/test_wind.py::test_shipped_drag_is_what_the_model_gives fails until then.
+It flies the MuJoCo hover, on the cascaded PID, in still air at each attitude reference of
+DERIVATION_ATTITUDES_DEG and at each (wind, attitude reference) of DERIVATION_RUNS (53 short
+closed-loop runs), prints the still-air body-frame wrench per attitude, every run's mean
+attitude, relative air and wrench increment in its body axes and the fit's residual there,
+and the fitted D, C, E, K. Rerun with --write after any change to the MuJoCo wing model, the
+wing schedule or the PID's defaults (they move the flying aircraft's beat-mean map); the slow
+test tests/test_wind.py::test_shipped_drag_is_what_the_model_gives fails until then.
 """
 
 from __future__ import annotations
@@ -25,14 +26,15 @@ import numpy as np
 from fwa_mj.config import Scenario
 from fwa_mj.plants.reduced import drag as drag_module
 from fwa_mj.plants.reduced.drag import (
-    DERIVATION_WINDS_MPS,
+    DERIVATION_RUNS,
     DRAG,
     Derivation,
     DragModel,
+    body_frame_increment,
+    body_wrench,
     derivation,
     drag_terms,
     flying_wrench,
-    hover_frame_wrench,
 )
 from fwa_mj.rotations import quat_to_euler, rotmat_to_quat
 
@@ -59,12 +61,12 @@ def render(model: DragModel) -> str:
 
 def provenance(d: Derivation) -> str:
     """The comment lines that open the shipped block: how it was made."""
-    roll, pitch, _ = np.degrees(quat_to_euler(rotmat_to_quat(d.hover_R_WB)))
+    pitches = ", ".join(f"{p:g}" for p in d.attitudes_deg[:, 1])
     return ("# BEGIN derived: python tools/derive_drag.py --write (default model, flat plate, "
-            "5.5 Hz,\n# 30 deg stroke, the article controller) from "
-            f"{len(d.winds_W)} winds (DERIVATION_WINDS_MPS) in the\n"
-            f"# hover frame of the MuJoCo hover at pitch {pitch:.2f} deg, roll {roll:.2f} deg "
-            "in still air; 4\n# significant digits, |x| < 1e-6 written as 0\n")
+            "5.5 Hz,\n# 30 deg stroke, flown by the cascaded PID) from "
+            f"{len(d.winds_W)} runs (DERIVATION_RUNS) at pitch\n"
+            f"# references {pitches} deg, in the body frame; 4 significant digits, |x| < 1e-6 "
+            "written as 0\n")
 
 
 def rounded(model: DragModel) -> DragModel:
@@ -76,10 +78,16 @@ def rounded(model: DragModel) -> DragModel:
                      cross_xz=tuple(float(_fmt(x)) for x in model.cross_xz))
 
 
+#: the attitude references (roll, pitch, yaw), deg, of the --grid check: two the derivation
+#: never flew (5 deg nose-up, 10 deg nose-down, 10 deg rolled right) and the level one
+GRID_ATTITUDES_DEG: tuple[tuple[float, float, float], ...] = (
+    (0.0, -5.0, 0.0), (0.0, 0.0, 0.0), (0.0, 10.0, 0.0), (10.0, 0.0, 0.0))
+
+
 def grid_winds() -> list[tuple[float, float, float]]:
     """The 53 winds of docs/design.md §13's check (m/s, world): along each axis both ways at 1,
-    1.5, 2, 2.5, 3 and 4 m/s (+x, from behind, only to 2 m/s: beyond, the hover does not
-    hold), and at 1.5, 2 and 3 m/s on the x-z, x-y and y-z diagonals (not the +x +z one)."""
+    1.5, 2, 2.5, 3 and 4 m/s (+x, from behind, only to 2 m/s), and at 1.5, 2 and 3 m/s on the
+    x-z, x-y and y-z diagonals (not the +x +z one at 3 m/s)."""
     out: list[tuple[float, float, float]] = []
     for s in (1.0, 1.5, 2.0, 2.5, 3.0, 4.0):
         out += [(-s, 0.0, 0.0), (0.0, s, 0.0), (0.0, -s, 0.0), (0.0, 0.0, s), (0.0, 0.0, -s)]
@@ -89,31 +97,49 @@ def grid_winds() -> list[tuple[float, float, float]]:
         c = s / 2.0 ** 0.5
         out += [(-c, 0.0, c), (-c, 0.0, -c), (-c, c, 0.0), (0.0, c, c), (0.0, c, -c),
                 (c, 0.0, -c)]
-        if s < 3.0:  # at 3 m/s from behind and below the hover does not hold
+        if s < 3.0:
             out.append((c, 0.0, c))
     return out
 
 
-def check_grid() -> int:
-    """Fly every grid wind, print the shipped model's error there (force along the wind, %,
-    and the largest moment error, N m), marking the winds it was fitted on."""
-    sc = Scenario()
+def model_error(still_B: np.ndarray, run: tuple[np.ndarray, np.ndarray],
+                wind: np.ndarray) -> tuple[float, float]:
+    """The shipped model's error at one flown run: (force along the wind, model - flown, % of
+    the flown; the largest moment error, N m), both in the run's mean body axes."""
     D, C, E, K = DRAG.arrays()
-    still = flying_wrench(sc, np.zeros(3))
-    fitted = {tuple(round(x, 6) for x in w) for w in DERIVATION_WINDS_MPS}
+    u, dW = body_frame_increment(still_B, run, wind)
+    model = np.hstack([D, C, E, K[:, None]]) @ drag_terms(u)
+    e = run[1].T @ (wind / np.linalg.norm(wind))
+    along = 100.0 * float((model[0:3] - dW[0:3]) @ e / abs(dW[0:3] @ e))
+    return along, float(np.abs(model[3:6] - dW[3:6]).max())
+
+
+def check_grid() -> int:
+    """Fly every grid wind at every grid attitude, print the shipped model's error there
+    (:func:`model_error`), marking the runs it was fitted on and the hovers that do not hold,
+    and the worst errors of the fitted and of the held-out runs."""
+    sc = Scenario()
+    fitted = {(tuple(round(x, 6) for x in w), a) for w, a in DERIVATION_RUNS}
+    still = np.mean([body_wrench(flying_wrench(sc, np.zeros(3), a))
+                     for a in dict.fromkeys(a for _, a in DERIVATION_RUNS)], axis=0)
     worst = {True: [0.0, 0.0], False: [0.0, 0.0]}
-    print("# wind_W m/s | fitted | force along the wind: model - flown, % | max |M error| N m")
-    for w in grid_winds():
-        wind = np.asarray(w, dtype=float)
-        u, dW = hover_frame_wrench(still, flying_wrench(sc, wind), wind)
-        model = np.hstack([D, C, E, K[:, None]]) @ drag_terms(u)
-        e = wind / np.linalg.norm(wind)
-        along = 100.0 * float((model[0:3] - dW[0:3]) @ e / abs(dW[0:3] @ e))
-        m_err = float(np.abs(model[3:6] - dW[3:6]).max())
-        key = tuple(round(x, 6) for x in w) in fitted
-        worst[key] = [max(worst[key][0], abs(along)), max(worst[key][1], m_err)]
-        print(f"  {np.array2string(wind, precision=2)} | {'fit' if key else '   '} | "
-              f"{along:+6.1f} | {m_err:.3f}")
+    print("# attitude ref deg | wind_W m/s | fitted | mean pitch, roll deg | force along the "
+          "wind: model - flown, % | max |M error| N m")
+    for a in GRID_ATTITUDES_DEG:
+        for w in grid_winds():
+            wind = np.asarray(w, dtype=float)
+            try:
+                run = flying_wrench(sc, wind, a)
+            except RuntimeError:
+                print(f"  {list(a)} | {np.array2string(wind, precision=2)} | does not hold")
+                continue
+            along, m_err = model_error(still, run, wind)
+            roll, pitch, _ = np.degrees(quat_to_euler(rotmat_to_quat(run[1])))
+            key = (tuple(round(x, 6) for x in w), a) in fitted
+            worst[key] = [max(worst[key][0], abs(along)), max(worst[key][1], m_err)]
+            print(f"  {list(a)} | {np.array2string(wind, precision=2)} | "
+                  f"{'fit' if key else '   '} | {pitch:+5.1f}, {roll:+5.1f} | {along:+6.1f} | "
+                  f"{m_err:.3f}")
     for key, name in ((True, "fitted"), (False, "held out")):
         print(f"# {name}: worst along-wind {worst[key][0]:.1f} %, worst moment "
               f"{worst[key][1]:.3f} N m")
@@ -124,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help="rewrite the block in drag.py")
     ap.add_argument("--grid", action="store_true",
-                    help="check the shipped model against 53 flown winds instead")
+                    help="check the shipped model against 53 winds x 4 attitudes instead")
     args = ap.parse_args(argv)
     if args.grid:
         return check_grid()
@@ -132,10 +158,18 @@ def main(argv: list[str] | None = None) -> int:
     model = d.model
     D, C, E, K = model.arrays()
     print(provenance(d), end="")
-    print("# runs: wind_W m/s | u in the hover frame m/s | W(u) - W(0): F N, M N m | fit - W")
-    for w, u, dW in zip(d.winds_W, d.u_H, d.dW_H, strict=True):
+    print("# still air, body frame (F N, M N m) per attitude reference deg:")
+    for a, W0 in zip(d.attitudes_deg, d.still_B, strict=True):
+        print(f"#   {a.tolist()} | {np.array2string(W0, precision=4, suppress_small=True)}")
+    print(f"#   spread (max - min): "
+          f"{np.array2string(np.ptp(d.still_B, axis=0), precision=4, suppress_small=True)}")
+    print("# runs: attitude ref deg | wind_W m/s | mean pitch deg | u_B m/s | W(u) - W(0): "
+          "F N, M N m | fit - W")
+    for a, w, R, u, dW in zip(d.attitude_ref_deg, d.winds_W, d.R_WB, d.u_B, d.dW_B,
+                              strict=True):
         fit = np.hstack([D, C, E, K[:, None]]) @ drag_terms(u)
-        print(f"#   {np.array2string(w, precision=2)} | "
+        pitch = np.degrees(quat_to_euler(rotmat_to_quat(R)))[1]
+        print(f"#   {a.tolist()} | {np.array2string(w, precision=2)} | {pitch:+5.1f} | "
               f"{np.array2string(u, precision=3, suppress_small=True)} | "
               f"{np.array2string(dW, precision=4, suppress_small=True)} | "
               f"{np.array2string(fit - dW, precision=4, suppress_small=True)}")

@@ -17,35 +17,37 @@ off the derivation points was off by up to 30 %; the cubic term takes the along-
 along each axis below 5 % from 1 to 4 m/s, and K the x-z diagonals' pitching moment from 0.16
 to 0.05 N m; a full cubic polynomial in u did not do better away from its fit points.
 
-All of it comes from the MuJoCo aircraft *flying*: hovering in closed loop (the scenario's own
-controller, on truth) in still air and in steady winds, ``DERIVATION_WINDS_MPS``: along each
-body axis both ways at two airspeeds, and four winds in the x-z plane. For each run the
-beat-mean aerodynamic wrench is taken in the world frame (what the momentum balance sets
-against the actuators and the weight) and turned into the run's *hover frame* (below); D, C,
-E and K are the least-squares fit of the 16 increments W(u) - W(0).
+All of it comes from the MuJoCo aircraft *flying*, in its own body frame: hovering in closed
+loop on truth, flown by the cascaded PID (``DERIVATION_CONTROLLER``), in still air and in
+steady winds (``DERIVATION_WINDS_MPS``: along each body axis both ways at two or three
+airspeeds, and four winds in the x-z plane), each at several constant pitch references
+(``DERIVATION_ATTITUDES_DEG``: 10 deg nose-up, level, 5 deg nose-down; ``DERIVATION_RUNS``
+leaves out the 3 m/s wind from behind nose-down, which tumbles), so that the regression sees
+the relative air's direction in the body over the attitudes hovers meet in winds. For each run
+the beat-mean aerodynamic wrench is taken in the world frame (what the momentum balance sets
+against the actuators and the weight) and turned into the body frame with the run's mean
+attitude R: u = R^T w (the hover's mean velocity is zero), W(u) = R^T W_W; W(0) is the
+still-air beat-mean body-frame wrench (the mean over the attitude references: flying, it does
+not depend on the held pitch, 0.5 mN and 0.4 mN m apart between -10 and +5 deg, measured);
+D, C, E and K are the least-squares fit of the 50 increments W(u) - W(0).
 
-The hover frame: in still air the MuJoCo aircraft does not hover level. Its wings' beat-mean
-pitching moment (0.25 N m nose-down on the default model) is held by an attitude law without
-integral action, so it hovers 7 deg nose-down (positive pitch: body FLU, docs/design.md §1),
-where the reduced aircraft, whose actuators carry that moment, hovers level. The two hovers
-correspond attitude for attitude through that offset: a reduced aircraft at R_WB stands for the
-MuJoCo aircraft at R_WB R_0, R_0 the MuJoCo hover's mean attitude. So a run's wind and wrench
-enter the fit as T u and T W, T = R_0 R^T (R the run's mean attitude), and the still-air wrench
-subtracted is the hover's own, in its own frame. Expressed in the MuJoCo body frame instead
-(the earlier derivation), a 3 m/s wind met the level reduced aircraft 7 deg away from the
-angle it met the MuJoCo one at, and the model's strong u_z terms turned that into 0.3 N of
-extra force along the wind (measured).
+Why the PID: its attitude loop has integral action, so the MuJoCo aircraft hovers near its
+attitude reference although its wings' beat-mean pitching moment (0.27 N m nose-down) is not
+zero; the article's LADRC-MPC, whose attitude law has none, hovers 7 deg nose-down in still
+air and 11-15 deg in a wind from behind, so a fit of its hovers only saw that wind at those
+attitudes. The earlier derivation (LADRC-MPC hovers in a "hover frame" offset by that 7 deg)
+was that controller's, not the aircraft's (docs/design.md §13, "The derivation grid").
 
-Why flying and not held (the earlier derivation): a free, flapping body moves at the wingbeat
-(on the default model it heaves with 0.35 m/s and pitches and, in a side wind, rolls with 1.2
-rad/s RMS), which changes the wings' relative air and so their mean force: held level, a 3 m/s
-side wind gives 1.06 N of side force, flying 0.92 N; the roll moment halves. Why the world
-frame: the instantaneous body-frame force, averaged, mixes the wings' large beat-frequency z
-force into y through the roll oscillation (0.80 N), which is no force on the mean body.
+Why flying and not held: a free, flapping body moves at the wingbeat (on the default model it
+heaves with 0.35 m/s and pitches and, in a side wind, rolls with 1.2 rad/s RMS), which changes
+the wings' relative air and so their mean force: held level, a 3 m/s side wind gives 1.06 N of
+side force, flying 0.92 N; the roll moment halves. Why the world frame first: the
+instantaneous body-frame force, averaged, mixes the wings' large beat-frequency z force into y
+through the roll oscillation (0.80 N), which is no force on the mean body.
 
 The shipped numbers between the markers below are written by ``python tools/derive_drag.py
 --write`` (the one place that regenerates them: rerun it after any change to the MuJoCo wing
-model, the wing schedule or the default controller); a slow test re-derives them.
+model, the wing schedule or the PID's defaults); a slow test re-derives them.
 """
 
 from __future__ import annotations
@@ -61,23 +63,38 @@ if TYPE_CHECKING:
 
 Array = NDArray[np.float64]
 
-__all__ = ["DERIVATION_WINDS_MPS", "DRAG", "Derivation", "DragModel", "derivation",
-           "derive_drag", "drag_terms", "drag_wrench_B", "fit_drag", "flying_wrench",
-           "hover_frame_wrench"]
+__all__ = ["DERIVATION_ATTITUDES_DEG", "DERIVATION_CONTROLLER", "DERIVATION_RUNS",
+           "DERIVATION_WINDS_MPS", "DRAG",
+           "Derivation", "DragModel", "body_frame_increment", "body_wrench", "derivation",
+           "derive_drag", "drag_terms", "drag_wrench_B", "fit_drag", "flying_wrench"]
 
 _DIAG = 2.0 ** 0.5  # each component of a 2 m/s wind at 45 deg in the x-z plane
+Attitude = tuple[float, float, float]
 #: the winds the map is fitted on, m/s in the world frame (the hover's yaw is zero, so the
-#: body axes): along -x, +-y, +-z at 1.5 and 3 m/s (tests/test_wind.py flies 3 m/s, so the
-#: fit is tied down there), along +x at 1 and 2 m/s, and 2 m/s at 45 deg in the x-z plane
-#: (for K). +x is the wind from behind (the air overtakes the aircraft): in it the MuJoCo
-#: hover pitches nose-down (11, 15, 19 deg at 1, 2, 2.5 m/s) and tumbles at 3 m/s
-#: (docs/design.md §13, "Wind from behind"), so 2 m/s is the fastest it holds with a margin
+#: level body's axes): along -x, +-y, +-z at 1.5 and 3 m/s (tests/test_wind.py flies 3 m/s,
+#: so the fit is tied down there), along +x at 1, 2 and 3 m/s, and 2 m/s at 45 deg in the x-z
+#: plane (for K). +x is the wind from behind (the air overtakes the aircraft)
 DERIVATION_WINDS_MPS: tuple[tuple[float, float, float], ...] = (
-    (1.0, 0.0, 0.0), (2.0, 0.0, 0.0), (-1.5, 0.0, 0.0), (-3.0, 0.0, 0.0),
+    (1.0, 0.0, 0.0), (2.0, 0.0, 0.0), (3.0, 0.0, 0.0), (-1.5, 0.0, 0.0), (-3.0, 0.0, 0.0),
     (0.0, 1.5, 0.0), (0.0, 3.0, 0.0), (0.0, -1.5, 0.0), (0.0, -3.0, 0.0),
     (0.0, 0.0, 1.5), (0.0, 0.0, 3.0), (0.0, 0.0, -1.5), (0.0, 0.0, -3.0),
     (_DIAG, 0.0, _DIAG), (_DIAG, 0.0, -_DIAG), (-_DIAG, 0.0, _DIAG), (-_DIAG, 0.0, -_DIAG),
 )
+#: the attitude references (roll, pitch, yaw), deg, each derivation wind is flown at: 10 deg
+#: nose-up, level and 5 deg nose-down (positive pitch is nose-down, body FLU), the range the
+#: hovers of both controllers meet in 3 m/s winds (docs/design.md §13, "The derivation grid")
+DERIVATION_ATTITUDES_DEG: tuple[Attitude, ...] = ((0.0, -10.0, 0.0), (0.0, 0.0, 0.0),
+                                                 (0.0, 5.0, 0.0))
+#: the (wind, attitude reference) pairs flown: every wind at every attitude but the wind from
+#: behind faster than 2 m/s nose-down, where the hover tumbles (its nose-down moment grows as
+#: the nose drops, docs/design.md §13, "Wind from behind")
+DERIVATION_RUNS: tuple[tuple[tuple[float, float, float], Attitude], ...] = tuple(
+    (w, a) for a in DERIVATION_ATTITUDES_DEG for w in DERIVATION_WINDS_MPS
+    if not (w[0] > 2.0 and a[1] > 0.0))
+#: the controller that flies the derivation's hovers: the cascaded PID, whose attitude loop has
+#: integral action, so the MuJoCo aircraft holds (near) the attitude reference despite its
+#: wings' still-air pitching moment (docs/design.md §13)
+DERIVATION_CONTROLLER = "pid"
 #: settling time before the beat-mean window, s (the closed loop's transient is over by then)
 SETTLE_S = 4.0
 #: length of the beat-mean window, wingbeats (a whole number: the mean of a periodic signal)
@@ -104,35 +121,34 @@ class DragModel:
 
 
 # BEGIN derived: python tools/derive_drag.py --write (default model, flat plate, 5.5 Hz,
-# 30 deg stroke, the article controller) from 16 winds (DERIVATION_WINDS_MPS) in the
-# hover frame of the MuJoCo hover at pitch 6.97 deg, roll 0.00 deg in still air; 4
-# significant digits, |x| < 1e-6 written as 0
+# 30 deg stroke, flown by the cascaded PID) from 50 runs (DERIVATION_RUNS) at pitch
+# references -10, 0, 5 deg, in the body frame; 4 significant digits, |x| < 1e-6 written as 0
 DRAG = DragModel(
     linear=(
-        (0.1899, 0.0, -0.4738),
-        (0.0, 0.232, 0.0),
-        (-0.2236, 0.0, 1.903),
-        (0.0, -0.04805, 0.0),
-        (0.0634, 0.0, 0.07023),
-        (0.0, -0.04795, 0.0),
+        (0.2915, 0.0, -0.6673),
+        (0.0, 0.2471, 0.0),
+        (-0.4062, 0.0, 1.765),
+        (0.0, -0.06713, 0.0),
+        (0.05037, 0.0, 0.08057),
+        (0.0, -0.02555, 0.0),
     ),
     quadratic=(
-        (0.01364, 0.01056, 0.05405),
+        (0.01438, 0.005446, 0.03827),
         (0.0, 0.0, 0.0),
-        (0.03499, 0.008516, 0.02502),
+        (0.02096, 0.01047, 0.04044),
         (0.0, 0.0, 0.0),
-        (-0.0102, 7.203e-05, 0.003361),
+        (-0.01428, 0.002048, 0.004234),
         (0.0, 0.0, 0.0),
     ),
     cubic=(
-        (0.009594, 0.0, -0.001553),
-        (0.0, 0.009051, 0.0),
-        (-0.00691, 0.0, 0.01995),
-        (0.0, 0.0002661, 0.0),
-        (-0.003664, 0.0, 0.002568),
-        (0.0, -0.002157, 0.0),
+        (0.01121, 0.0, -0.003308),
+        (0.0, 0.008158, 0.0),
+        (-0.01131, 0.0, 0.0192),
+        (0.0, 0.002539, 0.0),
+        (-0.002359, 0.0, 0.001733),
+        (0.0, -0.003103, 0.0),
     ),
-    cross_xz=(-0.04218, 0.0, 0.05119, 0.0, 0.03571, 0.0),
+    cross_xz=(-0.06557, 0.0, 0.04261, 0.0, 0.03028, 0.0),
 )
 # END derived
 
@@ -155,9 +171,11 @@ def drag_wrench_B(R_WB: Array, v_W: Array, wind_W: Array,
     return w[0:3], w[3:6]
 
 
-def _hover(scenario: Scenario, wind_W: Array) -> Scenario:
-    """The scenario's MuJoCo aircraft and controller holding its start point in a steady
-    wind, on truth, with no disturbance, noise, fault or turbulence."""
+def _hover(scenario: Scenario, wind_W: Array, attitude_deg: Attitude) -> Scenario:
+    """The scenario's MuJoCo aircraft holding its start point in a steady wind, flown by the
+    derivation's controller (DERIVATION_CONTROLLER, the scenario's own settings for it) with
+    the constant attitude reference attitude_deg (roll, pitch, yaw), on truth, with no
+    disturbance, noise, fault or turbulence."""
     from fwa_mj.scenario import scenario_from_dict, scenario_to_dict
 
     d: dict[str, Any] = scenario_to_dict(scenario)
@@ -172,11 +190,16 @@ def _hover(scenario: Scenario, wind_W: Array) -> Scenario:
              reference={"kind": "step", "start_m": p0, "target_m": p0},
              wind={"terms": [{"kind": "constant", "value": [float(v) for v in wind_W]}]})
     d["plant"]["kind"] = "mujoco"
+    d["controller"]["kind"] = DERIVATION_CONTROLLER
+    d["controller"]["attitude_reference"] = {
+        "mode": "constant", "constant_deg": [float(a) for a in attitude_deg]}
     return scenario_from_dict(d, "<derive_drag>")
 
 
-def flying_wrench(scenario: Scenario, wind_W: Array) -> tuple[Array, Array]:
-    """The flying aircraft's beat-mean aerodynamic wrench in a steady wind (module doc).
+def flying_wrench(scenario: Scenario, wind_W: Array,
+                  attitude_deg: Attitude = (0.0, 0.0, 0.0)) -> tuple[Array, Array]:
+    """The flying aircraft's beat-mean aerodynamic wrench in a steady wind, hovering with the
+    attitude reference attitude_deg (module doc).
 
     Returns (wrench (6,) [F N; M N m about the com] in the world frame, the run's mean
     attitude R_WB (3, 3)). The mean is over the whole beats after SETTLE_S, of the wrench the
@@ -186,11 +209,12 @@ def flying_wrench(scenario: Scenario, wind_W: Array) -> tuple[Array, Array]:
     from fwa_mj.rotations import quat_to_rotmat
     from fwa_mj.sim import ExitStatus, simulate
 
-    sc = _hover(scenario, np.asarray(wind_W, dtype=float))
+    sc = _hover(scenario, np.asarray(wind_W, dtype=float), attitude_deg)
     res = simulate(sc)
     if res.status is not ExitStatus.COMPLETED:
-        raise RuntimeError(f"derive_drag: the hover in wind {list(wind_W)} m/s did not "
-                           f"complete ({res.status.value}: {res.reason})")
+        raise RuntimeError(f"derive_drag: the hover in wind {list(wind_W)} m/s at attitude "
+                           f"{list(attitude_deg)} deg did not complete ({res.status.value}: "
+                           f"{res.reason})")
     sel = res.t >= SETTLE_S - 1e-9
     total_W = sum(res.extra["aero_wrench_W"].values())[sel]
     q = res.extra["body_poses"]["fuselage"][sel, 3:7]
@@ -198,37 +222,46 @@ def flying_wrench(scenario: Scenario, wind_W: Array) -> tuple[Array, Array]:
     return total_W.mean(axis=0), quat_to_rotmat(q_mean / np.linalg.norm(q_mean))
 
 
+def body_wrench(run: tuple[Array, Array]) -> Array:
+    """(6,) a :func:`flying_wrench` result's world-frame wrench in the run's mean body axes."""
+    W, R = run
+    return np.concatenate([R.T @ W[0:3], R.T @ W[3:6]])
+
+
+def body_frame_increment(still_B: Array, run: tuple[Array, Array],
+                         wind_W: Array) -> tuple[Array, Array]:
+    """(u_B (3,), W(u) - W(0) (6,)) of one windy run in its own mean body axes (module doc):
+    u_B = R^T w (the hover's mean velocity is zero), the run's :func:`body_wrench` minus
+    still_B (6,), the still-air beat-mean wrench in the body axes."""
+    return (run[1].T @ np.asarray(wind_W, dtype=float),
+            body_wrench(run) - np.asarray(still_B, dtype=float))
+
+
 @dataclass(frozen=True)
 class Derivation:
-    """What :func:`derivation` flew and fitted: the model, the MuJoCo hover's mean attitude in
-    still air (R_0 of the module doc) and, per windy run, the wind (3,) m/s in the world frame,
-    the relative air u (3,) and the wrench increment W(u) - W(0) (6,) in the hover frame."""
+    """What :func:`derivation` flew and fitted: the model; per attitude reference the still-air
+    body-frame wrench (its mean is W(0)); and per windy run the wind (3,) m/s in the world
+    frame, the attitude reference (3,) deg, the mean attitude R_WB (3, 3), the relative air u
+    (3,) and the wrench increment W(u) - W(0) (6,) in the run's mean body axes."""
 
     model: DragModel
-    hover_R_WB: Array
-    winds_W: Array  # (n, 3)
-    u_H: Array      # (n, 3)
-    dW_H: Array     # (n, 6)
+    attitudes_deg: Array  # (a, 3)
+    still_B: Array        # (a, 6)
+    winds_W: Array        # (n, 3)
+    attitude_ref_deg: Array  # (n, 3)
+    R_WB: Array           # (n, 3, 3)
+    u_B: Array            # (n, 3)
+    dW_B: Array           # (n, 6)
 
 
-def hover_frame_wrench(still: tuple[Array, Array], run: tuple[Array, Array],
-                       wind_W: Array) -> tuple[Array, Array]:
-    """(u (3,), W(u) - W(0) (6,)) of one windy run in the hover frame (module doc): still and
-    run are :func:`flying_wrench`'s (world wrench, mean attitude) in still air and in wind_W."""
-    (W0, R0), (W, R) = still, run
-    T = R0 @ R.T
-    u = T @ np.asarray(wind_W, dtype=float)
-    return u, np.concatenate([T @ W[0:3], T @ W[3:6]]) - W0
-
-
-def fit_drag(u_H: Array, dW_H: Array) -> DragModel:
-    """The least-squares D, C, E, K of increments dW_H (n, 6) at relative airs u_H (n, 3)."""
-    X = np.array([drag_terms(u) for u in np.asarray(u_H, dtype=float)])
+def fit_drag(u_B: Array, dW_B: Array) -> DragModel:
+    """The least-squares D, C, E, K of increments dW_B (n, 6) at relative airs u_B (n, 3)."""
+    X = np.array([drag_terms(u) for u in np.asarray(u_B, dtype=float)])
     if X.shape[0] < X.shape[1] or np.linalg.matrix_rank(X) < X.shape[1]:
         raise ValueError(f"fit_drag: {X.shape[0]} winds do not determine the {X.shape[1]} "
                          "terms per wrench row (need each axis both ways at two airspeeds "
                          "and an x-z diagonal)")
-    coef, *_ = np.linalg.lstsq(X, np.asarray(dW_H, dtype=float), rcond=None)  # (10, 6)
+    coef, *_ = np.linalg.lstsq(X, np.asarray(dW_B, dtype=float), rcond=None)  # (10, 6)
 
     def tup(a: Array) -> _Rows:
         return tuple((float(r[0]), float(r[1]), float(r[2])) for r in a)
@@ -237,26 +270,31 @@ def fit_drag(u_H: Array, dW_H: Array) -> DragModel:
                      cubic=tup(coef[6:9].T), cross_xz=tuple(float(v) for v in coef[9]))
 
 
-def derivation(scenario: Scenario,
-               winds_mps: tuple[tuple[float, float, float], ...] = DERIVATION_WINDS_MPS
-               ) -> Derivation:
-    """D, C, E, K from closed-loop MuJoCo hovers (module doc): still air and each wind of
-    winds_mps; each windy run gives ``W(u) - W(0)`` at its own u (in the hover frame, a few
-    degrees off the wind's direction), fitted by least squares (:func:`fit_drag`)."""
-    still = flying_wrench(scenario, np.zeros(3))
-    us, dWs = [], []
-    for w in winds_mps:
+Runs = tuple[tuple[tuple[float, float, float], Attitude], ...]
+
+
+def derivation(scenario: Scenario, runs: Runs = DERIVATION_RUNS) -> Derivation:
+    """D, C, E, K from closed-loop MuJoCo hovers (module doc): still air at each attitude
+    reference of runs, and each (wind, attitude reference) of runs; each windy run gives
+    ``W(u) - W(0)`` at its own u in its own mean body axes, W(0) the mean of the still-air
+    runs' body-frame wrenches, fitted by least squares (:func:`fit_drag`)."""
+    attitudes = tuple(dict.fromkeys(a for _, a in runs))
+    still = np.array([body_wrench(flying_wrench(scenario, np.zeros(3), a)) for a in attitudes])
+    W0 = still.mean(axis=0)
+    Rs, us, dWs = [], [], []
+    for w, a in runs:
         wind = np.asarray(w, dtype=float)
-        u, dW = hover_frame_wrench(still, flying_wrench(scenario, wind), wind)
+        run = flying_wrench(scenario, wind, a)
+        u, dW = body_frame_increment(W0, run, wind)
+        Rs.append(run[1])
         us.append(u)
         dWs.append(dW)
     U, dW_all = np.array(us), np.array(dWs)
-    return Derivation(fit_drag(U, dW_all), still[1], np.array(winds_mps, dtype=float), U,
-                      dW_all)
+    return Derivation(fit_drag(U, dW_all), np.array(attitudes, dtype=float), still,
+                      np.array([w for w, _ in runs], dtype=float),
+                      np.array([a for _, a in runs], dtype=float), np.array(Rs), U, dW_all)
 
 
-def derive_drag(scenario: Scenario,
-                winds_mps: tuple[tuple[float, float, float], ...] = DERIVATION_WINDS_MPS
-                ) -> DragModel:
+def derive_drag(scenario: Scenario, runs: Runs = DERIVATION_RUNS) -> DragModel:
     """The model of :func:`derivation`."""
-    return derivation(scenario, winds_mps).model
+    return derivation(scenario, runs).model
