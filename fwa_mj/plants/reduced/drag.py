@@ -12,10 +12,10 @@ either way); K (6,) couples the along-body and the vertical airflow (airspeed ti
 attack: the wings' z force and pitching moment in a wind from ahead and below differ from the
 sum of the two winds' own). The aircraft is mirror-symmetric, so K's F_y, M_x, M_z entries and
 the odd/even terms that would break the symmetry come out zero. Why these terms and no others
-(measured over a grid of 53 flown winds, docs/design.md §13): with D and C alone the response
-off the derivation points was off by up to 30 %; the cubic term takes the along-wind error
-along each axis below 5 % from 1 to 4 m/s, and K the x-z diagonals' pitching moment from 0.16
-to 0.05 N m; a full cubic polynomial in u did not do better away from its fit points.
+(measured on the derivation's 50 runs and judged on 162 runs at winds and attitudes they do
+not include, docs/design.md §13): with D and C alone the held-out response was off by up to
+37 % along the wind, with E added 25 %, with K too (these) 10 %; a full cubic polynomial in u
+fitted its runs better but extrapolated without bound off them.
 
 All of it comes from the MuJoCo aircraft *flying*, in its own body frame: hovering in closed
 loop on truth, flown by the cascaded PID (``DERIVATION_CONTROLLER``), in still air and in
@@ -29,7 +29,10 @@ against the actuators and the weight) and turned into the body frame with the ru
 attitude R: u = R^T w (the hover's mean velocity is zero), W(u) = R^T W_W; W(0) is the
 still-air beat-mean body-frame wrench (the mean over the attitude references: flying, it does
 not depend on the held pitch, 0.5 mN and 0.4 mN m apart between -10 and +5 deg, measured);
-D, C, E and K are the least-squares fit of the 50 increments W(u) - W(0).
+D, C, E and K are the least-squares fit of the 50 increments W(u) - W(0). The model
+cannot follow one feature of the aircraft: in an updraft the wings' beat-mean pitching moment
+falls by 0.07 N m between level and 5 deg nose-down (held and flying alike), a kink in the air's
+direction no polynomial in u has.
 
 Why the PID: its attitude loop has integral action, so the MuJoCo aircraft hovers near its
 attitude reference although its wings' beat-mean pitching moment (0.27 N m nose-down) is not
