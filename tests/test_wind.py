@@ -157,7 +157,7 @@ def test_fit_recovers_a_known_model_and_refuses_too_few_winds() -> None:
         strict=True, reason="docs/design.md §13, 'The derivation grid': 10 deg nose-down lies "
         "beyond the derivation's +5 deg reference; there the y-z diagonal's pitching moment is "
         "off by 0.065 N m (model 0.102, flown 0.038; the updrafts' by 0.064), the forces along "
-        "the wind within 1 % (measured)"))])
+        "the wind within 2.8 % (measured)"))])
 def test_fit_reproduces_the_flying_map_off_its_runs(pitch_deg: float) -> None:
     """Oracle: the flying MuJoCo hover's beat-mean wrench increment at winds (between its
     airspeeds, beyond them, diagonals it has no term for) and pitch references the fit never
@@ -247,7 +247,7 @@ _PID_BEHIND = ("docs/design.md §13, 'The same steady response': flown by the PI
     pytest.param([0.0, 3.0, 0.0], id="side"),
     pytest.param([3.0, 0.0, 0.0], id="behind", marks=pytest.mark.xfail(
         strict=True, reason=_PID_BEHIND.format(pitch="3.7", unsat="0.8", r="-1.31",
-                                               m="-1.03", d="27 %", match="-1.07"))),
+                                               m="-1.03", d="28 %", match="-1.07"))),
     pytest.param([2.0, 0.0, 0.0], id="behind-2", marks=pytest.mark.xfail(
         strict=True, reason=_PID_BEHIND.format(pitch="2.8", unsat="0.4", r="-0.73",
                                                m="-0.61", d="20 %", match="-0.62"))),
