@@ -81,9 +81,20 @@ def csv_text(study: Study, rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 def _ranks(x: np.ndarray) -> np.ndarray:
-    from scipy.stats import rankdata
-
-    return np.asarray(rankdata(x), float)
+    """Ranks 1..n of x, ties at their mid-rank, all NaN if x holds a NaN: the numbers of
+    ``scipy.stats.rankdata(x)`` (method "average"), without importing scipy.stats, which
+    took about half a second of the sweep's serial tail (docs/performance.md, "Sweeps")."""
+    a = np.asarray(x, dtype=float).reshape(-1)
+    if np.isnan(a).any():
+        return np.full(a.size, np.nan)
+    order = np.argsort(a, kind="mergesort")
+    s = a[order]
+    # [starts[g], starts[g + 1]) are the sorted positions of tie group g
+    starts = np.flatnonzero(np.concatenate(([True], s[1:] != s[:-1], [True])))
+    mid = (starts[:-1] + 1 + starts[1:]) / 2.0  # mean of the ordinal ranks start+1 .. end
+    out = np.empty(a.size)
+    out[order] = np.repeat(mid, np.diff(starts))
+    return out
 
 
 def failure_dependence(study: Study, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
