@@ -31,9 +31,10 @@ import numpy as np
 F = TypeVar("F", bound=Callable[..., Any])
 
 _PACKAGE = Path(__file__).resolve().parent
-#: the modules whose kernels may call (and so compile in) each other's
-KERNEL_MODULES = ("_jit.py", "allocation.py", "plants/reduced/plant.py", "plants/mujoco/aero.py",
-                  "plants/mujoco/plant.py", "plants/mujoco/actuation.py",
+#: the modules whose kernels may call (and so compile in) each other's, and _aot.py, whose
+#: signatures the ahead-of-time module is built with
+KERNEL_MODULES = ("_jit.py", "_aot.py", "allocation.py", "plants/reduced/plant.py",
+                  "plants/mujoco/aero.py", "plants/mujoco/plant.py", "plants/mujoco/actuation.py",
                   "plants/mujoco/loop.py", "estimators/_kernels.py",
                   "control/ladrc_mpc/_kernels.py")
 CACHE_DIR_ENV = "FWA_MJ_CACHE_DIR"

@@ -90,6 +90,33 @@ def _actuation_timers(timers: _Timers, plant: Any) -> list[Callable[[], None]]:
     return undo
 
 
+def _timed_kernels(timers: _Timers, labels: dict[str, str]) -> Callable[[], None]:
+    """Time the kernels the controller picks at its first period (fwa_mj._aot.kernel: the
+    ahead-of-time build or numba's cached kernel) under `labels`; returns the undo."""
+    from fwa_mj import _aot
+
+    pick = _aot.kernel
+    acc = timers.s
+
+    def timed_pick(name: str, fallback: Callable[..., Any]) -> Callable[..., Any]:
+        fn = pick(name, fallback)
+        if name not in labels:
+            return fn
+        label = labels[name]
+
+        def timed(*a: Any) -> Any:
+            t0 = _clock()
+            try:
+                return fn(*a)
+            finally:
+                acc[label] += _clock() - t0
+
+        return timed
+
+    _aot.kernel = timed_pick  # type: ignore[assignment]
+    return lambda: setattr(_aot, "kernel", pick)
+
+
 def _stage_flight(sc: Any, compiled: bool) -> tuple[dict[str, float], int]:
     """One flight with timers; seconds per stage and the number of periods."""
     from fwa_mj.sim import ClosedLoop, make_controller
@@ -110,13 +137,11 @@ def _stage_flight(sc: Any, compiled: bool) -> tuple[dict[str, float], int]:
             *_actuation_timers(timers, loop.plant)]
     pos = getattr(ctrl, "position", None)
     att = getattr(ctrl, "attitude", None)
-    if getattr(ctrl, "compiled", False):  # LadrcMpc's compiled kernels, by module attribute
-        from fwa_mj.control.ladrc_mpc import _kernels
-
-        undo += [timers.wrap(_kernels, "ladrc_period", "controller: LADRC, force map, rates "
-                             "(one compiled call)"),
-                 timers.wrap(_kernels, "mpc_prepare", "controller: MPC data update (compiled)"),
-                 timers.wrap(_kernels, "mpc_accept", "controller: MPC accepted move (compiled)")]
+    if getattr(ctrl, "compiled", False):  # LadrcMpc's compiled kernels, as the loop picks them
+        undo.append(_timed_kernels(timers, {
+            "ladrc_period": "controller: LADRC, force map, rates (one compiled call)",
+            "mpc_prepare": "controller: MPC data update (compiled)",
+            "mpc_accept": "controller: MPC accepted move (compiled)"}))
     elif pos is not None:
         undo.append(timers.wrap(pos, "update", "controller: LADRC (TD, LESO, law)"))
     if getattr(ctrl, "attitude_reference", None) is not None:

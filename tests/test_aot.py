@@ -1,0 +1,133 @@
+"""The ahead-of-time kernels (fwa_mj/_aot.py): the same trajectories bit for bit as numba's
+cached kernels, used only for arguments of their declared types, and a failed build falls
+back to numba (docs/performance.md, "Ahead of time")."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from fwa_mj import _aot, _jit, load_scenario, simulate
+from fwa_mj.control.ladrc_mpc import _kernels
+from fwa_mj.plants.reduced import plant as reduced_plant
+from fwa_mj.sim import ClosedLoop, make_controller
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = ROOT / "scenarios" / "paper_spiral_disturbed.yaml"
+
+needs_aot = pytest.mark.skipif(_aot.module() is None,
+                               reason="no ahead-of-time module (no numba, FWA_MJ_NO_AOT, or "
+                                      "no C compiler: see its build-failed.txt)")
+
+_FIELDS = ("p_W", "v_W", "q_WB", "omega_B", "F_cmd", "M_cmd", "F_applied", "M_applied", "U_W",
+           "euler_ref", "disturbance_true")
+
+
+def _flight(overrides: dict[str, Any], aot: bool) -> tuple[Any, Any, Any]:
+    sc = load_scenario(SCENARIO, {"plant.kind": "reduced", "duration_s": 4.0,
+                                  "evaluation_start_s": 0.0, **overrides})
+    ctrl = make_controller(sc)
+    loop = ClosedLoop(sc)
+    with pytest.MonkeyPatch.context() as mp:
+        if not aot:  # numba's cached kernels, as without the module
+            mp.setattr(_aot, "kernel", lambda name, fallback: fallback)
+        res = simulate(sc, plant=loop.plant, controller=ctrl)
+    return res, ctrl, loop.plant
+
+
+@needs_aot
+@pytest.mark.parametrize("overrides", [
+    {},
+    {"controller.mpc.solver": "daqp"},
+    {"noise.position_sigma_m": [0.01, 0.01, 0.01], "faults.dropout_start_s": 1.0,
+     "faults.dropout_duration_s": 0.3},
+    {"controller.mpc.relinearize_radps": 0.0, "controller.mpc.linearize_about": "state"},
+], ids=["osqp", "daqp", "noise-dropout", "relinearise-every-step"])
+def test_the_ahead_of_time_kernels_fly_numbas_trajectories_bit_for_bit(
+        overrides: dict[str, Any]) -> None:
+    a, ctrl, plant = _flight(overrides, aot=True)
+    mod = _aot.module()
+    assert ctrl._ladrc_period is mod.ladrc_period  # type: ignore[union-attr]
+    assert ctrl.attitude._prepare is mod.mpc_prepare  # type: ignore[union-attr]
+    assert plant._step_period is mod.step_period  # type: ignore[union-attr]
+    b, ctrl_b, plant_b = _flight(overrides, aot=False)
+    assert ctrl_b._ladrc_period is _kernels.ladrc_period
+    assert plant_b._step_period is reduced_plant.step_period
+    assert a.status == b.status and a.n == b.n
+    for f in _FIELDS:
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    for k in ("eso_z", "mpc_iterations", "mpc_fallback"):
+        np.testing.assert_array_equal(a.telemetry[k], b.telemetry[k], err_msg=k)
+
+
+@needs_aot
+def test_a_fresh_process_flies_the_reduced_plant_without_numbas_first_dispatch() -> None:
+    code = ("from fwa_mj import load_scenario, simulate; "
+            f"simulate(load_scenario({str(SCENARIO)!r}, {{'plant.kind': 'reduced', "
+            "'duration_s': 3.0})); "
+            "from numba.core.registry import cpu_target; "
+            "print('refreshed', bool(cpu_target.target_context._registries))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, check=True).stdout
+    assert "refreshed False" in out, out
+
+
+def test_accepts_refuses_what_the_module_would_misread() -> None:
+    v = np.zeros(3)
+    ok = (v, v, v.copy(), v.copy(), v, v, v.copy(), v.copy(), np.empty(3))
+    assert _aot.accepts("mpc_accept", ok)
+    for i, bad in ((0, np.zeros(6)[::2]), (1, np.zeros(3, np.float32)), (0, [0.0, 0.0, 0.0]),
+                   (2, np.zeros((3, 1)))):
+        args = list(ok)
+        args[i] = bad
+        assert not _aot.accepts("mpc_accept", args), (i, bad)
+    assert not _aot.accepts("mpc_accept", ok[:-1])
+    G_F, G_C = np.zeros((5, 3), order="F"), np.zeros((5, 3))
+    z, c1, c2 = np.zeros((3, 3)), np.zeros(3), np.zeros((4, 3))
+    base = [z, np.zeros((2, 3)), np.zeros((3, 5)), np.zeros((3, 5)), G_F, np.zeros(5),
+            np.zeros(10), c1, np.eye(3), c1, c1, c1, c1, c1, c1, 0, c2, np.zeros(6)]
+    assert _aot.accepts("ladrc_period", base)
+    for i, bad in ((4, G_C), (15, 0.0), (15, True)):
+        args = list(base)
+        args[i] = bad
+        assert not _aot.accepts("ladrc_period", args), (i, bad)
+    sense = np.zeros(4, np.intc)
+    assert _aot.accepts("active_set", (sense, sense, np.zeros(4)))
+    assert not _aot.accepts("active_set", (sense.astype(np.int64), sense, np.zeros(4)))
+    prep = [np.zeros(6), np.zeros((1, 3)), c1, False, c1, 0.1, True, np.zeros(10),
+            np.zeros((4, 10)), np.zeros(4), 1, 1, False, c1]
+    assert _aot.accepts("mpc_prepare", prep)
+    prep[5] = 1  # an int where a float is declared
+    assert not _aot.accepts("mpc_prepare", prep)
+
+
+def test_a_failed_build_is_recorded_and_the_numba_kernels_fly(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    if not _jit.HAVE_NUMBA or not _jit.CONTENT_CACHE:
+        pytest.skip("numba missing or its cache is the user's (NUMBA_CACHE_DIR)")
+    monkeypatch.setenv(_jit.CACHE_DIR_ENV, str(tmp_path))
+    monkeypatch.delenv(_aot.NO_AOT_ENV, raising=False)
+    calls = []
+
+    def broken() -> Path:
+        calls.append(1)
+        raise OSError("no C compiler")
+
+    monkeypatch.setattr(_aot, "build", broken)
+    monkeypatch.setattr(_aot, "_resolved", False)
+    monkeypatch.setattr(_aot, "_module", None)
+    assert _aot.module() is None and calls == [1]
+    marker = _aot.aot_dir() / "build-failed.txt"
+    assert "no C compiler" in marker.read_text()
+    assert _aot.kernel("step_period", reduced_plant.step_period) is reduced_plant.step_period
+    monkeypatch.setattr(_aot, "_resolved", False)  # a new process: not retried
+    assert _aot.module() is None and calls == [1]
+    monkeypatch.setenv(_aot.NO_AOT_ENV, "1")
+    marker.unlink()
+    monkeypatch.setattr(_aot, "_resolved", False)
+    assert _aot.module() is None and calls == [1]  # switched off: not even tried
