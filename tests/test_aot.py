@@ -4,6 +4,7 @@ back to numba (docs/performance.md, "Ahead of time")."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -131,3 +132,34 @@ def test_a_failed_build_is_recorded_and_the_numba_kernels_fly(
     marker.unlink()
     monkeypatch.setattr(_aot, "_resolved", False)
     assert _aot.module() is None and calls == [1]  # switched off: not even tried
+
+
+_BUILD_CHILD = """
+import numpy as np
+from fwa_mj import _aot
+from fwa_mj.control.ladrc_mpc import _kernels
+m = _aot.module()
+print("built", m is not None and _aot.aot_dir().is_dir())
+
+def args():
+    rng = np.random.default_rng(3)
+    return [rng.standard_normal(30), rng.standard_normal(60), np.zeros(30), np.zeros(60),
+            np.full(3, 0.05), np.full(3, 0.5), rng.standard_normal(3) * 0.4, np.zeros(3),
+            np.zeros(3)]
+
+a, b = args(), args()
+same = m.mpc_accept(*a) == _kernels.mpc_accept(*b)
+print("same", same and all(np.array_equal(x, y) for x, y in zip(a, b)))
+"""
+
+
+@pytest.mark.skipif(not _jit.HAVE_NUMBA or not _jit.CONTENT_CACHE or _aot.module() is None,
+                    reason="no numba, NUMBA_CACHE_DIR set, or no C compiler here")
+def test_a_cold_cache_builds_the_module_and_it_computes_what_numba_computes(
+        tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k != _aot.NO_AOT_ENV}
+    env[_jit.CACHE_DIR_ENV] = str(tmp_path)
+    out = subprocess.run([sys.executable, "-c", _BUILD_CHILD], cwd=ROOT, env=env,
+                         capture_output=True, text=True, timeout=600).stdout
+    assert "built True" in out and "same True" in out, out
+    assert list((tmp_path).glob(f"*/aot/{_aot.MODULE}*"))
