@@ -33,21 +33,39 @@ class TelemetryLog:
     def __init__(self, declared: Sequence[Telemetry], n: int):
         self.n = n
         self.arrays: dict[str, NDArray[Any]] = {c.name: c.allocate(n) for c in declared}
+        #: name: (array, dtype kind, row shape) of the channels a value went into as it was
+        #: (the common case, once per period and channel: no call and no look-ups)
+        self._plain: dict[str, tuple[NDArray[Any], str, tuple[int, ...]]] = {}
 
     def put(self, k: int, values: Mapping[str, Any]) -> None:
         """Row k of every channel in `values`. Raises TypeError/ValueError, naming the channel,
         for a value that is not numeric, does not fit its channel's shape and type, or would
         open a channel beyond the limits (the runner ends the run as invalid); nothing of a
         refused value is written."""
-        arrays = self.arrays
+        arrays, plain = self.arrays, self._plain
         for name, v in values.items():
+            hit = plain.get(name)
+            if hit is not None:
+                arr, kind, row = hit
+                tv = type(v)
+                if not row:
+                    if (tv is float and kind == "f") or (tv is bool and kind == "b") or (
+                            tv is int and kind in "if" and -2**62 < v < 2**62):
+                        arr[k] = v  # _plain_scalar_fits, inlined
+                        continue
+                elif tv is np.ndarray and kind == "f" and v.dtype.kind == "f" \
+                        and v.shape == row:
+                    arr[k] = v
+                    continue
             arr = arrays.get(name)
             if arr is not None and arr.ndim == 1 and _plain_scalar_fits(v, arr.dtype.kind):
                 arr[k] = v  # the common case, once per period: a Python number into its channel
+                plain[name] = (arr, arr.dtype.kind, ())
                 continue
             if (arr is not None and type(v) is np.ndarray and v.dtype.kind == "f"
                     and arr.dtype.kind == "f" and v.shape == arr.shape[1:]):
                 arr[k] = v  # a float array of its channel's shape: every check below passes
+                plain[name] = (arr, "f", arr.shape[1:])
                 continue
             if not isinstance(name, str):
                 raise TypeError(f"telemetry: expected channel names that are strings, got "

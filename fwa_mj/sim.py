@@ -171,7 +171,11 @@ def _checked(cmd: Any) -> Command:
     ends the run as invalid."""
     if not isinstance(cmd, Command):
         raise BadCommand(f"update() returned {type(cmd).__name__}, not a Command")
-    F_B, M_B = _vector(cmd, "F_B", optional=False), _vector(cmd, "M_B", optional=False)
+    F_B, M_B = _fast_copy(cmd.F_B), _fast_copy(cmd.M_B)  # the common case, without a call
+    if F_B is None:
+        F_B = _vector(cmd, "F_B", optional=False)
+    if M_B is None:
+        M_B = _vector(cmd, "M_B", optional=False)
     assert F_B is not None and M_B is not None
     telemetry = cmd.telemetry
     if telemetry is not None and type(telemetry) is not dict \
@@ -181,9 +185,20 @@ def _checked(cmd: Any) -> Command:
     if cmd.failed is not None and not isinstance(cmd.failed, str):
         raise BadCommand(f"Command.failed: expected a reason string or None, got "
                          f"{type(cmd.failed).__name__}")
-    return Command(F_B, M_B, euler_ref=_vector(cmd, "euler_ref", optional=True),
-                   U_W=_vector(cmd, "U_W", optional=True), telemetry=telemetry,
-                   failed=cmd.failed)
+    euler_ref = _fast_copy(cmd.euler_ref)
+    U_W = _fast_copy(cmd.U_W)
+    return Command(F_B, M_B,
+                   euler_ref=(euler_ref if euler_ref is not None
+                              else _vector(cmd, "euler_ref", optional=True)),
+                   U_W=U_W if U_W is not None else _vector(cmd, "U_W", optional=True),
+                   telemetry=telemetry, failed=cmd.failed)
+
+
+def _fast_copy(value: Any) -> Array | None:
+    """A copy of a (3,) float64 array (what :func:`_vector` makes of one), else None."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (3,):
+        return value.copy()
+    return None
 
 
 def _controller_step(ctrl: Controller, k: int, t: float, meas: Any, ref: Any,
@@ -266,9 +281,15 @@ class ClosedLoop:
         t = k * self.control_period_s
         s = self._s_next if self._s_next is not None else self.plant.state()
         e_true = quat_to_euler(s.q_WB)
-        if self._yaw_prev is not None:  # unwrap yaw for the histories
-            e_true[2] += 2 * math.pi * round((self._yaw_prev - e_true[2]) / (2 * math.pi))
-        self._yaw_prev = float(e_true[2])
+        yaw = float(e_true[2])
+        if self._yaw_prev is not None:  # unwrap yaw for the histories (in Python floats: the
+            # same IEEE operations as on the array's scalars; the sum of 0 turns is skipped
+            # only where it changes nothing, yaw != 0, so -0.0 + 0.0 stays +0.0)
+            turns = round((self._yaw_prev - yaw) / (2 * math.pi))
+            if turns or yaw == 0.0:
+                yaw += 2 * math.pi * turns
+                e_true[2] = yaw
+        self._yaw_prev = yaw
         F_app, M_app = self._applied if k > 0 else (self._zero3, self._zero3)
         chain = self.sensors.read(k, t, s, e_true, F_app, M_app)
         reading = self.suite.read(k, t, s, float(e_true[2]), chain,
