@@ -46,16 +46,16 @@ class TelemetryLog:
         for name, v in values.items():
             hit = plain.get(name)
             if hit is not None:
-                arr, kind, row = hit
+                known, kind, row = hit
                 tv = type(v)
                 if not row:
                     if (tv is float and kind == "f") or (tv is bool and kind == "b") or (
                             tv is int and kind in "if" and -2**62 < v < 2**62):
-                        arr[k] = v  # _plain_scalar_fits, inlined
+                        known[k] = v  # _plain_scalar_fits, inlined
                         continue
                 elif tv is np.ndarray and kind == "f" and v.dtype.kind == "f" \
                         and v.shape == row:
-                    arr[k] = v
+                    known[k] = v
                     continue
             arr = arrays.get(name)
             if arr is not None and arr.ndim == 1 and _plain_scalar_fits(v, arr.dtype.kind):
