@@ -12,8 +12,9 @@ the trajectories of the cached kernels (tests/test_aot.py).
 The module is built once per kernel source (:func:`fwa_mj._jit.kernel_sources_digest`) in the
 kernel cache folder, ``<cache>/<digest>/aot/``, at the first call of such a kernel in a process
 (inside ``simulate()``, where a cold numba cache compiles too); it needs a C compiler. Without
-one, or with ``FWA_MJ_NO_AOT=1``, or without numba, the numba kernels run as before; a failed
-build is recorded there (``build-failed.txt``) and not retried for that source.
+one, or with ``FWA_MJ_NO_AOT=1``, numba's cached kernels run as before (without numba, the
+Python code); a failed build is recorded there (``build-failed.txt``) and not retried for
+that source.
 
 An exported function converts its arguments by the declared types without checking them (a
 float32 or strided array is misread, not refused), so a caller uses one only for arguments it

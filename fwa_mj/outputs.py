@@ -150,8 +150,8 @@ def check_output_dir(out: Path, create: bool) -> Path:
         if not create:
             raise OutputError(f"{out}: output folder does not exist (create it, or omit --out "
                               f"to use runs/)")
-        try:
-            out.mkdir(parents=True)
+        try:  # exist_ok: another command started at the same moment may create it first
+            out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OutputError(f"{out}: cannot create the output folder: {exc}") from exc
     if not out.is_dir():
