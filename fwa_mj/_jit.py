@@ -78,6 +78,19 @@ except ImportError:  # pragma: no cover
 HAVE_NUMBA = _njit is not None
 
 
+def cache_is_warm(plant_kind: str) -> bool:
+    """False when this version's kernels for the plant `plant_kind` are not yet compiled on
+    this machine (the cache holds a folder per :func:`kernel_sources_digest` and kernel
+    module): the first flight then compiles them, some 10-20 s (docs/performance.md,
+    "Start-up"). True for a plant without kernels, without numba, or with numba's own cache
+    (``NUMBA_CACHE_DIR``), where the rig cannot tell."""
+    prefix = f"plants/{plant_kind}/"
+    if not HAVE_NUMBA or os.environ.get("NUMBA_CACHE_DIR") \
+            or not any(rel.startswith(prefix) for rel in KERNEL_MODULES):
+        return True
+    return (cache_root() / kernel_sources_digest()[:20] / prefix).is_dir()
+
+
 def _install_locator() -> bool:
     """Put :class:`ContentCacheLocator` first in numba's list (False: numba's default rules)."""
     if not HAVE_NUMBA or os.environ.get("NUMBA_CACHE_DIR"):

@@ -59,6 +59,21 @@ class _StopFlag:
 PROGRESS_ENV = "FWA_MJ_PROGRESS"
 
 
+def _notice_cold_kernels(args: argparse.Namespace, plant_kinds: Sequence[str]) -> None:
+    """Say on stderr (unless --quiet) that the first flight will compile the kernels, when
+    this version has not compiled them for one of these plants on this machine yet: the
+    first run would otherwise sit silent for 10-20 s."""
+    from fwa_mj._jit import cache_is_warm
+
+    if getattr(args, "quiet", False):
+        return
+    cold = sorted({k for k in plant_kinds if not cache_is_warm(k)})
+    if cold:
+        print(f"fwa-mj: compiling the rig's kernels for the {' and '.join(cold)} plant on this "
+              "machine, once per fwa-mj version (about 10-20 s; later runs load them)",
+              file=sys.stderr, flush=True)
+
+
 def _show_progress(args: argparse.Namespace) -> bool:
     return (sys.stderr.isatty() or os.environ.get(PROGRESS_ENV) == "1") and not args.quiet
 
@@ -324,6 +339,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         sc = load_scenario(scenario_path, _overrides(args))
         inputs = [scenario_path]
     _guard(args, [sc], str(inputs[0]))
+    _notice_cold_kernels(args, [sc.plant.kind])
     progress = _Progress(f"{sc.name} ({sc.plant.kind}, {sc.controller.kind})",
                          enabled=_show_progress(args))
     label = run_stem(sc.name, sc.plant.kind, sc.controller.kind)
@@ -479,6 +495,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
                         args.plants or default_plants(), args.seeds, variants=args.variants,
                         overrides=ov)
     _guard(args, [run.scenario for run in plan], str(path))
+    _notice_cold_kernels(args, [run.scenario.plant.kind for run in plan])
     tty = _show_progress(args)
     with _StopFlag() as stop:
         result = run_compare(path, Path(args.out) if args.out is not None else None,
@@ -514,6 +531,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         check_count(study.total, MAX_SWEEP_SAMPLES, "samples in a sweep", str(args.sweep))
     _guard(args, study_scenarios(study), str(args.sweep),
            at_once=1 if args.sample is not None else (args.workers or 1))
+    _notice_cold_kernels(args, [s.plant.kind for s in study_scenarios(study)])
     if args.sample is not None:
         if args.resume or args.scheduler:
             raise OutputError("--sample flies one sample alone: drop --resume and --scheduler")
