@@ -10,6 +10,7 @@ The plant's and controller's own settings belong to their components (:mod:`fwa_
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -608,7 +609,9 @@ class Scenario:
 
 
 def _whole(x: float) -> bool:
-    return abs(x - round(x)) <= 1e-9 * max(1.0, abs(x)) and round(x) >= 1
+    """x is a whole number >= 1 (to 1e-9 relative); False for inf and NaN (a rate of 1e-308
+    Hz gives an infinite number of periods per fix)."""
+    return math.isfinite(x) and abs(x - round(x)) <= 1e-9 * max(1.0, abs(x)) and round(x) >= 1
 
 
 def _sensor_rate_checks(sc: Scenario) -> list[tuple[str, str]]:
@@ -621,7 +624,8 @@ def _sensor_rate_checks(sc: Scenario) -> list[tuple[str, str]]:
                     f"per control period ({ts:g} s), got {sn.imu.rate_hz:g} Hz"))
     for name in ("mocap", "gnss", "barometer"):
         src = getattr(sn, name)
-        if src.enabled and not _whole(1.0 / (src.rate_hz * ts)):
+        fixes_per_period = src.rate_hz * ts  # 0 for a denormal rate: no whole number either
+        if src.enabled and not (fixes_per_period > 0 and _whole(1.0 / fixes_per_period)):
             out.append((f"sensors.{name}.rate_hz", f"expected a rate giving a whole number of "
                         f"control periods ({ts:g} s) per fix, got {src.rate_hz:g} Hz"))
     return out

@@ -151,3 +151,40 @@ def test_mutated_scenarios_never_crash_or_hang(tmp_path: Path, capsys, alarm) ->
     assert not failures, "\n\n".join(failures[:5])
     # the fuzz must reach both the loader's refusals and real flights
     assert codes.get(2, 0) > CASES // 4 and flown > CASES // 10, (codes, flown, validated)
+
+
+#: the scenarios whose recordings draw the most optional histories (wind, turbulence, IMU,
+#: position fixes, the estimate): the recorded fuzz's bases
+RECORDED_BASES = ["paper_spiral_turbulence", "paper_spiral_imu_mocap", "outdoor_gnss",
+                  "mujoco_hover_imu"]
+RECORDED_CASES = 32
+
+
+def test_mutated_scenarios_with_their_recordings_never_crash(tmp_path: Path, capsys,
+                                                              alarm) -> None:
+    """The same fuzz with the recording written (the test above flies --no-record): a run
+    cut short by an extreme value must still draw every history it keeps. A 1e6 m/s wind
+    stopping a reduced run in its first period once left its wind history a row short, and
+    the recorder raised (tests/test_hostile.py has that case itself)."""
+    rng = random.Random(SEED + 1)
+    docs = {name: dict(read_yaml(ROOT / "scenarios" / f"{name}.yaml"))
+            for name in RECORDED_BASES}
+    out = tmp_path / "out"
+    out.mkdir()
+    failures: list[str] = []
+    recorded = 0
+    for i in range(RECORDED_CASES):
+        name = RECORDED_BASES[i % len(RECORDED_BASES)]
+        f = tmp_path / f"case{i:03d}.yaml"
+        text = _mutate(rng, docs[name])
+        f.write_bytes(text.encode("utf-8", errors="surrogateescape"))
+        code = _call(["validate", str(f)])
+        if code == 0:
+            _short(f)
+            code = _call(["run", str(f), "--out", str(out), "--quiet", "--force"])
+            recorded += isinstance(code, int) and code in (0, 3)
+        capsys.readouterr()
+        if not isinstance(code, int) or code not in (0, 2, 3):
+            failures.append(f"case {i} ({name}): {code}\n{text[:2000]}")
+    assert not failures, "\n\n".join(failures[:5])
+    assert recorded >= 3 and len(list(out.glob("*.rrd"))) >= 1, recorded

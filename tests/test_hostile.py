@@ -734,3 +734,17 @@ def test_dryden_answers_any_airspeed() -> None:
     a = DrydenTurbulence(w20_mps=20.0, dt_s=0.01, rng=np.random.default_rng(1))
     b = DrydenTurbulence(w20_mps=20.0, dt_s=0.01, rng=np.random.default_rng(1))
     np.testing.assert_array_equal(a.step(3.0, 1.0e9), b.step(3.0, AIRSPEED_CEILING_MPS))
+
+
+@pytest.mark.parametrize("rate", ["1.0e-308", "5.0e-324"])
+def test_a_position_rate_too_small_for_the_control_grid_is_refused(tmp_path: Path, capsys,
+                                                                   rate: str) -> None:
+    """A fix rate so small that 1 / (rate x period) is infinite is refused by name like any
+    rate off the control grid (it raised OverflowError from round(inf); found by the
+    recorded fuzz of tests/test_fuzz.py)."""
+    f = tmp_path / "s.yaml"
+    f.write_text(BASE + f"sensors: {{mocap: {{enabled: true, rate_hz: {rate}}}}}\n"
+                 "estimator: {kind: kf}\n")
+    assert main(["validate", str(f)]) == 2
+    assert "sensors.mocap.rate_hz: expected a rate giving a whole number" in \
+        capsys.readouterr().err
