@@ -127,7 +127,7 @@ class WaypointsRef:
 
     points_m: tuple[tuple[float, float, float], ...] = points(
         ((0.0, 0.0, 0.0), (0.0, 0.0, 1.0)), "waypoints, at least two", "m")
-    segment_s: float = num(4.0, "duration of each segment", "s", lo=0, lo_open=True)
+    segment_s: float = num(4.0, "duration of each segment", "s", lo=1e-3, hi=1e6)
 
 
 REFERENCES = {
@@ -367,10 +367,11 @@ class TurbulenceConfig:
                            ("none", "light", "moderate", "severe"))
     w20_mps: float | None = num(None, "wind at 20 ft; set, it replaces severity", "m/s", lo=0,
                                 nullable=True)
-    altitude_floor_m: float = num(3.0, "the scale lengths use max(altitude, this)", "m",
-                                  lo=0, lo_open=True)
+    altitude_floor_m: float = num(3.0, "the scale lengths use max(altitude, this); at most 1000 "
+                                  "ft, where the low-altitude model ends", "m", lo=0.01,
+                                  hi=304.8)
     airspeed_floor_mps: float = num(1.0, "the filters use max(airspeed, this): frozen "
-                                    "turbulence fails near hover", "m/s", lo=0, lo_open=True)
+                                    "turbulence fails near hover", "m/s", lo=0.01, hi=1000.0)
 
 
 @dataclass(frozen=True)
@@ -559,8 +560,8 @@ class Scenario:
     name: str = text("scenario", "name used in output file names")
     description: str = text("-", "one line saying what the scenario shows")
     duration_s: float = num(10.0, "simulated time", "s", lo=0, lo_open=True, hi=1e6)
-    control_period_s: float = num(0.01, "control period ts (Table 2)", "s", lo=0, lo_open=True,
-                                  hi=1.0)
+    control_period_s: float = num(0.01, "control period ts (Table 2); 0.1 ms at least (10 kHz, "
+                                  "beyond any flight computer)", "s", lo=1e-4, hi=1.0)
     seed: int = integer(0, "seed of the run's random generators", lo=0, hi=2**32 - 1)
     evaluation_start_s: float = num(2.0, "metrics window starts here (transient excluded)", "s",
                                     lo=0)
@@ -590,7 +591,7 @@ class Scenario:
             out.append(("evaluation_start_s", f"expected a value < duration_s = "
                         f"{self.duration_s:g}, got {self.evaluation_start_s:g}"))
         ts = self.control_period_s
-        n_ctrl = self.duration_s / ts
+        n_ctrl = self.duration_s / ts  # finite: ts >= 1e-4 s, duration <= 1e6 s
         if abs(n_ctrl - round(n_ctrl)) > 1e-9 * max(1.0, n_ctrl):
             out.append(("duration_s", f"expected a whole number of control periods "
                         f"({ts:g} s), got {self.duration_s:g} s"))

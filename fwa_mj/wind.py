@@ -24,7 +24,8 @@ model turns a spatial field into time through Taylor's frozen-turbulence hypothe
 aircraft flies through a frozen field at V), which fails near hover, where the aircraft sits in
 the air mass and the field's own evolution sets the time scale. The floor keeps the filters'
 time constant L / V finite; near hover the result is a modelling choice, not the standard.
-The airspeed is also capped at AIRSPEED_CEILING_MPS, far beyond any flight this rig models:
+The airspeed is also capped at AIRSPEED_CEILING_MPS, and so that a step spans at most
+MAX_STEP_OVER_TIME_CONSTANT time constants L / V, both far beyond any flight this rig models:
 above it the filters' time constants are under a microsecond per metre of scale length and the
 exact discretisation overflows (V dt / L past ~700 at the 3 m altitude floor is e^700). A
 non-finite altitude or airspeed (a state that has already blown up) gives a NaN gust, so the
@@ -132,9 +133,13 @@ class DrydenTurbulence:
             return
         self._key = key
         L, sig = dryden_low_altitude(key[0], self.w20)
+        # at most MAX_STEP_OVER_TIME_CONSTANT filter time constants L / V per step: past about
+        # 20 the Van Loan process noise comes out indefinite (measured) and past 700 it
+        # overflows (e^(V dt / L)); at 10 the samples are already white (e^-10) (module doc)
+        V = min(key[1], MAX_STEP_OVER_TIME_CONSTANT * float(np.min(L)) / self.dt)
         self._mats = []
         for axis in range(3):
-            A, B, C = shaping_filter(axis, float(L[axis]), float(sig[axis]), key[1])
+            A, B, C = shaping_filter(axis, float(L[axis]), float(sig[axis]), V)
             Ad, Qd = discretise(A, B, self.dt)
             # Qd of the cascade is full rank (the noise reaches z2 within the step)
             self._mats.append((Ad, np.asarray(np.linalg.cholesky(Qd), dtype=float), C))
@@ -180,6 +185,9 @@ class DrydenTurbulence:
 _SLICES = (slice(0, 1), slice(1, 3), slice(3, 5))
 #: the airspeed the Dryden filters are discretised at is held at or below this (module doc)
 AIRSPEED_CEILING_MPS = 1000.0
+#: and at or below this many filter time constants (L / V) per step (a small altitude floor
+#: and a long control period would otherwise break the discretisation: _matrices)
+MAX_STEP_OVER_TIME_CONSTANT = 10.0
 
 
 class WindModel:

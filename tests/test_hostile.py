@@ -748,3 +748,45 @@ def test_a_position_rate_too_small_for_the_control_grid_is_refused(tmp_path: Pat
     assert main(["validate", str(f)]) == 2
     assert "sensors.mocap.rate_hz: expected a rate giving a whole number" in \
         capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("key", "value"), [
+    ("control_period_s", 1e-308), ("control_period_s", 5e-324),
+    ("reference.segment_s", 1e-308), ("reference.segment_s", 1e308),
+    ("wind.turbulence.altitude_floor_m", 1e-308), ("wind.turbulence.altitude_floor_m", 1e308),
+    ("wind.turbulence.airspeed_floor_mps", 5e-324)])
+def test_extreme_values_found_by_the_boundary_fuzz_are_refused_by_name(
+        tmp_path: Path, capsys, key: str, value: float) -> None:
+    """Each of these once raised from validate or from the first period (OverflowError from
+    round(inf), ZeroDivisionError in the waypoint reference's 1 / T^2 and in Dryden's scale
+    lengths, LinAlgError from Dryden's discretisation); each is now a bound of its key."""
+    f = tmp_path / "s.yaml"
+    f.write_text("name: t\nduration_s: 1.0\nevaluation_start_s: 0.0\n"
+                 "reference: {kind: waypoints, points_m: [[0, 0, 0], [0, 0, 1]]}\n"
+                 "wind: {turbulence: {severity: moderate}}\n")
+    assert main(["validate", str(f), "--set", f"{key}={value!r}"]) == 2
+    assert f"{key}: expected a finite number" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("key", "value"), [
+    ("disturbance.torque", [{"kind": "constant", "value": [0.0, 0.0, 1.0e9]}]),
+    ("estimator.attitude.kp_radps", 1e308),
+    ("sensors.mocap.sigma_m", 1e308)])
+def test_extreme_but_valid_values_end_the_run_with_a_complete_set(
+        tmp_path: Path, capsys, key: str, value: object) -> None:
+    """Values inside their bounds that blow the flight up: a 1e9 rad/s^2 torque (the reduced
+    plant's quaternion once divided by zero inside its compiled step), an absurd estimator
+    gain or fix noise (their metrics once held NaN, which the strict metrics JSON refused):
+    the run ends with its exit code and its metrics, NaN written as null."""
+    import yaml
+
+    d = yaml.safe_load((ROOT / "scenarios" / "paper_spiral_imu_mocap.yaml").read_text())
+    d.update(duration_s=0.5, evaluation_start_s=0.0)
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(d))
+    out = _out(tmp_path)
+    code = main(["run", str(f), "--out", str(out), "--quiet", "--no-record",
+                 "--set", f"{key}={json.dumps(value)}"])
+    assert code in (0, 3)
+    m = json.loads((out / "paper_spiral_imu_mocap-reduced-ladrc_mpc.metrics.json").read_text())
+    assert m["status"] in ("completed", "diverged")

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fwa_mj.metrics import finite
 from fwa_mj.rotations import wrap_angle
 
 Array = NDArray[np.float64]
@@ -35,9 +36,9 @@ def nis_summary(whitened: Array) -> dict[str, Any]:
     half = 1.96 * math.sqrt(2.0 * dof / m)
     w = whitened - whitened.mean(axis=0)
     r1 = float(np.sum(w[1:] * w[:-1]) / np.sum(w * w)) if m > 2 else None
-    return {"fixes": int(m), "dof": int(dof), "mean_nis": float(np.mean(nis)),
+    return {"fixes": int(m), "dof": int(dof), "mean_nis": finite(np.mean(nis)),
             "band_95": [dof - half, dof + half],
-            "lag1_autocorrelation": r1, "lag1_band_95": 2.0 / math.sqrt(m)}
+            "lag1_autocorrelation": finite(r1), "lag1_band_95": 2.0 / math.sqrt(m)}
 
 
 def metrics(res: Any, window: NDArray[np.bool_]) -> dict[str, Any]:
@@ -54,7 +55,7 @@ def metrics(res: Any, window: NDArray[np.bool_]) -> dict[str, Any]:
         "velocity_rmse_mps": _rms(v_err),
         "attitude_rmse_rad": {name: _rms(e_err[:, i]) for i, name in
                               enumerate(("roll", "pitch", "yaw"))},
-        "attitude_mean_error_rad": {name: (float(np.mean(e_err[:, i])) if e_err.shape[0]
+        "attitude_mean_error_rad": {name: (finite(np.mean(e_err[:, i])) if e_err.shape[0]
                                            else None)
                                     for i, name in enumerate(("roll", "pitch", "yaw"))},
         "body_rate_rmse_radps": _rms(r_err),

@@ -39,7 +39,9 @@ def _deriv(x: Array, F_B: Array, M_B: Array, o1: Array, o2: Array, o1_body: bool
     p, q, r = x[10], x[11], x[12]
     # R_WB from the quaternion (need not be exactly unit inside an RK4 stage: normalise)
     n2 = qw * qw + qx * qx + qy * qy + qz * qz
-    s = 2.0 / n2
+    # a state blown up to a zero quaternion gives NaN, which the period's finite check
+    # reports, instead of raising ZeroDivisionError (Python and numba both would)
+    s = 2.0 / n2 if n2 > 0.0 else math.nan
     r00 = 1 - s * (qy * qy + qz * qz)
     r01 = s * (qx * qy - qw * qz)
     r02 = s * (qx * qz + qw * qy)
@@ -106,8 +108,12 @@ def rk4_substeps(x: Array, F_B: Array, M_B: Array, o1: Array, o2: Array, o1_body
         for c in range(13):
             x[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
         nq = np.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
-        for c in range(6, 10):
-            x[c] /= nq
+        if nq > 0.0:
+            for c in range(6, 10):
+                x[c] /= nq
+        else:  # blown up (see _deriv)
+            for c in range(6, 10):
+                x[c] = math.nan
 
 
 @jit
