@@ -123,34 +123,41 @@ def _call(argv: list[str]) -> int | str:
         signal.setitimer(signal.ITIMER_REAL, 0)
 
 
-def test_mutated_scenarios_never_crash_or_hang(tmp_path: Path, capsys, alarm) -> None:
-    rng = random.Random(SEED)
-    docs = {name: dict(read_yaml(ROOT / "scenarios" / f"{name}.yaml")) for name in BASES}
+def _fuzz(tmp_path: Path, capsys: Any, bases: list[str], cases: int, seed: int,
+          record: bool) -> tuple[list[str], dict[int, int], int]:
+    """`cases` mutated files of `bases` (in turn) through validate and, where they validate,
+    a short run (recording written when `record`): (failures, exit-code counts, flown)."""
+    rng = random.Random(seed)
+    docs = {name: dict(read_yaml(ROOT / "scenarios" / f"{name}.yaml")) for name in bases}
     out = tmp_path / "out"
     out.mkdir()
     failures: list[str] = []
-    flown = validated = 0
+    flown = 0
     codes: dict[int, int] = {}
-    for i in range(CASES):
-        name = BASES[i % len(BASES)]
+    for i in range(cases):
+        name = bases[i % len(bases)]
         f = tmp_path / f"case{i:03d}.yaml"
         text = _mutate(rng, docs[name])
         f.write_bytes(text.encode("utf-8", errors="surrogateescape"))
         code = _call(["validate", str(f)])
         if code == 0:
-            validated += 1
             _short(f)
-            code = _call(["run", str(f), "--out", str(out), "--no-record", "--quiet",
-                          "--force"])
+            code = _call(["run", str(f), "--out", str(out), "--quiet", "--force",
+                          *(() if record else ("--no-record",))])
             flown += 1
         capsys.readouterr()
         if not isinstance(code, int) or code not in (0, 2, 3):
             failures.append(f"case {i} ({name}): {code}\n{text[:2000]}")
-        elif isinstance(code, int):
+        else:
             codes[code] = codes.get(code, 0) + 1
+    return failures, codes, flown
+
+
+def test_mutated_scenarios_never_crash_or_hang(tmp_path: Path, capsys, alarm) -> None:
+    failures, codes, flown = _fuzz(tmp_path, capsys, BASES, CASES, SEED, record=False)
     assert not failures, "\n\n".join(failures[:5])
     # the fuzz must reach both the loader's refusals and real flights
-    assert codes.get(2, 0) > CASES // 4 and flown > CASES // 10, (codes, flown, validated)
+    assert codes.get(2, 0) > CASES // 4 and flown > CASES // 10, (codes, flown)
 
 
 #: the scenarios whose recordings draw the most optional histories (wind, turbulence, IMU,
@@ -166,25 +173,8 @@ def test_mutated_scenarios_with_their_recordings_never_crash(tmp_path: Path, cap
     cut short by an extreme value must still draw every history it keeps. A 1e6 m/s wind
     stopping a reduced run in its first period once left its wind history a row short, and
     the recorder raised (tests/test_hostile.py has that case itself)."""
-    rng = random.Random(SEED + 1)
-    docs = {name: dict(read_yaml(ROOT / "scenarios" / f"{name}.yaml"))
-            for name in RECORDED_BASES}
-    out = tmp_path / "out"
-    out.mkdir()
-    failures: list[str] = []
-    recorded = 0
-    for i in range(RECORDED_CASES):
-        name = RECORDED_BASES[i % len(RECORDED_BASES)]
-        f = tmp_path / f"case{i:03d}.yaml"
-        text = _mutate(rng, docs[name])
-        f.write_bytes(text.encode("utf-8", errors="surrogateescape"))
-        code = _call(["validate", str(f)])
-        if code == 0:
-            _short(f)
-            code = _call(["run", str(f), "--out", str(out), "--quiet", "--force"])
-            recorded += isinstance(code, int) and code in (0, 3)
-        capsys.readouterr()
-        if not isinstance(code, int) or code not in (0, 2, 3):
-            failures.append(f"case {i} ({name}): {code}\n{text[:2000]}")
+    failures, codes, _ = _fuzz(tmp_path, capsys, RECORDED_BASES, RECORDED_CASES, SEED + 1,
+                               record=True)
     assert not failures, "\n\n".join(failures[:5])
-    assert recorded >= 3 and len(list(out.glob("*.rrd"))) >= 1, recorded
+    recorded = codes.get(0, 0) + codes.get(3, 0)
+    assert recorded >= 3 and len(list((tmp_path / "out").glob("*.rrd"))) >= 1, codes
