@@ -768,6 +768,7 @@ def test_extreme_values_found_by_the_boundary_fuzz_are_refused_by_name(
     assert f"{key}: expected a finite number" in capsys.readouterr().err
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # 1e308 squared
 @pytest.mark.parametrize(("key", "value"), [
     ("disturbance.torque", [{"kind": "constant", "value": [0.0, 0.0, 1.0e9]}]),
     ("estimator.attitude.kp_radps", 1e308),
