@@ -127,6 +127,12 @@ class DrydenTurbulence:
         self._mats: list[tuple[Array, Array, Array]] = []
         self._started = not stationary_start
 
+    def _operating_point(self, altitude_m: float, airspeed_mps: float) -> tuple[float, float]:
+        """(h, V) the filters are discretised at: the floors and the airspeed ceiling applied
+        (module doc)."""
+        return (max(float(altitude_m), self.h_floor),
+                min(max(float(airspeed_mps), self.v_floor), AIRSPEED_CEILING_MPS))
+
     def _matrices(self, h: float, V: float) -> None:
         key = (round(h, 3), round(V, 3))  # re-discretise only when the operating point moves
         if key == self._key:
@@ -147,9 +153,7 @@ class DrydenTurbulence:
     def step(self, altitude_m: float, airspeed_mps: float) -> Array:
         if not (math.isfinite(altitude_m) and math.isfinite(airspeed_mps)):
             return np.full(3, np.nan)  # a blown-up state: the plant stops the run (module doc)
-        h = max(float(altitude_m), self.h_floor)
-        V = min(max(float(airspeed_mps), self.v_floor), AIRSPEED_CEILING_MPS)
-        self._matrices(h, V)
+        self._matrices(*self._operating_point(altitude_m, airspeed_mps))
         if not self._started:  # start in the stationary distribution
             e0 = self._rng.standard_normal(5)
             for axis, (Ad, Lq, _) in enumerate(self._mats):
@@ -169,9 +173,7 @@ class DrydenTurbulence:
         with ``stationary_start=False``, computed as linear filters (scipy.signal.lfilter)."""
         import scipy.signal  # here only: a flight never needs it (~0.1 s to import)
 
-        h = max(float(altitude_m), self.h_floor)
-        V = min(max(float(airspeed_mps), self.v_floor), AIRSPEED_CEILING_MPS)
-        self._matrices(h, V)
+        self._matrices(*self._operating_point(altitude_m, airspeed_mps))
         e = self._rng.standard_normal((n, 5))
         out = np.zeros((n, 3))
         for axis, (Ad, Lq, C) in enumerate(self._mats):

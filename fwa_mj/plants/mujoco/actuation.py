@@ -233,14 +233,10 @@ class WrenchActuation:
                              "order (the work booking indexes them)")
         di[_DI_NSERVO] = len(names)
         for i, name in enumerate(names):
-            a = m.actuator(f"{name}_servo")
+            a = _bind_servo(m, fd, di, i, name)
             if int(plant._servo_act[i]) != a.id:
                 raise ValueError("the schedule's servo actuators are not in joint order")
             di[_DI_SERVO + i] = a.id
-            di[_DI_QADR + i] = plant._joint_qadr[name]
-            di[_DI_DADR + i] = plant._joint_dadr[name]
-            fd[_D_KP + i] = float(a.gainprm[0])
-            fd[_D_KV + i] = -float(a.biasprm[2])
         fd[_D_DT] = self._dt
         fd[_D_TLIM] = math.inf  # the schedule's servos have no torque limit
         fd[_D_SCHEME] = servo_scheme(m)
@@ -298,6 +294,18 @@ class WrenchActuation:
         lim = np.r_[self._F_lim, self._M_lim]
         return {"actuators": actuator_history(_MOTORS, ("N",) * 3 + ("N m",) * 3, -lim, lim,
                                               self._rows, n)}
+
+
+def _bind_servo(m: mujoco.MjModel, fd: Array, di: IntArray, i: int, name: str) -> Any:
+    """Wing servo i (joint `name`) into the work-booking slots both modes share: its joint's
+    qpos and dof addresses, its kp and kv (:func:`_book_work`); returns its actuator."""
+    j = m.joint(name).id
+    a = m.actuator(f"{name}_servo")
+    di[_DI_QADR + i] = m.jnt_qposadr[j]
+    di[_DI_DADR + i] = m.jnt_dofadr[j]
+    fd[_D_KP + i] = float(a.gainprm[0])
+    fd[_D_KV + i] = -float(a.biasprm[2])
+    return a
 
 
 def servo_scheme(model: mujoco.MjModel) -> float:
@@ -685,13 +693,8 @@ class FlappingActuation:
         if list(plant._joint_qadr) != ["flap_left", "flap_right", "pitch_left", "pitch_right"]:
             raise ValueError("the wing servos must be flap_left, flap_right, pitch_left, "
                              "pitch_right, in this order (the drive kernel indexes them)")
-        for i, name in enumerate(("flap_left", "flap_right", "pitch_left", "pitch_right")):
-            j = m.joint(name).id
-            a = m.actuator(f"{name}_servo")
-            di[_DI_QADR + i] = m.jnt_qposadr[j]
-            di[_DI_DADR + i] = m.jnt_dofadr[j]
-            fd[_D_KP + i] = float(a.gainprm[0])
-            fd[_D_KV + i] = -float(a.biasprm[2])
+        for i, name in enumerate(SERVO_JOINTS):
+            _bind_servo(m, fd, di, i, name)
         self._tail_qadr = [int(m.jnt_qposadr[m.joint(f"{s}_hinge").id]) for s in TAIL_SURFACES]
         self._tail_dadr = [int(m.jnt_dofadr[m.joint(f"{s}_hinge").id]) for s in TAIL_SURFACES]
         self._tail_body = np.array([m.body(s).id for s in TAIL_SURFACES], dtype=np.int64)
