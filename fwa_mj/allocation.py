@@ -662,6 +662,7 @@ def _grids(sc: Scenario) -> tuple[Array, Array, Array, Array]:
 def map_key(sc: Scenario) -> str:
     """sha256 of everything the map of `sc` depends on (module doc)."""
     from fwa_mj.config import resolved_aircraft
+    from fwa_mj.plants.mujoco.config import physics_step
     from fwa_mj.plants.mujoco.files import model_file
 
     t = _tunnel_scenario(sc)
@@ -674,7 +675,7 @@ def map_key(sc: Scenario) -> str:
         "drive": dataclasses.asdict(mj.flapping_drive), "tail": dataclasses.asdict(mj.tail),
         "grid": {k: v for k, v in dataclasses.asdict(mj.allocation).items()
                  if k not in ("cache_dir", "body_rates")},  # how the map is used, not built
-        "timestep_s": mj.timestep_s, "integrator": mj.integrator,
+        "timestep_s": physics_step(mj), "integrator": mj.integrator,
         "control_period_s": t.control_period_s,
     }
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
@@ -698,11 +699,12 @@ def element_wrench(rec: Array, mask: NDArray[np.bool_]) -> Array:
 
 def _unstable_tunnel(sc: Scenario, tables: list[str]) -> Exception:
     """The bad-input error of a wind tunnel that went unstable (a physics step too coarse)."""
+    from fwa_mj.plants.mujoco.config import physics_step
     from fwa_mj.schema import ConfigError, Issue
 
     mj = sc.plant.mujoco
     return ConfigError(sc.name, [Issue("plant.mujoco.timestep_s", (
-        f"the wrench map's virtual wind tunnel went unstable at a {mj.timestep_s * 1e3:g} ms "
+        f"the wrench map's virtual wind tunnel went unstable at a {physics_step(mj) * 1e3:g} ms "
         f"{mj.integrator} step (non-finite {', '.join(tables)}); fly a smaller physics step "
         f"(docs/timestep_study.md)"))])
 

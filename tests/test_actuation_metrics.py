@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from fwa_mj import compute_metrics, load_scenario, simulate
-from fwa_mj.plants.mujoco.config import MujocoPlantConfig
+from fwa_mj.plants.mujoco.config import MujocoPlantConfig, physics_step
 from fwa_mj.plants.mujoco.metrics import ACTUATORS, actuation, bank
 
 DEG = math.pi / 180.0
@@ -130,8 +130,8 @@ def test_rate_limit_share_of_a_square_wave_through_the_tail_servos() -> None:
     assert res.n == 125
     m = compute_metrics(res)["actuation"]
     rate_s = sc.plant.mujoco.tail.rate_degps
-    dmax = rate_s * sc.plant.mujoco.timestep_s
-    steps_per_half = 0.25 / sc.plant.mujoco.timestep_s
+    dmax = rate_s * physics_step(sc.plant.mujoco)
+    steps_per_half = 0.25 / physics_step(sc.plant.mujoco)
     assert m["rate_limit_fraction"]["elevator"] == pytest.approx(
         math.floor(20.0 / dmax) / steps_per_half, abs=1e-9)
     assert m["rate_limit_fraction"]["elevator"] == pytest.approx(4 * 10 / (rate_s * 0.5),
@@ -196,7 +196,7 @@ def test_held_beat_drive_power_equals_the_joint_damping_dissipation(
     the steps' ends leaves out the rate's bending within a step, about dt^2 (kp / I) / 6 =
     0.5 % of q'^2. The instantaneous sample the wrench mode reported before, torque times
     rate at the step's middle, was +1.7 % high at 0.25 ms on mujoco_hover.)"""
-    step = timestep_s if timestep_s is not None else MujocoPlantConfig().timestep_s
+    step = timestep_s if timestep_s is not None else physics_step(MujocoPlantConfig())
     drive, dissipated = _held_power(0.002, step)
     drive0, _ = _held_power(0.0, step)
     assert dissipated.mean() > 0.5  # a real load: watts, not noise
@@ -289,7 +289,7 @@ def test_drive_torque_limit_share_is_the_share_of_steps_mujoco_clamps(monkeypatc
     _, up = FlappingActuation(load_scenario("flapping_cruise"), None).bounds()
     u = np.array([up[0], up[1], up[2], 0.0, 0.0])
     res, hits, sc = _drive_at(u, 6.0, monkeypatch)
-    n_sub = round(sc.control_period_s / sc.plant.mujoco.timestep_s)
+    n_sub = round(sc.control_period_s / physics_step(sc.plant.mujoco))
     assert hits.shape == (res.n * n_sub, 2)
     per_period = hits.reshape(res.n, n_sub, 2).mean(axis=1)
     got = res.extra["actuators"]["torque_limited"]

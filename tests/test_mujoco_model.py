@@ -16,6 +16,7 @@ from fwa_mj.config import ConstantDist, DisturbanceConfig, Scenario
 from fwa_mj.disturbances import Disturbance
 from fwa_mj.plants.base import PlantState
 from fwa_mj.plants.mujoco import aero
+from fwa_mj.plants.mujoco.config import physics_step
 from fwa_mj.plants.mujoco.plant import MujocoPlant, flap_schedule
 from fwa_mj.plants.mujoco.trim import trim_report, zoh_mean
 from fwa_mj.rotations import euler_to_quat, quat_to_rotmat
@@ -134,7 +135,7 @@ def test_model_options_limits_and_visual_geoms() -> None:
     assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_AUTORESET
     assert m.opt.density == 0.0 and m.opt.viscosity == 0.0  # built-in fluid model off
     # the scenario's defaults (docs/timestep_study.md), not the MJCF's own 0.5 ms RK4 option
-    assert m.opt.timestep == 0.00025 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    assert m.opt.timestep == 0.001 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
     np.testing.assert_allclose(m.opt.gravity, [0, 0, -9.8])
     assert np.all(m.geom_contype == 0) and np.all(m.geom_conaffinity == 0)
     for name, lim in zip(("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z"),
@@ -213,7 +214,7 @@ def test_disturbance_acts_as_m_o1_and_I_o2_at_the_com(integrator: str) -> None:
                                          torque=(ConstantDist(tuple(o2)),)))
     sc = _scenario(flapping={"hold": True, "bias_deg": 0.0}, aero_kw=AERO_OFF,
                    integrator=integrator)
-    dt = sc.plant.mujoco.timestep_s
+    dt = physics_step(sc.plant.mujoco)
 
     def per_step(t: float, state: PlantState) -> tuple[np.ndarray, np.ndarray]:
         return o1, o2
@@ -302,7 +303,7 @@ def test_nan_command_ends_the_run_without_a_reset() -> None:
 
 def test_nan_state_ends_with_a_mujoco_warning_not_a_reset() -> None:
     def blow_up(t: float, state: PlantState) -> tuple[np.ndarray, np.ndarray]:
-        bad = np.nan if t >= 0.0495 else 0.0
+        bad = np.nan if t >= 0.045 else 0.0
         return np.array([0.0, 0.0, bad]), np.zeros(3)
 
     plant = MujocoPlant(_scenario(), disturbance=blow_up)

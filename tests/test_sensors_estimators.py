@@ -378,8 +378,9 @@ def test_bad_sensor_and_estimator_settings_are_named(overrides: dict[str, object
 def test_mujoco_accelerometer_integrates_to_the_flapping_aircrafts_velocity() -> None:
     """On the flapping MuJoCo plant (RK4) the delta-velocity accelerometer, rotated with the
     attitude, sums over a period to the true change of velocity (to the rotation within the
-    period, ~1e-3 m/s); the MJCF accelerometer's first-stage samples miss it by several
-    times more (docs/design.md §13)."""
+    period, ~1e-3 m/s); the MJCF accelerometer's first-stage samples miss it by about twice
+    as much (median 3.1e-3 against 1.4e-3 m/s, measured with the inputs coupled per RK4
+    stage; with them held over a step the gap was over 5x, docs/design.md §13)."""
     sc = make_scenario("mujoco_hover", {"sensors.imu.enabled": True, **QUIET_IMU})
     pl = make_plant(sc)
     pl.reset(PlantState(np.array([0.0, 0.0, 1.0]), np.zeros(3), np.array([1.0, 0, 0, 0]),
@@ -399,7 +400,7 @@ def test_mujoco_accelerometer_integrates_to_the_flapping_aircrafts_velocity() ->
         miss_instant.append(np.abs(sum(R @ f - g for f in pl.imu_accel_instant_B) * 1e-3
                                    - dv).max())
     assert max(miss[10:]) < 5e-3
-    assert np.median(miss_instant[10:]) > 5 * np.median(miss[10:])
+    assert np.median(miss_instant[10:]) > 1.5 * np.median(miss[10:])
 
 
 def test_sensordata_after_mj_step_is_the_steps_starting_state() -> None:

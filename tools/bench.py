@@ -84,6 +84,7 @@ sys.path.insert(0, str(ROOT))
 
 from fwa_mj import compute_metrics, load_scenario, simulate  # noqa: E402
 from fwa_mj.cli import _set_value, _yaml_value  # noqa: E402
+from fwa_mj.plants.mujoco.config import physics_step  # noqa: E402
 from fwa_mj.schema import ConfigError  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "paper_spiral_disturbed.yaml"
@@ -132,7 +133,7 @@ def _bare_step_seconds(sc: Any, n_steps: int) -> float:
 def bench_mujoco(repeats: int) -> dict[str, Any]:
     sc = load_scenario(SCENARIO, {"plant.kind": "mujoco"})
     simulate(sc)  # warm-up (numba compile, model load)
-    n_phys = int(round(sc.duration_s / sc.plant.mujoco.timestep_s))
+    n_phys = int(round(sc.duration_s / physics_step(sc.plant.mujoco)))
     rtf, wall, bare = [], [], []
     for _ in range(repeats):
         res = simulate(sc)
@@ -146,7 +147,7 @@ def bench_mujoco(repeats: int) -> dict[str, Any]:
                                      "plant.mujoco.aero.backend": "numpy"})
     simulate(sc_np)
     np_wall = _median([simulate(sc_np).wall_s for _ in range(max(1, repeats // 2))])
-    n_np = int(round(5.0 / sc.plant.mujoco.timestep_s))
+    n_np = int(round(5.0 / physics_step(sc.plant.mujoco)))
     np_bare = _bare_step_seconds(sc_np, n_np)
     return {"numpy_aero_realtime_factor": 5.0 / np_wall,
             "numpy_aero_ratio_to_bare": np_wall / np_bare,

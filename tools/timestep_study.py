@@ -86,10 +86,10 @@ class Setting:
 
 
 def default_setting() -> Setting:
-    from fwa_mj.plants.mujoco.config import MujocoPlantConfig
+    from fwa_mj.plants.mujoco.config import MujocoPlantConfig, physics_step
 
     cfg = MujocoPlantConfig()
-    return Setting(cfg.integrator, cfg.timestep_s)
+    return Setting(cfg.integrator, physics_step(cfg))
 
 
 def default_scenarios() -> list[str]:

@@ -21,6 +21,7 @@ from fwa_mj.plants.mujoco.config import (
     MujocoPlantConfig,
     MujocoSettings,
     WindConfig,
+    physics_step,
 )
 from fwa_mj.plants.mujoco.files import model_file
 from fwa_mj.plants.mujoco.model_check import check_files, check_names, model_files
@@ -68,7 +69,7 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
     """The physics step divides the control period; the model exists and MuJoCo loads it."""
     issues: list[Issue] = []
     cfg = sc.plant.mujoco
-    ts, dt = sc.control_period_s, cfg.timestep_s
+    ts, dt = sc.control_period_s, physics_step(cfg)
     ratio = ts / dt
     if abs(ratio - round(ratio)) > 1e-9 * ratio:
         issues.append(Issue("plant.mujoco.timestep_s", (
@@ -78,6 +79,12 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
         issues.append(Issue("plant.mujoco.timestep_s", (
             f"expected at most {MAX_STEPS_PER_PERIOD} physics steps per control period, got "
             f"{ratio:.6g} (control_period_s = {ts:g} s / timestep_s = {dt:g} s)")))
+    if cfg.coupling == "stage" and (cfg.integrator != "RK4" or cfg.actuation != "wrench"):
+        issues.append(Issue("plant.mujoco.coupling", (
+            f"expected auto or step with integrator {cfg.integrator} and actuation "
+            f"{cfg.actuation}: stage coupling is built for RK4 in the wrench mode (the other "
+            f"integrators evaluate one stage a step; the flap drive holds its targets over a "
+            f"step), got stage")))
     imu = sc.sensors.imu
     if imu.enabled:
         every = 1.0 / (imu.rate_hz * dt)

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from fwa_mj._jit import jit
 from fwa_mj.plants.mujoco import aero
+from fwa_mj.plants.mujoco.config import physics_step
 from fwa_mj.plants.mujoco.model_check import MOTORS, SERVO_JOINTS, SETTINGS, TAIL_SURFACES
 
 # the shared pieces of the plant's kernel (this module is imported by the plant at build time,
@@ -56,6 +57,7 @@ from fwa_mj.plants.mujoco.plant import (
     _add_disturbance_nb,
     _air_and_disturbance_nb,
     _check_state_nb,
+    _servo_targets_nb,
     _substep_nb,
     _substep_numpy,
     _unpack,
@@ -114,6 +116,11 @@ _DI_WRENCH_LEN = _DI_LEN + 5
 #: are semi-implicit Euler (v1 = v0 + dt M^-1 f, q1 = q0 + dt v1) with the spring held at q0 and
 #: the damping at v0 (Euler) or at v1 (implicit, implicitfast: linearised backward Euler in kv).
 SCHEME_PATH, SCHEME_HELD_EXPLICIT_KV, SCHEME_HELD_IMPLICIT_KV = 0.0, 1.0, 2.0
+#: RK4 with the servo targets evaluated at every stage (``plant.mujoco.coupling: stage``,
+#: :mod:`fwa_mj.plants.mujoco.stages`): the work is RK4's own quadrature of the stage powers
+SCHEME_STAGES = 3.0
+#: RK4's weights of its four stages (b of the Butcher tableau)
+RK4_WEIGHTS = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
 #: kernel numbers of the compiled period loop (fwa_mj/plants/mujoco/loop.py)
 KERNEL_WRENCH, KERNEL_FLAPPING = 0, 1
 
@@ -139,6 +146,10 @@ class Actuation(Protocol):
 
     def substep(self, backend: str) -> Callable[..., int]:
         """The per-physics-step kernel ('numba' or 'numpy' aerodynamics)."""
+
+    def stage_kernel(self, backend: str) -> Callable[..., None] | None:
+        """The kernel of RK4's stages 1-3 when the inputs are coupled per stage
+        (:mod:`fwa_mj.plants.mujoco.stages`); None: the mode holds its inputs over a step."""
 
     def reset(self) -> None:
         """Actuators at rest, in their nominal state (t = 0)."""
@@ -239,10 +250,15 @@ class WrenchActuation:
             di[_DI_SERVO + i] = a.id
         fd[_D_DT] = self._dt
         fd[_D_TLIM] = math.inf  # the schedule's servos have no torque limit
-        fd[_D_SCHEME] = servo_scheme(m)
+        fd[_D_SCHEME] = SCHEME_STAGES if plant.stage_coupled else servo_scheme(m)
 
     def substep(self, backend: str) -> Callable[..., int]:
         return _substep_wrench_nb if backend == "numba" else _substep_wrench_numpy
+
+    def stage_kernel(self, backend: str) -> Callable[..., None] | None:
+        """The kernel of RK4's later stages (:func:`_stage_wrench`), for
+        ``plant.mujoco.coupling: stage``."""
+        return _stage_wrench_nb if backend == "numba" else _stage_wrench_numpy
 
     def reset(self) -> None:
         self._applied[:] = 0.0
@@ -424,14 +440,38 @@ def _hold_target(fd: Array, di: IntArray, i: int, u: float, qpos: Array, qvel: A
 _hold_target_nb = jit(_hold_target)
 
 
+def _stage_power(fd: Array, di: IntArray, ctrl: Array, qpos: Array, qvel: Array,
+                 weight: float) -> None:
+    """Book one RK4 stage's share of the wing servos' work (SCHEME_STAGES): weight x dt x the
+    servo power kp (u - q) - kv q', times q', at the stage's state and targets (ctrl), the
+    torque clamped at the flap limit as MuJoCo clamps it (``forcerange``). Summed with RK4's
+    weights b = (1, 2, 2, 1) / 6 over the four stages, this is RK4's own quadrature of the
+    power over the step, exact to the integrator's order (docs/design.md §12, "Power")."""
+    dt, tlim = fd[_D_DT], fd[_D_TLIM]
+    for i in range(di[_DI_NSERVO]):
+        q, v = qpos[di[_DI_QADR + i]], qvel[di[_DI_DADR + i]]
+        tau = fd[_D_KP + i] * (ctrl[di[_DI_SERVO + i]] - q) - fd[_D_KV + i] * v
+        if i < 2:  # the flap hinges are torque-limited
+            tau = min(max(tau, -tlim), tlim)
+        fd[_D_WORK + i] += weight * dt * tau * v
+
+
+_stage_power_nb = jit(_stage_power)
+
+
 def _book_schedule_servos(fb: Array, ib: IntArray, ctrl: Array, qpos: Array,
                           qvel: Array) -> None:
     """The wrench mode's servo work: book the last step's (:func:`_book_work`) and keep the
-    targets the schedule wrote into ctrl for this step (nothing when the wings are held)."""
+    targets the schedule wrote into ctrl for this step (nothing when the wings are held);
+    with the targets evaluated per stage (SCHEME_STAGES), book this step's first stage
+    (:func:`_stage_power`; :func:`_stage_wrench` books the other three)."""
     ne = ib[_IB_NE]
     fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
     di = ib[_IB_HEAD + 6 * ne:]
     if di[_DI_NSERVO] == 0:
+        return
+    if fd[_D_SCHEME] == SCHEME_STAGES:
+        _stage_power_nb(fd, di, ctrl, qpos, qvel, 1.0 / 6.0)
         return
     _book_work_nb(fd, di, qpos, qvel)
     for i in range(4):
@@ -469,6 +509,49 @@ def _substep_wrench_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: A
 
 
 _substep_wrench_nb = jit(_substep_wrench)
+
+
+def _stage_wrench(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: Array,
+                  wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array, site_xpos: Array,
+                  site_xmat: Array, xipos: Array, cvel: Array, subtree_com: Array,
+                  xfrc: Array) -> None:
+    """RK4 stage i (1, 2, 3) of physics step k, at the stage's time t and state, when the
+    inputs are coupled per stage (:mod:`fwa_mj.plants.mujoco.stages`, docs/design.md §9): the
+    wing servos' targets from the schedule at t, the aerodynamics and the disturbance into
+    xfrc_applied (the step's wind and disturbance rows, held over the step), and the stage's
+    share of the servo work. The motors keep the step's command (the controller's zero-order
+    hold). Stage 0 is the step kernel's (:func:`_substep_wrench`), at the same state."""
+    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
+     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
+    _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, sched, ctrl)
+    _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
+                            subtree_com, xfrc, wind, eint, efl, parts, elem, inertia, dist)
+    ne = ib[_IB_NE]
+    _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], ib[_IB_HEAD + 6 * ne:], ctrl, qpos,
+                    qvel, RK4_WEIGHTS[i])
+
+
+def _stage_wrench_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: Array,
+                        wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
+                        site_xpos: Array, site_xmat: Array, xipos: Array, cvel: Array,
+                        subtree_com: Array, xfrc: Array) -> None:
+    """:func:`_stage_wrench` with the vectorised numpy aerodynamics (called from Python)."""
+    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
+     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
+    _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, sched, ctrl)
+    if ib[_IB_WIND_EACH] == 0:
+        wind[:] = wind_tab[k]
+    com = int(ib[_IB_COM])
+    aero.wrench_numpy(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl,
+                      float(fb[_FB_RHO]), site_xpos[com], xfrc, parts, elem)
+    _add_disturbance_nb(dist_tab[k], bool(ib[_IB_O1BODY]), float(fb[_FB_MASS]), inertia,
+                        int(ib[_IB_FUS]), com, xipos, site_xpos, site_xmat, xfrc, dist)
+    ne = int(ib[_IB_NE])
+    _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], ib[_IB_HEAD + 6 * ne:], ctrl, qpos,
+                    qvel, RK4_WEIGHTS[i])
+
+
+_stage_wrench_nb = jit(_stage_wrench)
 
 
 def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: IntArray,
@@ -599,7 +682,7 @@ class FlappingActuation:
         self._drive_cfg, self._tail_cfg = cfg.flapping_drive, cfg.tail
         self._f0 = float(sc.aircraft.flap_frequency_hz)
         self._A0 = math.radians(cfg.flapping.amplitude_deg)
-        self._dt = float(cfg.timestep_s)
+        self._dt = physics_step(cfg)
         self._body_rates = bool(cfg.allocation.body_rates)
         self.allocator = allocator
         self.lower, self.upper = self.bounds()
@@ -709,6 +792,11 @@ class FlappingActuation:
 
     def substep(self, backend: str) -> Callable[..., int]:
         return _substep_flapping_nb if backend == "numba" else _substep_flapping_numpy
+
+    def stage_kernel(self, backend: str) -> Callable[..., None] | None:
+        """None: the flap drive holds its targets over a physics step (its phase, frequency and
+        amplitudes advance per step; a per-stage drive is not built)."""
+        return None
 
     # ---- state
 

@@ -113,12 +113,20 @@ class MujocoPlantConfig:
 
     model: str = text(DEFAULT_MODEL, "MJCF file: absolute, relative to the scenario's folder, or "
                       "a shipped model (models/...)")
-    # The cheapest RK4 setting within 1 % (and 0.5 mm) of a 0.125 ms reference on every
-    # converging shipped MuJoCo scenario; implicitfast, cheaper still, breaks the plant's
-    # energy and rigid-body checks: docs/timestep_study.md (tools/timestep_study.py)
-    timestep_s: float = num(0.00025, "physics timestep", "s", lo=0, lo_open=True, hi=0.01)
+    # null: the cheapest setting within 1 % (and 0.5 mm) of a 0.125 ms reference on every
+    # converging shipped MuJoCo scenario, by how the inputs enter a step (physics_step):
+    # docs/timestep_study.md (tools/timestep_study.py)
+    timestep_s: float | None = num(None, "physics timestep; null: 1 ms when the inputs are "
+                                   "coupled per RK4 stage (coupling), else 0.25 ms "
+                                   "(docs/timestep_study.md)", "s", lo=0, lo_open=True,
+                                   hi=0.01, nullable=True)
     integrator: str = choice("RK4", "MuJoCo integrator", ("Euler", "RK4", "implicit",
                                                           "implicitfast"))
+    coupling: str = choice("auto", "when the aerodynamics, the disturbance and the wing "
+                           "schedule enter a physics step: stage, at each of RK4's four stages "
+                           "(the wrench mode); step, once per step, held over it; auto: stage "
+                           "where it is built (RK4, wrench mode), else step (docs/design.md §9)",
+                           ("auto", "stage", "step"))
     flapping: FlappingConfig = section(FlappingConfig, "wing schedule")
     aero: AeroConfig = section(AeroConfig, "aerodynamics switches and settings")
     wind: WindConfig = section(WindConfig, "wind field")
@@ -137,3 +145,22 @@ class MujocoSettings:
     """The keys the MuJoCo plant owns under ``plant:``."""
 
     mujoco: MujocoPlantConfig = section(MujocoPlantConfig, "MuJoCo-plant settings")
+
+
+#: the default physics step (``timestep_s: null``) when the inputs are coupled per RK4 stage,
+#: and when they are held over a step: the timestep study's choices (docs/timestep_study.md)
+STEP_STAGE_COUPLED_S = 0.001
+STEP_HELD_S = 0.00025
+
+
+def stage_coupled(cfg: MujocoPlantConfig) -> bool:
+    """Whether the plant evaluates its inputs at every RK4 stage (``coupling``; built for RK4
+    in the wrench mode, :mod:`fwa_mj.plants.mujoco.stages`)."""
+    return cfg.coupling != "step" and cfg.integrator == "RK4" and cfg.actuation == "wrench"
+
+
+def physics_step(cfg: MujocoPlantConfig) -> float:
+    """The physics step the plant flies: ``timestep_s``, or its default by the coupling."""
+    if cfg.timestep_s is not None:
+        return float(cfg.timestep_s)
+    return STEP_STAGE_COUPLED_S if stage_coupled(cfg) else STEP_HELD_S

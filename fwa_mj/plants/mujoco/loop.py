@@ -94,13 +94,18 @@ def _period_loop(kernel: int, m: int, d: int, t0: float, dt: float, n: int, fb: 
                  xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array, parts: Array,
                  snap_aero: Array, snap_wind: Array, imu_every: int, qa: int, va: int,
                  sd: Array, ga: int, aa: int, imu_t: Array, imu_g: Array, imu_a: Array,
-                 imu_v: Array, imu_q: Array) -> tuple[int, int]:
+                 imu_v: Array, imu_q: Array, ctx_i: IntArray,
+                 ctx_f: Array) -> tuple[int, int]:
     """n physics steps from t0, as the per-step path takes them; (code, steps taken).
 
     m, d: the mjModel / mjData addresses; kernel: KERNEL_WRENCH or KERNEL_FLAPPING (numba
     cannot cache a loop that takes a compiled function as an argument); the arrays
-    are the plant's (see MujocoPlant._advance); imu_every = 0: no IMU samples.
+    are the plant's (see MujocoPlant._advance); imu_every = 0: no IMU samples; ctx_i, ctx_f:
+    the RK4 stage callback's context (:mod:`fwa_mj.plants.mujoco.stages`: the step index and
+    start time are set before each step), or length-1 arrays when the plant is not coupled
+    per stage.
     """
+    coupled = ctx_i.shape[0] > 1
     for k in range(n):
         tk = t0 + k * dt
         _mj_kinematics(m, d)
@@ -124,6 +129,9 @@ def _period_loop(kernel: int, m: int, d: int, t0: float, dt: float, n: int, fb: 
             j = k // imu_every
             imu_v[j, :] = qvel[va:va + 3]
             imu_q[j, :] = qpos[qa + 3:qa + 7]
+        if coupled:
+            ctx_i[1], ctx_i[2] = 0, k  # stages.CI_STAGE, stages.CI_K
+            ctx_f[0] = tk  # stages.CF_T
         _mj_step(m, d)
         if sample:
             j = k // imu_every

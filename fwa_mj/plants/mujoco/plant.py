@@ -37,9 +37,10 @@ import math
 import os
 import sys
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import mujoco
 import numpy as np
@@ -51,6 +52,7 @@ from fwa_mj.imu import ImuSamples
 from fwa_mj.plants.base import PlantBase, PlantState
 from fwa_mj.plants.mujoco import aero
 from fwa_mj.plants.mujoco.aero import wrench_compiled as _wrench_c
+from fwa_mj.plants.mujoco.config import physics_step, stage_coupled
 from fwa_mj.plants.mujoco.files import model_file
 from fwa_mj.plants.mujoco.model_check import (
     BODIES,
@@ -60,6 +62,9 @@ from fwa_mj.plants.mujoco.model_check import (
     SERVO_JOINTS,
 )
 from fwa_mj.rotations import quat_to_rotmat, rotmat_to_quat
+
+if TYPE_CHECKING:
+    from fwa_mj.plants.mujoco.stages import StageCoupling
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -164,6 +169,17 @@ def _check_state(qpos: Array, qvel: Array, warn: NDArray[np.int32], seen: IntArr
     return _OK
 
 
+def _servo_targets(t: float, sp: Array, servo_act: IntArray, servo_sel: IntArray,
+                   servo_ff: Array, sched: Array, ctrl: Array) -> None:
+    """The wing servos' targets at time t into ctrl (the schedule with its feedforward, see
+    :func:`_actuate`); sched (6,) receives the schedule."""
+    _flap_schedule_nb(t, sp, sched)
+    for i in range(servo_act.shape[0]):
+        j = 3 * servo_sel[i]  # 0: flap (sched[0:3]), 1: pitch (sched[3:6])
+        ctrl[servo_act[i]] = (sched[j] + servo_ff[i, 0] * sched[j + 1]
+                              + servo_ff[i, 1] * sched[j + 2])
+
+
 def _actuate(t: float, sp: Array, servo_act: IntArray, servo_sel: IntArray, servo_ff: Array,
              motor_act: IntArray, cmd: Array, lag: Array, lag_state: Array, applied_sum: Array,
              sched: Array, ctrl: Array) -> None:
@@ -175,11 +191,7 @@ def _actuate(t: float, sp: Array, servo_act: IntArray, servo_sel: IntArray, serv
     step is the exact mean of the continuous first-order response, cmd + (w - cmd) b, and the
     state advances exactly, w <- cmd + (w - cmd) a. No lag: a = b = 0.
     """
-    _flap_schedule_nb(t, sp, sched)
-    for i in range(servo_act.shape[0]):
-        j = 3 * servo_sel[i]  # 0: flap (sched[0:3]), 1: pitch (sched[3:6])
-        ctrl[servo_act[i]] = (sched[j] + servo_ff[i, 0] * sched[j + 1]
-                              + servo_ff[i, 1] * sched[j + 2])
+    _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, sched, ctrl)
     a, b = lag[0], lag[1]
     for i in range(6):
         dw = lag_state[i] - cmd[i]
@@ -222,6 +234,7 @@ def _add_disturbance(o: Array, o1_body: bool, mass: float, inertia: Array, body:
 
 
 _flap_schedule_nb = jit(flap_schedule)
+_servo_targets_nb = jit(_servo_targets)
 _check_state_nb = jit(_check_state)
 _actuate_nb = jit(_actuate)
 _add_disturbance_nb = jit(_add_disturbance)
@@ -506,7 +519,7 @@ class MujocoPlant(PlantBase):
         lim = scenario.plant.limits
         self.scenario = scenario
         self.control_period_s = float(scenario.control_period_s)
-        dt = float(cfg.timestep_s)
+        dt = physics_step(cfg)
         ratio = self.control_period_s / dt
         n_sub = int(round(ratio))
         if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * ratio:
@@ -524,6 +537,13 @@ class MujocoPlant(PlantBase):
         self.aero_backend = aero.resolve_backend(cfg.aero.backend)
         #: how the controller's demand reaches the aircraft (docs/design.md §12)
         self.actuation = make_actuation(scenario, wind_tunnel=wind_tunnel)
+        stage_kernel = self.actuation.stage_kernel(self.aero_backend)
+        #: the aerodynamics, disturbance and wing schedule evaluated at every RK4 stage
+        #: (plant.mujoco.coupling, :mod:`fwa_mj.plants.mujoco.stages`, docs/design.md §9)
+        self.stage_coupled = stage_coupled(cfg) and stage_kernel is not None
+        if cfg.coupling == "stage" and not self.stage_coupled:
+            raise ValueError("plant.mujoco.coupling: stage coupling is built for RK4 in the "
+                             "wrench mode only")
 
         path = model_file(model_path if model_path is not None else cfg.model)
         self.model_path = path
@@ -614,8 +634,20 @@ class MujocoPlant(PlantBase):
         self._log_angles = np.zeros((1024, 4))
         self._log_aero = np.zeros((1024, len(aero.PART_NAMES), 6))
         self._substep = self.actuation.substep(self.aero_backend)
-        self._loop, self._loop_kernel = self._period_loop(cfg.aero.backend)
         self._m_addr, self._d_addr = int(model._address), int(self.data._address)
+        self._stages: StageCoupling | None = None
+        if self.stage_coupled:
+            from fwa_mj.plants.mujoco.stages import StageCoupling
+
+            assert stage_kernel is not None
+            self._stages = StageCoupling(self, stage_kernel, self.aero_backend == "numba")
+        self._loop, self._loop_kernel = self._period_loop(cfg.aero.backend)
+        # the stage callback's context, which the compiled loop sets per step (empty: none)
+        self._loop_ctx: tuple[IntArray, Array] = (np.zeros(1, dtype=np.int64), np.zeros(1))
+        if self._stages is not None and self._stages.compiled:
+            from fwa_mj.plants.mujoco.stages import CTX_F, CTX_I
+
+            self._loop_ctx = (CTX_I, CTX_F)
         self._no_imu = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
                         np.zeros((0, 4)))
         # IMU: sampled every _imu_every physics steps from the MJCF sensors (docs/design.md §13)
@@ -641,7 +673,7 @@ class MujocoPlant(PlantBase):
         """Options, limits, held wings and strip sites on the spec; returns the wing geometry."""
         cfg = sc.plant.mujoco
         opt = spec.option
-        opt.timestep = cfg.timestep_s
+        opt.timestep = physics_step(cfg)
         opt.integrator = _INTEGRATORS[cfg.integrator]
         opt.gravity = np.array([0.0, 0.0, -self.aircraft.gravity_mps2])
         opt.density = 0.0  # MuJoCo's fluid model stays off: the rig computes the aerodynamics
@@ -703,6 +735,10 @@ class MujocoPlant(PlantBase):
         numba, no loadable libmujoco; the last is said once per process)."""
         kernel = self.actuation.loop_kernel
         if self.aero_backend != "numba" or kernel is None:
+            return None, 0
+        if self._stages is not None and not self._stages.compiled:
+            _say_once(f"fwa-mj: the MuJoCo plant steps from Python, one call per physics step "
+                      f"and RK4 stage (slower; same results): {self._stages.reason}")
             return None, 0
         from fwa_mj.plants.mujoco import loop
 
@@ -1142,8 +1178,30 @@ class MujocoPlant(PlantBase):
         (n, 3, 6) receives the per-part aerodynamic wrench of every step; wind_W: uniform wind
         overriding the plant's wind for these steps.
         """
-        m, d = self.model, self.data
         self._kinematics_current = False  # the state moves on from here
+        times = np.arange(n, dtype=np.float64)
+        times *= self.timestep_s
+        times += t0
+        dist_tab, wind_tab = self._tables(times, pin is not None, wind_W)
+        dist_state = self._dist_state if pin is None else None
+        wind_fn = self._wind_fn if wind_W is None and self._wind_signal is None else None
+        imu_every = self._imu_every if pin is None else 0
+        self.data.time = t0
+        stages = self._stages
+        with stages.steps(dist_tab, wind_tab) if stages is not None else nullcontext():
+            if (self._loop is not None and pin is None and record is None and elements is None
+                    and wind_W is None and wind_fn is None and dist_state is None):
+                return self._advance_compiled(t0, n, dist_tab, wind_tab, imu_every)
+            return self._advance_steps(t0, n, dist_tab, wind_tab, pin, pin_omega_B, record,
+                                       elements, wind_W, wind_fn, dist_state, imu_every)
+
+    def _advance_steps(self, t0: float, n: int, dist_tab: Array, wind_tab: Array,
+                       pin: Array | None, pin_omega_B: Array | None, record: Array | None,
+                       elements: Array | None, wind_W: Array | None,
+                       wind_fn: WindField | None, dist_state: StateDisturbance | None,
+                       imu_every: int) -> int:
+        """:meth:`_advance`'s per-step path: a call from Python per physics step."""
+        m, d = self.model, self.data
         dt = self.timestep_s
         qa, va = self._qadr, self._vadr
         qpos, qvel, ctrl, xfrc = d.qpos, d.qvel, d.ctrl, d.xfrc_applied
@@ -1152,26 +1210,16 @@ class MujocoPlant(PlantBase):
         warn = d.warning.number
         fb, ib, parts = self._fb, self._ib, self._parts
         sub = self._substep
+        stages = self._stages
         kin, com_pos, com_vel, mj_step = (mujoco.mj_kinematics, mujoco.mj_comPos,
                                           mujoco.mj_comVel, mujoco.mj_step)
-        times = np.arange(n, dtype=np.float64)
-        times *= dt
-        times += t0
-        dist_tab, wind_tab = self._tables(times, pin is not None, wind_W)
-        dist_state = self._dist_state if pin is None else None
-        wind_fn = self._wind_fn if wind_W is None and self._wind_signal is None else None
         wind_each = bool(ib[_IB_WIND_EACH])
         if wind_W is not None:
             ib[_IB_WIND_EACH] = 0
-        imu_every = self._imu_every if pin is None else 0
         if imu_every:
             imu_t, imu_g, imu_a = self._imu_buf
             sd = d.sensordata
             ga, aa = self._imu_adr  # type: ignore[misc]  # set with _imu_every
-        d.time = t0
-        if (self._loop is not None and pin is None and record is None and elements is None
-                and wind_W is None and wind_fn is None and dist_state is None):
-            return self._advance_compiled(t0, n, dist_tab, wind_tab, imu_every)
         try:
             for k in range(n):
                 tk = t0 + k * dt
@@ -1205,6 +1253,8 @@ class MujocoPlant(PlantBase):
                 if imu_every and k % imu_every == 0:
                     self._imu_v[k // imu_every] = qvel[va:va + 3]
                     self._imu_q[k // imu_every] = qpos[qa + 3:qa + 7]
+                if stages is not None:
+                    stages.step(k, tk)
                 mj_step(m, d)
                 if imu_every and k % imu_every == 0:
                     # mj_step's own mj_forward computed the sensors at this step's state and
@@ -1235,13 +1285,14 @@ class MujocoPlant(PlantBase):
             imu_t, imu_g, imu_a, imu_v, imu_q = self._no_imu
             ga = aa = 0
         dt = self.timestep_s
+        ctx_i, ctx_f = self._loop_ctx
         try:
             code, k = self._loop(
                 self._loop_kernel, self._m_addr, self._d_addr, t0, dt, n, self._fb, self._ib,
                 dist_tab, wind_tab, d.ctrl, d.qpos, d.qvel, d.warning.number, d.site_xpos,
                 d.site_xmat, d.xipos, d.cvel, d.subtree_com, d.xfrc_applied, self._parts,
                 self._snap_aero, self._snap_wind, imu_every, self._qadr, self._vadr,
-                d.sensordata, ga, aa, imu_t, imu_g, imu_a, imu_v, imu_q)
+                d.sensordata, ga, aa, imu_t, imu_g, imu_a, imu_v, imu_q, ctx_i, ctx_f)
         finally:
             self.actuation.after_steps()
         if code != _OK:
