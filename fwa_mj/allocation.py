@@ -662,7 +662,7 @@ def _grids(sc: Scenario) -> tuple[Array, Array, Array, Array]:
 def map_key(sc: Scenario) -> str:
     """sha256 of everything the map of `sc` depends on (module doc)."""
     from fwa_mj.config import resolved_aircraft
-    from fwa_mj.plants.mujoco.config import physics_step
+    from fwa_mj.plants.mujoco.config import physics_step, stage_coupled
     from fwa_mj.plants.mujoco.files import model_file
 
     t = _tunnel_scenario(sc)
@@ -676,6 +676,7 @@ def map_key(sc: Scenario) -> str:
         "grid": {k: v for k, v in dataclasses.asdict(mj.allocation).items()
                  if k not in ("cache_dir", "body_rates")},  # how the map is used, not built
         "timestep_s": physics_step(mj), "integrator": mj.integrator,
+        "coupling": "stage" if stage_coupled(mj) else "step",
         "control_period_s": t.control_period_s,
     }
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()

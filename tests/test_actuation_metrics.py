@@ -114,9 +114,10 @@ class _SquareWave:
 
 
 def test_rate_limit_share_of_a_square_wave_through_the_tail_servos() -> None:
-    """A 20 deg elevator switch at 300 deg/s spends 1/15 s at the rate limit (133 whole steps of
-    0.15 deg at 0.5 ms), a 60 deg rudder switch 0.2 s (400 steps); switching every 0.25 s:
-    shares 0.266 and 0.8 of the time, the rudder's command at its bound all the time."""
+    """A 20 deg elevator switch at 300 deg/s spends 1/15 s at the rate limit (66 whole steps of
+    0.3 deg at the default 1 ms), a 60 deg rudder switch 0.2 s (200 steps); switching every
+    0.25 s: shares 0.264 (0.267 in continuous time) and 0.8 of the time, the rudder's command
+    at its bound all the time."""
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
     sc = load_scenario("flapping_cruise", {
@@ -134,8 +135,9 @@ def test_rate_limit_share_of_a_square_wave_through_the_tail_servos() -> None:
     steps_per_half = 0.25 / physics_step(sc.plant.mujoco)
     assert m["rate_limit_fraction"]["elevator"] == pytest.approx(
         math.floor(20.0 / dmax) / steps_per_half, abs=1e-9)
+    # and the whole steps are the continuous share to within one step of the half period
     assert m["rate_limit_fraction"]["elevator"] == pytest.approx(4 * 10 / (rate_s * 0.5),
-                                                                 abs=2e-3)
+                                                                 abs=1.0 / steps_per_half)
     assert m["rate_limit_fraction"]["rudder"] == pytest.approx(
         math.floor(60.0 / dmax) / steps_per_half, abs=1e-9)
     assert m["saturation_fraction"]["rudder"] == 1.0

@@ -107,21 +107,70 @@ def test_the_python_callback_flies_as_the_compiled_one() -> None:
 
 
 def test_the_default_step_follows_the_coupling() -> None:
-    """timestep_s: null flies 1 ms when the inputs are coupled per stage (RK4, wrench mode) and
-    0.25 ms otherwise; a written step always wins."""
-    base = MujocoPlantConfig()
-    assert physics_step(base) == STEP_STAGE_COUPLED_S == 0.001
+    """timestep_s: null flies 1 ms when the inputs are coupled per stage (RK4, either
+    actuation mode) and 0.25 ms otherwise; a written step always wins."""
     import dataclasses
 
-    assert physics_step(dataclasses.replace(base, coupling="step")) == STEP_HELD_S
-    assert physics_step(dataclasses.replace(base, actuation="flapping")) == STEP_HELD_S
+    base = MujocoPlantConfig()
+    assert physics_step(base) == STEP_STAGE_COUPLED_S == 0.001
+    assert physics_step(dataclasses.replace(base, actuation="flapping")) == 0.001
+    assert physics_step(dataclasses.replace(base, coupling="step")) == STEP_HELD_S == 0.00025
     assert physics_step(dataclasses.replace(base, integrator="implicitfast")) == STEP_HELD_S
     assert physics_step(dataclasses.replace(base, timestep_s=0.0005)) == 0.0005
 
 
-@pytest.mark.parametrize("ov", [{"plant.mujoco.actuation": "flapping"},
-                                {"plant.mujoco.integrator": "implicitfast"}])
-def test_stage_coupling_where_it_is_not_built_is_refused_by_name(ov: dict[str, str]) -> None:
+def test_stage_coupling_without_rk4_is_refused_by_name() -> None:
     with pytest.raises(ConfigError) as err:
-        load_scenario("mujoco_hover", {"plant.mujoco.coupling": "stage", **ov})
+        load_scenario("mujoco_hover", {"plant.mujoco.coupling": "stage",
+                                       "plant.mujoco.integrator": "implicitfast"})
     assert any(i.path == "plant.mujoco.coupling" for i in err.value.issues)
+
+
+def _drive_targets_at(plant: MujocoPlant, frac: float) -> np.ndarray:
+    """The flap drive's wing-servo targets a fraction `frac` of the way through the step just
+    begun, from the step's starting drive state, written out from docs/design.md §12: f and
+    the amplitudes on their exact first-order paths, the phase by the trapezoid of f."""
+    from fwa_mj.plants.mujoco import actuation as A
+
+    fd = plant.actuation._fd  # type: ignore[attr-defined]
+    dt = plant.timestep_s
+    phase0, f0, al0, ar0 = (fd[A._D_STEP0 + j] for j in range(4))
+    f = fd[A._D_FC] + (f0 - fd[A._D_FC]) * fd[A._D_AF] ** frac
+    phase = phase0 + np.pi * (f0 + f) * frac * dt
+    amp = [fd[c] + (a0 - fd[c]) * fd[A._D_AA] ** frac
+           for a0, c in ((al0, A._D_ALC), (ar0, A._D_ARC))]
+    sp = plant._sp  # type: ignore[attr-defined]
+    w = 2 * np.pi * f
+    th = np.tanh(sp[5] * np.cos(phase))
+    ud = -sp[5] * w * np.sin(phase)
+    udd = -sp[5] * w * w * np.cos(phase)
+    sech2 = 1 - th * th
+    pitch = (sp[3] + sp[4] * th * sp[6], sp[4] * sp[6] * sech2 * ud,
+             sp[4] * sp[6] * (sech2 * udd - 2 * sech2 * th * ud * ud))
+    out = []
+    for i, (sel, ff) in enumerate(zip(plant._servo_sel, plant._servo_ff, strict=True)):
+        if sel == 0:
+            a = amp[i % 2]
+            q = (a * np.sin(phase) + sp[1], a * w * np.cos(phase), -a * w * w * np.sin(phase))
+        else:
+            q = pitch
+        out.append(q[0] + ff[0] * q[1] + ff[1] * q[2])
+    return np.array(out)
+
+
+def test_the_flap_drives_last_stage_targets_are_the_steps_end() -> None:
+    """In the flapping mode, with the frequency and amplitudes moving (a new command), the
+    servo targets left in ctrl after a period are the drive's at the end of its last step
+    (RK4's fourth stage); the step's end state itself is what the drive advanced to."""
+    from fwa_mj.plants.mujoco.actuation import _D_AL, _D_F
+
+    sc = load_scenario("flapping_cruise", {"plant.mujoco.coupling": "stage"})
+    plant = MujocoPlant(sc, wind_tunnel=True)
+    plant.reset(initial_state(sc))
+    act = plant.actuation
+    act.set_settings(np.array([7.0, 0.5, 0.4, 0.05, -0.05]))  # type: ignore[attr-defined]
+    plant.hold_run(10, wind_W=np.array([-4.0, 0.0, 0.0]))
+    fd = act._fd  # type: ignore[attr-defined]
+    want = _drive_targets_at(plant, 1.0)
+    np.testing.assert_allclose(plant.data.ctrl[plant._servo_act], want, rtol=0, atol=1e-12)
+    assert fd[_D_F] != sc.aircraft.flap_frequency_hz and fd[_D_AL] != 0.5  # still moving

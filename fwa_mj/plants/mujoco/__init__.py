@@ -79,12 +79,10 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
         issues.append(Issue("plant.mujoco.timestep_s", (
             f"expected at most {MAX_STEPS_PER_PERIOD} physics steps per control period, got "
             f"{ratio:.6g} (control_period_s = {ts:g} s / timestep_s = {dt:g} s)")))
-    if cfg.coupling == "stage" and (cfg.integrator != "RK4" or cfg.actuation != "wrench"):
+    if cfg.coupling == "stage" and cfg.integrator != "RK4":
         issues.append(Issue("plant.mujoco.coupling", (
-            f"expected auto or step with integrator {cfg.integrator} and actuation "
-            f"{cfg.actuation}: stage coupling is built for RK4 in the wrench mode (the other "
-            f"integrators evaluate one stage a step; the flap drive holds its targets over a "
-            f"step), got stage")))
+            f"expected auto or step with integrator {cfg.integrator}: stage coupling is built "
+            f"for RK4 (the other integrators evaluate one stage a step), got stage")))
     imu = sc.sensors.imu
     if imu.enabled:
         every = 1.0 / (imu.rate_hz * dt)

@@ -99,7 +99,10 @@ _D_PREV_U = 36  # (4,) servo target held over that step
 _D_HAVE_PREV = 40  # 1 while a step's work is still to be booked
 _D_SCHEME = 41  # how the integrator moves the servos: SCHEME_* (servo_scheme)
 _D_TORQUE_LIMITED = 42  # (2,) physics steps since the period began at the flap torque limit
-_D_LEN = 44
+# the drive's state at the start of the step being taken (phase, f, A_L, A_R, elevator,
+# rudder), for the targets of RK4's later stages (_stage_drive)
+_D_STEP0 = 44  # (6,)
+_D_LEN = 50
 # drive buffer, ints: tail servo actuator ids, then the 4 wing joints' qpos and dof addresses
 _DI_ELEV, _DI_RUD = 0, 1
 _DI_QADR = 2   # (4,)
@@ -121,6 +124,8 @@ SCHEME_PATH, SCHEME_HELD_EXPLICIT_KV, SCHEME_HELD_IMPLICIT_KV = 0.0, 1.0, 2.0
 SCHEME_STAGES = 3.0
 #: RK4's weights of its four stages (b of the Butcher tableau)
 RK4_WEIGHTS = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
+#: RK4's stage times as fractions of the step (c of the tableau), stages 2-4
+_STAGE_C = (0.5, 0.5, 1.0)
 #: kernel numbers of the compiled period loop (fwa_mj/plants/mujoco/loop.py)
 KERNEL_WRENCH, KERNEL_FLAPPING = 0, 1
 
@@ -440,17 +445,17 @@ def _hold_target(fd: Array, di: IntArray, i: int, u: float, qpos: Array, qvel: A
 _hold_target_nb = jit(_hold_target)
 
 
-def _stage_power(fd: Array, di: IntArray, ctrl: Array, qpos: Array, qvel: Array,
-                 weight: float) -> None:
+def _stage_power(fd: Array, di: IntArray, acts: IntArray, ctrl: Array, qpos: Array,
+                 qvel: Array, weight: float) -> None:
     """Book one RK4 stage's share of the wing servos' work (SCHEME_STAGES): weight x dt x the
     servo power kp (u - q) - kv q', times q', at the stage's state and targets (ctrl), the
     torque clamped at the flap limit as MuJoCo clamps it (``forcerange``). Summed with RK4's
     weights b = (1, 2, 2, 1) / 6 over the four stages, this is RK4's own quadrature of the
     power over the step, exact to the integrator's order (docs/design.md §12, "Power")."""
     dt, tlim = fd[_D_DT], fd[_D_TLIM]
-    for i in range(di[_DI_NSERVO]):
+    for i in range(acts.shape[0]):  # the wing servos: flap left, right, pitch left, right
         q, v = qpos[di[_DI_QADR + i]], qvel[di[_DI_DADR + i]]
-        tau = fd[_D_KP + i] * (ctrl[di[_DI_SERVO + i]] - q) - fd[_D_KV + i] * v
+        tau = fd[_D_KP + i] * (ctrl[acts[i]] - q) - fd[_D_KV + i] * v
         if i < 2:  # the flap hinges are torque-limited
             tau = min(max(tau, -tlim), tlim)
         fd[_D_WORK + i] += weight * dt * tau * v
@@ -471,7 +476,8 @@ def _book_schedule_servos(fb: Array, ib: IntArray, ctrl: Array, qpos: Array,
     if di[_DI_NSERVO] == 0:
         return
     if fd[_D_SCHEME] == SCHEME_STAGES:
-        _stage_power_nb(fd, di, ctrl, qpos, qvel, 1.0 / 6.0)
+        _stage_power_nb(fd, di, di[_DI_SERVO:_DI_SERVO + di[_DI_NSERVO]], ctrl, qpos, qvel,
+                        RK4_WEIGHTS[0])
         return
     _book_work_nb(fd, di, qpos, qvel)
     for i in range(4):
@@ -527,8 +533,9 @@ def _stage_wrench(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: A
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
                             subtree_com, xfrc, wind, eint, efl, parts, elem, inertia, dist)
     ne = ib[_IB_NE]
-    _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], ib[_IB_HEAD + 6 * ne:], ctrl, qpos,
-                    qvel, RK4_WEIGHTS[i])
+    di = ib[_IB_HEAD + 6 * ne:]
+    _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], di,
+                    di[_DI_SERVO:_DI_SERVO + di[_DI_NSERVO]], ctrl, qpos, qvel, RK4_WEIGHTS[i])
 
 
 def _stage_wrench_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: Array,
@@ -547,28 +554,20 @@ def _stage_wrench_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_
     _add_disturbance_nb(dist_tab[k], bool(ib[_IB_O1BODY]), float(fb[_FB_MASS]), inertia,
                         int(ib[_IB_FUS]), com, xipos, site_xpos, site_xmat, xfrc, dist)
     ne = int(ib[_IB_NE])
-    _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], ib[_IB_HEAD + 6 * ne:], ctrl, qpos,
-                    qvel, RK4_WEIGHTS[i])
+    di = ib[_IB_HEAD + 6 * ne:]
+    _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], di,
+                    di[_DI_SERVO:_DI_SERVO + di[_DI_NSERVO]], ctrl, qpos, qvel, RK4_WEIGHTS[i])
 
 
 _stage_wrench_nb = jit(_stage_wrench)
 
 
-def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: IntArray,
-           servo_ff: Array, ctrl: Array, qpos: Array, qvel: Array) -> None:
-    """Flap drive and tail servos for one physics step (docs/design.md §12).
-
-    Books the last step's servo work (:func:`_book_work`), writes the wing servo targets at the
-    current phase with each side's amplitude (velocity and acceleration feedforward as in the
-    wrench mode's schedule) and the tail servo targets, counts each flap hinge whose servo
-    torque kp (u - q) - kv q' at this step's start is at the drive's torque limit (what MuJoCo
-    clamps to ``forcerange``; the whole step's torque with Euler and implicitfast, RK4's first
-    stage), then advances the drive: frequency and
-    amplitudes first order (exact step), tail targets rate-limited, phase by the trapezoid of f.
-    sp: the schedule parameters of :func:`fwa_mj.plants.mujoco.plant.flap_schedule` (bias,
-    feathering, kappa); its amplitude and frequency are not used here.
-    """
-    phase, f = fd[_D_PHASE], fd[_D_F]
+def _drive_targets(phase: float, f: float, amp_l: float, amp_r: float, sp: Array,
+                   servo_act: IntArray, servo_sel: IntArray, servo_ff: Array,
+                   ctrl: Array) -> None:
+    """The wing servos' targets at drive phase `phase`, frequency f and the sides' amplitudes
+    into ctrl: flap A sin(phase) + bias, feathering as the wrench mode's schedule, each with
+    its velocity and acceleration feedforward (see :func:`_drive`)."""
     w = 2.0 * math.pi * f
     s = math.sin(phase)
     c = math.cos(phase)
@@ -581,23 +580,52 @@ def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: I
     pitch = mid + half * th * inv
     pitch_d = half * inv * sech2 * ud
     pitch_dd = half * inv * (sech2 * udd - 2.0 * sech2 * th * ud * ud)
-    _book_work_nb(fd, di, qpos, qvel)
-    dt = fd[_D_DT]
     for i in range(servo_act.shape[0]):
         if servo_sel[i] == 0:
-            A = fd[_D_AL + (i % 2)]
+            A = amp_l if i % 2 == 0 else amp_r
             q0, q1, q2 = A * s + bias, A * w * c, -A * w * w * s
         else:
             q0, q1, q2 = pitch, pitch_d, pitch_dd
-        u = q0 + servo_ff[i, 0] * q1 + servo_ff[i, 1] * q2
-        ctrl[servo_act[i]] = u
+        ctrl[servo_act[i]] = q0 + servo_ff[i, 0] * q1 + servo_ff[i, 1] * q2
+
+
+_drive_targets_nb = jit(_drive_targets)
+
+
+def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: IntArray,
+           servo_ff: Array, ctrl: Array, qpos: Array, qvel: Array) -> None:
+    """Flap drive and tail servos for one physics step (docs/design.md §12).
+
+    Books the last step's servo work (:func:`_book_work`), writes the wing servo targets at the
+    current phase with each side's amplitude (velocity and acceleration feedforward as in the
+    wrench mode's schedule, :func:`_drive_targets`) and the tail servo targets, counts each
+    flap hinge whose servo torque kp (u - q) - kv q' at this step's start is at the drive's
+    torque limit (what MuJoCo clamps to ``forcerange``; the whole step's torque with Euler and
+    implicitfast, RK4's first stage), then advances the drive: frequency and amplitudes first
+    order (exact step), tail targets rate-limited, phase by the trapezoid of f. With the
+    inputs coupled per RK4 stage (SCHEME_STAGES) the step's starting drive state is kept for
+    :func:`_stage_drive` and the first stage's servo work booked instead.
+    sp: the schedule parameters of :func:`fwa_mj.plants.mujoco.plant.flap_schedule` (bias,
+    feathering, kappa); its amplitude and frequency are not used here.
+    """
+    phase, f = fd[_D_PHASE], fd[_D_F]
+    _book_work_nb(fd, di, qpos, qvel)
+    dt = fd[_D_DT]
+    _drive_targets_nb(phase, f, fd[_D_AL], fd[_D_AR], sp, servo_act, servo_sel, servo_ff, ctrl)
+    for i in range(servo_act.shape[0]):
+        u = ctrl[servo_act[i]]
         if i < 2:  # the flap hinges: MuJoCo clamps this step's servo torque to the limit
             tau = fd[_D_KP + i] * (u - qpos[di[_DI_QADR + i]]) - fd[_D_KV + i] * qvel[
                 di[_DI_DADR + i]]
             if abs(tau) >= fd[_D_TLIM]:
                 fd[_D_TORQUE_LIMITED + i] += 1.0
         _hold_target_nb(fd, di, i, u, qpos, qvel)
-    fd[_D_HAVE_PREV] = 1.0
+    if fd[_D_SCHEME] == SCHEME_STAGES:
+        for j in range(6):  # phase, f, A_L, A_R, elevator, rudder
+            fd[_D_STEP0 + j] = fd[_D_PHASE + j]
+        _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[0])
+    else:
+        fd[_D_HAVE_PREV] = 1.0
     ctrl[di[_DI_ELEV]] = fd[_D_DE]
     ctrl[di[_DI_RUD]] = fd[_D_DR]
     af, aa, dmax = fd[_D_AF], fd[_D_AA], fd[_D_DMAX]
@@ -612,6 +640,30 @@ def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: I
     if phase >= 2.0 * math.pi:
         phase -= 2.0 * math.pi
     fd[_D_PHASE] = phase
+
+
+def _stage_drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray,
+                 servo_sel: IntArray, servo_ff: Array, ctrl: Array, c: float) -> None:
+    """The drive's targets a fraction c of the way through the step :func:`_drive` began
+    (RK4's later stages): frequency and amplitudes on their exact first-order paths
+    (x_c + (x0 - x_c) a^c), the phase by the trapezoid of f over c dt, the tail targets on
+    the step's rate-limited ramp; at c = 1 they are the step's end values :func:`_drive`
+    stored."""
+    dt = fd[_D_DT]
+    phase0, f0 = fd[_D_STEP0], fd[_D_STEP0 + 1]
+    f = fd[_D_FC] + (f0 - fd[_D_FC]) * fd[_D_AF] ** c
+    phase = phase0 + math.pi * (f0 + f) * c * dt
+    aa = fd[_D_AA] ** c
+    amp_l = fd[_D_ALC] + (fd[_D_STEP0 + 2] - fd[_D_ALC]) * aa
+    amp_r = fd[_D_ARC] + (fd[_D_STEP0 + 3] - fd[_D_ARC]) * aa
+    _drive_targets_nb(phase, f, amp_l, amp_r, sp, servo_act, servo_sel, servo_ff, ctrl)
+    dmax = fd[_D_DMAX]
+    for j in range(2):
+        d0 = fd[_D_STEP0 + 4 + j]
+        ctrl[di[_DI_ELEV + j]] = d0 + c * min(max(fd[_D_DEC + j] - d0, -dmax), dmax)
+
+
+_stage_drive_nb = jit(_stage_drive)
 
 
 _drive_nb = jit(_drive)
@@ -663,6 +715,48 @@ def _substep_flapping_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab:
 
 
 _substep_flapping_nb = jit(_substep_flapping)
+
+
+def _stage_flapping(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: Array,
+                    wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array, site_xpos: Array,
+                    site_xmat: Array, xipos: Array, cvel: Array, subtree_com: Array,
+                    xfrc: Array) -> None:
+    """RK4 stage i (1, 2, 3) of physics step k in the flapping mode (:func:`_stage_wrench`'s
+    twin): the drive's servo and tail targets at the stage's fraction of the step
+    (:func:`_stage_drive`), the aerodynamics and the disturbance, the stage's servo work."""
+    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
+     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
+    ne = ib[_IB_NE]
+    fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
+    di = ib[_IB_HEAD + 6 * ne:]
+    _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
+    _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
+                            subtree_com, xfrc, wind, eint, efl, parts, elem, inertia, dist)
+    _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[i])
+
+
+def _stage_flapping_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray,
+                          dist_tab: Array, wind_tab: Array, ctrl: Array, qpos: Array,
+                          qvel: Array, site_xpos: Array, site_xmat: Array, xipos: Array,
+                          cvel: Array, subtree_com: Array, xfrc: Array) -> None:
+    """:func:`_stage_flapping` with the vectorised numpy aerodynamics (called from Python)."""
+    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
+     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
+    ne = int(ib[_IB_NE])
+    fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
+    di = ib[_IB_HEAD + 6 * ne:]
+    _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
+    if ib[_IB_WIND_EACH] == 0:
+        wind[:] = wind_tab[k]
+    com = int(ib[_IB_COM])
+    aero.wrench_numpy(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl,
+                      float(fb[_FB_RHO]), site_xpos[com], xfrc, parts, elem)
+    _add_disturbance_nb(dist_tab[k], bool(ib[_IB_O1BODY]), float(fb[_FB_MASS]), inertia,
+                        int(ib[_IB_FUS]), com, xipos, site_xpos, site_xmat, xfrc, dist)
+    _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[i])
+
+
+_stage_flapping_nb = jit(_stage_flapping)
 
 
 class FlappingActuation:
@@ -788,15 +882,15 @@ class FlappingActuation:
         fd[_D_DMAX] = math.radians(self._tail_cfg.rate_degps) * self._dt
         fd[_D_DT] = self._dt
         fd[_D_TLIM] = float(d.torque_limit_Nm)
-        fd[_D_SCHEME] = servo_scheme(m)
+        fd[_D_SCHEME] = SCHEME_STAGES if plant.stage_coupled else servo_scheme(m)
 
     def substep(self, backend: str) -> Callable[..., int]:
         return _substep_flapping_nb if backend == "numba" else _substep_flapping_numpy
 
     def stage_kernel(self, backend: str) -> Callable[..., None] | None:
-        """None: the flap drive holds its targets over a physics step (its phase, frequency and
-        amplitudes advance per step; a per-stage drive is not built)."""
-        return None
+        """The kernel of RK4's later stages (:func:`_stage_flapping`), for
+        ``plant.mujoco.coupling: stage``."""
+        return _stage_flapping_nb if backend == "numba" else _stage_flapping_numpy
 
     # ---- state
 

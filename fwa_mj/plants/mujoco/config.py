@@ -122,11 +122,10 @@ class MujocoPlantConfig:
                                    hi=0.01, nullable=True)
     integrator: str = choice("RK4", "MuJoCo integrator", ("Euler", "RK4", "implicit",
                                                           "implicitfast"))
-    coupling: str = choice("auto", "when the aerodynamics, the disturbance and the wing "
-                           "schedule enter a physics step: stage, at each of RK4's four stages "
-                           "(the wrench mode); step, once per step, held over it; auto: stage "
-                           "where it is built (RK4, wrench mode), else step (docs/design.md §9)",
-                           ("auto", "stage", "step"))
+    coupling: str = choice("auto", "when the aerodynamics, the disturbance and the wing and "
+                           "tail servo targets enter a physics step: stage, at each of RK4's "
+                           "four stages; step, once per step, held over it; auto: stage with "
+                           "RK4, else step (docs/design.md §9)", ("auto", "stage", "step"))
     flapping: FlappingConfig = section(FlappingConfig, "wing schedule")
     aero: AeroConfig = section(AeroConfig, "aerodynamics switches and settings")
     wind: WindConfig = section(WindConfig, "wind field")
@@ -154,9 +153,9 @@ STEP_HELD_S = 0.00025
 
 
 def stage_coupled(cfg: MujocoPlantConfig) -> bool:
-    """Whether the plant evaluates its inputs at every RK4 stage (``coupling``; built for RK4
-    in the wrench mode, :mod:`fwa_mj.plants.mujoco.stages`)."""
-    return cfg.coupling != "step" and cfg.integrator == "RK4" and cfg.actuation == "wrench"
+    """Whether the plant evaluates its inputs at every RK4 stage (``coupling``; built for RK4,
+    :mod:`fwa_mj.plants.mujoco.stages`)."""
+    return cfg.coupling != "step" and cfg.integrator == "RK4"
 
 
 def physics_step(cfg: MujocoPlantConfig) -> float:

@@ -542,8 +542,7 @@ class MujocoPlant(PlantBase):
         #: (plant.mujoco.coupling, :mod:`fwa_mj.plants.mujoco.stages`, docs/design.md §9)
         self.stage_coupled = stage_coupled(cfg) and stage_kernel is not None
         if cfg.coupling == "stage" and not self.stage_coupled:
-            raise ValueError("plant.mujoco.coupling: stage coupling is built for RK4 in the "
-                             "wrench mode only")
+            raise ValueError("plant.mujoco.coupling: stage coupling is built for RK4 only")
 
         path = model_file(model_path if model_path is not None else cfg.model)
         self.model_path = path
@@ -639,8 +638,10 @@ class MujocoPlant(PlantBase):
         if self.stage_coupled:
             from fwa_mj.plants.mujoco.stages import StageCoupling
 
-            assert stage_kernel is not None
-            self._stages = StageCoupling(self, stage_kernel, self.aero_backend == "numba")
+            kernel_id = self.actuation.loop_kernel
+            assert stage_kernel is not None and kernel_id is not None
+            self._stages = StageCoupling(self, stage_kernel, kernel_id,
+                                         self.aero_backend == "numba")
         self._loop, self._loop_kernel = self._period_loop(cfg.aero.backend)
         # the stage callback's context, which the compiled loop sets per step (empty: none)
         self._loop_ctx: tuple[IntArray, Array] = (np.zeros(1, dtype=np.int64), np.zeros(1))

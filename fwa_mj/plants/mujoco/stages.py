@@ -56,7 +56,8 @@ IntArray = NDArray[np.int64]
 CI_DATA, CI_STAGE, CI_K = 0, 1, 2
 _CI_FB, _CI_IB, _CI_DIST, _CI_WIND, _CI_CTRL, _CI_QPOS, _CI_QVEL = 3, 5, 7, 9, 11, 13, 15
 _CI_SITE_XPOS, _CI_SITE_XMAT, _CI_XIPOS, _CI_CVEL, _CI_SUBCOM, _CI_XFRC = 17, 19, 21, 23, 25, 27
-_CI_LEN = 29
+_CI_KERNEL = 29  # the actuation mode's stage kernel: KERNEL_WRENCH or KERNEL_FLAPPING
+_CI_LEN = 30
 # context, floats: the step's start time, the step
 CF_T, CF_DT = 0, 1
 _CF_LEN = 2
@@ -80,7 +81,11 @@ def _build_callback() -> tuple[Any, str]:
         from numba import carray, cfunc, types
         from numba.extending import intrinsic
 
-        from fwa_mj.plants.mujoco.actuation import _stage_wrench_nb
+        from fwa_mj.plants.mujoco.actuation import (
+            KERNEL_WRENCH,
+            _stage_flapping_nb,
+            _stage_wrench_nb,
+        )
 
         llvm.add_symbol("fwa_mj_stage_ctx_i", CTX_I.ctypes.data)
         llvm.add_symbol("fwa_mj_stage_ctx_f", CTX_F.ctypes.data)
@@ -142,8 +147,12 @@ def _build_callback() -> tuple[Any, str]:
             cvel = carray(_f64(ci[_CI_CVEL]), (ci[_CI_CVEL + 1], 6))
             subtree_com = carray(_f64(ci[_CI_SUBCOM]), (ci[_CI_SUBCOM + 1], 3))
             xfrc = carray(_f64(ci[_CI_XFRC]), (ci[_CI_XFRC + 1], 6))
-            _stage_wrench_nb(i, t, ci[CI_K], fb, ib, dist, wind, ctrl, qpos, qvel, site_xpos,
-                             site_xmat, xipos, cvel, subtree_com, xfrc)
+            if ci[_CI_KERNEL] == KERNEL_WRENCH:
+                _stage_wrench_nb(i, t, ci[CI_K], fb, ib, dist, wind, ctrl, qpos, qvel,
+                                 site_xpos, site_xmat, xipos, cvel, subtree_com, xfrc)
+            else:
+                _stage_flapping_nb(i, t, ci[CI_K], fb, ib, dist, wind, ctrl, qpos, qvel,
+                                   site_xpos, site_xmat, xipos, cvel, subtree_com, xfrc)
     except Exception as exc:  # noqa: BLE001 - any failure means: the Python callback
         return None, f"{type(exc).__name__}: {exc}"
     return _callback, ""
@@ -175,9 +184,11 @@ class StageCoupling:
     steps, :meth:`step` before each ``mj_step`` of the per-step path (the compiled period loop
     sets the step in :data:`CTX_I` / :data:`CTX_F` itself)."""
 
-    def __init__(self, plant: MujocoPlant, kernel: Callable[..., None], compiled: bool):
+    def __init__(self, plant: MujocoPlant, kernel: Callable[..., None], kernel_id: int,
+                 compiled: bool):
         self._plant = plant
         self._kernel = kernel
+        self._kernel_id = kernel_id
         self.compiled = compiled and _compiled() is not None
         #: why the Python callback steps the stages ("" when compiled or not asked)
         self.reason = "" if self.compiled or not compiled else _COMPILED_REASON
@@ -194,6 +205,7 @@ class StageCoupling:
                 assert _MJCB is not None
                 ci = CTX_I
                 ci[CI_DATA], ci[CI_STAGE], ci[CI_K] = p._d_addr, 4, 0
+                ci[_CI_KERNEL] = self._kernel_id
                 for slot, a in ((_CI_FB, p._fb), (_CI_IB, p._ib), (_CI_DIST, dist_tab),
                                 (_CI_WIND, wind_tab), (_CI_CTRL, d.ctrl), (_CI_QPOS, d.qpos),
                                 (_CI_QVEL, d.qvel), (_CI_SITE_XPOS, d.site_xpos),
