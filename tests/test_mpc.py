@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import osqp
 import pytest
 import scipy.linalg
 
@@ -355,7 +356,7 @@ def test_iteration_limit_holds_the_previous_input():
 def test_non_finite_solution_is_rejected(monkeypatch):
     mpc = make()
     mpc.reset(U0)
-    _fake_result(mpc, monkeypatch, mpc_mod.osqp.SolverStatus.OSQP_SOLVED, "solved",
+    _fake_result(mpc, monkeypatch, osqp.SolverStatus.OSQP_SOLVED, "solved",
                  np.full(mpc._n, np.nan))
     M_B, stats = mpc.solve(X0, R0)
     np.testing.assert_array_equal(M_B, U0)
@@ -367,7 +368,7 @@ def test_solved_inaccurate_policy(monkeypatch, accept):
     mpc = AttitudeMpc(MpcConfig(), INERTIA, LIMIT_NM, TS, accept_inaccurate=accept)
     mpc.reset(U0)
     plan = np.full(mpc._n, 0.01)
-    _fake_result(mpc, monkeypatch, mpc_mod.osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+    _fake_result(mpc, monkeypatch, osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
                  "solved inaccurate", plan)
     M_B, stats = mpc.solve(X0, R0)
     assert stats.fallback is not accept and stats.status == "solved inaccurate"
@@ -376,7 +377,7 @@ def test_solved_inaccurate_policy(monkeypatch, accept):
 
 def test_interrupt_inside_osqp_raises(monkeypatch):
     mpc = make()
-    _fake_result(mpc, monkeypatch, mpc_mod.osqp.SolverStatus.OSQP_SIGINT, "interrupted",
+    _fake_result(mpc, monkeypatch, osqp.SolverStatus.OSQP_SIGINT, "interrupted",
                  np.zeros(mpc._n))
     with pytest.raises(KeyboardInterrupt):
         mpc.solve(X0, R0)

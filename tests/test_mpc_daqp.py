@@ -82,3 +82,67 @@ def test_daqp_flies_the_headline_scenario_like_osqp() -> None:
     # the default OSQP stops at eps 1e-5, so its moves carry errors of that order; the paths
     # (what the moves do) agree to a micrometre
     np.testing.assert_allclose(daqp.M_cmd, osqp.M_cmd, atol=1e-3 * 0.1)
+
+
+@pytest.mark.parametrize("overrides", [
+    {"duration_s": 1.5},
+    {"duration_s": 1.0, "controller.mpc.relinearize_radps": 0.0,  # new matrices every step
+     "controller.mpc.linearize_about": "state"},
+    {"duration_s": 1.0, "controller.mpc.max_iter": 3,  # iteration-limit failures, reseeds
+     "controller.mpc.max_failures": 1000},
+])
+def test_daqp_workspace_answers_as_a_fresh_solve(monkeypatch: pytest.MonkeyPatch,
+                                                 overrides: dict[str, Any]) -> None:
+    """The persistent DAQP workspace (set up once, then updated) against ``daqp.solve``,
+    which sets every QP up afresh: the same exit flags and iterations, the same moves to
+    rounding (docs/performance.md, "The reduced loop"), over a flight's QPs in order."""
+    import daqp
+
+    from fwa_mj.control.ladrc_mpc import mpc as mpc_mod
+
+    asked: list[tuple[Any, ...]] = []
+    solve = mpc_mod._DaqpQp.solve
+
+    def recording(self: Any, q: Any, lo: Any, hi: Any) -> Any:
+        inputs = (self._H.copy(), q.copy(), self._Ag.copy(), hi.copy(), lo.copy(),
+                  self._sense.copy())
+        out = solve(self, q, lo, hi)
+        asked.append((inputs, out))
+        return out
+
+    monkeypatch.setattr(mpc_mod._DaqpQp, "solve", recording)
+    sc = make_scenario("paper_spiral_noise", {**overrides, "evaluation_start_s": 0.0,
+                                              "controller.mpc.solver": "daqp"})
+    simulate(sc)
+    assert len(asked) >= 100
+    failed = 0
+    for (H, q, A, hi, lo, sense), (status, _, iters, x, lam) in asked:
+        x_ref, _, flag, info = daqp.solve(H, q, A, hi, lo, sense.copy(),
+                                          iter_limit=sc.controller.mpc.max_iter)
+        assert (status == mpc_mod._DaqpQp.solved) == (flag in (1, 2))
+        assert iters == info["iterations"]
+        if flag in (1, 2):
+            np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-10)
+            # the next warm start (the active set) is the same
+            np.testing.assert_array_equal(lam != 0, np.asarray(info["lam"]) != 0)
+        else:
+            failed += 1
+    if sc.controller.mpc.max_iter == 2:
+        assert failed > 0  # the failure path (and its reseeded warm start) was exercised
+    if sc.controller.mpc.relinearize_radps == 0.0:
+        assert len({H.tobytes() for (H, *_), _ in asked}) > 10  # and the matrix updates
+
+
+def test_a_daqp_controller_does_not_import_osqp() -> None:
+    """A DAQP run needs neither OSQP nor scipy.sparse (some 40 ms of imports, jinja2 among
+    them, inside realtime_factor); a fresh process shows whether they came in."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from fwa_mj import load_scenario, simulate\n"
+            "sc = load_scenario('paper_spiral_disturbed', {'controller.mpc.solver': 'daqp',"
+            " 'duration_s': 0.1, 'evaluation_start_s': 0.0})\n"
+            "assert simulate(sc).status.value == 'completed'\n"
+            "print(sorted(m for m in ('osqp', 'jinja2', 'scipy.sparse') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr

@@ -45,9 +45,7 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
-import osqp
 import scipy.linalg
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from fwa_mj import _aot, _jit, interrupts
@@ -62,10 +60,6 @@ N_U = 3  #: input M_B
 N_Y = 3  #: output [phi, theta, psi]
 N_XI = N_X + N_U  #: augmented state [x; u_{k-1}] (article Eq. 23)
 
-# OSQP 1.x renumbered its status codes: take them by name from its own enum.
-_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
-_SOLVED_INACCURATE = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-_INTERRUPTED = int(osqp.SolverStatus.OSQP_SIGINT)
 _SIGINT = {signal.SIGINT}
 _BLOCKABLE = hasattr(signal, "pthread_sigmask")  # not on Windows
 
@@ -216,13 +210,19 @@ class AttitudeMpc:
         self._stage(lin, np.zeros(3))
         if lin.Ax_term is not None:
             self._A_data[self._A_term_pos] = lin.Ax_term
-        P = sp.csc_matrix((lin.Px, self._P_rows.copy(), _tri_indptr(n)), shape=(n, n))
-        A = sp.csc_matrix((self._A_data, self._A_idx, self._A_ptr), shape=(m, n))
         np.dot(self._G, self._w, out=self._qlu)
         self._qp: _OsqpQp | _DaqpQp
         if cfg.solver == "daqp":
-            self._qp = _DaqpQp(P, A, n, self._A_term_rows(), max_iter=cfg.max_iter)
+            # dense from the start: DAQP needs neither OSQP nor scipy.sparse, whose imports
+            # (some 40 ms, jinja2 among them) a DAQP run no longer pays (docs/performance.md)
+            A_cols = np.repeat(np.arange(n, dtype=np.int64), np.diff(self._A_ptr))
+            self._qp = _DaqpQp(lin.Px, self._P_rows, self._P_cols, self._A_data, self._A_idx,
+                               A_cols, n, m, self._A_term_rows(), max_iter=cfg.max_iter)
         else:
+            import scipy.sparse as sp
+
+            P = sp.csc_matrix((lin.Px, self._P_rows.copy(), _tri_indptr(n)), shape=(n, n))
+            A = sp.csc_matrix((self._A_data, self._A_idx, self._A_ptr), shape=(m, n))
             settings = dict(OSQP_SETTINGS, eps_abs=cfg.eps_abs, eps_rel=cfg.eps_rel,
                             max_iter=cfg.max_iter)
             self._qp = _OsqpQp(P, self._q.copy(), A, self._l.copy(), self._u.copy(), settings,
@@ -441,11 +441,13 @@ class AttitudeMpc:
     def _solve_qp(self) -> tuple[bool, str, int, Array, Array]:
         """Solve the staged QP: (accepted, status name, iterations, x (n,), y (m,)); a Ctrl-C
         OSQP caught raises :class:`SignalInterrupt` with the plan armed as the warm start."""
-        status, status_name, iters, z, y = self._qp.solve(self._q, self._l, self._u)
-        if status == _INTERRUPTED:
+        qp = self._qp
+        status, status_name, iters, z, y = qp.solve(self._q, self._l, self._u)
+        if status == qp.interrupted:
             self._arm_warm_start_from_plan()
             raise SignalInterrupt("OSQP was interrupted (SIGINT) during the attitude QP")
-        accepted = status == _SOLVED or (self.accept_inaccurate and status == _SOLVED_INACCURATE)
+        accepted = status == qp.solved or (self.accept_inaccurate
+                                           and status == qp.solved_inaccurate)
         return accepted, status_name, iters, z, y
 
     def _apply(self, du: Array) -> Array:
@@ -500,7 +502,9 @@ class AttitudeMpc:
                 b = self._term_block
                 G[off + 2 * n:off + 2 * n + N_Y, N_XI + N_Y * b:N_XI + N_Y * (b + 1)] = np.eye(N_Y)
 
-    def _a_pattern(self) -> tuple[Array, Array, Array, Array, tuple[Array, Array]]:
+    def _a_pattern(self) -> tuple[Array, NDArray[np.int64], NDArray[np.int64],
+                                  NDArray[np.int64],
+                                  tuple[NDArray[np.int64], NDArray[np.int64]]]:
         """CSC data, indices, indptr of the constraint matrix and where its Theta rows sit."""
         n, Nc = self._n, self.Nc
         data: list[float] = []
@@ -621,8 +625,14 @@ class _OsqpQp:
 
     _FAST_METHODS = ("update_data_vec", "solve", "warm_start", "info", "solution")
 
-    def __init__(self, P: sp.csc_matrix, q: Array, A: sp.csc_matrix, lo: Array, hi: Array,
+    def __init__(self, P: Any, q: Array, A: Any, lo: Array, hi: Array,
                  settings: dict[str, object], fast: bool = True) -> None:
+        import osqp  # here, not at the module's top: a DAQP run never imports it
+
+        # OSQP 1.x renumbered its status codes: take them by name from its own enum
+        self.solved = int(osqp.SolverStatus.OSQP_SOLVED)
+        self.solved_inaccurate = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+        self.interrupted = int(osqp.SolverStatus.OSQP_SIGINT)
         self.osqp = osqp.OSQP()
         self.osqp.setup(P, q, A, lo, hi, **settings)
         ext = getattr(self.osqp, "_solver", None)
@@ -633,7 +643,7 @@ class _OsqpQp:
         """Seed the next solve with x (n,) and y (m,) (unscaled, as OSQP reports them)."""
         self.osqp.warm_start(x=x, y=y)
 
-    def update_matrices(self, Px: Array, Ax: Array | None, Ax_idx: Array) -> None:
+    def update_matrices(self, Px: Array, Ax: Array | None, Ax_idx: NDArray[np.int64]) -> None:
         """New values for all of P (fixed pattern) and, if given, A's entries at ``Ax_idx``."""
         if Ax is None:
             self.osqp.update(Px=Px)
@@ -668,9 +678,6 @@ class _OsqpQp:
                 signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-#: status values of the dense backend (distinct from OSQP's, which are all positive)
-_DAQP_SOLVED = _SOLVED
-_DAQP_FAILED = -100
 #: DAQP's exit flags (its documentation): 1 optimal, 2 optimal with soft constraints violated
 _DAQP_EXIT = {1: "solved", 2: "solved (soft)", -1: "primal infeasible", -2: "cycling",
               -3: "unbounded", -4: "iteration limit reached", -5: "non-convex",
@@ -686,21 +693,38 @@ class _DaqpQp:
     terminal equality) as general rows of a dense A. Each solve starts from the previous
     solve's active set (DAQP's ``sense`` warm start); DAQP is exact up to its pivoting
     tolerances, so there is no eps to choose.
+
+    One DAQP workspace (``daqp.Model``) lives as long as the MPC: it is set up (H factored,
+    the constraints transformed) at the first solve and after each :meth:`update_matrices`;
+    the other solves only hand it the new q, bounds and warm start. ``daqp.solve``, which set
+    the problem up afresh every call, cost about twice as much here (docs/performance.md,
+    "The reduced loop"); the answers differ from it by rounding (1e-14 N m on a recorded
+    flight), not by iterations.
+
+    P: the upper triangle's values ``Px`` at (``P_rows``, ``P_cols``); A: ``A_data`` at
+    (``A_rows``, ``A_cols``), (m, n) with the n Δu rows first.
     """
 
-    def __init__(self, P: sp.csc_matrix, A: sp.csc_matrix, n: int,
-                 equality_rows: NDArray[np.int64], *,
+    #: status values (OSQP's are all positive; DAQP is never interrupted nor inaccurate)
+    solved = 1
+    solved_inaccurate = -101
+    interrupted = -102
+    failed = -100
+
+    def __init__(self, Px: Array, P_rows: NDArray[np.int64], P_cols: NDArray[np.int64],
+                 A_data: Array, A_rows: NDArray[np.int64], A_cols: NDArray[np.int64],
+                 n: int, m: int, equality_rows: NDArray[np.int64], *,
                  max_iter: int, compiled: bool = False) -> None:
         import daqp  # the optional dependency (fwa-mj[fast]); the loader checks it is there
 
-        self._daqp = daqp
         self.n = n
-        self._P = P.copy()
-        self._A = A.copy()
+        self._P_at = (P_rows, P_cols)
+        self._Px = np.array(Px, dtype=np.float64)
+        self._A_at = (A_rows, A_cols)
+        self._A_data = np.array(A_data, dtype=np.float64)
         self._H = np.empty((n, n))
-        self._Ag = np.empty((A.shape[0] - n, n))
+        self._Ag = np.empty((m - n, n))
         self._dense()
-        m = A.shape[0]
         self._sense0 = np.zeros(m, dtype=np.intc)
         self._sense0[np.asarray(equality_rows, dtype=np.int64)] = 5  # DAQP: equality
         self._sense = self._sense0.copy()
@@ -708,11 +732,20 @@ class _DaqpQp:
         self.compiled = compiled  # warm starts by _kernels.active_set
         self._active_set: Any = None  # it or its ahead-of-time build (fwa_mj/_aot.py)
         self._y = np.zeros(m)
+        # the workspace's own inputs, kept alive and filled in place each solve
+        self._f = np.zeros(n)
+        self._bu = np.zeros(m)
+        self._bl = np.zeros(m)
+        self._model = daqp.Model()
+        self._set_up = False  # H and A set up in the workspace
 
     def _dense(self) -> None:
-        upper = self._P.toarray()
+        upper = np.zeros((self.n, self.n))
+        upper[self._P_at] = self._Px
         self._H[:] = upper + np.triu(upper, 1).T  # P is stored as its upper triangle
-        self._Ag[:] = self._A.toarray()[self.n:]
+        full = np.zeros((self._Ag.shape[0] + self.n, self.n))
+        full[self._A_at] = self._A_data
+        self._Ag[:] = full[self.n:]
 
     def warm_start(self, x: Array, y: Array) -> None:
         """Seed the active set from a dual y (m,): nonzero multipliers mark active rows."""
@@ -731,23 +764,33 @@ class _DaqpQp:
         self._sense[:] = self._sense0
         self._sense[(np.asarray(y) != 0) & (self._sense0 == 0)] = 1
 
-    def update_matrices(self, Px: Array, Ax: Array | None, Ax_idx: Array) -> None:
+    def update_matrices(self, Px: Array, Ax: Array | None, Ax_idx: NDArray[np.int64]) -> None:
         """New values for all of P (fixed pattern) and, if given, A's entries at ``Ax_idx``."""
-        self._P.data[:] = Px
+        self._Px[:] = Px
         if Ax is not None:
-            self._A.data[Ax_idx] = Ax
+            self._A_data[Ax_idx] = Ax
         self._dense()
+        self._set_up = False
 
     def solve(self, q: Array, lo: Array, hi: Array) -> tuple[int, str, int, Array, Array]:
         """Returns (status value, status name, iterations, x (n,), y (m,))."""
-        x, _, flag, info = self._daqp.solve(self._H, q, self._Ag, hi, lo, self._sense,
-                                            iter_limit=self.max_iter)
+        f, bu, bl, model = self._f, self._bu, self._bl, self._model
+        f[:] = q
+        bu[:] = hi
+        bl[:] = lo
+        if self._set_up:
+            model.update(f=f, bupper=bu, blower=bl, sense=self._sense)
+        else:  # the first solve, or new matrices: factor H, transform the constraints
+            model.setup(self._H, f, self._Ag, bu, bl, self._sense)
+            model.settings = {"iter_limit": self.max_iter}
+            self._set_up = True
+        x, _, flag, info = model.solve()
         lam = np.asarray(info.get("lam", self._y), dtype=float)
         ok = flag in (1, 2)
         if ok:
             self.warm_start(x, lam)
         name = _DAQP_EXIT.get(int(flag), f"daqp exit flag {int(flag)}")
-        return (_DAQP_SOLVED if ok else _DAQP_FAILED, name, int(info.get("iterations", 0)),
+        return (self.solved if ok else self.failed, name, int(info.get("iterations", 0)),
                 np.asarray(x, dtype=float), lam)
 
 
