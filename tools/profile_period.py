@@ -227,10 +227,11 @@ def physics_step_parts(reps: int = 4000) -> dict[str, float]:
 class _NoQp:
     """A QP backend that answers "solved, no move" at once: the MPC's own cost alone."""
 
-    def __init__(self, n: int, m: int) -> None:
-        from fwa_mj.control.ladrc_mpc.mpc import _SOLVED
+    #: status values, as a backend declares them (fwa_mj/control/ladrc_mpc/mpc.py)
+    solved, solved_inaccurate, interrupted = 1, -101, -102
 
-        self.result = (_SOLVED, "solved", 0, np.zeros(n), np.zeros(m))
+    def __init__(self, n: int, m: int) -> None:
+        self.result = (self.solved, "solved", 0, np.zeros(n), np.zeros(m))
 
     def solve(self, q: Any, lo: Any, hi: Any) -> Any:
         return self.result
