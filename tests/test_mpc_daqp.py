@@ -84,18 +84,20 @@ def test_daqp_flies_the_headline_scenario_like_osqp() -> None:
     np.testing.assert_allclose(daqp.M_cmd, osqp.M_cmd, atol=1e-3 * 0.1)
 
 
-@pytest.mark.parametrize("overrides", [
-    {"duration_s": 1.5},
-    {"duration_s": 1.0, "controller.mpc.relinearize_radps": 0.0,  # new matrices every step
-     "controller.mpc.linearize_about": "state"},
-    {"duration_s": 1.0, "controller.mpc.max_iter": 3,  # iteration-limit failures, reseeds
-     "controller.mpc.max_failures": 1000},
+@pytest.mark.parametrize("overrides, starve", [
+    ({"duration_s": 1.5}, False),
+    ({"duration_s": 1.0, "controller.mpc.relinearize_radps": 0.0,  # new matrices every step
+      "controller.mpc.linearize_about": "state"}, False),
+    ({"duration_s": 1.5}, True),  # every 7th solve allowed one iteration: real failures
 ])
 def test_daqp_workspace_answers_as_a_fresh_solve(monkeypatch: pytest.MonkeyPatch,
-                                                 overrides: dict[str, Any]) -> None:
-    """The persistent DAQP workspace (set up once, then updated) against ``daqp.solve``,
-    which sets every QP up afresh: the same exit flags and iterations, the same moves to
-    rounding (docs/performance.md, "The reduced loop"), over a flight's QPs in order."""
+                                                 overrides: dict[str, Any],
+                                                 starve: bool) -> None:
+    """The persistent DAQP workspace (set up once, then updated, each solve starting from
+    the last one's working set) against ``daqp.solve`` from a cold start, which sets every QP
+    up afresh: the same moves to rounding over a flight's QPs in order (docs/performance.md,
+    "The reduced loop"), and a solve after a failed one starts cold, never from the failed
+    working set."""
     import daqp
 
     from fwa_mj.control.ladrc_mpc import mpc as mpc_mod
@@ -104,10 +106,15 @@ def test_daqp_workspace_answers_as_a_fresh_solve(monkeypatch: pytest.MonkeyPatch
     solve = mpc_mod._DaqpQp.solve
 
     def recording(self: Any, q: Any, lo: Any, hi: Any) -> Any:
-        inputs = (self._H.copy(), q.copy(), self._Ag.copy(), hi.copy(), lo.copy(),
-                  self._sense.copy())
+        inputs = (self._H.copy(), q.copy(), self._Ag.copy(), hi.copy(), lo.copy())
+        cold = self._seeded and np.array_equal(self._sense, self._sense0)
+        starved = starve and len(asked) % 7 == 3
+        if starved:  # DAQP stops at its iteration limit, its workspace mid-way
+            self._model.settings = {"iter_limit": 1}
         out = solve(self, q, lo, hi)
-        asked.append((inputs, out))
+        if starved:
+            self._model.settings = {"iter_limit": self.max_iter}
+        asked.append((inputs, cold, self._sense0.copy(), out))
         return out
 
     monkeypatch.setattr(mpc_mod._DaqpQp, "solve", recording)
@@ -115,22 +122,23 @@ def test_daqp_workspace_answers_as_a_fresh_solve(monkeypatch: pytest.MonkeyPatch
                                               "controller.mpc.solver": "daqp"})
     simulate(sc)
     assert len(asked) >= 100
+    assert asked[0][1]  # the first solve starts cold (the MPC's reset)
     failed = 0
-    for (H, q, A, hi, lo, sense), (status, _, iters, x, lam) in asked:
-        x_ref, _, flag, info = daqp.solve(H, q, A, hi, lo, sense.copy(),
-                                          iter_limit=sc.controller.mpc.max_iter)
-        assert (status == mpc_mod._DaqpQp.solved) == (flag in (1, 2))
-        assert iters == info["iterations"]
-        if flag in (1, 2):
-            np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-10)
-            # the next warm start (the active set) is the same
-            np.testing.assert_array_equal(lam != 0, np.asarray(info["lam"]) != 0)
-        else:
+    for i, ((H, q, A, hi, lo), _, sense0, (status, _, _, x, _)) in enumerate(asked):
+        if status != mpc_mod._DaqpQp.solved:
             failed += 1
-    if sc.controller.mpc.max_iter == 2:
-        assert failed > 0  # the failure path (and its reseeded warm start) was exercised
+            if i + 1 < len(asked):
+                assert asked[i + 1][1], f"solve {i + 1} after a failure did not start cold"
+            continue
+        x_ref, _, flag, _ = daqp.solve(H, q, A, hi, lo, sense0.copy(), iter_limit=10**6)
+        assert flag == 1
+        np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-10)
+    if starve:
+        assert failed > 10  # the failure path (and its cold re-seed) was exercised
+    else:
+        assert failed == 0
     if sc.controller.mpc.relinearize_radps == 0.0:
-        assert len({H.tobytes() for (H, *_), _ in asked}) > 10  # and the matrix updates
+        assert len({H.tobytes() for (H, *_), *_ in asked}) > 10  # and the matrix updates
 
 
 def test_a_daqp_controller_does_not_import_osqp() -> None:

@@ -690,16 +690,18 @@ class _DaqpQp:
 
     Same interface as :class:`_OsqpQp`. The first n constraints (the Δu bounds, an identity)
     are passed as DAQP's simple bounds, the rest (the cumulative input bounds and the optional
-    terminal equality) as general rows of a dense A. Each solve starts from the previous
-    solve's active set (DAQP's ``sense`` warm start); DAQP is exact up to its pivoting
+    terminal equality) as general rows of a dense A. DAQP is exact up to its pivoting
     tolerances, so there is no eps to choose.
 
     One DAQP workspace (``daqp.Model``) lives as long as the MPC: it is set up (H factored,
-    the constraints transformed) at the first solve and after each :meth:`update_matrices`;
-    the other solves only hand it the new q, bounds and warm start. ``daqp.solve``, which set
-    the problem up afresh every call, cost about twice as much here (docs/performance.md,
-    "The reduced loop"); the answers differ from it by rounding (1e-14 N m on a recorded
-    flight), not by iterations.
+    the constraints transformed) at the first solve, refreshed by :meth:`update_matrices`,
+    and otherwise only handed the new q and bounds. Each solve starts from the working set
+    the last one ended with, kept in the workspace with its factors; an explicit
+    :meth:`warm_start` (a reset, or the MPC's re-seed after a failed solve) replaces it with
+    the rows its multipliers mark (DAQP's ``sense``). ``daqp.solve``, which set every QP up
+    afresh and rebuilt the working set from ``sense``, cost about twice as much a solve
+    (docs/performance.md, "The reduced loop"); the answers differ by rounding (some 1e-14
+    N m on a recorded flight).
 
     P: the upper triangle's values ``Px`` at (``P_rows``, ``P_cols``); A: ``A_data`` at
     (``A_rows``, ``A_cols``), (m, n) with the n Δu rows first.
@@ -737,7 +739,9 @@ class _DaqpQp:
         self._bu = np.zeros(m)
         self._bl = np.zeros(m)
         self._model = daqp.Model()
-        self._set_up = False  # H and A set up in the workspace
+        self._model_set_up = False  # H and A set up in the workspace
+        self._new_matrices = True  # H and A changed since the workspace last saw them
+        self._seeded = True  # an explicit warm start (_sense) waits for the next solve
 
     def _dense(self) -> None:
         upper = np.zeros((self.n, self.n))
@@ -760,9 +764,10 @@ class _DaqpQp:
             if set_active is not _kernels.active_set and not y.flags.c_contiguous:
                 set_active = _kernels.active_set  # DAQP's multipliers, checked every time
             set_active(self._sense, self._sense0, y)  # the same, in one call
-            return
-        self._sense[:] = self._sense0
-        self._sense[(np.asarray(y) != 0) & (self._sense0 == 0)] = 1
+        else:
+            self._sense[:] = self._sense0
+            self._sense[(np.asarray(y) != 0) & (self._sense0 == 0)] = 1
+        self._seeded = True  # the next solve starts from this, not the workspace's own
 
     def update_matrices(self, Px: Array, Ax: Array | None, Ax_idx: NDArray[np.int64]) -> None:
         """New values for all of P (fixed pattern) and, if given, A's entries at ``Ax_idx``."""
@@ -770,7 +775,7 @@ class _DaqpQp:
         if Ax is not None:
             self._A_data[Ax_idx] = Ax
         self._dense()
-        self._set_up = False
+        self._new_matrices = True
 
     def solve(self, q: Array, lo: Array, hi: Array) -> tuple[int, str, int, Array, Array]:
         """Returns (status value, status name, iterations, x (n,), y (m,))."""
@@ -778,20 +783,32 @@ class _DaqpQp:
         f[:] = q
         bu[:] = hi
         bl[:] = lo
-        if self._set_up:
-            model.update(f=f, bupper=bu, blower=bl, sense=self._sense)
-        else:  # the first solve, or new matrices: factor H, transform the constraints
-            model.setup(self._H, f, self._Ag, bu, bl, self._sense)
-            model.settings = {"iter_limit": self.max_iter}
-            self._set_up = True
+        if self._seeded or self._new_matrices:
+            self._refresh()
+        else:  # the common case: new q and bounds, the last solve's working set kept
+            model.update(f=f, bupper=bu, blower=bl)
         x, _, flag, info = model.solve()
         lam = np.asarray(info.get("lam", self._y), dtype=float)
         ok = flag in (1, 2)
-        if ok:
-            self.warm_start(x, lam)
         name = _DAQP_EXIT.get(int(flag), f"daqp exit flag {int(flag)}")
         return (self.solved if ok else self.failed, name, int(info.get("iterations", 0)),
                 np.asarray(x, dtype=float), lam)
+
+    def _refresh(self) -> None:
+        """Hand the workspace what changed besides q and the bounds (already in place): the
+        set-up at the first solve, new H and A, an explicit warm start."""
+        f, bu, bl, model = self._f, self._bu, self._bl, self._model
+        if self._model_set_up is False:  # factor H, transform the constraints
+            model.setup(self._H, f, self._Ag, bu, bl, self._sense)
+            model.settings = {"iter_limit": self.max_iter}
+            self._model_set_up = True
+        elif self._new_matrices and self._seeded:
+            model.update(H=self._H, f=f, A=self._Ag, bupper=bu, blower=bl, sense=self._sense)
+        elif self._new_matrices:  # the working set kept, refactored for the new matrices
+            model.update(H=self._H, f=f, A=self._Ag, bupper=bu, blower=bl)
+        else:
+            model.update(f=f, bupper=bu, blower=bl, sense=self._sense)
+        self._new_matrices = self._seeded = False
 
 
 def _vector_ok(a: Any) -> bool:
