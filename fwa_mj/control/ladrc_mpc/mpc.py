@@ -790,6 +790,9 @@ class _DaqpQp:
         x, _, flag, info = model.solve()
         lam = np.asarray(info.get("lam", self._y), dtype=float)
         ok = flag in (1, 2)
+        if not ok:  # never start from a failed solve's working set, whoever calls next
+            self._sense[:] = self._sense0
+            self._seeded = True
         name = _DAQP_EXIT.get(int(flag), f"daqp exit flag {int(flag)}")
         return (self.solved if ok else self.failed, name, int(info.get("iterations", 0)),
                 np.asarray(x, dtype=float), lam)
