@@ -82,3 +82,75 @@ def test_daqp_flies_the_headline_scenario_like_osqp() -> None:
     # the default OSQP stops at eps 1e-5, so its moves carry errors of that order; the paths
     # (what the moves do) agree to a micrometre
     np.testing.assert_allclose(daqp.M_cmd, osqp.M_cmd, atol=1e-3 * 0.1)
+
+
+@pytest.mark.parametrize("overrides, starve", [
+    ({"duration_s": 1.5}, False),
+    ({"duration_s": 1.0, "controller.mpc.relinearize_radps": 0.0,  # new matrices every step
+      "controller.mpc.linearize_about": "state"}, False),
+    ({"duration_s": 1.5}, True),  # every 7th solve allowed one iteration: real failures
+])
+def test_daqp_workspace_answers_as_a_fresh_solve(monkeypatch: pytest.MonkeyPatch,
+                                                 overrides: dict[str, Any],
+                                                 starve: bool) -> None:
+    """The persistent DAQP workspace (set up once, then updated, each solve starting from
+    the last one's working set) against ``daqp.solve`` from a cold start, which sets every QP
+    up afresh: the same moves to rounding over a flight's QPs in order (docs/performance.md,
+    "The reduced loop"), and a solve after a failed one starts cold, never from the failed
+    working set."""
+    import daqp
+
+    from fwa_mj.control.ladrc_mpc import mpc as mpc_mod
+
+    asked: list[tuple[Any, ...]] = []
+    solve = mpc_mod._DaqpQp.solve
+
+    def recording(self: Any, q: Any, lo: Any, hi: Any) -> Any:
+        inputs = (self._H.copy(), q.copy(), self._Ag.copy(), hi.copy(), lo.copy())
+        cold = self._seeded and np.array_equal(self._sense, self._sense0)
+        starved = starve and len(asked) % 7 == 3
+        if starved:  # DAQP stops at its iteration limit, its workspace mid-way
+            self._model.settings = {"iter_limit": 1}
+        out = solve(self, q, lo, hi)
+        if starved:
+            self._model.settings = {"iter_limit": self.max_iter}
+        asked.append((inputs, cold, self._sense0.copy(), out))
+        return out
+
+    monkeypatch.setattr(mpc_mod._DaqpQp, "solve", recording)
+    sc = make_scenario("paper_spiral_noise", {**overrides, "evaluation_start_s": 0.0,
+                                              "controller.mpc.solver": "daqp"})
+    simulate(sc)
+    assert len(asked) >= 100
+    assert asked[0][1]  # the first solve starts cold (the MPC's reset)
+    failed = 0
+    for i, ((H, q, A, hi, lo), _, sense0, (status, _, _, x, _)) in enumerate(asked):
+        if status != mpc_mod._DaqpQp.solved:
+            failed += 1
+            if i + 1 < len(asked):
+                assert asked[i + 1][1], f"solve {i + 1} after a failure did not start cold"
+            continue
+        x_ref, _, flag, _ = daqp.solve(H, q, A, hi, lo, sense0.copy(), iter_limit=10**6)
+        assert flag == 1
+        np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-10)
+    if starve:
+        assert failed > 10  # the failure path (and its cold re-seed) was exercised
+    else:
+        assert failed == 0
+    if sc.controller.mpc.relinearize_radps == 0.0:
+        assert len({H.tobytes() for (H, *_), *_ in asked}) > 10  # and the matrix updates
+
+
+def test_a_daqp_controller_does_not_import_osqp() -> None:
+    """A DAQP run needs neither OSQP nor scipy.sparse (some 40 ms of imports, jinja2 among
+    them, inside realtime_factor); a fresh process shows whether they came in."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from fwa_mj import load_scenario, simulate\n"
+            "sc = load_scenario('paper_spiral_disturbed', {'controller.mpc.solver': 'daqp',"
+            " 'duration_s': 0.1, 'evaluation_start_s': 0.0})\n"
+            "assert simulate(sc).status.value == 'completed'\n"
+            "print(sorted(m for m in ('osqp', 'jinja2', 'scipy.sparse') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr
