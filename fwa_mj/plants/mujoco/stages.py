@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj._jit import HAVE_NUMBA
+from fwa_mj.plants.mujoco.actuation import _STAGE_C
 from fwa_mj.plants.mujoco.loop import library_path
 
 if TYPE_CHECKING:
@@ -65,97 +66,20 @@ _CF_LEN = 2
 #: registered as symbols; the compiled period loop takes them as arguments and sets the step)
 CTX_I = np.zeros(_CI_LEN, dtype=np.int64)
 CTX_F = np.zeros(_CF_LEN)
-#: RK4's stage times as fractions of the step (c of the Butcher tableau), stages 2-4
-_STAGE_C = (0.5, 0.5, 1.0)
 
 _LOCK = threading.Lock()
 
 
 def _build_callback() -> tuple[Any, str]:
-    """The compiled callback (a numba cfunc), or (None, why not)."""
+    """The compiled callback (a numba cfunc, from the kernel cache after the first build), or
+    (None, why not)."""
     if not HAVE_NUMBA:
         return None, "numba is not importable (or FWA_MJ_NO_NUMBA is set)"
     try:
-        import llvmlite.binding as llvm
-        from llvmlite import ir
-        from numba import carray, cfunc, types
-        from numba.extending import intrinsic
-
-        from fwa_mj.plants.mujoco.actuation import (
-            KERNEL_WRENCH,
-            _stage_flapping_nb,
-            _stage_wrench_nb,
-        )
-
-        llvm.add_symbol("fwa_mj_stage_ctx_i", CTX_I.ctypes.data)
-        llvm.add_symbol("fwa_mj_stage_ctx_f", CTX_F.ctypes.data)
-
-        def _global(builder: Any, name: str, ty: Any) -> Any:
-            mod = builder.module
-            gv = mod.globals.get(name)
-            if gv is None:
-                gv = ir.GlobalVariable(mod, ty, name=name)
-                gv.linkage = "external"
-            return gv
-
-        @intrinsic
-        def _ctx_i(typingctx: Any) -> Any:
-            def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-                return _global(builder, "fwa_mj_stage_ctx_i", ir.IntType(64))
-            return types.CPointer(types.int64)(), codegen
-
-        @intrinsic
-        def _ctx_f(typingctx: Any) -> Any:
-            def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-                return _global(builder, "fwa_mj_stage_ctx_f", ir.DoubleType())
-            return types.CPointer(types.float64)(), codegen
-
-        @intrinsic
-        def _f64(typingctx: Any, addr: Any) -> Any:
-            def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-                return builder.inttoptr(args[0], ir.PointerType(ir.DoubleType()))
-            return types.CPointer(types.float64)(types.int64), codegen
-
-        @intrinsic
-        def _i64(typingctx: Any, addr: Any) -> Any:
-            def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-                return builder.inttoptr(args[0], ir.PointerType(ir.IntType(64)))
-            return types.CPointer(types.int64)(types.int64), codegen
-
-        @cfunc(types.void(types.intp, types.intp), cache=True)
-        def _callback(m: int, d: int) -> None:  # pragma: no cover - runs inside mj_step
-            ci = carray(_ctx_i(), (_CI_LEN,))  # type: ignore[call-arg]
-            if ci[CI_DATA] != d:
-                return
-            s = ci[CI_STAGE] + 1
-            ci[CI_STAGE] = s
-            if s < 2 or s > 4:
-                return  # stage 1 is the step kernel's; nothing after stage 4
-            cf = carray(_ctx_f(), (_CF_LEN,))  # type: ignore[call-arg]
-            i = s - 1
-            t = cf[CF_T] + _STAGE_C[i - 1] * cf[CF_DT]
-            fb = carray(_f64(ci[_CI_FB]), (ci[_CI_FB + 1],))
-            ib = carray(_i64(ci[_CI_IB]), (ci[_CI_IB + 1],))
-            dist = carray(_f64(ci[_CI_DIST]), (ci[_CI_DIST + 1], 6))
-            wind = carray(_f64(ci[_CI_WIND]), (ci[_CI_WIND + 1], 3))
-            ctrl = carray(_f64(ci[_CI_CTRL]), (ci[_CI_CTRL + 1],))
-            qpos = carray(_f64(ci[_CI_QPOS]), (ci[_CI_QPOS + 1],))
-            qvel = carray(_f64(ci[_CI_QVEL]), (ci[_CI_QVEL + 1],))
-            site_xpos = carray(_f64(ci[_CI_SITE_XPOS]), (ci[_CI_SITE_XPOS + 1], 3))
-            site_xmat = carray(_f64(ci[_CI_SITE_XMAT]), (ci[_CI_SITE_XMAT + 1], 9))
-            xipos = carray(_f64(ci[_CI_XIPOS]), (ci[_CI_XIPOS + 1], 3))
-            cvel = carray(_f64(ci[_CI_CVEL]), (ci[_CI_CVEL + 1], 6))
-            subtree_com = carray(_f64(ci[_CI_SUBCOM]), (ci[_CI_SUBCOM + 1], 3))
-            xfrc = carray(_f64(ci[_CI_XFRC]), (ci[_CI_XFRC + 1], 6))
-            if ci[_CI_KERNEL] == KERNEL_WRENCH:
-                _stage_wrench_nb(i, t, ci[CI_K], fb, ib, dist, wind, ctrl, qpos, qvel,
-                                 site_xpos, site_xmat, xipos, cvel, subtree_com, xfrc)
-            else:
-                _stage_flapping_nb(i, t, ci[CI_K], fb, ib, dist, wind, ctrl, qpos, qvel,
-                                   site_xpos, site_xmat, xipos, cvel, subtree_com, xfrc)
+        from fwa_mj.plants.mujoco import _stage_callback
     except Exception as exc:  # noqa: BLE001 - any failure means: the Python callback
         return None, f"{type(exc).__name__}: {exc}"
-    return _callback, ""
+    return _stage_callback.callback, ""
 
 
 _COMPILED: Any = None
