@@ -11,8 +11,11 @@ Sections
            MPC solve time (median, p99) inside those runs, with OSQP (the default) and with
            the dense solver (controller.mpc.solver: daqp). Target: >= 40x real time.
   mujoco   the same scenario on the MuJoCo plant, and the same model stepped bare (mj_step in a
-           loop, no aerodynamics, no control) for as many physics steps; their ratio.
-           Targets: >= 15x real time, <= 4x the bare stepping time.
+           loop, no aerodynamics, no control) for as many physics steps; their ratio (the
+           whole closed loop, controller included, per physics step: with 10 steps a period at
+           the default 1 ms the controller's share per step is four times what it was at
+           0.25 ms, so the old <= 4x no longer measures the plant; the speed section's plant
+           ratio does). Target: >= 15x real time.
   record   wall time of a MuJoCo run with and without writing its Rerun recording.
            Target: recording <= 15 % of the run's wall time.
   sensors  the estimators' cost per control period (kf and complementary against truth, on the
@@ -699,9 +702,10 @@ def main() -> int:
         results["mujoco"] = r = bench_mujoco(args.repeats)
         print(f"mujoco   {r['scenario']}: {r['realtime_factor_median']:.1f}x real time "
               f"({r['wall_s_median']:.3f} s; target >= 15x); bare mj_step "
-              f"{r['bare_us_per_step']:.2f} us/step, full plant "
+              f"{r['bare_us_per_step']:.2f} us/step, closed loop (controller included) "
               f"{r['plant_us_per_physics_step']:.2f} us/step: {r['ratio_to_bare']:.2f}x bare "
-              f"(target <= 4x); with numpy aerodynamics instead of numba "
+              f"(the old target <= 4x assumed 20 physics steps a control period; the plant "
+              f"alone against bare: the speed section); with numpy aerodynamics instead of numba "
               f"{r['numpy_aero_realtime_factor']:.1f}x real time, "
               f"{r['numpy_aero_ratio_to_bare']:.1f}x bare")
     if "record" in sections:

@@ -35,7 +35,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj._jit import jit
-from fwa_mj.plants.mujoco import aero
 from fwa_mj.plants.mujoco.config import physics_step
 from fwa_mj.plants.mujoco.model_check import MOTORS, SERVO_JOINTS, SETTINGS, TAIL_SURFACES
 
@@ -44,18 +43,12 @@ from fwa_mj.plants.mujoco.model_check import MOTORS, SERVO_JOINTS, SETTINGS, TAI
 # its on-disk cache keys on the source of every kernel module, fwa_mj/_jit.py)
 from fwa_mj.plants.mujoco.plant import (
     _FB_HEAD,
-    _FB_MASS,
     _FB_PER_ELEMENT,
-    _FB_RHO,
-    _IB_COM,
-    _IB_FUS,
     _IB_HEAD,
     _IB_NE,
-    _IB_O1BODY,
-    _IB_WIND_EACH,
     _OK,
-    _add_disturbance_nb,
     _air_and_disturbance_nb,
+    _air_and_disturbance_numpy,
     _check_state_nb,
     _servo_targets_nb,
     _substep_nb,
@@ -546,13 +539,9 @@ def _stage_wrench_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_
     (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
      efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
     _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, sched, ctrl)
-    if ib[_IB_WIND_EACH] == 0:
-        wind[:] = wind_tab[k]
-    com = int(ib[_IB_COM])
-    aero.wrench_numpy(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl,
-                      float(fb[_FB_RHO]), site_xpos[com], xfrc, parts, elem)
-    _add_disturbance_nb(dist_tab[k], bool(ib[_IB_O1BODY]), float(fb[_FB_MASS]), inertia,
-                        int(ib[_IB_FUS]), com, xipos, site_xpos, site_xmat, xfrc, dist)
+    _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
+                               cvel, subtree_com, xfrc, wind, eint, efl, parts, elem, inertia,
+                               dist)
     ne = int(ib[_IB_NE])
     di = ib[_IB_HEAD + 6 * ne:]
     _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], di,
@@ -703,14 +692,9 @@ def _substep_flapping_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab:
     ne = int(ib[_IB_NE])
     _drive_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], ib[_IB_HEAD + 6 * ne:], sp, servo_act,
               servo_sel, servo_ff, ctrl, qpos, qvel)
-    if ib[_IB_WIND_EACH] == 0:
-        wind[:] = wind_tab[k]
-    com = int(ib[_IB_COM])
-    aero.wrench_numpy(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl,
-                      float(fb[_FB_RHO]), site_xpos[com], xfrc, parts, elem)
-    _add_disturbance_nb(dist_tab[k], bool(ib[_IB_O1BODY]), float(fb[_FB_MASS]),
-                           inertia, int(ib[_IB_FUS]), com, xipos, site_xpos, site_xmat, xfrc,
-                           dist)
+    _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
+                               cvel, subtree_com, xfrc, wind, eint, efl, parts, elem, inertia,
+                               dist)
     return _OK
 
 
@@ -746,13 +730,9 @@ def _stage_flapping_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray,
     fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
     di = ib[_IB_HEAD + 6 * ne:]
     _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
-    if ib[_IB_WIND_EACH] == 0:
-        wind[:] = wind_tab[k]
-    com = int(ib[_IB_COM])
-    aero.wrench_numpy(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl,
-                      float(fb[_FB_RHO]), site_xpos[com], xfrc, parts, elem)
-    _add_disturbance_nb(dist_tab[k], bool(ib[_IB_O1BODY]), float(fb[_FB_MASS]), inertia,
-                        int(ib[_IB_FUS]), com, xipos, site_xpos, site_xmat, xfrc, dist)
+    _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
+                               cvel, subtree_com, xfrc, wind, eint, efl, parts, elem, inertia,
+                               dist)
     _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[i])
 
 

@@ -340,6 +340,19 @@ def _substep_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
         return code
     _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, motor_act, cmd, lag, lag_state,
                 applied_sum, sched, ctrl)
+    _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
+                               cvel, subtree_com, xfrc, wind, eint, efl, parts, elem, inertia,
+                               dist)
+    return _OK
+
+
+def _air_and_disturbance_numpy(k: int, fb: Array, ib: IntArray, dist_tab: Array,
+                               wind_tab: Array, site_xpos: Array, site_xmat: Array,
+                               xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array,
+                               wind: Array, eint: IntArray, efl: Array, parts: Array,
+                               elem: Array, inertia: Array, dist: Array) -> None:
+    """:func:`_air_and_disturbance` with the vectorised numpy aerodynamics (called from
+    Python; the reference path)."""
     if ib[_IB_WIND_EACH] == 0:
         wind[:] = wind_tab[k]
     com = int(ib[_IB_COM])
@@ -347,7 +360,6 @@ def _substep_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
                       float(fb[_FB_RHO]), site_xpos[com], xfrc, parts, elem)
     _add_disturbance_nb(dist_tab[k], bool(ib[_IB_O1BODY]), float(fb[_FB_MASS]), inertia,
                         int(ib[_IB_FUS]), com, xipos, site_xpos, site_xmat, xfrc, dist)
-    return _OK
 
 
 _substep_nb = jit(_substep_numba)
