@@ -1,4 +1,4 @@
-"""The wrench mode's inputs evaluated at every RK4 stage (docs/design.md §9, "Stage coupling").
+"""The MuJoCo plant's inputs evaluated at every RK4 stage (docs/design.md §9, "Stage coupling").
 
 MuJoCo's RK4 (``mj_RungeKutta``) evaluates the forward dynamics four times per step, at the
 stage states X1 = X0, X2, X3 (half a step on) and X4 (a whole step on). Whatever the plant
@@ -11,9 +11,10 @@ MuJoCo calls its control callback ``mjcb_control`` in every stage, after the pos
 velocity stages and before the actuation (src/engine/engine_forward.c, ``mj_forwardSkip``;
 the documented place to set ``ctrl`` and ``xfrc_applied`` from the current state). While a
 stage-coupled plant steps, :class:`StageCoupling` installs a callback there that, in stages 2-4,
-writes the servo targets of the schedule at the stage's time, the aerodynamics at the stage's
-state into ``xfrc_applied`` and the disturbance, and books the stage's servo work (the
-actuation mode's stage kernel, :func:`fwa_mj.plants.mujoco.actuation._stage_wrench`). Stage 1 is
+writes the servo targets at the stage's time (the wrench mode's schedule, or the flap drive's
+and the tail's), the aerodynamics at the stage's state into ``xfrc_applied`` and the
+disturbance, and books the stage's servo work (the actuation mode's stage kernel,
+:func:`fwa_mj.plants.mujoco.actuation._stage_wrench`, ``_stage_flapping``). Stage 1 is
 the step kernel's own, at the same state. What stays held over the step: the motors' command
 (the controller's zero-order hold, which is the real thing), the wind and disturbance rows
 (given per physics step).
@@ -103,6 +104,14 @@ def _compiled() -> Any:
     return _COMPILED
 
 
+def _address(a: np.ndarray) -> int:
+    """The data address of `a`, which the compiled callback reads as a C-ordered array of its
+    dtype (float64, or int64 for the int buffer): anything else is refused."""
+    if not (a.flags.c_contiguous and a.dtype in (np.float64, np.int64)):
+        raise ValueError("stage coupling: a buffer is not a contiguous float64 / int64 array")
+    return int(a.ctypes.data)
+
+
 class StageCoupling:
     """A plant's RK4 stages 2-4 (see the module docstring): :meth:`steps` around its physics
     steps, :meth:`step` before each ``mj_step`` of the per-step path (the compiled period loop
@@ -118,28 +127,39 @@ class StageCoupling:
         self.reason = "" if self.compiled or not compiled else _COMPILED_REASON
         self._tables: tuple[Array, Array] | None = None
         self._k, self._t, self._stage = 0, 0.0, 0
+        self._fixed: list[tuple[int, int, int]] | None = None  # (slot, address, rows)
+
+    def _fixed_slots(self) -> list[tuple[int, int, int]]:
+        """The context's slots of the buffers that live as long as the plant (its packed
+        buffers and MuJoCo's arrays in its mjData), looked up once: numpy's ``ctypes.data``
+        costs about a microsecond a call."""
+        if self._fixed is None:
+            p = self._plant
+            d = p.data
+            fixed = []
+            for slot, a in ((_CI_FB, p._fb), (_CI_IB, p._ib), (_CI_CTRL, d.ctrl),
+                            (_CI_QPOS, d.qpos), (_CI_QVEL, d.qvel),
+                            (_CI_SITE_XPOS, d.site_xpos), (_CI_SITE_XMAT, d.site_xmat),
+                            (_CI_XIPOS, d.xipos), (_CI_CVEL, d.cvel),
+                            (_CI_SUBCOM, d.subtree_com), (_CI_XFRC, d.xfrc_applied)):
+                fixed.append((slot, _address(a), int(a.shape[0])))
+            self._fixed = fixed
+        return self._fixed
 
     @contextmanager
     def steps(self, dist_tab: Array, wind_tab: Array) -> Iterator[None]:
         """Install the callback for this plant's steps over these tables, then restore."""
         p = self._plant
-        d = p.data
         with _LOCK:
             if self.compiled:
                 assert _MJCB is not None
                 ci = CTX_I
                 ci[CI_DATA], ci[CI_STAGE], ci[CI_K] = p._d_addr, 4, 0
                 ci[_CI_KERNEL] = self._kernel_id
-                for slot, a in ((_CI_FB, p._fb), (_CI_IB, p._ib), (_CI_DIST, dist_tab),
-                                (_CI_WIND, wind_tab), (_CI_CTRL, d.ctrl), (_CI_QPOS, d.qpos),
-                                (_CI_QVEL, d.qvel), (_CI_SITE_XPOS, d.site_xpos),
-                                (_CI_SITE_XMAT, d.site_xmat), (_CI_XIPOS, d.xipos),
-                                (_CI_CVEL, d.cvel), (_CI_SUBCOM, d.subtree_com),
-                                (_CI_XFRC, d.xfrc_applied)):
-                    if not (a.flags.c_contiguous and a.dtype in (np.float64, np.int64)):
-                        raise ValueError("stage coupling: a buffer is not a contiguous "
-                                         "float64 / int64 array")
-                    ci[slot], ci[slot + 1] = a.ctypes.data, a.shape[0]
+                for slot, addr, rows in self._fixed_slots():
+                    ci[slot], ci[slot + 1] = addr, rows
+                for slot, a in ((_CI_DIST, dist_tab), (_CI_WIND, wind_tab)):
+                    ci[slot], ci[slot + 1] = _address(a), a.shape[0]
                 CTX_F[CF_DT] = p.timestep_s
                 previous = _MJCB.value
                 _MJCB.value = _COMPILED.address
