@@ -19,6 +19,7 @@ from fwa_mj.cli import summary_table
 from fwa_mj.columns import METRICS, TERMINAL_WIDTH, wrap_rows
 from fwa_mj.metrics import compute_metrics
 from fwa_mj.record import blueprint, writer
+from fwa_mj.record.writer import yaw_reference_unwrapped
 from fwa_mj.scenario import scenario_from_dict
 from fwa_mj.sim import ExitStatus, RunResult, simulate
 
@@ -188,3 +189,23 @@ def test_a_run_stopped_before_its_first_period_still_records(tmp_path: Path) -> 
     path = record.write_recording(res, compute_metrics(res), tmp_path / "empty.rrd")
     proc = _verify(path)
     assert proc.returncode == 0, proc.stderr
+
+def test_a_wrapped_yaw_reference_is_drawn_continuous_beside_the_unwrapped_yaw() -> None:
+    """A turn's reference wrapped into (-pi, pi] beside the flown yaw, unwrapped and a little
+    behind: drawn, the reference is the continuous ramp (no 360 deg sawtooth), on the flown
+    yaw's branch, with its NaN kept."""
+    t = np.linspace(0.0, 20.0, 2001)
+    ramp = 0.4 * t + 2.0 * math.pi  # two turns and more, starting one turn up
+    flown = ramp - 0.05
+    wrapped = np.angle(np.exp(1j * ramp))
+    wrapped[100:110] = np.nan  # a controller without a reference for a moment
+    drawn = yaw_reference_unwrapped(flown, wrapped)
+    ok = np.isfinite(drawn)
+    assert not ok[100:110].any() and ok.sum() == t.size - 10
+    np.testing.assert_allclose(drawn[ok], ramp[ok], atol=1e-9)
+    assert np.all(np.abs(np.diff(drawn[ok])) < 0.1)
+
+
+def test_no_reference_stays_none_drawn() -> None:
+    out = yaw_reference_unwrapped(np.zeros(5), np.full(5, np.nan))
+    assert np.isnan(out).all()

@@ -194,6 +194,27 @@ def _rgba8(rgba: Sequence[float] | Array) -> list[int]:
     return [int(round(255 * float(np.clip(c, 0.0, 1.0)))) for c in rgba]
 
 
+
+def yaw_reference_unwrapped(yaw: Any, yaw_ref: Any) -> Any:
+    """The yaw reference on the branch the flown yaw is drawn on: the flown yaw is unwrapped
+    (continuous through +-180 deg), a controller's yaw reference need not be, and a wrapped
+    reference beside an unwrapped yaw draws a 360 deg sawtooth where the two agree. The finite
+    samples are unwrapped in time and shifted by whole turns so that the first lies within half
+    a turn of the flown yaw there; NaN stays NaN. Only the drawing: metrics compare wrapped
+    differences (fwa_mj/metrics.py)."""
+    yaw = np.asarray(yaw, dtype=float)
+    out = np.array(yaw_ref, dtype=float)
+    ok = np.isfinite(out)
+    if not ok.any():
+        return out
+    idx = np.flatnonzero(ok)
+    unwrapped = np.unwrap(out[idx])
+    j = idx[0]
+    if math.isfinite(yaw[j]):
+        unwrapped += 2.0 * math.pi * round((yaw[j] - unwrapped[0]) / (2.0 * math.pi))
+    out[idx] = unwrapped
+    return out
+
 class Writer:
     """Holds the stream and the run; one method per group of entities."""
 
@@ -350,7 +371,9 @@ class Writer:
         err = res.p_W - res.p_ref
         self.series("plots/position_error", np.c_[err, np.linalg.norm(err, axis=1)],
                     ["x", "y", "z", "norm"], [*_AXIS_COLORS, (0, 0, 0)], [1.5, 1.5, 1.5, 2.5])
-        deg_e, deg_r = np.degrees(res.euler), np.degrees(res.euler_ref)
+        ref = res.euler_ref.copy()
+        ref[:, 2] = yaw_reference_unwrapped(res.euler[:, 2], ref[:, 2])
+        deg_e, deg_r = np.degrees(res.euler), np.degrees(ref)
         for i, a in enumerate(ANGLES):
             self.series(f"plots/attitude/{a}", np.c_[deg_e[:, i], deg_r[:, i]],
                         [a, f"{a} reference"], [_BLUE, _GREY], [2.0, 1.5])
