@@ -601,6 +601,7 @@ def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: I
     _book_work_nb(fd, di, qpos, qvel)
     dt = fd[_D_DT]
     _drive_targets_nb(phase, f, fd[_D_AL], fd[_D_AR], sp, servo_act, servo_sel, servo_ff, ctrl)
+    stages = fd[_D_SCHEME] == SCHEME_STAGES
     for i in range(servo_act.shape[0]):
         u = ctrl[servo_act[i]]
         if i < 2:  # the flap hinges: MuJoCo clamps this step's servo torque to the limit
@@ -608,8 +609,9 @@ def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: I
                 di[_DI_DADR + i]]
             if abs(tau) >= fd[_D_TLIM]:
                 fd[_D_TORQUE_LIMITED + i] += 1.0
-        _hold_target_nb(fd, di, i, u, qpos, qvel)
-    if fd[_D_SCHEME] == SCHEME_STAGES:
+        if not stages:  # the held target, for _book_work after the step
+            _hold_target_nb(fd, di, i, u, qpos, qvel)
+    if stages:
         for j in range(6):  # phase, f, A_L, A_R, elevator, rudder
             fd[_D_STEP0 + j] = fd[_D_PHASE + j]
         _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[0])
