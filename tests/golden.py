@@ -5,15 +5,25 @@ Exact means exact: floats compare by their bits (float.hex), so 0.1 + 0.2 is not
 not 0.0 and NaN equals NaN; an int is not a float of the same value; strings and None compare
 with ==. Nested dicts become "a.b" paths and lists "a[0]" paths; an empty dict or list is a
 leaf of its own, so a section that empties out shows as a difference.
+
+Exact holds on the platform the table was made on (:func:`platform_fingerprint`: the CPU the
+compiled kernels and numpy's SIMD loops are built for, and the versions of Python and of the
+numerical packages). On another, the last bits of libm, numpy's SIMD loops and MuJoCo differ,
+and a closed loop carries them on: :func:`compare_across_platforms` then compares within
+:data:`CROSS_PLATFORM_RTOL`, and leaves out the cases the table records as platform-sensitive
+(docs/testing.md, "The golden table across machines").
 """
 
 from __future__ import annotations
 
+import importlib.metadata
 import math
+import platform
 from pathlib import Path
 from typing import Any
 
-__all__ = ["flatten", "compare", "same", "strip", "case_keys", "fly_case", "PLANTS"]
+__all__ = ["flatten", "compare", "same", "strip", "case_keys", "fly_case", "PLANTS",
+           "platform_fingerprint", "compare_across_platforms", "spread", "CROSS_PLATFORM_RTOL"]
 
 PLANTS = ("reduced", "mujoco")
 
@@ -53,6 +63,96 @@ def compare(expected: Any, actual: Any) -> list[str]:
         elif not same(e[path], a[path]):
             diffs.append(f"{path}: expected {e[path]!r}, got {a[path]!r}")
     return diffs
+
+
+#: relative tolerance of a float off the table's platform (absolute below 1e-12); a case whose
+#: metrics moved by more between two platforms is platform-sensitive (:func:`spread`)
+CROSS_PLATFORM_RTOL = 1e-5
+_ATOL = 1e-12
+#: the packages whose numerical code a flight runs
+_PACKAGES = ("numpy", "scipy", "mujoco", "numba", "llvmlite", "osqp", "daqp")
+
+
+def platform_fingerprint() -> dict[str, Any]:
+    """What the flown numbers depend on beyond the source: the machine, the CPU model, the
+    CPU numba compiles for, numpy's SIMD dispatch targets, Python and package versions."""
+    cpu = ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        cpu = platform.processor()
+    out: dict[str, Any] = {"machine": platform.machine(), "cpu": cpu,
+                           "python": ".".join(platform.python_version_tuple()[:2])}
+    try:
+        import llvmlite.binding as llvm
+
+        out["llvm_host_cpu"] = llvm.get_host_cpu_name()
+    except Exception:  # noqa: BLE001 - no numba: nothing is compiled for the CPU
+        out["llvm_host_cpu"] = None
+    try:
+        from numpy._core import _multiarray_umath as umath
+
+        found = umath.__cpu_features__
+        out["numpy_simd"] = [t for t in [*umath.__cpu_baseline__, *umath.__cpu_dispatch__]
+                             if found.get(t)]
+    except (ImportError, AttributeError):
+        out["numpy_simd"] = None
+    for name in _PACKAGES:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def _close(e: Any, a: Any, rtol: float) -> bool:
+    if isinstance(e, float) and isinstance(a, float):
+        if math.isnan(e) or math.isnan(a):
+            return math.isnan(e) and math.isnan(a)
+        return abs(a - e) <= max(rtol * abs(e), _ATOL)
+    return same(e, a)
+
+
+def compare_across_platforms(expected: Any, actual: Any,
+                             rtol: float = CROSS_PLATFORM_RTOL) -> list[str]:
+    """:func:`compare` with floats equal within rtol (absolute 1e-12 near zero); ints,
+    strings, None and the key set still compare exactly."""
+    e, a = flatten(expected), flatten(actual)
+    diffs = []
+    for path in sorted(e.keys() | a.keys()):
+        if path not in a:
+            diffs.append(f"{path}: missing (expected {e[path]!r})")
+        elif path not in e:
+            diffs.append(f"{path}: unexpected {a[path]!r}")
+        elif not _close(e[path], a[path], rtol):
+            diffs.append(f"{path}: expected {e[path]!r}, got {a[path]!r}")
+    return diffs
+
+
+def spread(one: Any, other: Any) -> tuple[float, list[str]]:
+    """How far two metrics dicts of a case are apart: the largest relative difference of a
+    float leaf (differences below 1e-12 absolute left out; inf where one is zero), and the
+    paths of the other leaves that differ (ints, strings, NaN against a number, a key in one
+    only)."""
+    e, a = flatten(one), flatten(other)
+    worst, other_paths = 0.0, []
+    for path in sorted(e.keys() | a.keys()):
+        if path not in e or path not in a:
+            other_paths.append(path)
+            continue
+        x, y = e[path], a[path]
+        if isinstance(x, float) and isinstance(y, float) and not (math.isnan(x)
+                                                                  or math.isnan(y)):
+            d = abs(x - y)
+            if d > _ATOL:
+                worst = max(worst, d / abs(x) if x != 0.0 else math.inf)
+        elif not same(x, y):
+            other_paths.append(path)
+    return worst, other_paths
 
 
 def strip(metrics: dict[str, Any], excluded: list[str]) -> dict[str, Any]:

@@ -4,6 +4,12 @@ refactor can show it changes nothing, to the last digit.
     python tools/golden_metrics.py --check            # re-fly every case, list differences
     python tools/golden_metrics.py --update           # rewrite tests/data/golden_metrics.json
     python tools/golden_metrics.py --check --only faults/   # only cases whose key contains it
+    python tools/golden_metrics.py --update --same-code  # on a new platform, the code unchanged
+
+The table records the platform it was made on (tests/golden.py, platform_fingerprint); on
+another, --check and the test compare within a tolerance and leave out the cases recorded as
+platform-sensitive: those that moved by more than it when the same code was re-flown on a
+new platform (--update --same-code; docs/testing.md, "The golden table across machines").
 
 A case is "<scenario path>|<plant>" for every scenarios/*.yaml and scenarios/faults/*.yaml
 (not the sweeps) on the reduced and the MuJoCo plant, flown with the scenario's own controller
@@ -25,7 +31,16 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
-from golden import case_keys, compare, fly_case, strip  # noqa: E402
+from golden import (  # noqa: E402
+    CROSS_PLATFORM_RTOL,
+    case_keys,
+    compare,
+    compare_across_platforms,
+    fly_case,
+    platform_fingerprint,
+    spread,
+    strip,
+)
 
 TABLE = ROOT / "tests" / "data" / "golden_metrics.json"
 
@@ -65,9 +80,16 @@ def check(only: str | None) -> int:
             where = "shipped but not in the table" if key in shipped else "in the table only"
             print(f"{key}: {where}")
             bad += 1
-    keys = [k for k in shipped if k in table["cases"] and (only is None or only in k)]
+    same_platform = table.get("platform") == platform_fingerprint()
+    sensitive = {} if same_platform else table.get("platform_sensitive", {})
+    if not same_platform:
+        print(f"another platform than the table's: floats within {CROSS_PLATFORM_RTOL:g} "
+              f"relative, {len(sensitive)} platform-sensitive cases left out")
+    keys = [k for k in shipped if k in table["cases"] and (only is None or only in k)
+            and k not in sensitive]
     for key, metrics in _fly(keys).items():
-        diffs = compare(table["cases"][key], metrics)
+        diffs = (compare(table["cases"][key], metrics) if same_platform
+                 else compare_across_platforms(table["cases"][key], metrics))
         for d in diffs:
             print(f"{key}: {d}")
         bad += bool(diffs)
@@ -75,15 +97,39 @@ def check(only: str | None) -> int:
     return 1 if bad else 0
 
 
-def update(only: str | None) -> int:
+def update(only: str | None, same_code: bool) -> int:
+    here = platform_fingerprint()
+    previous = json.loads(TABLE.read_text()) if TABLE.exists() else {}
+    moved_platform = previous.get("platform") != here
+    if only is not None and moved_platform:
+        print("the table was made on another platform (its 'platform' entry): rewrite every "
+              "case (--update without --only), not a mix of two platforms' numbers")
+        return 2
     keys = [k for k in case_keys(ROOT) if only is None or only in k]
-    old = json.loads(TABLE.read_text())["cases"] if only is not None and TABLE.exists() else {}
-    cases = {**old, **_fly(keys)}
+    old = previous.get("cases", {}) if only is not None else {}
+    flown = _fly(keys)
+    cases = {**old, **flown}
     order = {k: i for i, k in enumerate(case_keys(ROOT))}
+    sensitive = previous.get("platform_sensitive", {})
+    measured = previous.get("platform_sensitive_measured", None)
+    if moved_platform and same_code and previous.get("cases"):
+        # the same code on two platforms: what moved by more than the cross-platform
+        # tolerance is platform-sensitive (tests/golden.py)
+        sensitive = {}
+        for key, metrics in flown.items():
+            if key in previous["cases"]:
+                worst, others = spread(previous["cases"][key], metrics)
+                if worst > CROSS_PLATFORM_RTOL or others:
+                    sensitive[key] = {"max_relative": float(f"{worst:.2g}"), "other": others}
+        measured = {"between": [previous.get("platform", "unrecorded"), here],
+                    "commit": previous.get("commit")}
     table = {
         "generated_by": "tools/golden_metrics.py --update",
         "commit": _commit(),
+        "platform": here,
         "excluded_keys": EXCLUDED_KEYS,
+        "platform_sensitive": {k: sensitive[k] for k in sorted(sensitive)},
+        "platform_sensitive_measured": measured,
         "cases": {k: cases[k] for k in sorted(cases, key=lambda k: order.get(k, len(order)))},
     }
     TABLE.parent.mkdir(parents=True, exist_ok=True)
@@ -99,11 +145,16 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--check", action="store_true", help="compare against the stored table")
     mode.add_argument("--update", action="store_true", help="rewrite the stored table")
     ap.add_argument("--only", metavar="SUBSTRING", help="only the cases whose key contains it")
+    ap.add_argument("--same-code", action="store_true",
+                    help="with --update on another platform than the table's: the code is the "
+                         "table's, so what moves is the platform's doing; record the cases "
+                         "that move by more than the cross-platform tolerance as "
+                         "platform-sensitive")
     args = ap.parse_args(argv)
     if args.check:
         return check(args.only)
     if args.update:
-        return update(args.only)
+        return update(args.only, args.same_code)
     ap.print_help()
     return 2
 
