@@ -42,6 +42,11 @@ __all__ = ["EXPORTS", "MODULE", "NO_AOT_ENV", "accepts", "aot_dir", "build", "ke
            "module"]
 
 MODULE = "fwa_mj_kernels_aot"
+#: the MuJoCo plant's module: its period loop calls MuJoCo's C functions, which the module
+#: leaves undefined and the dynamic linker resolves in the ``libmujoco`` the ``mujoco`` package
+#: loaded (made global first, :func:`_preload_mujoco`); a module of its own, so that the
+#: reduced plant's never needs MuJoCo
+MUJOCO_MODULE = "fwa_mj_mujoco_aot"
 NO_AOT_ENV = "FWA_MJ_NO_AOT"
 
 # argument types: C-contiguous float64 vectors and matrices, an F-ordered matrix, scalars
@@ -62,22 +67,53 @@ EXPORTS: dict[str, tuple[str, str, str]] = {
     "active_set": ("fwa_mj.control.ladrc_mpc._kernels", "active_set",
                    "void(i4[::1],i4[::1],f8[::1])"),
 }
+#: the MuJoCo plant's exports (:data:`MUJOCO_MODULE`): the period loop, the two kernels it
+#: calls from Python at a period's end, and the RK4 stage callback
+#: (fwa_mj/plants/mujoco/_stage_body.py); MuJoCo's warning counters are a strided view
+_I8 = "i8[::1]"
+#: the actuation modes' step kernels (the per-step path's, which held runs and trims fly)
+_SUBSTEP = (f"i8(i8,f8,{_C1},{_I8},{_C2},{_C2},{_C1},{_C1},{_C1},i4[:],{_C2},{_C2},{_C2},{_C2},"
+            f"{_C2},{_C2})")
+MUJOCO_EXPORTS: dict[str, tuple[str, str, str]] = {
+    "mujoco_period_loop": (
+        "fwa_mj.plants.mujoco.loop", "period_loop",
+        f"UniTuple(i8,2)(i8,i8,i8,f8,f8,i8,{_C1},{_I8},{_C2},{_C2},{_C1},{_C1},{_C1},i4[:],"
+        f"{_C2},{_C2},{_C2},{_C2},{_C2},{_C2},{_C2},{_C2},{_C1},i8,i8,i8,{_C1},i8,i8,{_C1},"
+        f"{_C2},{_C2},{_C2},{_C2},{_I8},{_C1})"),
+    "mujoco_substep_wrench": ("fwa_mj.plants.mujoco.actuation", "_substep_wrench_nb",
+                              _SUBSTEP),
+    "mujoco_substep_flapping": ("fwa_mj.plants.mujoco.actuation", "_substep_flapping_nb",
+                                _SUBSTEP),
+    "mujoco_check_state": ("fwa_mj.plants.mujoco.plant", "_check_state_nb",
+                           f"i8({_C1},{_C1},i4[:],{_I8})"),
+    "mujoco_book_work": ("fwa_mj.plants.mujoco.actuation", "_book_work_nb",
+                         f"void({_C1},{_I8},{_C1},{_C1})"),
+    "mujoco_stage_bind": ("fwa_mj.plants.mujoco._stage_body", "stage_bind", "void(i8,i8)"),
+    "mujoco_stage_callback_address": ("fwa_mj.plants.mujoco._stage_body",
+                                      "stage_callback_address", "i8()"),
+}
+_MODULES: dict[str, dict[str, tuple[str, str, str]]] = {MODULE: EXPORTS,
+                                                        MUJOCO_MODULE: MUJOCO_EXPORTS}
 
-_module: Any = None
-_resolved = False
+_modules: dict[str, Any] = {}
 
 
 def aot_dir() -> Path:
-    """Where this kernel source's module is built (beside its numba cache)."""
+    """Where this kernel source's modules are built (beside its numba cache)."""
     return _jit.cache_root() / _jit.kernel_sources_digest()[:20] / "aot"
 
 
-def _so_path() -> Path:
-    return aot_dir() / (MODULE + str(sysconfig.get_config_var("EXT_SUFFIX") or ".so"))
+def _so_path(name: str = MODULE) -> Path:
+    return aot_dir() / (name + str(sysconfig.get_config_var("EXT_SUFFIX") or ".so"))
 
 
-def build() -> Path:
-    """Compile :data:`EXPORTS` into the module file (a C compiler is needed); returns its path.
+def _failed_path(name: str) -> Path:
+    return aot_dir() / ("build-failed.txt" if name == MODULE else f"{name}-build-failed.txt")
+
+
+def build(name: str = MODULE) -> Path:
+    """Compile the exports of module `name` (:data:`EXPORTS` or :data:`MUJOCO_EXPORTS`) into
+    its file (a C compiler is needed); returns its path.
 
     Built in a private folder and renamed into place, so processes building at once never
     see half a file."""
@@ -90,39 +126,54 @@ def build() -> Path:
     dest.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=dest))
     try:
-        cc = CC(MODULE)
+        cc = CC(name)
         cc.output_dir = str(tmp)
         cc.target_cpu = "host"  # the CPU numba's JIT compiles its cached kernels for
         cc.verbose = False
-        for name, (mod, func, sig) in EXPORTS.items():
-            cc.export(name, sig)(getattr(importlib.import_module(mod), func).py_func)
+        for export, (mod, func, sig) in _MODULES[name].items():
+            fn = getattr(importlib.import_module(mod), func)
+            cc.export(export, sig)(getattr(fn, "py_func", fn))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             cc.compile()
-        built = tmp / _so_path().name
-        os.replace(built, _so_path())
+        built = tmp / _so_path(name).name
+        os.replace(built, _so_path(name))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    return _so_path()
+    return _so_path(name)
 
 
-def module() -> Any | None:
-    """The compiled module (built at the first call for this source), or None: no numba,
-    ``FWA_MJ_NO_AOT`` set, ``NUMBA_CACHE_DIR`` set (the cache is numba's then), or the build
-    failed (recorded, not retried)."""
-    global _module, _resolved
-    if _resolved:
-        return _module
-    _resolved = True
+def _preload_mujoco() -> bool:
+    """Make the ``libmujoco`` the ``mujoco`` package loaded global, so that the MuJoCo module's
+    undefined ``mj_*`` symbols resolve to it; False if there is none to load."""
+    import ctypes
+
+    from fwa_mj.plants.mujoco.loop import library_path
+
+    path = library_path()
+    if path is None:
+        return False
+    ctypes.CDLL(path, mode=getattr(os, "RTLD_GLOBAL", 0) | getattr(os, "RTLD_NOW", 0))
+    return True
+
+
+def module(name: str = MODULE) -> Any | None:
+    """The compiled module `name` (built at the first call for this source), or None: no
+    numba, ``FWA_MJ_NO_AOT`` set, ``NUMBA_CACHE_DIR`` set (the cache is numba's then), the
+    build failed (recorded, not retried), or (the MuJoCo module) its MuJoCo symbols do not
+    resolve."""
+    if name in _modules:
+        return _modules[name]
+    _modules[name] = None
     if not _jit.HAVE_NUMBA or os.environ.get(NO_AOT_ENV) or not _jit.CONTENT_CACHE:
         return None
-    path = _so_path()
-    failed = aot_dir() / "build-failed.txt"
+    path = _so_path(name)
+    failed = _failed_path(name)
     if not path.exists():
         if failed.exists():
             return None
         try:
-            build()
+            build(name)
         except Exception as exc:  # no compiler, no setuptools, a read-only cache: numba's JIT
             try:
                 failed.parent.mkdir(parents=True, exist_ok=True)
@@ -131,31 +182,35 @@ def module() -> Any | None:
                 pass
             return None
     try:
-        spec = importlib.util.spec_from_file_location(MODULE, path)
+        if name == MUJOCO_MODULE and not _preload_mujoco():
+            return None
+        spec = importlib.util.spec_from_file_location(name, path)
         if spec is None or spec.loader is None:
             return None
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
     except (ImportError, OSError):
         return None
-    sys.modules.setdefault(MODULE, mod)
-    _module = mod
+    sys.modules.setdefault(name, mod)
+    _modules[name] = mod
     return mod
 
 
 def kernel(name: str, fallback: Callable[..., Any]) -> Callable[..., Any]:
-    """The compiled export `name`, or `fallback` (its numba kernel) without the module."""
-    mod = module()
+    """The compiled export `name`, or `fallback` (its numba kernel) without its module."""
+    mod = module(MUJOCO_MODULE if name in MUJOCO_EXPORTS else MODULE)
     return fallback if mod is None else getattr(mod, name)
 
 
 def _array_ok(a: Any, spec: str) -> bool:
     """`a` is an array of the type spec: "f8[::1]", "f8[:,::1]" (C), "f8[::1,:]" (F)..."""
-    dtype = {"f8": np.float64, "i4": np.int32}[spec[:2]]
+    dtype = {"f8": np.float64, "i4": np.int32, "i8": np.int64}[spec[:2]]
     dims = spec[3:-1].split(",")
     if type(a) is not np.ndarray or a.dtype != dtype or a.ndim != len(dims) \
             or not a.flags.aligned:
         return False
+    if dims == [":"]:
+        return True  # any stride ("i4[:]": MuJoCo's warning counters)
     return bool(a.flags.f_contiguous if dims[0] == "::1" and len(dims) > 1
                 else a.flags.c_contiguous)
 
@@ -163,8 +218,8 @@ def _array_ok(a: Any, spec: str) -> bool:
 def accepts(name: str, args: Sequence[Any]) -> bool:
     """Whether `args` have exactly the types the export `name` declares (arrays: dtype,
     dimensions, contiguity; b1 a bool, i8 an int, f8 a float)."""
-    sig = EXPORTS[name][2]
-    specs = _split(sig[sig.index("(") + 1:-1])
+    sig = (MUJOCO_EXPORTS[name] if name in MUJOCO_EXPORTS else EXPORTS[name])[2]
+    specs = _split(_arguments(sig))
     if len(specs) != len(args):
         return False
     for a, spec in zip(args, specs, strict=True):
@@ -181,6 +236,17 @@ def accepts(name: str, args: Sequence[Any]) -> bool:
             if type(a) is not float:
                 return False
     return True
+
+
+def _arguments(sig: str) -> str:
+    """The argument list of a signature string: the last parenthesised group (a return type
+    such as ``UniTuple(i8,2)`` has its own parentheses)."""
+    depth = 0
+    for i in range(len(sig) - 1, -1, -1):
+        depth += (sig[i] == ")") - (sig[i] == "(")
+        if depth == 0:
+            return sig[i + 1:-1]
+    raise ValueError(f"not a signature: {sig!r}")
 
 
 def _split(args: str) -> list[str]:

@@ -15,6 +15,8 @@ import pytest
 
 from fwa_mj import _aot, _jit, load_scenario, simulate
 from fwa_mj.control.ladrc_mpc import _kernels
+from fwa_mj.plants.mujoco import plant as mujoco_plant
+from fwa_mj.plants.mujoco import stages
 from fwa_mj.plants.reduced import plant as reduced_plant
 from fwa_mj.sim import ClosedLoop, make_controller
 
@@ -78,6 +80,60 @@ def test_a_fresh_process_flies_the_reduced_plant_without_numbas_first_dispatch()
     assert "refreshed False" in out, out
 
 
+needs_mujoco_aot = pytest.mark.skipif(
+    _aot.module(_aot.MUJOCO_MODULE) is None,
+    reason="no ahead-of-time MuJoCo module (no numba, FWA_MJ_NO_AOT, no C compiler, or its "
+           "MuJoCo symbols did not resolve: see its build-failed.txt)")
+
+
+def _mujoco_flight(scenario: str, overrides: dict[str, Any], aot: bool) -> tuple[Any, Any]:
+    sc = load_scenario(ROOT / "scenarios" / f"{scenario}.yaml",
+                       {"plant.kind": "mujoco", "duration_s": 2.0, "evaluation_start_s": 0.0,
+                        **overrides})
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(stages, "_BUILT", False)  # the plant finds its callback afresh
+        mp.setattr(stages, "_COMPILED", None)
+        if not aot:  # numba's cached kernels and cfunc, as without the module
+            mp.setattr(_aot, "kernel", lambda name, fallback: fallback)
+            mp.setattr(_aot, "_modules", {**_aot._modules, _aot.MUJOCO_MODULE: None})
+        plant = ClosedLoop(sc).plant
+        res = simulate(sc, plant=plant)
+        address = stages._COMPILED
+    return res, (plant, address)
+
+
+@needs_mujoco_aot
+@pytest.mark.parametrize("scenario, overrides", [
+    ("paper_spiral_disturbed", {}),
+    ("flapping_cruise", {}),
+    ("mujoco_hover_imu", {}),
+], ids=["wrench", "flapping", "imu"])
+def test_the_ahead_of_time_mujoco_kernels_fly_numbas_trajectories_bit_for_bit(
+        scenario: str, overrides: dict[str, Any]) -> None:
+    mod = _aot.module(_aot.MUJOCO_MODULE)
+    a, (plant_a, cb_a) = _mujoco_flight(scenario, overrides, aot=True)
+    assert plant_a._loop is mod.mujoco_period_loop  # type: ignore[union-attr]
+    assert plant_a._check is mod.mujoco_check_state  # type: ignore[union-attr]
+    assert cb_a == mod.mujoco_stage_callback_address()  # type: ignore[union-attr]
+    b, (plant_b, cb_b) = _mujoco_flight(scenario, overrides, aot=False)
+    assert plant_b._loop is not plant_a._loop and cb_b != cb_a  # numba's kernel and cfunc
+    assert a.status == b.status and a.n == b.n
+    for f in _FIELDS:
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+
+
+@needs_mujoco_aot
+def test_a_fresh_process_flies_the_mujoco_plant_without_numbas_first_dispatch() -> None:
+    code = ("from fwa_mj import load_scenario, simulate; "
+            f"r = simulate(load_scenario({str(SCENARIO)!r}, {{'plant.kind': 'mujoco', "
+            "'duration_s': 3.0})); "
+            "from numba.core.registry import cpu_target; "
+            "print('refreshed', bool(cpu_target.target_context._registries), r.status.name)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, check=True).stdout
+    assert "refreshed False COMPLETED" in out, out
+
+
 def test_accepts_refuses_what_the_module_would_misread() -> None:
     v = np.zeros(3)
     ok = (v, v, v.copy(), v.copy(), v, v, v.copy(), v.copy(), np.empty(3))
@@ -115,23 +171,28 @@ def test_a_failed_build_is_recorded_and_the_numba_kernels_fly(
     monkeypatch.delenv(_aot.NO_AOT_ENV, raising=False)
     calls = []
 
-    def broken() -> Path:
-        calls.append(1)
+    def broken(name: str = _aot.MODULE) -> Path:
+        calls.append(name)
         raise OSError("no C compiler")
 
     monkeypatch.setattr(_aot, "build", broken)
-    monkeypatch.setattr(_aot, "_resolved", False)
-    monkeypatch.setattr(_aot, "_module", None)
-    assert _aot.module() is None and calls == [1]
+    monkeypatch.setattr(_aot, "_modules", {})
+    assert _aot.module() is None and calls == [_aot.MODULE]
     marker = _aot.aot_dir() / "build-failed.txt"
     assert "no C compiler" in marker.read_text()
     assert _aot.kernel("step_period", reduced_plant.step_period) is reduced_plant.step_period
-    monkeypatch.setattr(_aot, "_resolved", False)  # a new process: not retried
-    assert _aot.module() is None and calls == [1]
+    # the MuJoCo plant's module records its own failure
+    assert _aot.module(_aot.MUJOCO_MODULE) is None and calls[-1] == _aot.MUJOCO_MODULE
+    assert "no C compiler" in (_aot.aot_dir()
+                               / f"{_aot.MUJOCO_MODULE}-build-failed.txt").read_text()
+    assert _aot.kernel("mujoco_check_state", mujoco_plant._check_state_nb) \
+        is mujoco_plant._check_state_nb
+    monkeypatch.setattr(_aot, "_modules", {})  # a new process: not retried
+    assert _aot.module() is None and _aot.module(_aot.MUJOCO_MODULE) is None and len(calls) == 2
     monkeypatch.setenv(_aot.NO_AOT_ENV, "1")
     marker.unlink()
-    monkeypatch.setattr(_aot, "_resolved", False)
-    assert _aot.module() is None and calls == [1]  # switched off: not even tried
+    monkeypatch.setattr(_aot, "_modules", {})
+    assert _aot.module() is None and len(calls) == 2  # switched off: not even tried
 
 
 _BUILD_CHILD = """

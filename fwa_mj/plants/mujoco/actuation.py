@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from fwa_mj import _aot
 from fwa_mj._jit import jit
 from fwa_mj.plants.mujoco.config import physics_step
 from fwa_mj.plants.mujoco.model_check import MOTORS, SERVO_JOINTS, SETTINGS, TAIL_SURFACES
@@ -233,6 +234,7 @@ class WrenchActuation:
         self._cmd = plant._cmd
         self._applied_sum = plant._applied_sum
         self._plant, self._fd, self._di = plant, fd, di
+        self._book: Callable[..., None] | None = None  # _book_work_kernel's choice
         self._dt = plant.timestep_s
         self._power_W = np.zeros(2)
         m = plant.model
@@ -268,7 +270,9 @@ class WrenchActuation:
     def after_steps(self) -> None:
         """Book the work of the last step taken."""
         p = self._plant
-        _book_work_nb(self._fd, self._di, p.data.qpos, p.data.qvel)
+        if self._book is None:
+            self._book = _book_work_kernel(self._fd, self._di, p.data.qpos, p.data.qvel)
+        self._book(self._fd, self._di, p.data.qpos, p.data.qvel)
 
     def command(self, t: float, F_B: Array, M_B: Array) -> None:
         self._demand[0:3], self._demand[3:6] = F_B, M_B
@@ -425,6 +429,16 @@ def _book_work(fd: Array, di: IntArray, qpos: Array, qvel: Array) -> None:
 
 
 _book_work_nb = jit(_book_work)
+
+
+def _book_work_kernel(fd: Array, di: IntArray, qpos: Array,
+                      qvel: Array) -> Callable[..., None]:
+    """:func:`_book_work` for a period's end, called from Python with these arguments: ahead
+    of time when they have the export's types (fwa_mj/_aot.py; an actuation's own buffers and
+    MuJoCo's arrays, checked once), else numba's kernel."""
+    args = (fd, di, qpos, qvel)
+    return (_aot.kernel("mujoco_book_work", _book_work_nb)
+            if _aot.accepts("mujoco_book_work", args) else _book_work_nb)
 
 
 def _hold_target(fd: Array, di: IntArray, i: int, u: float, qpos: Array, qvel: Array) -> None:
@@ -847,6 +861,7 @@ class FlappingActuation:
                              "(plant.mujoco.flapping.hold: false)")
         m = plant.model
         self._plant, self._fd, self._di = plant, fd, di
+        self._book: Callable[..., None] | None = None  # _book_work_kernel's choice
         di[_DI_ELEV] = m.actuator("elevator_servo").id
         di[_DI_RUD] = m.actuator("rudder_servo").id
         if list(plant._joint_qadr) != ["flap_left", "flap_right", "pitch_left", "pitch_right"]:
@@ -912,7 +927,9 @@ class FlappingActuation:
     def after_steps(self) -> None:
         """Book the work of the last step taken."""
         p = self._plant
-        _book_work_nb(self._fd, self._di, p.data.qpos, p.data.qvel)
+        if self._book is None:
+            self._book = _book_work_kernel(self._fd, self._di, p.data.qpos, p.data.qvel)
+        self._book(self._fd, self._di, p.data.qpos, p.data.qvel)
 
     def reset(self) -> None:
         self._fd[_D_HAVE_PREV] = 0.0

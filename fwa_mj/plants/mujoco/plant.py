@@ -46,6 +46,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from fwa_mj import _aot
 from fwa_mj._jit import jit
 from fwa_mj.config import AircraftConfig, Scenario, resolved_aircraft
 from fwa_mj.imu import ImuSamples
@@ -655,6 +656,14 @@ class MujocoPlant(PlantBase):
             self._stages = StageCoupling(self, stage_kernel, kernel_id,
                                          self.aero_backend == "numba")
         self._loop, self._loop_kernel = self._period_loop(cfg.aero.backend)
+        #: the period loop and the state check, ahead of time once the first compiled period
+        #: has shown their arguments' types (fwa_mj/_aot.py)
+        self._loop_chosen = False
+        self._check: Callable[..., int] = _check_state_nb
+        # the same for the per-step path's step kernel, at its first call
+        self._substep_chosen = False
+        self._loop_kernel_id = -1 if self.actuation.loop_kernel is None \
+            else self.actuation.loop_kernel
         # the stage callback's context, which the compiled loop sets per step (empty: none)
         self._loop_ctx: tuple[IntArray, Array] = (np.zeros(1, dtype=np.int64), np.zeros(1))
         if self._stages is not None and self._stages.compiled:
@@ -1222,6 +1231,22 @@ class MujocoPlant(PlantBase):
         cvel, subtree_com = d.cvel, d.subtree_com
         warn = d.warning.number
         fb, ib, parts = self._fb, self._ib, self._parts
+        if not self._substep_chosen:
+            # ahead of time when the arguments have the export's types (fwa_mj/_aot.py): the
+            # plant's own buffers and MuJoCo's arrays, the same every call
+            self._substep_chosen = True
+            from fwa_mj.plants.mujoco.actuation import KERNEL_FLAPPING, KERNEL_WRENCH
+
+            name = {KERNEL_WRENCH: "mujoco_substep_wrench",
+                    KERNEL_FLAPPING: "mujoco_substep_flapping"}.get(self._loop_kernel_id)
+            args = (0, 0.0, fb, ib, dist_tab, wind_tab, d.ctrl, d.qpos, d.qvel,
+                    d.warning.number, d.site_xpos, d.site_xmat, d.xipos, d.cvel, d.subtree_com,
+                    d.xfrc_applied)
+            if self.aero_backend == "numba" and name is not None and _aot.accepts(name, args):
+                self._substep = _aot.kernel(name, self._substep)
+            check_args = (d.qpos, d.qvel, d.warning.number, self._seen)
+            if _aot.accepts("mujoco_check_state", check_args):
+                self._check = _aot.kernel("mujoco_check_state", _check_state_nb)
         sub = self._substep
         stages = self._stages
         kin, com_pos, com_vel, mj_step = (mujoco.mj_kinematics, mujoco.mj_comPos,
@@ -1279,7 +1304,7 @@ class MujocoPlant(PlantBase):
         finally:
             ib[_IB_WIND_EACH] = int(wind_each)
             self.actuation.after_steps()
-        code = _check_state_nb(qpos, qvel, warn, self._seen)
+        code = self._check(qpos, qvel, warn, self._seen)
         if code != _OK:
             self._set_reason(code, t0 + n * dt)
         return n
@@ -1299,19 +1324,29 @@ class MujocoPlant(PlantBase):
             ga = aa = 0
         dt = self.timestep_s
         ctx_i, ctx_f = self._loop_ctx
-        try:
-            code, k = self._loop(
-                self._loop_kernel, self._m_addr, self._d_addr, t0, dt, n, self._fb, self._ib,
+        args = (self._loop_kernel, self._m_addr, self._d_addr, t0, dt, n, self._fb, self._ib,
                 dist_tab, wind_tab, d.ctrl, d.qpos, d.qvel, d.warning.number, d.site_xpos,
                 d.site_xmat, d.xipos, d.cvel, d.subtree_com, d.xfrc_applied, self._parts,
                 self._snap_aero, self._snap_wind, imu_every, self._qadr, self._vadr,
                 d.sensordata, ga, aa, imu_t, imu_g, imu_a, imu_v, imu_q, ctx_i, ctx_f)
+        if not self._loop_chosen:
+            # ahead of time when the arguments have the export's types (fwa_mj/_aot.py):
+            # they are the plant's own buffers and MuJoCo's arrays, the same every period
+            self._loop_chosen = True
+            self._loop = (_aot.kernel("mujoco_period_loop", self._loop)
+                          if _aot.accepts("mujoco_period_loop", args) else self._loop)
+            check_args = (d.qpos, d.qvel, d.warning.number, self._seen)
+            self._check = (_aot.kernel("mujoco_check_state", _check_state_nb)
+                           if _aot.accepts("mujoco_check_state", check_args)
+                           else _check_state_nb)
+        try:
+            code, k = self._loop(*args)
         finally:
             self.actuation.after_steps()
         if code != _OK:
             self._set_reason(code, t0 + k * dt)
             return int(k)
-        code = _check_state_nb(d.qpos, d.qvel, d.warning.number, self._seen)
+        code = self._check(d.qpos, d.qvel, d.warning.number, self._seen)
         if code != _OK:
             self._set_reason(code, t0 + n * dt)
         return n

@@ -71,26 +71,36 @@ CTX_F = np.zeros(_CF_LEN)
 _LOCK = threading.Lock()
 
 
-def _build_callback() -> tuple[Any, str]:
-    """The compiled callback (a numba cfunc, from the kernel cache after the first build), or
-    (None, why not)."""
+def _build_callback() -> tuple[int | None, str]:
+    """The compiled callback's address, or (None, why not): the ahead-of-time one when the
+    MuJoCo plant's ahead-of-time module loads (fwa_mj/_aot.py; bound to the context here),
+    else the numba cfunc (from the kernel cache after the first build)."""
     if not HAVE_NUMBA:
         return None, "numba is not importable (or FWA_MJ_NO_NUMBA is set)"
+    from fwa_mj import _aot
+
+    mod = _aot.module(_aot.MUJOCO_MODULE)
+    if mod is not None:
+        mod.mujoco_stage_bind(int(CTX_I.ctypes.data), int(CTX_F.ctypes.data))
+        return int(mod.mujoco_stage_callback_address()), ""
     try:
         from fwa_mj.plants.mujoco import _stage_callback
     except Exception as exc:  # noqa: BLE001 - any failure means: the Python callback
         return None, f"{type(exc).__name__}: {exc}"
-    return _stage_callback.callback, ""
+    address = _stage_callback.callback.address
+    assert address is not None  # a compiled cfunc has one
+    return int(address), ""
 
 
-_COMPILED: Any = None
+#: the compiled callback's address (None: not built yet, or the Python callback steps)
+_COMPILED: int | None = None
 _COMPILED_REASON = ""
 _BUILT = False
 _MJCB: ctypes.c_void_p | None = None
 
 
-def _compiled() -> Any:
-    """The compiled callback, built (or loaded from the kernel cache) at the first use."""
+def _compiled() -> int | None:
+    """The compiled callback's address, built (or loaded) at the first use."""
     global _COMPILED, _COMPILED_REASON, _BUILT, _MJCB
     if not _BUILT:
         _BUILT = True
@@ -162,7 +172,7 @@ class StageCoupling:
                     ci[slot], ci[slot + 1] = _address(a), a.shape[0]
                 CTX_F[CF_DT] = p.timestep_s
                 previous = _MJCB.value
-                _MJCB.value = _COMPILED.address
+                _MJCB.value = _COMPILED
                 try:
                     yield
                 finally:
