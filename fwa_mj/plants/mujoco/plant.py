@@ -777,6 +777,7 @@ class MujocoPlant(PlantBase):
         self._qadr = int(m.jnt_qposadr[root.id])
         self._vadr = int(m.jnt_dofadr[root.id])
         self._body = {name: m.body(name).id for name in _BODIES}
+        self._body_ids = np.array(list(self._body.values()), dtype=np.int64)
         site = m.site("com")
         if m.site_bodyid[site.id] != self._body["fuselage"] or np.any(m.site_pos[site.id]) \
                 or np.any(m.site_quat[site.id] != [1, 0, 0, 0]):
@@ -934,7 +935,7 @@ class MujocoPlant(PlantBase):
             return  # the run has ended; never step a broken state
         F = np.asarray(F_B, dtype=float)
         M = np.asarray(M_B, dtype=float)
-        if not (np.all(np.isfinite(F)) and np.all(np.isfinite(M))):
+        if not (np.isfinite(F).all() and np.isfinite(M).all()):
             self._reason = (f"non-finite command at t = {t:.6g} s: F_B = {F.tolist()}, "
                             f"M_B = {M.tolist()}")
             return
@@ -1008,9 +1009,9 @@ class MujocoPlant(PlantBase):
         d = self.data
         if not self._kinematics_current:
             mujoco.mj_kinematics(self.model, d)
-        for i, b in enumerate(self._body.values()):
-            self._snap_pose[i, 0:3] = d.xpos[b]
-            self._snap_pose[i, 3:7] = d.xquat[b]
+        ids = self._body_ids
+        self._snap_pose[:, 0:3] = d.xpos[ids]  # one gather each, not a loop over the bodies
+        self._snap_pose[:, 3:7] = d.xquat[ids]
         if self.hold:
             self._snap_angles[:] = (self._bias, self._bias, 0.0, 0.0)
         for i, adr in enumerate(self._joint_qadr.values()):
