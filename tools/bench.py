@@ -52,7 +52,7 @@ Sections
            the wrench mode on the same scenario (the modes alternate), with where the extra
            time per period goes (the allocator's solve; the attitude MPC's QP in each mode).
            --set KEY=VALUE sets a scenario key in both modes, e.g.
-           --set plant.mujoco.integrator=implicitfast. Target: ratio <= 1.3x.
+           --set plant.mujoco.integrator=implicitfast. Targets: >= 25x real time (issue #12), ratio <= 1.3x.
   scale    (docs/scaling.md) parallel efficiency at 2 workers on each plant with enough
            samples that the one-off start-up (about 2 s per process: imports, numba cache
            loads) is a small share, split into the parent's start-up and the sweep itself;
@@ -607,7 +607,7 @@ def bench_flapping(repeats: int, duration_s: float,
             "allocation_p99_us": float(np.percentile(solve_us, 99)),
             "mpc_qp_mean_us": {mode: _median(v) for mode, v in qp_us.items()},
             "map_build_cold_s": cold_s, "map_load_cached_s_median": _median(cached),
-            "target_ratio": 1.3}
+            "target_realtime_factor": 25.0, "target_ratio": 1.3}
 
 
 class _Keep:
@@ -740,8 +740,10 @@ def main() -> int:
             return 2
         ratio = r["ratio_flapping_to_wrench"]
         sets = "".join(f", {k}={v}" for k, v in flap_ov.items())
+        rtf, rtf_target = r["realtime_factor_median"], r["target_realtime_factor"]
         print(f"flapping {r['scenario']} ({r['sim_s']:g} s{sets}, {r['status']['flapping']}): "
-              f"{r['realtime_factor_median']:.2f}x real time; flapping / wrench wall time "
+              f"{rtf:.2f}x real time in process (issue #12's target >= {rtf_target:g}x: "
+              f"{'met' if rtf >= rtf_target else 'NOT met'}); flapping / wrench wall time "
               f"{ratio:.2f}x (target <= {r['target_ratio']:g}x: "
               f"{'met' if ratio <= r['target_ratio'] else 'NOT met'}); allocation per period "
               f"median {r['allocation_median_us']:.0f} us, p99 {r['allocation_p99_us']:.0f} us; "
