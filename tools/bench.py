@@ -52,7 +52,8 @@ Sections
            the wrench mode on the same scenario (the modes alternate), with where the extra
            time per period goes (the allocator's solve; the attitude MPC's QP in each mode).
            --set KEY=VALUE sets a scenario key in both modes, e.g.
-           --set plant.mujoco.integrator=implicitfast. Targets: >= 25x real time (issue #12), ratio <= 1.3x.
+           --set plant.mujoco.integrator=implicitfast. Targets: >= 25x real time (issue
+           #12), ratio <= 1.3x.
   scale    (docs/scaling.md) parallel efficiency at 2 workers on each plant with enough
            samples that the one-off start-up (about 2 s per process: imports, numba cache
            loads) is a small share, split into the parent's start-up and the sweep itself;
