@@ -321,6 +321,23 @@ def _run_destination(args: argparse.Namespace, label: str, sc: Any, inputs: list
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    helper = None
+    if not args.no_record:
+        # forked first, before the heavy imports and the scenario: the recording stack's
+        # imports in the child (~0.7 s of CPU) then overlap this process's start-up as well as
+        # its flight, which on the reduced plant is shorter than they are
+        # (fwa_mj/recording_helper.py; docs/performance.md, "Start-up imports (session 8)")
+        from fwa_mj import recording_helper
+
+        helper = recording_helper.start()
+    try:
+        return _cmd_run(args, helper)
+    finally:
+        if helper is not None:  # bad input or an interrupt before the flight: not needed
+            helper.end()
+
+
+def _cmd_run(args: argparse.Namespace, helper: Any) -> int:
     from fwa_mj.jobs import fly_and_write
     from fwa_mj.manifest import scenario_from_manifest
     from fwa_mj.outputs import RunFolder, run_stem
@@ -347,7 +364,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         dest = _run_destination(args, label, sc, inputs)
         res, metrics, files = fly_and_write(sc, dest, scenario_path=scenario_path,
                                             inputs=inputs, record=not args.no_record,
-                                            progress=progress, stop=stop)
+                                            progress=progress, stop=stop, helper=helper)
     progress.done()
     if not args.quiet:
         print(summary_table(metrics, end_to_end_s=process_age_s()))

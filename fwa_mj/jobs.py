@@ -114,7 +114,9 @@ def fly_and_write(sc: Scenario, dest: Destination | Path, *, scenario_path: Path
                   progress: Callable[[float, float], None] | None = None,
                   stop: Callable[[], bool] | None = None,
                   stem: str | None = None,
-                  force: bool = False) -> tuple[RunResult, dict[str, Any], RunFiles]:
+                  force: bool = False,
+                  helper: RecordingHelper | None = None
+                  ) -> tuple[RunResult, dict[str, Any], RunFiles]:
     """Fly `sc` and write its set into `dest`, committed once every file is complete.
 
     `dest` a folder: the set under its exact names there (:func:`out_set`, refused when it
@@ -124,11 +126,22 @@ def fly_and_write(sc: Scenario, dest: Destination | Path, *, scenario_path: Path
     the file when a write fails (disk full, I/O), KeyboardInterrupt when stopped before the
     first control period; in each case `dest` is discarded, so nothing of this run is left.
     `stem`: file base name when it is not the default <scenario>-<plant>-<controller>.
+    `helper`: a recording helper the caller forked earlier (`fwa-mj run` forks it before
+    reading the scenario, so that its imports overlap the start-up too); taken over: it
+    writes the recording (with `record`) and is ended here either way. None: one is forked
+    here, right before the flight.
     """
     rrd, manifest_name, metrics_name = set_names(_stem(sc, stem))
-    helper: RecordingHelper | None = None
+    if helper is not None and not record:
+        helper.end()
+        helper = None
     if isinstance(dest, Path):
-        dest = out_set(sc, dest, force=force, inputs=inputs, stem=stem)
+        try:
+            dest = out_set(sc, dest, force=force, inputs=inputs, stem=stem)
+        except BaseException:
+            if helper is not None:
+                helper.end()
+            raise
     try:
         built_at = time.perf_counter()
         try:
@@ -144,9 +157,10 @@ def fly_and_write(sc: Scenario, dest: Destination | Path, *, scenario_path: Path
             # while this process flies (fwa_mj/recording_helper.py); where it cannot fork,
             # here and now: paid up front, and a Ctrl-C during a lazy import after the
             # flight can no longer lose the run's files
-            from fwa_mj.recording_helper import start as start_helper
+            if helper is None:
+                from fwa_mj.recording_helper import start as start_helper
 
-            helper = start_helper()
+                helper = start_helper()
             if helper is not None:
                 write_recording = helper.write
             else:

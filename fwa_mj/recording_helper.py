@@ -3,8 +3,11 @@ off the run's critical path (docs/design.md, "Outputs"; docs/performance.md, "St
 
 Importing rerun and pyarrow (and the pandas that pyarrow pulls in on rerun's first
 conversion) costs about 0.7 s of CPU, more than a 10 s reduced flight. :func:`start` forks
-this process right before the flight; the child imports the recording stack on the other
-core while the parent flies, then waits. :meth:`RecordingHelper.write` sends it the finished
+this process before the flight (`fwa-mj run` forks it before it even reads the scenario, so
+that the child's imports also overlap the parent's own start-up; compare and the sweep's
+``--sample`` right before the flight); the child imports the recording stack, and the rig's
+components a run's pickle names, on the other core while the parent starts up and flies,
+then waits. :meth:`RecordingHelper.write` sends it the finished
 run (pickled through a pipe) and returns when the child has written the file with the same
 :func:`fwa_mj.record.writer.write_recording` an in-process write calls, so the recording is
 the same. The child never answers a signal (SIGINT and SIGTERM stay blocked in it): Ctrl-C is
@@ -17,12 +20,16 @@ not yet imported (its native runtime may have threads Python does not see; once 
 there is nothing left to take off the critical path). Otherwise :func:`start` returns None and
 the caller writes in its own process, as before. A child that cannot write (it died, or the
 run cannot be pickled: a custom controller's telemetry) hands the write back to the caller's
-process the same way (:meth:`RecordingHelper.write`).
+process the same way (:meth:`RecordingHelper.write`). The child reads the run back
+importing nothing but the rig's own modules and what it has imported already: a module the
+parent imported after the fork (a custom controller's, by the user's ``--allow-code``) is
+never imported a second time in the child; such a run is written by the parent.
 """
 
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import pickle
 import signal
@@ -66,11 +73,35 @@ def _die_with_parent(parent: int) -> None:
 def _preload() -> None:
     """Import what the first write would: the writer (rerun, pyarrow, MuJoCo's model reader)
     and pandas, which pyarrow imports on rerun's first conversion (about a third of the
-    first write's time)."""
+    first write's time); then the registered components, whose settings classes the run's
+    scenario holds (reading the run back would import them after the flight: about 0.1 s,
+    numba among them, when the helper was forked before the parent imported them)."""
     import fwa_mj.record.writer  # noqa: F401
 
     with contextlib.suppress(ImportError):
         import pandas  # noqa: F401
+    from fwa_mj import registry
+
+    with contextlib.suppress(Exception):  # reading the run back says what is missing
+        registry.plants(), registry.controllers(), registry.estimators()
+
+
+class _RunUnpickler(pickle.Unpickler):
+    """Reads the parent's run back importing only the rig's own modules (``fwa_mj`` and its
+    submodules) beyond those already imported here: never a module the parent imported after
+    the fork, such as a custom controller's (the user allowed it in the parent, once)."""
+
+    def find_class(self, module: str, name: str) -> Any:
+        if module not in sys.modules and module != "fwa_mj" \
+                and not module.startswith("fwa_mj."):
+            raise pickle.UnpicklingError(f"{module}.{name}: a module this helper has not "
+                                         f"imported (the parent writes the recording)")
+        return super().find_class(module, name)
+
+
+def _loads(blob: bytes) -> Any:
+    """The run the parent pickled (:class:`_RunUnpickler`)."""
+    return _RunUnpickler(io.BytesIO(blob)).load()
 
 
 def _serve(requests: Connection, replies: Connection) -> None:
@@ -85,7 +116,7 @@ def _serve(requests: Connection, replies: Connection) -> None:
     except EOFError:  # the parent needs no recording after all (bad input, an interrupt)
         return
     try:
-        res, metrics, path, kwargs = pickle.loads(blob)
+        res, metrics, path, kwargs = _loads(blob)
     except BaseException as exc:  # noqa: BLE001 - a class only the parent can import
         replies.send(("unusable", f"the run cannot be read back here: {exc!r}"))
         return

@@ -166,3 +166,113 @@ def test_the_helper_holds_no_copy_of_its_parents_locks(tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "0"
+
+
+_RUN_FORKS_FIRST = textwrap.dedent("""
+    import json, os, sys
+    from fwa_mj import recording_helper, scenario
+    events = []
+    _start, _load = recording_helper.start, scenario.load_scenario
+
+    def start():
+        helper = _start()
+        events.append(["start", helper is not None,
+                       sorted(m for m in ("numba", "scipy.linalg", "osqp") if m in sys.modules)])
+        return helper
+
+    def load(*args, **kwargs):
+        events.append(["load"])
+        return _load(*args, **kwargs)
+
+    recording_helper.start, scenario.load_scenario = start, load
+    from fwa_mj.cli import main
+    code = main(["run", sys.argv[1], "--out", sys.argv[2], "--force", "--quiet"])
+    try:
+        os.waitpid(-1, os.WNOHANG)
+        children = "some"
+    except ChildProcessError:
+        children = "none"
+    print(json.dumps({"code": code, "events": events, "rerun_here": "rerun" in sys.modules,
+                      "children": children}))
+""")
+
+
+def _run_forks_first(scenario: Path, out: Path) -> dict[str, object]:
+    proc = subprocess.run([sys.executable, "-c", _RUN_FORKS_FIRST, str(scenario), str(out)],
+                          cwd=REPO, capture_output=True, text=True, timeout=300)
+    got: dict[str, object] = json.loads(proc.stdout.strip().splitlines()[-1])
+    got["stderr"] = proc.stderr
+    return got
+
+
+def test_fwa_mj_run_forks_the_helper_before_its_start_up(tmp_path: Path) -> None:
+    """`fwa-mj run` forks the helper before it reads the scenario and before numba, scipy
+    and OSQP are imported (the child's imports overlap the whole start-up, not only the
+    flight), and the recording is still the child's, complete."""
+    import yaml
+
+    scenario = tmp_path / "rec_test.yaml"
+    scenario.write_text(yaml.safe_dump(SCENARIO))
+    got = _run_forks_first(scenario, tmp_path)
+    assert got["code"] == 0, got["stderr"]
+    assert got["events"] == [["start", True, []], ["load"]]
+    assert got["rerun_here"] is False  # written by the helper
+    assert got["children"] == "none"  # and the helper waited for
+    (rrd,) = tmp_path.glob("*.rrd")
+    assert _verify(rrd).returncode == 0
+    assert Readback(rrd).entities >= EXPECTED_ENTITIES
+
+
+def test_bad_input_ends_the_early_helper(tmp_path: Path) -> None:
+    """A scenario refused after the fork: the same refusal as with no helper, nothing
+    written, and no helper left behind."""
+    import yaml
+
+    scenario = tmp_path / "bad.yaml"
+    scenario.write_text(yaml.safe_dump({**SCENARIO, "duration_s": -1.0}))
+    (tmp_path / "out").mkdir()
+    got = _run_forks_first(scenario, tmp_path / "out")
+    assert got["code"] == 2
+    assert got["events"][0][:2] == ["start", True]
+    assert got["children"] == "none"
+    assert list((tmp_path / "out").iterdir()) == []
+    plain = subprocess.run([sys.executable, "-m", "fwa_mj.cli", "run", str(scenario),
+                            "--out", str(tmp_path / "out"), "--no-record"],
+                           cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert plain.returncode == 2
+    assert "duration_s" in plain.stderr and plain.stderr in str(got["stderr"])
+
+
+def test_the_helper_reads_back_no_module_it_has_not_imported(tmp_path: Path) -> None:
+    """A run's pickle naming a module the parent imported after the fork (a custom
+    controller's): refused, never imported in the helper (the parent then writes the
+    recording); the rig's own modules are read back as before."""
+    import pickle
+
+    from fwa_mj import recording_helper as forked
+
+    marker = tmp_path / "imported.txt"
+    (tmp_path / "user_mod_for_helper.py").write_text(textwrap.dedent(f"""
+        with open({str(marker)!r}, "a") as f:
+            f.write("imported\\n")
+
+        class Thing:
+            pass
+    """))
+    sys.path.insert(0, str(tmp_path))
+    try:
+        import user_mod_for_helper  # type: ignore[import-not-found]
+
+        blob = pickle.dumps(user_mod_for_helper.Thing())
+        del sys.modules["user_mod_for_helper"]
+        with pytest.raises(pickle.UnpicklingError, match="user_mod_for_helper"):
+            forked._loads(blob)
+        assert marker.read_text() == "imported\n"  # once: the parent's import only
+        assert "user_mod_for_helper" not in sys.modules
+    finally:
+        sys.path.remove(str(tmp_path))
+        sys.modules.pop("user_mod_for_helper", None)
+    from fwa_mj.sim import ExitStatus
+
+    assert forked._loads(pickle.dumps([ExitStatus.COMPLETED, Path("x")])) == \
+        [ExitStatus.COMPLETED, Path("x")]
