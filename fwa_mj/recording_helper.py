@@ -73,9 +73,11 @@ def _die_with_parent(parent: int) -> None:
 def _preload() -> None:
     """Import what the first write would: the writer (rerun, pyarrow, MuJoCo's model reader)
     and pandas, which pyarrow imports on rerun's first conversion (about a third of the
-    first write's time); then the registered components, whose settings classes the run's
-    scenario holds (reading the run back would import them after the flight: about 0.1 s,
-    numba among them, when the helper was forked before the parent imported them)."""
+    first write's time); then the modules of the components' settings, which the run's
+    scenario holds (reading the run back would import them after the flight when the helper
+    was forked before the parent imported them): the plants and controllers, and the
+    built-in estimators' settings alone (fwa_mj/estimators/settings.py: the estimators'
+    own modules would import numba, some 0.1-0.2 s of CPU the recording does not need)."""
     import fwa_mj.record.writer  # noqa: F401
 
     with contextlib.suppress(ImportError):
@@ -83,7 +85,8 @@ def _preload() -> None:
     from fwa_mj import registry
 
     with contextlib.suppress(Exception):  # reading the run back says what is missing
-        registry.plants(), registry.controllers(), registry.estimators()
+        registry.plants(), registry.controllers()
+        import fwa_mj.estimators.settings  # noqa: F401
 
 
 class _RunUnpickler(pickle.Unpickler):

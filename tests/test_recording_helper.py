@@ -276,3 +276,37 @@ def test_the_helper_reads_back_no_module_it_has_not_imported(tmp_path: Path) -> 
 
     assert forked._loads(pickle.dumps([ExitStatus.COMPLETED, Path("x")])) == \
         [ExitStatus.COMPLETED, Path("x")]
+
+
+_READ_BACK = textwrap.dedent("""
+    import json, sys
+    from pathlib import Path
+    from fwa_mj import recording_helper
+    recording_helper._preload()
+    before = set(sys.modules)
+    res, metrics, path, kwargs = recording_helper._loads(Path(sys.argv[1]).read_bytes())
+    print(json.dumps({"new": sorted(set(sys.modules) - before), "numba": "numba" in sys.modules,
+                      "n": res.n}))
+""")
+
+
+def test_the_helper_reads_a_run_back_with_what_it_preloaded(tmp_path: Path) -> None:
+    """An early-forked helper (before the parent imported the components) reads the run
+    back importing nothing more after the flight, and never numba: the estimators'
+    settings are apart from their kernels (fwa_mj/estimators/settings.py)."""
+    import pickle
+
+    from fwa_mj.metrics import compute_metrics
+    from fwa_mj.scenario import scenario_from_dict
+    from fwa_mj.sim import simulate
+
+    res = simulate(scenario_from_dict({**SCENARIO, "duration_s": 1.0,
+                                       "evaluation_start_s": 0.2}, "rec_test.yaml"))
+    blob = tmp_path / "run.pickle"
+    blob.write_bytes(pickle.dumps((res, compute_metrics(res), tmp_path / "x.rrd", {}),
+                                  protocol=pickle.HIGHEST_PROTOCOL))
+    proc = subprocess.run([sys.executable, "-c", _READ_BACK, str(blob)], cwd=REPO,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got == {"new": [], "numba": False, "n": res.n}

@@ -5,7 +5,6 @@ shows apart from position estimation (docs/design.md §13)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -14,6 +13,7 @@ from fwa_mj.control.base import Measurement
 from fwa_mj.estimators.base import EstimatorBase
 from fwa_mj.estimators.common import attitude_step, make_attitude_filter, needs_imu
 from fwa_mj.estimators.metrics import metrics
+from fwa_mj.estimators.settings import ComplementarySettings
 from fwa_mj.registry import EstimatorComponent, register_estimator
 from fwa_mj.rotations import euler_to_quat, quat_to_rotmat
 
@@ -21,11 +21,6 @@ if TYPE_CHECKING:
     from fwa_mj.config import Scenario
     from fwa_mj.control.base import ControllerContext
     from fwa_mj.sensors import SensorReading
-
-
-@dataclass(frozen=True)
-class ComplementarySettings:
-    """No settings of its own: the gains are ``estimator.attitude``."""
 
 
 class ComplementaryEstimator(EstimatorBase):

@@ -25,7 +25,6 @@ re-propagation). Every fix's normalised innovation squared (NIS) is kept for the
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -41,9 +40,9 @@ from fwa_mj.estimators._kernels import (
 from fwa_mj.estimators.base import EstimatorBase
 from fwa_mj.estimators.common import attitude_step, make_attitude_filter, needs_position
 from fwa_mj.estimators.metrics import metrics
+from fwa_mj.estimators.settings import KfConfig, KfSettings
 from fwa_mj.registry import EstimatorComponent, register_estimator
 from fwa_mj.rotations import euler_to_quat, quat_to_rotmat
-from fwa_mj.schema import num, section
 
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario
@@ -53,41 +52,6 @@ if TYPE_CHECKING:
 Array = NDArray[np.float64]
 
 __all__ = ["KfConfig", "KfSettings", "PositionKf", "KalmanEstimator"]
-
-
-@dataclass(frozen=True)
-class KfConfig:
-    """The position Kalman filter's tuning (docs/design.md §13)."""
-
-    accel_noise_mps2_rthz: float = num(
-        0.02, "process noise density of the acceleration: the accelerometer's noise plus what "
-        "attitude errors put into R f_B", "m/s^2/sqrt(Hz)", lo=0, lo_open=True)
-    bias_walk_mps3_rthz: float | None = num(
-        None, "accelerometer bias walk; null: the IMU's sensors.imu.accel.bias_walk_mps3_rthz",
-        "m/s^3/sqrt(Hz)", lo=0, nullable=True)
-    initial_position_sigma_m: float = num(0.05, "prior sigma of the initial position", "m",
-                                          lo=0, lo_open=True)
-    initial_velocity_sigma_mps: float = num(0.05, "prior sigma of the initial velocity",
-                                            "m/s", lo=0, lo_open=True)
-    initial_bias_sigma_mps2: float | None = num(
-        None, "prior sigma of the accelerometer bias; null: the IMU's turn-on bias sigma",
-        "m/s^2", lo=0, lo_open=True, nullable=True)
-    history_s: float = num(0.5, "how far back a late fix can be fused (longer: dropped)", "s",
-                           lo=0, hi=10)
-    tilt_sigma_rad: float = num(
-        0.02, "stationary sigma of the attitude filter's tilt error (a horizontal "
-        "acceleration of 0.2 m/s^2 read as tilt); 0: no tilt states (the 9-state filter)",
-        "rad", lo=0)
-    tilt_time_constant_s: float | None = num(
-        None, "correlation time of the tilt error; null: 1 / estimator.attitude.kp_radps",
-        "s", lo=0, lo_open=True, nullable=True)
-
-
-@dataclass(frozen=True)
-class KfSettings:
-    """The keys the Kalman filter owns under ``estimator:``."""
-
-    kf: KfConfig = section(KfConfig, "position Kalman filter")
 
 
 class PositionKf:

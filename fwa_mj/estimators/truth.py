@@ -4,22 +4,17 @@ scenario keeps its numbers bit for bit."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from fwa_mj.control.base import Measurement
 from fwa_mj.estimators.base import EstimatorBase
+from fwa_mj.estimators.settings import TruthSettings
 from fwa_mj.registry import EstimatorComponent, register_estimator
 
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario
     from fwa_mj.control.base import ControllerContext
     from fwa_mj.sensors import SensorReading
-
-
-@dataclass(frozen=True)
-class TruthSettings:
-    """The truth estimator has no settings."""
 
 
 class TruthEstimator(EstimatorBase):
