@@ -159,6 +159,20 @@ class EstimatorComponent:
 
 C = TypeVar("C", PlantComponent, ControllerComponent, EstimatorComponent)
 
+_ENTRY_POINTS: Any = None
+_ENTRY_POINTS_LOCK = threading.Lock()
+
+
+def _entry_points(group: str) -> Any:
+    """The installed entry points of `group`. Every installed distribution's metadata is
+    read once a process (a read per slot was about 5 ms each, three slots loaded by every
+    `fwa-mj run`), then each slot selects its group from it."""
+    global _ENTRY_POINTS
+    with _ENTRY_POINTS_LOCK:
+        if _ENTRY_POINTS is None:
+            _ENTRY_POINTS = importlib.metadata.entry_points()
+        return _ENTRY_POINTS.select(group=group)
+
 
 class Registry(Generic[C]):
     """Components of one slot ('plant' or 'controller'): the built-ins in their fixed order,
@@ -184,7 +198,7 @@ class Registry(Generic[C]):
             self._loaded = True  # set first: a built-in's import registers through add()
             for _, module in self._builtins:
                 importlib.import_module(module)
-            for ep in importlib.metadata.entry_points(group=self._group):
+            for ep in _entry_points(self._group):
                 target = ep.load()
                 if callable(target):
                     target()
