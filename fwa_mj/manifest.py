@@ -44,30 +44,74 @@ def _sha256(path: Path) -> str | None:
         return None
 
 
+def _git(root: Path, *args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(["git", "-C", str(root), *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL, text=True)
+
+
+def _finish(proc: subprocess.Popen[str]) -> tuple[int, str]:
+    try:
+        out, _ = proc.communicate(timeout=5)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise
+    return proc.returncode, out
+
+
 def _git_commit() -> str | None:
+    """HEAD's commit of the checkout the package runs from, "+dirty" with tracked changes;
+    None outside a checkout. Both git commands run at once (each is a process start, some
+    5 ms, before the flight)."""
     root = repo_root()
     if root is None:  # an installed wheel: the version says what flew
         return None
+    procs: list[subprocess.Popen[str]] = []
     try:
-        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"],
-                             capture_output=True, text=True, timeout=5, check=False)
+        procs.append(_git(root, "rev-parse", "HEAD"))
+        procs.append(_git(root, "status", "--porcelain", "--untracked-files=no"))
+        (code, head), (_, dirty) = (_finish(p) for p in procs)
     except (OSError, subprocess.SubprocessError):
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
         return None
-    if out.returncode != 0:
+    if code != 0:
         return None
-    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
-                            "--untracked-files=no"], capture_output=True, text=True, timeout=5,
-                           check=False)
-    return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    return head.strip() + ("+dirty" if dirty.strip() else "")
+
+
+def _header_version(dist: importlib.metadata.Distribution) -> str | None:
+    """The ``Version`` header of a distribution's metadata, read off its header lines (the
+    stdlib parses the whole file, long description included, with the email parser: some
+    1.5 ms a distribution); None where the headers are not plain single lines, for the
+    stdlib to read."""
+    text = dist.read_text("METADATA") or dist.read_text("PKG-INFO") or dist.read_text("")
+    if not text or "\r" in text:
+        return None
+    lines = text.split("\n")
+    for i, line in enumerate(lines):
+        if not line or line[0] in " \t":
+            return None  # the end of the headers first, or a folded header
+        name, colon, value = line.partition(":")
+        if colon and name.lower() == "version":
+            if i + 1 < len(lines) and lines[i + 1][:1] in (" ", "\t"):
+                return None  # folded over lines
+            return value.lstrip(" \t")
+    return None
 
 
 def _versions() -> dict[str, str | None]:
     out: dict[str, str | None] = {"python": sys.version.split()[0]}
-    for dist in ("fwa-mj", *_DEPENDENCIES):
+    for name in ("fwa-mj", *_DEPENDENCIES):
         try:
-            out[dist] = importlib.metadata.version(dist)
+            dist = importlib.metadata.distribution(name)
         except importlib.metadata.PackageNotFoundError:
-            out[dist] = None
+            out[name] = None
+            continue
+        version = _header_version(dist)
+        out[name] = version if version is not None else dist.version
     return out
 
 
