@@ -51,8 +51,9 @@ def same(a: Any, b: Any) -> bool:
     return bool(a == b)
 
 
-def compare(expected: Any, actual: Any) -> list[str]:
-    """One line per key path where `actual` differs from `expected` (empty: identical)."""
+def compare(expected: Any, actual: Any, rtol: float | None = None) -> list[str]:
+    """One line per key path where `actual` differs from `expected` (empty: identical);
+    with rtol, floats equal within it (:func:`compare_across_platforms`)."""
     e, a = flatten(expected), flatten(actual)
     diffs = []
     for path in sorted(e.keys() | a.keys()):
@@ -60,7 +61,7 @@ def compare(expected: Any, actual: Any) -> list[str]:
             diffs.append(f"{path}: missing (expected {e[path]!r})")
         elif path not in e:
             diffs.append(f"{path}: unexpected {a[path]!r}")
-        elif not same(e[path], a[path]):
+        elif not (same(e[path], a[path]) if rtol is None else _close(e[path], a[path], rtol)):
             diffs.append(f"{path}: expected {e[path]!r}, got {a[path]!r}")
     return diffs
 
@@ -121,16 +122,7 @@ def compare_across_platforms(expected: Any, actual: Any,
                              rtol: float = CROSS_PLATFORM_RTOL) -> list[str]:
     """:func:`compare` with floats equal within rtol (absolute 1e-12 near zero); ints,
     strings, None and the key set still compare exactly."""
-    e, a = flatten(expected), flatten(actual)
-    diffs = []
-    for path in sorted(e.keys() | a.keys()):
-        if path not in a:
-            diffs.append(f"{path}: missing (expected {e[path]!r})")
-        elif path not in e:
-            diffs.append(f"{path}: unexpected {a[path]!r}")
-        elif not _close(e[path], a[path], rtol):
-            diffs.append(f"{path}: expected {e[path]!r}, got {a[path]!r}")
-    return diffs
+    return compare(expected, actual, rtol)
 
 
 def spread(one: Any, other: Any) -> tuple[float, list[str]]:

@@ -68,16 +68,22 @@ def test_the_ahead_of_time_kernels_fly_numbas_trajectories_bit_for_bit(
         np.testing.assert_array_equal(a.telemetry[k], b.telemetry[k], err_msg=k)
 
 
-@needs_aot
-def test_a_fresh_process_flies_the_reduced_plant_without_numbas_first_dispatch() -> None:
+def _fresh_flight(plant: str) -> str:
+    """A 3 s flight of the helix in a fresh process: 'refreshed <numba's target context was
+    set up> <status>'."""
     code = ("from fwa_mj import load_scenario, simulate; "
-            f"simulate(load_scenario({str(SCENARIO)!r}, {{'plant.kind': 'reduced', "
+            f"r = simulate(load_scenario({str(SCENARIO)!r}, {{'plant.kind': {plant!r}, "
             "'duration_s': 3.0})); "
             "from numba.core.registry import cpu_target; "
-            "print('refreshed', bool(cpu_target.target_context._registries))")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
-                         text=True, check=True).stdout
-    assert "refreshed False" in out, out
+            "print('refreshed', bool(cpu_target.target_context._registries), r.status.name)")
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, check=True).stdout
+
+
+@needs_aot
+def test_a_fresh_process_flies_the_reduced_plant_without_numbas_first_dispatch() -> None:
+    out = _fresh_flight("reduced")
+    assert "refreshed False COMPLETED" in out, out
 
 
 needs_mujoco_aot = pytest.mark.skipif(
@@ -124,13 +130,7 @@ def test_the_ahead_of_time_mujoco_kernels_fly_numbas_trajectories_bit_for_bit(
 
 @needs_mujoco_aot
 def test_a_fresh_process_flies_the_mujoco_plant_without_numbas_first_dispatch() -> None:
-    code = ("from fwa_mj import load_scenario, simulate; "
-            f"r = simulate(load_scenario({str(SCENARIO)!r}, {{'plant.kind': 'mujoco', "
-            "'duration_s': 3.0})); "
-            "from numba.core.registry import cpu_target; "
-            "print('refreshed', bool(cpu_target.target_context._registries), r.status.name)")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
-                         text=True, check=True).stdout
+    out = _fresh_flight("mujoco")
     assert "refreshed False COMPLETED" in out, out
 
 
