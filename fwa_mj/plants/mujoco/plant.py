@@ -46,7 +46,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj._jit import jit
+from fwa_mj._jit import HAVE_NUMBA, jit
 from fwa_mj.config import AircraftConfig, Scenario, resolved_aircraft
 from fwa_mj.imu import ImuSamples
 from fwa_mj.plants.base import PlantBase, PlantState
@@ -266,20 +266,58 @@ _IB_SEEN = 20         # (mjNWARNING,) warning counts already reported
 _IB_HEAD = 20 + len(_WARNING_NAMES)  # then element ints (ne, 6)
 
 
+def _rows(a: Any, start: int, n: int, m: int) -> Any:
+    """a[start:start + n m] as an (n, m) C-ordered view, no copy (a: a contiguous 1-D array).
+
+    Compiled, the view is made directly (the data pointer moved by `start`, shape (n, m),
+    strides (m, 1) items) without numba's general reshape, which calls a C helper to check the
+    size and work out strides: some 25 ns a view, six per :func:`_unpack`, four times per
+    physics step. The bounds are the packed layout's (the buffers are allocated to hold it);
+    in Python the slice and the reshape check them.
+    """
+    return a[start:start + n * m].reshape((n, m))
+
+
+if HAVE_NUMBA:  # pragma: no branch - the compiled twin of _rows
+    from numba import types as _nb_types
+    from numba.core.imputils import impl_ret_borrowed
+    from numba.extending import intrinsic, overload
+    from numba.np.arrayobj import make_array, populate_array
+
+    @intrinsic
+    def _rows_view(typingctx: Any, a: Any, start: Any, n: Any, m: Any) -> Any:
+        def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+            ary = make_array(sig.args[0])(context, builder, args[0])
+            out = make_array(sig.return_type)(context, builder)
+            s, rows, cols = (context.cast(builder, v, ty, _nb_types.intp)
+                             for v, ty in zip(args[1:], sig.args[1:], strict=True))
+            populate_array(out, data=builder.gep(ary.data, [s]), shape=[rows, cols],
+                           strides=[builder.mul(cols, ary.itemsize), ary.itemsize],
+                           itemsize=ary.itemsize, meminfo=ary.meminfo, parent=ary.parent)
+            return impl_ret_borrowed(context, builder, sig.return_type, out._getvalue())
+        return a.copy(ndim=2, layout="C")(a, start, n, m), codegen
+
+    @overload(_rows)
+    def _rows_compiled(a: Any, start: Any, n: Any, m: Any) -> Any:
+        def impl(a: Any, start: Any, n: Any, m: Any) -> Any:  # pragma: no cover - compiled
+            return _rows_view(a, start, n, m)  # type: ignore[call-arg]  # typingctx: numba
+        return impl
+
+
 def _unpack(fb: Array, ib: IntArray) -> tuple[Any, ...]:
-    """Views into the packed buffers (same code in Python and numba)."""
+    """Views into the packed buffers (same code in Python and numba; 2-D views by
+    :func:`_rows`)."""
     ns, ne = ib[_IB_NSERVO], ib[_IB_NE]
     h = _FB_HEAD
     return (fb[_FB_SP:_FB_SP + 8], fb[_FB_CMD:_FB_CMD + 6], fb[_FB_LAG:_FB_LAG + 2],
             fb[_FB_LAGSTATE:_FB_LAGSTATE + 6], fb[_FB_APPLIED:_FB_APPLIED + 6],
             fb[_FB_SCHED:_FB_SCHED + 6], fb[_FB_DIST:_FB_DIST + 6],
-            fb[_FB_FF:_FB_FF + 2 * ns].reshape((ns, 2)), fb[_FB_INERTIA:_FB_INERTIA + 3],
-            fb[_FB_PARTS:_FB_PARTS + 18].reshape((3, 6)),
-            fb[h:h + 3 * ne].reshape((ne, 3)), fb[h + 3 * ne:h + 9 * ne].reshape((ne, 6)),
-            fb[h + 9 * ne:h + 14 * ne].reshape((ne, 5)),
+            _rows(fb, _FB_FF, ns, 2), fb[_FB_INERTIA:_FB_INERTIA + 3],
+            _rows(fb, _FB_PARTS, 3, 6),
+            _rows(fb, h, ne, 3), _rows(fb, h + 3 * ne, ne, 6), _rows(fb, h + 9 * ne, ne, 5),
             ib[_IB_SERVO_ACT:_IB_SERVO_ACT + ns], ib[_IB_SERVO_SEL:_IB_SERVO_SEL + ns],
             ib[_IB_MOTOR:_IB_MOTOR + 6], ib[_IB_SEEN:_IB_HEAD],
-            ib[_IB_HEAD:_IB_HEAD + 6 * ne].reshape((ne, 6)))
+            _rows(ib, _IB_HEAD, ne, 6))
 
 
 _unpack_nb = jit(_unpack)
