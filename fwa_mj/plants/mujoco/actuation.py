@@ -44,17 +44,19 @@ from fwa_mj.plants.mujoco.model_check import MOTORS, SERVO_JOINTS, SETTINGS, TAI
 from fwa_mj.plants.mujoco.plant import (
     _FB_HEAD,
     _FB_PER_ELEMENT,
+    _FB_SCHED,
     _IB_HEAD,
     _IB_NE,
+    _IB_SEEN,
     _OK,
     _air_and_disturbance_nb,
     _air_and_disturbance_numpy,
     _check_state_nb,
     _servo_targets_nb,
+    _servo_views,
+    _servo_views_nb,
     _substep_nb,
     _substep_numpy,
-    _unpack,
-    _unpack_nb,
 )
 
 if TYPE_CHECKING:
@@ -519,12 +521,16 @@ def _stage_wrench(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: A
     wing servos' targets from the schedule at t, the aerodynamics and the disturbance into
     xfrc_applied (the step's wind and disturbance rows, held over the step), and the stage's
     share of the servo work. The motors keep the step's command (the controller's zero-order
-    hold). Stage 0 is the step kernel's (:func:`_substep_wrench`), at the same state."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
-    _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, sched, ctrl)
+    hold). Stage 0 is the step kernel's (:func:`_substep_wrench`), at the same state; it
+    filled the wind buffer from row k, so the stages leave it (:func:`_air_and_disturbance`).
+    Stage 2 is at the time of stage 1 (RK4's c = 1/2 for both): the targets stage 1 wrote into
+    ctrl are the schedule's at t and stay (MuJoCo does not write ctrl)."""
+    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
+    if i != 2:
+        _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, fb[_FB_SCHED:_FB_SCHED + 6],
+                          ctrl)
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
-                            subtree_com, xfrc, wind, eint, efl, parts, elem, inertia, dist)
+                            subtree_com, xfrc, False)
     ne = ib[_IB_NE]
     di = ib[_IB_HEAD + 6 * ne:]
     _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], di,
@@ -536,12 +542,12 @@ def _stage_wrench_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_
                         site_xpos: Array, site_xmat: Array, xipos: Array, cvel: Array,
                         subtree_com: Array, xfrc: Array) -> None:
     """:func:`_stage_wrench` with the vectorised numpy aerodynamics (called from Python)."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
-    _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, sched, ctrl)
+    sp, servo_act, servo_sel, servo_ff = _servo_views(fb, ib)
+    if i != 2:  # stage 2 is at stage 1's time (see _stage_wrench)
+        _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, fb[_FB_SCHED:_FB_SCHED + 6],
+                          ctrl)
     _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
-                               cvel, subtree_com, xfrc, wind, eint, efl, parts, elem, inertia,
-                               dist)
+                               cvel, subtree_com, xfrc, False)
     ne = int(ib[_IB_NE])
     di = ib[_IB_HEAD + 6 * ne:]
     _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], di,
@@ -667,17 +673,16 @@ def _substep_flapping(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array
     """The plant's per-step kernel (:func:`fwa_mj.plants.mujoco.plant._substep_numba`) with
     the flap drive and tail servos in place of the schedule and the motors (compiled); the
     wind, aerodynamics and disturbance are that kernel's own (`_air_and_disturbance`)."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
-    code = _check_state_nb(qpos, qvel, warn, seen)
+    code = _check_state_nb(qpos, qvel, warn, ib[_IB_SEEN:_IB_HEAD])
     if code != _OK:
         return code
+    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
     ne = ib[_IB_NE]
     fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
     di = ib[_IB_HEAD + 6 * ne:]
     _drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, qpos, qvel)
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
-                            subtree_com, xfrc, wind, eint, efl, parts, elem, inertia, dist)
+                            subtree_com, xfrc, True)
     return _OK
 
 
@@ -686,17 +691,15 @@ def _substep_flapping_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab:
                             warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array,
                             xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array) -> int:
     """:func:`_substep_flapping` with the vectorised numpy aerodynamics (called from Python)."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
-    code = _check_state_nb(qpos, qvel, warn, seen)
+    code = _check_state_nb(qpos, qvel, warn, ib[_IB_SEEN:_IB_HEAD])
     if code != _OK:
         return code
+    sp, servo_act, servo_sel, servo_ff = _servo_views(fb, ib)
     ne = int(ib[_IB_NE])
     _drive_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], ib[_IB_HEAD + 6 * ne:], sp, servo_act,
               servo_sel, servo_ff, ctrl, qpos, qvel)
     _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
-                               cvel, subtree_com, xfrc, wind, eint, efl, parts, elem, inertia,
-                               dist)
+                               cvel, subtree_com, xfrc, True)
     return _OK
 
 
@@ -709,15 +712,17 @@ def _stage_flapping(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab:
                     xfrc: Array) -> None:
     """RK4 stage i (1, 2, 3) of physics step k in the flapping mode (:func:`_stage_wrench`'s
     twin): the drive's servo and tail targets at the stage's fraction of the step
-    (:func:`_stage_drive`), the aerodynamics and the disturbance, the stage's servo work."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
+    (:func:`_stage_drive`), the aerodynamics and the disturbance, the stage's servo work. As
+    in :func:`_stage_wrench`, the wind buffer is the step kernel's, and stage 2 keeps the
+    targets stage 1 wrote at the same fraction of the step (c = 1/2)."""
+    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
     ne = ib[_IB_NE]
     fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
     di = ib[_IB_HEAD + 6 * ne:]
-    _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
+    if i != 2:
+        _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
-                            subtree_com, xfrc, wind, eint, efl, parts, elem, inertia, dist)
+                            subtree_com, xfrc, False)
     _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[i])
 
 
@@ -726,15 +731,14 @@ def _stage_flapping_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray,
                           qvel: Array, site_xpos: Array, site_xmat: Array, xipos: Array,
                           cvel: Array, subtree_com: Array, xfrc: Array) -> None:
     """:func:`_stage_flapping` with the vectorised numpy aerodynamics (called from Python)."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
+    sp, servo_act, servo_sel, servo_ff = _servo_views(fb, ib)
     ne = int(ib[_IB_NE])
     fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
     di = ib[_IB_HEAD + 6 * ne:]
-    _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
+    if i != 2:  # stage 2 is at stage 1's fraction of the step (see _stage_flapping)
+        _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
     _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
-                               cvel, subtree_com, xfrc, wind, eint, efl, parts, elem, inertia,
-                               dist)
+                               cvel, subtree_com, xfrc, False)
     _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[i])
 
 

@@ -305,8 +305,9 @@ if HAVE_NUMBA:  # pragma: no branch - the compiled twin of _rows
 
 
 def _unpack(fb: Array, ib: IntArray) -> tuple[Any, ...]:
-    """Views into the packed buffers (same code in Python and numba; 2-D views by
-    :func:`_rows`)."""
+    """All the views into the packed buffers (the plant keeps some; 2-D views by
+    :func:`_rows`). The compiled kernels make only the views they use (:func:`_servo_views`,
+    :func:`_air_and_disturbance`): each view costs a kernel call some 10 ns."""
     ns, ne = ib[_IB_NSERVO], ib[_IB_NE]
     h = _FB_HEAD
     return (fb[_FB_SP:_FB_SP + 8], fb[_FB_CMD:_FB_CMD + 6], fb[_FB_LAG:_FB_LAG + 2],
@@ -320,25 +321,40 @@ def _unpack(fb: Array, ib: IntArray) -> tuple[Any, ...]:
             _rows(ib, _IB_HEAD, ne, 6))
 
 
-_unpack_nb = jit(_unpack)
+def _servo_views(fb: Array, ib: IntArray) -> tuple[Array, IntArray, IntArray, Array]:
+    """The wing servos' views into the packed buffers: the schedule parameters sp (8,), the
+    servos' actuator ids (ns,), what each follows (ns,; 0 flap, 1 pitch) and their
+    feedforward (ns, 2) (see :func:`_actuate`)."""
+    ns = ib[_IB_NSERVO]
+    return (fb[_FB_SP:_FB_SP + 8], ib[_IB_SERVO_ACT:_IB_SERVO_ACT + ns],
+            ib[_IB_SERVO_SEL:_IB_SERVO_SEL + ns], _rows(fb, _FB_FF, ns, 2))
+
+
+_servo_views_nb = jit(_servo_views)
 
 
 def _air_and_disturbance(k: int, fb: Array, ib: IntArray, dist_tab: Array, wind_tab: Array,
                          site_xpos: Array, site_xmat: Array, xipos: Array, cvel: Array,
-                         subtree_com: Array, xfrc: Array, wind: Array, eint: IntArray,
-                         efl: Array, parts: Array, elem: Array, inertia: Array,
-                         dist: Array) -> None:
-    """The tail every actuation mode's step kernel shares: step k's wind into the element
-    buffer (unless it is filled per element), the aerodynamics into xfrc_applied, then the
-    disturbance (compiled)."""
-    if ib[_IB_WIND_EACH] == 0:
-        for e in range(wind.shape[0]):
+                         subtree_com: Array, xfrc: Array, fill_wind: bool) -> None:
+    """The tail every actuation mode's step and stage kernels share (compiled): the
+    aerodynamics (article Eqs. 4-7, docs/design.md §9) into xfrc_applied, then the disturbance
+    (article Eq. 9). fill_wind: step k's uniform wind row goes into the element buffer first
+    (unless the buffer is filled per element, ``_IB_WIND_EACH``); RK4's later stages pass
+    False, the step kernel having filled it from the same row (the row is held over the
+    step)."""
+    ne = ib[_IB_NE]
+    h = _FB_HEAD
+    wind = _rows(fb, h, ne, 3)
+    if fill_wind and ib[_IB_WIND_EACH] == 0:
+        for e in range(ne):
             wind[e, 0], wind[e, 1], wind[e, 2] = wind_tab[k, 0], wind_tab[k, 1], wind_tab[k, 2]
     com = ib[_IB_COM]
-    _wrench_c(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl, fb[_FB_RHO],
-              site_xpos[com], xfrc, parts, elem)
-    _add_disturbance_nb(dist_tab[k], ib[_IB_O1BODY] != 0, fb[_FB_MASS], inertia, ib[_IB_FUS],
-                        com, xipos, site_xpos, site_xmat, xfrc, dist)
+    _wrench_c(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, _rows(ib, _IB_HEAD, ne, 6),
+              _rows(fb, h + 9 * ne, ne, 5), fb[_FB_RHO], site_xpos[com], xfrc,
+              _rows(fb, _FB_PARTS, 3, 6), _rows(fb, h + 3 * ne, ne, 6))
+    _add_disturbance_nb(dist_tab[k], ib[_IB_O1BODY] != 0, fb[_FB_MASS],
+                        fb[_FB_INERTIA:_FB_INERTIA + 3], ib[_IB_FUS], com, xipos, site_xpos,
+                        site_xmat, xfrc, fb[_FB_DIST:_FB_DIST + 6])
 
 
 _air_and_disturbance_nb = jit(_air_and_disturbance)
@@ -354,15 +370,16 @@ def _substep_numba(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
     wind_tab (n, 3): uniform wind per step (unless the wind buffer is filled per element);
     the rest are MuJoCo's arrays (ctrl and xfrc_applied are written).
     """
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
-    code = _check_state_nb(qpos, qvel, warn, seen)
+    code = _check_state_nb(qpos, qvel, warn, ib[_IB_SEEN:_IB_HEAD])
     if code != _OK:
         return code
-    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, motor_act, cmd, lag, lag_state,
-                applied_sum, sched, ctrl)
+    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
+    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, ib[_IB_MOTOR:_IB_MOTOR + 6],
+                fb[_FB_CMD:_FB_CMD + 6], fb[_FB_LAG:_FB_LAG + 2],
+                fb[_FB_LAGSTATE:_FB_LAGSTATE + 6], fb[_FB_APPLIED:_FB_APPLIED + 6],
+                fb[_FB_SCHED:_FB_SCHED + 6], ctrl)
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
-                            subtree_com, xfrc, wind, eint, efl, parts, elem, inertia, dist)
+                            subtree_com, xfrc, True)
     return _OK
 
 
@@ -371,33 +388,38 @@ def _substep_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
                    warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array, xipos: Array,
                    cvel: Array, subtree_com: Array, xfrc: Array) -> int:
     """:func:`_substep_numba` with the vectorised numpy aerodynamics (called from Python)."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
-    code = _check_state_nb(qpos, qvel, warn, seen)
+    code = _check_state_nb(qpos, qvel, warn, ib[_IB_SEEN:_IB_HEAD])
     if code != _OK:
         return code
-    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, motor_act, cmd, lag, lag_state,
-                applied_sum, sched, ctrl)
+    sp, servo_act, servo_sel, servo_ff = _servo_views(fb, ib)
+    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, ib[_IB_MOTOR:_IB_MOTOR + 6],
+                fb[_FB_CMD:_FB_CMD + 6], fb[_FB_LAG:_FB_LAG + 2],
+                fb[_FB_LAGSTATE:_FB_LAGSTATE + 6], fb[_FB_APPLIED:_FB_APPLIED + 6],
+                fb[_FB_SCHED:_FB_SCHED + 6], ctrl)
     _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
-                               cvel, subtree_com, xfrc, wind, eint, efl, parts, elem, inertia,
-                               dist)
+                               cvel, subtree_com, xfrc, True)
     return _OK
 
 
 def _air_and_disturbance_numpy(k: int, fb: Array, ib: IntArray, dist_tab: Array,
                                wind_tab: Array, site_xpos: Array, site_xmat: Array,
                                xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array,
-                               wind: Array, eint: IntArray, efl: Array, parts: Array,
-                               elem: Array, inertia: Array, dist: Array) -> None:
+                               fill_wind: bool) -> None:
     """:func:`_air_and_disturbance` with the vectorised numpy aerodynamics (called from
     Python; the reference path)."""
-    if ib[_IB_WIND_EACH] == 0:
+    ne = int(ib[_IB_NE])
+    h = _FB_HEAD
+    wind = _rows(fb, h, ne, 3)
+    if fill_wind and ib[_IB_WIND_EACH] == 0:
         wind[:] = wind_tab[k]
     com = int(ib[_IB_COM])
-    aero.wrench_numpy(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, eint, efl,
-                      float(fb[_FB_RHO]), site_xpos[com], xfrc, parts, elem)
-    _add_disturbance_nb(dist_tab[k], bool(ib[_IB_O1BODY]), float(fb[_FB_MASS]), inertia,
-                        int(ib[_IB_FUS]), com, xipos, site_xpos, site_xmat, xfrc, dist)
+    aero.wrench_numpy(site_xpos, site_xmat, xipos, cvel, subtree_com, wind,
+                      _rows(ib, _IB_HEAD, ne, 6), _rows(fb, h + 9 * ne, ne, 5),
+                      float(fb[_FB_RHO]), site_xpos[com], xfrc, _rows(fb, _FB_PARTS, 3, 6),
+                      _rows(fb, h + 3 * ne, ne, 6))
+    _add_disturbance_nb(dist_tab[k], bool(ib[_IB_O1BODY]), float(fb[_FB_MASS]),
+                        fb[_FB_INERTIA:_FB_INERTIA + 3], int(ib[_IB_FUS]), com, xipos,
+                        site_xpos, site_xmat, xfrc, fb[_FB_DIST:_FB_DIST + 6])
 
 
 _substep_nb = jit(_substep_numba)
