@@ -55,6 +55,7 @@ from fwa_mj.plants.mujoco.plant import (
     _servo_targets_nb,
     _servo_views,
     _servo_views_nb,
+    _span,
     _substep_nb,
     _substep_numpy,
 )
@@ -459,19 +460,29 @@ def _stage_power(fd: Array, di: IntArray, acts: IntArray, ctrl: Array, qpos: Arr
 _stage_power_nb = jit(_stage_power)
 
 
+def _drive_views(fb: Array, ib: IntArray) -> tuple[Array, IntArray]:
+    """The actuation mode's ends of the plant's packed buffers (fd: the drive floats, di: the
+    drive ints, laid out as _D_* and _DI_*), as views (compiled: borrowed,
+    :func:`fwa_mj.plants.mujoco.plant._rows`)."""
+    ne = ib[_IB_NE]
+    f0, i0 = _FB_HEAD + _FB_PER_ELEMENT * ne, _IB_HEAD + 6 * ne
+    return _span(fb, f0, fb.shape[0] - f0), _span(ib, i0, ib.shape[0] - i0)
+
+
+_drive_views_nb = jit(_drive_views)
+
+
 def _book_schedule_servos(fb: Array, ib: IntArray, ctrl: Array, qpos: Array,
                           qvel: Array) -> None:
     """The wrench mode's servo work: book the last step's (:func:`_book_work`) and keep the
     targets the schedule wrote into ctrl for this step (nothing when the wings are held);
     with the targets evaluated per stage (SCHEME_STAGES), book this step's first stage
     (:func:`_stage_power`; :func:`_stage_wrench` books the other three)."""
-    ne = ib[_IB_NE]
-    fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
-    di = ib[_IB_HEAD + 6 * ne:]
+    fd, di = _drive_views_nb(fb, ib)
     if di[_DI_NSERVO] == 0:
         return
     if fd[_D_SCHEME] == SCHEME_STAGES:
-        _stage_power_nb(fd, di, di[_DI_SERVO:_DI_SERVO + di[_DI_NSERVO]], ctrl, qpos, qvel,
+        _stage_power_nb(fd, di, _span(di, _DI_SERVO, di[_DI_NSERVO]), ctrl, qpos, qvel,
                         RK4_WEIGHTS[0])
         return
     _book_work_nb(fd, di, qpos, qvel)
@@ -527,14 +538,13 @@ def _stage_wrench(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: A
     ctrl are the schedule's at t and stay (MuJoCo does not write ctrl)."""
     sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
     if i != 2:
-        _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, fb[_FB_SCHED:_FB_SCHED + 6],
+        _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, _span(fb, _FB_SCHED, 6),
                           ctrl)
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
                             subtree_com, xfrc, False)
-    ne = ib[_IB_NE]
-    di = ib[_IB_HEAD + 6 * ne:]
-    _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], di,
-                    di[_DI_SERVO:_DI_SERVO + di[_DI_NSERVO]], ctrl, qpos, qvel, RK4_WEIGHTS[i])
+    fd, di = _drive_views_nb(fb, ib)
+    _stage_power_nb(fd, di, _span(di, _DI_SERVO, di[_DI_NSERVO]), ctrl, qpos, qvel,
+                    RK4_WEIGHTS[i])
 
 
 def _stage_wrench_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: Array,
@@ -673,13 +683,11 @@ def _substep_flapping(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array
     """The plant's per-step kernel (:func:`fwa_mj.plants.mujoco.plant._substep_numba`) with
     the flap drive and tail servos in place of the schedule and the motors (compiled); the
     wind, aerodynamics and disturbance are that kernel's own (`_air_and_disturbance`)."""
-    code = _check_state_nb(qpos, qvel, warn, ib[_IB_SEEN:_IB_HEAD])
+    code = _check_state_nb(qpos, qvel, warn, _span(ib, _IB_SEEN, _IB_HEAD - _IB_SEEN))
     if code != _OK:
         return code
     sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
-    ne = ib[_IB_NE]
-    fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
-    di = ib[_IB_HEAD + 6 * ne:]
+    fd, di = _drive_views_nb(fb, ib)
     _drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, qpos, qvel)
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
                             subtree_com, xfrc, True)
@@ -716,9 +724,7 @@ def _stage_flapping(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab:
     in :func:`_stage_wrench`, the wind buffer is the step kernel's, and stage 2 keeps the
     targets stage 1 wrote at the same fraction of the step (c = 1/2)."""
     sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
-    ne = ib[_IB_NE]
-    fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
-    di = ib[_IB_HEAD + 6 * ne:]
+    fd, di = _drive_views_nb(fb, ib)
     if i != 2:
         _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,

@@ -266,36 +266,59 @@ _IB_SEEN = 20         # (mjNWARNING,) warning counts already reported
 _IB_HEAD = 20 + len(_WARNING_NAMES)  # then element ints (ne, 6)
 
 
+def _span(a: Any, start: int, n: int) -> Any:
+    """a[start:start + n], a view (a: a contiguous 1-D array); compiled, a borrowed one
+    (see :func:`_rows`)."""
+    return a[start:start + n]
+
+
 def _rows(a: Any, start: int, n: int, m: int) -> Any:
     """a[start:start + n m] as an (n, m) C-ordered view, no copy (a: a contiguous 1-D array).
 
     Compiled, the view is made directly (the data pointer moved by `start`, shape (n, m),
     strides (m, 1) items) without numba's general reshape, which calls a C helper to check the
-    size and work out strides: some 25 ns a view, six per :func:`_unpack`, four times per
-    physics step. The bounds are the packed layout's (the buffers are allocated to hold it);
-    in Python the slice and the reshape check them.
+    size and work out strides (some 25 ns a view, six per :func:`_unpack`, four times per
+    physics step), and it is *borrowed*: it holds no reference to `a`'s memory (no atomic
+    reference count per view, some 10 ns with a numpy array's buffers), so it is valid while
+    `a` is and must not leave the kernel that made it (none is returned, nor kept). The
+    bounds are the packed layout's (the buffers are allocated to hold it); in Python the slice
+    and the reshape check them and the views are numpy's.
     """
     return a[start:start + n * m].reshape((n, m))
 
 
-if HAVE_NUMBA:  # pragma: no branch - the compiled twin of _rows
+if HAVE_NUMBA:  # pragma: no branch - the compiled twins of _span and _rows
     from numba import types as _nb_types
-    from numba.core.imputils import impl_ret_borrowed
     from numba.extending import intrinsic, overload
     from numba.np.arrayobj import make_array, populate_array
 
+    def _borrowed_view(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        """Codegen of a view of args[0] from item args[1] with shape args[2:], C order, no
+        meminfo (borrowed)."""
+        ary = make_array(sig.args[0])(context, builder, args[0])
+        out = make_array(sig.return_type)(context, builder)
+        start, *shape = (context.cast(builder, v, ty, _nb_types.intp)
+                         for v, ty in zip(args[1:], sig.args[1:], strict=True))
+        strides = [ary.itemsize]
+        for extent in reversed(shape[1:]):
+            strides.insert(0, builder.mul(extent, strides[0]))
+        populate_array(out, data=builder.gep(ary.data, [start]), shape=shape, strides=strides,
+                       itemsize=ary.itemsize, meminfo=None, parent=None)
+        return out._getvalue()
+
+    @intrinsic
+    def _span_view(typingctx: Any, a: Any, start: Any, n: Any) -> Any:
+        return a.copy(ndim=1, layout="C")(a, start, n), _borrowed_view
+
     @intrinsic
     def _rows_view(typingctx: Any, a: Any, start: Any, n: Any, m: Any) -> Any:
-        def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
-            ary = make_array(sig.args[0])(context, builder, args[0])
-            out = make_array(sig.return_type)(context, builder)
-            s, rows, cols = (context.cast(builder, v, ty, _nb_types.intp)
-                             for v, ty in zip(args[1:], sig.args[1:], strict=True))
-            populate_array(out, data=builder.gep(ary.data, [s]), shape=[rows, cols],
-                           strides=[builder.mul(cols, ary.itemsize), ary.itemsize],
-                           itemsize=ary.itemsize, meminfo=ary.meminfo, parent=ary.parent)
-            return impl_ret_borrowed(context, builder, sig.return_type, out._getvalue())
-        return a.copy(ndim=2, layout="C")(a, start, n, m), codegen
+        return a.copy(ndim=2, layout="C")(a, start, n, m), _borrowed_view
+
+    @overload(_span)
+    def _span_compiled(a: Any, start: Any, n: Any) -> Any:
+        def impl(a: Any, start: Any, n: Any) -> Any:  # pragma: no cover - compiled
+            return _span_view(a, start, n)  # type: ignore[call-arg]  # typingctx: numba
+        return impl
 
     @overload(_rows)
     def _rows_compiled(a: Any, start: Any, n: Any, m: Any) -> Any:
@@ -326,8 +349,8 @@ def _servo_views(fb: Array, ib: IntArray) -> tuple[Array, IntArray, IntArray, Ar
     servos' actuator ids (ns,), what each follows (ns,; 0 flap, 1 pitch) and their
     feedforward (ns, 2) (see :func:`_actuate`)."""
     ns = ib[_IB_NSERVO]
-    return (fb[_FB_SP:_FB_SP + 8], ib[_IB_SERVO_ACT:_IB_SERVO_ACT + ns],
-            ib[_IB_SERVO_SEL:_IB_SERVO_SEL + ns], _rows(fb, _FB_FF, ns, 2))
+    return (_span(fb, _FB_SP, 8), _span(ib, _IB_SERVO_ACT, ns), _span(ib, _IB_SERVO_SEL, ns),
+            _rows(fb, _FB_FF, ns, 2))
 
 
 _servo_views_nb = jit(_servo_views)
@@ -353,8 +376,8 @@ def _air_and_disturbance(k: int, fb: Array, ib: IntArray, dist_tab: Array, wind_
               _rows(fb, h + 9 * ne, ne, 5), fb[_FB_RHO], site_xpos[com], xfrc,
               _rows(fb, _FB_PARTS, 3, 6), _rows(fb, h + 3 * ne, ne, 6))
     _add_disturbance_nb(dist_tab[k], ib[_IB_O1BODY] != 0, fb[_FB_MASS],
-                        fb[_FB_INERTIA:_FB_INERTIA + 3], ib[_IB_FUS], com, xipos, site_xpos,
-                        site_xmat, xfrc, fb[_FB_DIST:_FB_DIST + 6])
+                        _span(fb, _FB_INERTIA, 3), ib[_IB_FUS], com, xipos, site_xpos,
+                        site_xmat, xfrc, _span(fb, _FB_DIST, 6))
 
 
 _air_and_disturbance_nb = jit(_air_and_disturbance)
@@ -370,14 +393,13 @@ def _substep_numba(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
     wind_tab (n, 3): uniform wind per step (unless the wind buffer is filled per element);
     the rest are MuJoCo's arrays (ctrl and xfrc_applied are written).
     """
-    code = _check_state_nb(qpos, qvel, warn, ib[_IB_SEEN:_IB_HEAD])
+    code = _check_state_nb(qpos, qvel, warn, _span(ib, _IB_SEEN, _IB_HEAD - _IB_SEEN))
     if code != _OK:
         return code
     sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
-    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, ib[_IB_MOTOR:_IB_MOTOR + 6],
-                fb[_FB_CMD:_FB_CMD + 6], fb[_FB_LAG:_FB_LAG + 2],
-                fb[_FB_LAGSTATE:_FB_LAGSTATE + 6], fb[_FB_APPLIED:_FB_APPLIED + 6],
-                fb[_FB_SCHED:_FB_SCHED + 6], ctrl)
+    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, _span(ib, _IB_MOTOR, 6),
+                _span(fb, _FB_CMD, 6), _span(fb, _FB_LAG, 2), _span(fb, _FB_LAGSTATE, 6),
+                _span(fb, _FB_APPLIED, 6), _span(fb, _FB_SCHED, 6), ctrl)
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
                             subtree_com, xfrc, True)
     return _OK
@@ -388,14 +410,13 @@ def _substep_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
                    warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array, xipos: Array,
                    cvel: Array, subtree_com: Array, xfrc: Array) -> int:
     """:func:`_substep_numba` with the vectorised numpy aerodynamics (called from Python)."""
-    code = _check_state_nb(qpos, qvel, warn, ib[_IB_SEEN:_IB_HEAD])
+    code = _check_state_nb(qpos, qvel, warn, _span(ib, _IB_SEEN, _IB_HEAD - _IB_SEEN))
     if code != _OK:
         return code
     sp, servo_act, servo_sel, servo_ff = _servo_views(fb, ib)
-    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, ib[_IB_MOTOR:_IB_MOTOR + 6],
-                fb[_FB_CMD:_FB_CMD + 6], fb[_FB_LAG:_FB_LAG + 2],
-                fb[_FB_LAGSTATE:_FB_LAGSTATE + 6], fb[_FB_APPLIED:_FB_APPLIED + 6],
-                fb[_FB_SCHED:_FB_SCHED + 6], ctrl)
+    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, _span(ib, _IB_MOTOR, 6),
+                _span(fb, _FB_CMD, 6), _span(fb, _FB_LAG, 2), _span(fb, _FB_LAGSTATE, 6),
+                _span(fb, _FB_APPLIED, 6), _span(fb, _FB_SCHED, 6), ctrl)
     _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
                                cvel, subtree_com, xfrc, True)
     return _OK
