@@ -42,13 +42,19 @@ from fwa_mj.plants.mujoco.model_check import MOTORS, SERVO_JOINTS, SETTINGS, TAI
 # after plant.py is loaded; numba reads these as globals when it compiles the flapping kernel;
 # its on-disk cache keys on the source of every kernel module, fwa_mj/_jit.py)
 from fwa_mj.plants.mujoco.plant import (
+    _FB_APPLIED,
+    _FB_CMD,
     _FB_HEAD,
+    _FB_LAG,
+    _FB_LAGSTATE,
     _FB_PER_ELEMENT,
     _FB_SCHED,
     _IB_HEAD,
+    _IB_MOTOR,
     _IB_NE,
     _IB_SEEN,
     _OK,
+    _actuate_nb,
     _air_and_disturbance_nb,
     _air_and_disturbance_numpy,
     _check_state_nb,
@@ -56,7 +62,6 @@ from fwa_mj.plants.mujoco.plant import (
     _servo_views,
     _servo_views_nb,
     _span,
-    _substep_nb,
     _substep_numpy,
 )
 
@@ -500,12 +505,19 @@ def _substep_wrench(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
                     cvel: Array, subtree_com: Array, xfrc: Array) -> int:
     """The plant's per-step kernel (:func:`fwa_mj.plants.mujoco.plant._substep_numba`: checks,
     schedule and motors, aerodynamics, disturbance) and the wing servos' work booking
-    (compiled)."""
-    code = _substep_nb(k, t, fb, ib, dist_tab, wind_tab, ctrl, qpos, qvel, warn, site_xpos,
-                       site_xmat, xipos, cvel, subtree_com, xfrc)
-    if code == _OK:
-        _book_schedule_servos_nb(fb, ib, ctrl, qpos, qvel)
-    return code
+    (compiled). _substep_numba's statements are written out here rather than called: the
+    nested call, with its 16 arguments, cost about 0.2 us a physics step."""
+    code = _check_state_nb(qpos, qvel, warn, _span(ib, _IB_SEEN, _IB_HEAD - _IB_SEEN))
+    if code != _OK:
+        return code
+    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
+    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, _span(ib, _IB_MOTOR, 6),
+                _span(fb, _FB_CMD, 6), _span(fb, _FB_LAG, 2), _span(fb, _FB_LAGSTATE, 6),
+                _span(fb, _FB_APPLIED, 6), _span(fb, _FB_SCHED, 6), ctrl)
+    _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
+                            subtree_com, xfrc, True)
+    _book_schedule_servos_nb(fb, ib, ctrl, qpos, qvel)
+    return _OK
 
 
 def _substep_wrench_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,

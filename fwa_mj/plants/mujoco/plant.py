@@ -369,8 +369,9 @@ def _air_and_disturbance(k: int, fb: Array, ib: IntArray, dist_tab: Array, wind_
     h = _FB_HEAD
     wind = _rows(fb, h, ne, 3)
     if fill_wind and ib[_IB_WIND_EACH] == 0:
+        w0, w1, w2 = wind_tab[k, 0], wind_tab[k, 1], wind_tab[k, 2]
         for e in range(ne):
-            wind[e, 0], wind[e, 1], wind[e, 2] = wind_tab[k, 0], wind_tab[k, 1], wind_tab[k, 2]
+            wind[e, 0], wind[e, 1], wind[e, 2] = w0, w1, w2
     com = ib[_IB_COM]
     _wrench_c(site_xpos, site_xmat, xipos, cvel, subtree_com, wind, _rows(ib, _IB_HEAD, ne, 6),
               _rows(fb, h + 9 * ne, ne, 5), fb[_FB_RHO], site_xpos[com], xfrc,
