@@ -43,19 +43,27 @@ from fwa_mj.plants.mujoco.model_check import MOTORS, SERVO_JOINTS, SETTINGS, TAI
 # after plant.py is loaded; numba reads these as globals when it compiles the flapping kernel;
 # its on-disk cache keys on the source of every kernel module, fwa_mj/_jit.py)
 from fwa_mj.plants.mujoco.plant import (
+    _FB_APPLIED,
+    _FB_CMD,
     _FB_HEAD,
+    _FB_LAG,
+    _FB_LAGSTATE,
     _FB_PER_ELEMENT,
+    _FB_SCHED,
     _IB_HEAD,
+    _IB_MOTOR,
     _IB_NE,
+    _IB_SEEN,
     _OK,
+    _actuate_nb,
     _air_and_disturbance_nb,
     _air_and_disturbance_numpy,
     _check_state_nb,
     _servo_targets_nb,
-    _substep_nb,
+    _servo_views,
+    _servo_views_nb,
+    _span,
     _substep_numpy,
-    _unpack,
-    _unpack_nb,
 )
 
 if TYPE_CHECKING:
@@ -471,19 +479,29 @@ def _stage_power(fd: Array, di: IntArray, acts: IntArray, ctrl: Array, qpos: Arr
 _stage_power_nb = jit(_stage_power)
 
 
+def _drive_views(fb: Array, ib: IntArray) -> tuple[Array, IntArray]:
+    """The actuation mode's ends of the plant's packed buffers (fd: the drive floats, di: the
+    drive ints, laid out as _D_* and _DI_*), as views (compiled: borrowed,
+    :func:`fwa_mj.plants.mujoco.plant._rows`)."""
+    ne = ib[_IB_NE]
+    f0, i0 = _FB_HEAD + _FB_PER_ELEMENT * ne, _IB_HEAD + 6 * ne
+    return _span(fb, f0, fb.shape[0] - f0), _span(ib, i0, ib.shape[0] - i0)
+
+
+_drive_views_nb = jit(_drive_views)
+
+
 def _book_schedule_servos(fb: Array, ib: IntArray, ctrl: Array, qpos: Array,
                           qvel: Array) -> None:
     """The wrench mode's servo work: book the last step's (:func:`_book_work`) and keep the
     targets the schedule wrote into ctrl for this step (nothing when the wings are held);
     with the targets evaluated per stage (SCHEME_STAGES), book this step's first stage
     (:func:`_stage_power`; :func:`_stage_wrench` books the other three)."""
-    ne = ib[_IB_NE]
-    fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
-    di = ib[_IB_HEAD + 6 * ne:]
+    fd, di = _drive_views_nb(fb, ib)
     if di[_DI_NSERVO] == 0:
         return
     if fd[_D_SCHEME] == SCHEME_STAGES:
-        _stage_power_nb(fd, di, di[_DI_SERVO:_DI_SERVO + di[_DI_NSERVO]], ctrl, qpos, qvel,
+        _stage_power_nb(fd, di, _span(di, _DI_SERVO, di[_DI_NSERVO]), ctrl, qpos, qvel,
                         RK4_WEIGHTS[0])
         return
     _book_work_nb(fd, di, qpos, qvel)
@@ -501,12 +519,19 @@ def _substep_wrench(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
                     cvel: Array, subtree_com: Array, xfrc: Array) -> int:
     """The plant's per-step kernel (:func:`fwa_mj.plants.mujoco.plant._substep_numba`: checks,
     schedule and motors, aerodynamics, disturbance) and the wing servos' work booking
-    (compiled)."""
-    code = _substep_nb(k, t, fb, ib, dist_tab, wind_tab, ctrl, qpos, qvel, warn, site_xpos,
-                       site_xmat, xipos, cvel, subtree_com, xfrc)
-    if code == _OK:
-        _book_schedule_servos_nb(fb, ib, ctrl, qpos, qvel)
-    return code
+    (compiled). _substep_numba's statements are written out here rather than called: the
+    nested call, with its 16 arguments, cost about 0.2 us a physics step."""
+    code = _check_state_nb(qpos, qvel, warn, _span(ib, _IB_SEEN, _IB_HEAD - _IB_SEEN))
+    if code != _OK:
+        return code
+    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
+    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, _span(ib, _IB_MOTOR, 6),
+                _span(fb, _FB_CMD, 6), _span(fb, _FB_LAG, 2), _span(fb, _FB_LAGSTATE, 6),
+                _span(fb, _FB_APPLIED, 6), _span(fb, _FB_SCHED, 6), ctrl)
+    _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
+                            subtree_com, xfrc, True)
+    _book_schedule_servos_nb(fb, ib, ctrl, qpos, qvel)
+    return _OK
 
 
 def _substep_wrench_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
@@ -533,16 +558,19 @@ def _stage_wrench(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: A
     wing servos' targets from the schedule at t, the aerodynamics and the disturbance into
     xfrc_applied (the step's wind and disturbance rows, held over the step), and the stage's
     share of the servo work. The motors keep the step's command (the controller's zero-order
-    hold). Stage 0 is the step kernel's (:func:`_substep_wrench`), at the same state."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
-    _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, sched, ctrl)
+    hold). Stage 0 is the step kernel's (:func:`_substep_wrench`), at the same state; it
+    filled the wind buffer from row k, so the stages leave it (:func:`_air_and_disturbance`).
+    Stage 2 is at the time of stage 1 (RK4's c = 1/2 for both): the targets stage 1 wrote into
+    ctrl are the schedule's at t and stay (MuJoCo does not write ctrl)."""
+    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
+    if i != 2:
+        _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, _span(fb, _FB_SCHED, 6),
+                          ctrl)
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
-                            subtree_com, xfrc, wind, eint, efl, parts, elem, inertia, dist)
-    ne = ib[_IB_NE]
-    di = ib[_IB_HEAD + 6 * ne:]
-    _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], di,
-                    di[_DI_SERVO:_DI_SERVO + di[_DI_NSERVO]], ctrl, qpos, qvel, RK4_WEIGHTS[i])
+                            subtree_com, xfrc, False)
+    fd, di = _drive_views_nb(fb, ib)
+    _stage_power_nb(fd, di, _span(di, _DI_SERVO, di[_DI_NSERVO]), ctrl, qpos, qvel,
+                    RK4_WEIGHTS[i])
 
 
 def _stage_wrench_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: Array,
@@ -550,12 +578,12 @@ def _stage_wrench_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_
                         site_xpos: Array, site_xmat: Array, xipos: Array, cvel: Array,
                         subtree_com: Array, xfrc: Array) -> None:
     """:func:`_stage_wrench` with the vectorised numpy aerodynamics (called from Python)."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
-    _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, sched, ctrl)
+    sp, servo_act, servo_sel, servo_ff = _servo_views(fb, ib)
+    if i != 2:  # stage 2 is at stage 1's time (see _stage_wrench)
+        _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, fb[_FB_SCHED:_FB_SCHED + 6],
+                          ctrl)
     _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
-                               cvel, subtree_com, xfrc, wind, eint, efl, parts, elem, inertia,
-                               dist)
+                               cvel, subtree_com, xfrc, False)
     ne = int(ib[_IB_NE])
     di = ib[_IB_HEAD + 6 * ne:]
     _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], di,
@@ -681,17 +709,14 @@ def _substep_flapping(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array
     """The plant's per-step kernel (:func:`fwa_mj.plants.mujoco.plant._substep_numba`) with
     the flap drive and tail servos in place of the schedule and the motors (compiled); the
     wind, aerodynamics and disturbance are that kernel's own (`_air_and_disturbance`)."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
-    code = _check_state_nb(qpos, qvel, warn, seen)
+    code = _check_state_nb(qpos, qvel, warn, _span(ib, _IB_SEEN, _IB_HEAD - _IB_SEEN))
     if code != _OK:
         return code
-    ne = ib[_IB_NE]
-    fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
-    di = ib[_IB_HEAD + 6 * ne:]
+    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
+    fd, di = _drive_views_nb(fb, ib)
     _drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, qpos, qvel)
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
-                            subtree_com, xfrc, wind, eint, efl, parts, elem, inertia, dist)
+                            subtree_com, xfrc, True)
     return _OK
 
 
@@ -700,17 +725,15 @@ def _substep_flapping_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab:
                             warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array,
                             xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array) -> int:
     """:func:`_substep_flapping` with the vectorised numpy aerodynamics (called from Python)."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
-    code = _check_state_nb(qpos, qvel, warn, seen)
+    code = _check_state_nb(qpos, qvel, warn, ib[_IB_SEEN:_IB_HEAD])
     if code != _OK:
         return code
+    sp, servo_act, servo_sel, servo_ff = _servo_views(fb, ib)
     ne = int(ib[_IB_NE])
     _drive_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], ib[_IB_HEAD + 6 * ne:], sp, servo_act,
               servo_sel, servo_ff, ctrl, qpos, qvel)
     _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
-                               cvel, subtree_com, xfrc, wind, eint, efl, parts, elem, inertia,
-                               dist)
+                               cvel, subtree_com, xfrc, True)
     return _OK
 
 
@@ -723,15 +746,15 @@ def _stage_flapping(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab:
                     xfrc: Array) -> None:
     """RK4 stage i (1, 2, 3) of physics step k in the flapping mode (:func:`_stage_wrench`'s
     twin): the drive's servo and tail targets at the stage's fraction of the step
-    (:func:`_stage_drive`), the aerodynamics and the disturbance, the stage's servo work."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack_nb(fb, ib)
-    ne = ib[_IB_NE]
-    fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
-    di = ib[_IB_HEAD + 6 * ne:]
-    _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
+    (:func:`_stage_drive`), the aerodynamics and the disturbance, the stage's servo work. As
+    in :func:`_stage_wrench`, the wind buffer is the step kernel's, and stage 2 keeps the
+    targets stage 1 wrote at the same fraction of the step (c = 1/2)."""
+    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
+    fd, di = _drive_views_nb(fb, ib)
+    if i != 2:
+        _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
     _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
-                            subtree_com, xfrc, wind, eint, efl, parts, elem, inertia, dist)
+                            subtree_com, xfrc, False)
     _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[i])
 
 
@@ -740,15 +763,14 @@ def _stage_flapping_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray,
                           qvel: Array, site_xpos: Array, site_xmat: Array, xipos: Array,
                           cvel: Array, subtree_com: Array, xfrc: Array) -> None:
     """:func:`_stage_flapping` with the vectorised numpy aerodynamics (called from Python)."""
-    (sp, cmd, lag, lag_state, applied_sum, sched, dist, servo_ff, inertia, parts, wind, elem,
-     efl, servo_act, servo_sel, motor_act, seen, eint) = _unpack(fb, ib)
+    sp, servo_act, servo_sel, servo_ff = _servo_views(fb, ib)
     ne = int(ib[_IB_NE])
     fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
     di = ib[_IB_HEAD + 6 * ne:]
-    _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
+    if i != 2:  # stage 2 is at stage 1's fraction of the step (see _stage_flapping)
+        _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
     _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
-                               cvel, subtree_com, xfrc, wind, eint, efl, parts, elem, inertia,
-                               dist)
+                               cvel, subtree_com, xfrc, False)
     _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[i])
 
 
