@@ -1043,11 +1043,11 @@ class FlappingActuation:
         return self._applied[0:3].copy(), self._applied[3:6].copy()
 
     def log_step(self, k: int) -> None:
+        rows = self._rows
         for key, v in self._last.items():
-            self._rows.setdefault(key, []).append(np.asarray(v, dtype=float).copy())
+            rows.setdefault(key, []).append(np.array(v, dtype=float))  # a copy
         d = self._plant.data
-        self._rows.setdefault("tail_angles", []).append(
-            np.array([d.qpos[a] for a in self._tail_qadr]))
+        rows.setdefault("tail_angles", []).append(d.qpos[self._tail_qadr_ix])  # a copy
         if self._act:
             act = self._act
             for key in ("rate_limited", "torque_limited", "achieved", "surface_poses"):

@@ -1188,7 +1188,8 @@ class MujocoPlant(PlantBase):
         else:
             w = np.zeros(3)
         q = state.q_WB
-        return quat_to_rotmat(q / np.linalg.norm(q)).T @ (w - state.v_W)
+        # sqrt(q . q) is np.linalg.norm's own arithmetic for a vector, without its wrapper
+        return quat_to_rotmat(q / math.sqrt(q.dot(q))).T @ (w - state.v_W)
 
     def hold_run(self, n_steps: int, wind_W: Array | None = None,
                  elements: Array | None = None, omega_B: Array | None = None) -> Array:
