@@ -200,6 +200,7 @@ def physics_step_parts(reps: int = 4000) -> dict[str, float]:
     tables = p._tables(np.zeros(p.substeps), False, None)
     args = (p._fb, p._ib, *tables, d.ctrl, d.qpos, d.qvel, d.warning.number, d.site_xpos,
             d.site_xmat, d.xipos, d.cvel, d.subtree_com, d.xfrc_applied)
+    _substep_nb(0, 0.05, *args)  # numba's load (the flights fly the ahead-of-time module)
     t0 = _clock()
     for _ in range(reps):
         _substep_nb(0, 0.05, *args)
