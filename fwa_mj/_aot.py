@@ -67,8 +67,8 @@ EXPORTS: dict[str, tuple[str, str, str]] = {
     "active_set": ("fwa_mj.control.ladrc_mpc._kernels", "active_set",
                    "void(i4[::1],i4[::1],f8[::1])"),
 }
-#: the MuJoCo plant's exports (:data:`MUJOCO_MODULE`): the period loop, the two kernels it
-#: calls from Python at a period's end, and the RK4 stage callback
+#: the MuJoCo plant's exports (:data:`MUJOCO_MODULE`): the period loop, the kernels it calls
+#: from Python at a period's end, the flapping mode's allocation, and the RK4 stage callback
 #: (fwa_mj/plants/mujoco/_stage_body.py); MuJoCo's warning counters are a strided view
 _I8 = "i8[::1]"
 #: the actuation modes' step kernels (the per-step path's, which held runs and trims fly)
@@ -88,6 +88,12 @@ MUJOCO_EXPORTS: dict[str, tuple[str, str, str]] = {
                            f"i8({_C1},{_C1},i4[:],{_I8})"),
     "mujoco_book_work": ("fwa_mj.plants.mujoco.actuation", "_book_work_nb",
                          f"void({_C1},{_I8},{_C1},{_C1})"),
+    "mujoco_allocate_map": ("fwa_mj.allocation", "_allocate_map",
+                            f"i8({_C1},{_C1},{_C1},{_C1},f8[:,:,:,::1],f8[:,:,::1],f8[:,:,::1],"
+                            f"{_C2},{_C1},{_C1},{_C1},{_C1},f8,{_C1},{_C1},f8,{_C1},{_C1},{_C1})"),
+    "mujoco_wrench_sum": ("fwa_mj.allocation", "_wrench_sum",
+                          f"void({_C1},{_C1},{_C1},{_C1},f8[:,:,:,::1],f8[:,:,::1],f8[:,:,::1],"
+                          f"{_C2},f8,{_C1},{_C1},{_C1})"),
     "mujoco_stage_bind": ("fwa_mj.plants.mujoco._stage_body", "stage_bind", "void(i8,i8)"),
     "mujoco_stage_callback_address": ("fwa_mj.plants.mujoco._stage_body",
                                       "stage_callback_address", "i8()"),

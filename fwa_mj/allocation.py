@@ -482,6 +482,23 @@ _box_qp = jit(_box_qp)
 _cost = jit(_cost)
 _allocate_map = jit(_allocate_map)
 
+#: the per-period allocation kernels chosen at their first call (:func:`_map_kernel`)
+_CHOSEN: dict[str, Any] = {}
+
+
+def _map_kernel(name: str, fallback: Any, args: tuple[Any, ...]) -> Any:
+    """The ahead-of-time build of a per-period map kernel (fwa_mj/_aot.py: a flapping flight
+    then never starts numba's compiler), chosen once a process from the first call's
+    arguments, or numba's kernel. The arguments' types are the same at every call: the map's
+    tables are C-ordered float64 (:class:`WrenchMap`), the rest made by the caller."""
+    fn = _CHOSEN.get(name)
+    if fn is None:
+        from fwa_mj import _aot
+
+        fn = _CHOSEN[name] = (_aot.kernel(name, fallback) if _aot.accepts(name, args)
+                              else fallback)
+    return fn
+
 
 @dataclass(frozen=True)
 class WrenchMap:
@@ -504,6 +521,14 @@ class WrenchMap:
     key: str = ""
     build_s: float = 0.0
     rates: Array | None = None
+
+    def __post_init__(self) -> None:
+        # C-ordered float64 tables (the same numbers): what the compiled allocation's
+        # ahead-of-time build is declared for (fwa_mj/_aot.py, _map_kernel)
+        for name in ("airspeeds", "frequencies", "amplitudes", "deflections", "wing_left",
+                     "elevator", "rudder", "fuselage"):
+            object.__setattr__(self, name,
+                               np.ascontiguousarray(getattr(self, name), dtype=np.float64))
 
     def airspeed(self, v_air_B: Array) -> float:
         """The map's airspeed of a body-frame air velocity: its forward component -v_x."""
@@ -573,9 +598,10 @@ class WrenchMap:
         """(6,) W(V, u): the whole aircraft's mean wrench (F_B N, M_B N m); compiled, equal
         bit for bit to :meth:`wrench_reference` (the sum of :meth:`parts`)."""
         out = np.empty(6)
-        _wrench_sum(self.airspeeds, self.frequencies, self.amplitudes, self.deflections,
-                    self.wing_left, self.elevator, self.rudder, self.fuselage, float(V),
-                    np.asarray(u, dtype=float), out, np.empty(6))
+        args = (self.airspeeds, self.frequencies, self.amplitudes, self.deflections,
+                self.wing_left, self.elevator, self.rudder, self.fuselage, float(V),
+                np.ascontiguousarray(u, dtype=float), out, np.empty(6))
+        _map_kernel("mujoco_wrench_sum", _wrench_sum, args)(*args)
         return out
 
     def wrench_reference(self, V: float, u: Array) -> Array:
@@ -880,15 +906,16 @@ class Allocator:
         t0 = time.perf_counter()
         m = self.map
         V = m.airspeed(v_air_B)
-        d = np.asarray(demand, dtype=float)
+        d = np.ascontiguousarray(demand, dtype=float)
         rate = None if omega_B is None else m.rate_wrench(V, omega_B)
         d_map = d if rate is None else d - rate
         u = np.empty(5)
         W = np.empty(6)
-        iterations = _allocate_map(m.airspeeds, m.frequencies, m.amplitudes, m.deflections,
-                                   m.wing_left, m.elevator, m.rudder, m.fuselage, self.scale,
-                                   self.lower, self.upper, self.span, self.lam, _FD_STEP,
-                                   d_map, V, np.array(u_prev, dtype=float), u, W)
+        args = (m.airspeeds, m.frequencies, m.amplitudes, m.deflections, m.wing_left,
+                m.elevator, m.rudder, m.fuselage, self.scale, self.lower, self.upper,
+                self.span, self.lam, _FD_STEP, d_map, float(V), np.array(u_prev, dtype=float),
+                u, W)
+        iterations = _map_kernel("mujoco_allocate_map", _allocate_map, args)(*args)
         if rate is not None:
             W += rate
         return Allocation(u, W, d - W, V, int(iterations), time.perf_counter() - t0)

@@ -68,11 +68,11 @@ def test_the_ahead_of_time_kernels_fly_numbas_trajectories_bit_for_bit(
         np.testing.assert_array_equal(a.telemetry[k], b.telemetry[k], err_msg=k)
 
 
-def _fresh_flight(plant: str) -> str:
-    """A 3 s flight of the helix in a fresh process: 'refreshed <numba's target context was
-    set up> <status>'."""
+def _fresh_flight(plant: str, scenario: Path = SCENARIO) -> str:
+    """A 3 s flight of the helix (or `scenario`) in a fresh process: 'refreshed <numba's
+    target context was set up> <status>'."""
     code = ("from fwa_mj import load_scenario, simulate; "
-            f"r = simulate(load_scenario({str(SCENARIO)!r}, {{'plant.kind': {plant!r}, "
+            f"r = simulate(load_scenario({str(scenario)!r}, {{'plant.kind': {plant!r}, "
             "'duration_s': 3.0})); "
             "from numba.core.registry import cpu_target; "
             "print('refreshed', bool(cpu_target.target_context._registries), r.status.name)")
@@ -129,8 +129,10 @@ def test_the_ahead_of_time_mujoco_kernels_fly_numbas_trajectories_bit_for_bit(
 
 
 @needs_mujoco_aot
-def test_a_fresh_process_flies_the_mujoco_plant_without_numbas_first_dispatch() -> None:
-    out = _fresh_flight("mujoco")
+@pytest.mark.parametrize("scenario", ["paper_spiral_disturbed", "flapping_cruise"])
+def test_a_fresh_process_flies_the_mujoco_plant_without_numbas_first_dispatch(
+        scenario: str) -> None:
+    out = _fresh_flight("mujoco", ROOT / "scenarios" / f"{scenario}.yaml")
     assert "refreshed False COMPLETED" in out, out
 
 
