@@ -66,6 +66,18 @@ EXPORTS: dict[str, tuple[str, str, str]] = {
                    f"b1({_C1},{_C1},{_C1},{_C1},{_C1},{_C1},{_C1},{_C1},{_C1})"),
     "active_set": ("fwa_mj.control.ladrc_mpc._kernels", "active_set",
                    "void(i4[::1],i4[::1],f8[::1])"),
+    # the onboard estimators' blocks (fwa_mj/estimators/_kernels.py), on either plant
+    "mahony_block": ("fwa_mj.estimators._kernels", "mahony_block",
+                     f"void({_C1},{_C1},{_C1},{_C2},{_C2},f8,f8,f8,f8,f8,b1,f8,f8,f8,{_C1},b1,"
+                     f"f8[:,:,::1],{_C1},{_C2})"),
+    "kf_predict_block": ("fwa_mj.estimators._kernels", "kf_predict_block",
+                         f"void({_C1},{_C2},{_C2},{_C2},f8[:,:,::1],f8,f8,f8,{_C2},f8[:,:,::1],"
+                         f"{_C2},f8[:,:,::1],i8,{_C2},{_C2})"),
+    "kf_fuse": ("fwa_mj.estimators._kernels", "kf_fuse",
+                f"f8({_C1},{_C2},i8[::1],{_C1},{_C1},{_C1},{_C2},{_C2},{_C2})"),
+    "kf_repropagate": ("fwa_mj.estimators._kernels", "kf_repropagate",
+                       f"void({_C1},{_C2},{_C2},f8,f8,f8,{_C2},f8[:,:,::1],{_C2},f8[:,:,::1],"
+                       f"i8,i8,{_C2},{_C2})"),
 }
 #: the MuJoCo plant's exports (:data:`MUJOCO_MODULE`): the period loop, the kernels it calls
 #: from Python at a period's end, the flapping mode's allocation, and the RK4 stage callback
@@ -206,6 +218,19 @@ def kernel(name: str, fallback: Callable[..., Any]) -> Callable[..., Any]:
     """The compiled export `name`, or `fallback` (its numba kernel) without its module."""
     mod = module(MUJOCO_MODULE if name in MUJOCO_EXPORTS else MODULE)
     return fallback if mod is None else getattr(mod, name)
+
+
+_chosen: dict[str, Callable[..., Any]] = {}
+
+
+def chosen(name: str, fallback: Callable[..., Any], args: Sequence[Any]) -> Callable[..., Any]:
+    """:func:`kernel` for a kernel whose every caller passes arguments of the same types (its
+    own buffers, and arrays and scalars it makes the same way at each call): chosen once a
+    process from the first call's `args` (:func:`accepts`), then the same at every call."""
+    fn = _chosen.get(name)
+    if fn is None:
+        fn = _chosen[name] = kernel(name, fallback) if accepts(name, args) else fallback
+    return fn
 
 
 def _array_ok(a: Any, spec: str) -> bool:

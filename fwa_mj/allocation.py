@@ -482,22 +482,14 @@ _box_qp = jit(_box_qp)
 _cost = jit(_cost)
 _allocate_map = jit(_allocate_map)
 
-#: the per-period allocation kernels chosen at their first call (:func:`_map_kernel`)
-_CHOSEN: dict[str, Any] = {}
-
-
 def _map_kernel(name: str, fallback: Any, args: tuple[Any, ...]) -> Any:
     """The ahead-of-time build of a per-period map kernel (fwa_mj/_aot.py: a flapping flight
-    then never starts numba's compiler), chosen once a process from the first call's
-    arguments, or numba's kernel. The arguments' types are the same at every call: the map's
-    tables are C-ordered float64 (:class:`WrenchMap`), the rest made by the caller."""
-    fn = _CHOSEN.get(name)
-    if fn is None:
-        from fwa_mj import _aot
+    then never starts numba's compiler), or numba's kernel: chosen once a process from the
+    first call's arguments, whose types are the same at every call (the map's tables are
+    C-ordered float64, :class:`WrenchMap`; the rest made by the caller)."""
+    from fwa_mj import _aot
 
-        fn = _CHOSEN[name] = (_aot.kernel(name, fallback) if _aot.accepts(name, args)
-                              else fallback)
-    return fn
+    return _aot.chosen(name, fallback, args)
 
 
 @dataclass(frozen=True)

@@ -129,7 +129,8 @@ def test_the_ahead_of_time_mujoco_kernels_fly_numbas_trajectories_bit_for_bit(
 
 
 @needs_mujoco_aot
-@pytest.mark.parametrize("scenario", ["paper_spiral_disturbed", "flapping_cruise"])
+@pytest.mark.parametrize("scenario", ["paper_spiral_disturbed", "flapping_cruise",
+                                      "paper_spiral_imu_mocap"])
 def test_a_fresh_process_flies_the_mujoco_plant_without_numbas_first_dispatch(
         scenario: str) -> None:
     out = _fresh_flight("mujoco", ROOT / "scenarios" / f"{scenario}.yaml")

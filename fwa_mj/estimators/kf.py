@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fwa_mj import _aot
 from fwa_mj.control.base import Measurement
 from fwa_mj.estimators._kernels import (
     N_STATE,
@@ -118,9 +119,11 @@ class PositionKf:
     def predict_many(self, f_B: Array, R: Array) -> None:
         """Propagate over the (n, 3) specific forces f_B with the (n, 3, 3) attitudes R,
         keeping each input and the next prior."""
-        kf_predict_block(self.x, self.P, self.Q, np.ascontiguousarray(f_B, dtype=float),
-                         np.ascontiguousarray(R, dtype=float), self.dt, self.g, self.phi,
-                         self._rx, self._rP, self._rf, self._rR, self.i, self._F, self._T)
+        args = (self.x, self.P, self.Q, np.ascontiguousarray(f_B, dtype=float),
+                np.ascontiguousarray(R, dtype=float), self.dt, self.g, self.phi,
+                self._rx, self._rP, self._rf, self._rR, int(self.i), self._F, self._T)
+        # the same types at every call: the ahead-of-time build chosen once (fwa_mj/_aot.py)
+        _aot.chosen("kf_predict_block", kf_predict_block, args)(*args)
         self.i += f_B.shape[0]
         base = self._base
         if self._fused and self._fused[0][0] < base:
@@ -141,7 +144,9 @@ class PositionKf:
         r2 = np.maximum(np.asarray(fix.sigma, dtype=float), 1e-9) ** 2
         white = np.empty(idx.shape[0])
         PHt, K = self._ws[idx.shape[0]]
-        nis = kf_fuse(self.x, self.P, idx, z, r2, white, PHt, K, self._T)
+        args = (self.x, self.P, idx, np.ascontiguousarray(z), np.ascontiguousarray(r2), white,
+                PHt, K, self._T)
+        nis = _aot.chosen("kf_fuse", kf_fuse, args)(*args)
         if record:
             self.nis.append((fix.source, fix.t, float(nis), white))
 
@@ -169,8 +174,9 @@ class PositionKf:
         later = sorted({j for j, _ in self._fused if im < j < self.i})
         j0 = im
         for j in [*later, self.i]:
-            kf_repropagate(self.x, self.P, self.Q, self.dt, self.g, self.phi, self._rx,
-                           self._rP, self._rf, self._rR, j0, j, self._F, self._T)
+            args = (self.x, self.P, self.Q, self.dt, self.g, self.phi, self._rx, self._rP,
+                    self._rf, self._rR, int(j0), int(j), self._F, self._T)
+            _aot.chosen("kf_repropagate", kf_repropagate, args)(*args)
             for jj, f in self._fused:
                 if jj == j:
                     self._fuse(f, False)
