@@ -19,11 +19,14 @@ the step kernel's own, at the same state. What stays held over the step: the mot
 (the controller's zero-order hold, which is the real thing), the wind and disturbance rows
 (given per physics step).
 
-The callback is a numba ``cfunc`` (no Python per stage). MuJoCo's callbacks are process-wide
+The callback is compiled (no Python per stage): the C function of the MuJoCo plant's
+ahead-of-time module when it loads (fwa_mj/_aot.py, :mod:`fwa_mj.plants.mujoco._stage_body`),
+else a numba ``cfunc``. MuJoCo's callbacks are process-wide
 and take only (model, data), so the plant that steps puts the addresses of its buffers in a
-process-wide context (:data:`CTX_I`, :data:`CTX_F`), whose addresses the compiled callback
-finds by symbol name (``llvmlite.binding.add_symbol``, like the MuJoCo functions of the period
-loop: nothing is baked into numba's on-disk cache); the callback acts only for the data whose
+process-wide context (:data:`CTX_I`, :data:`CTX_F`), whose addresses the cfunc finds by
+symbol name (``llvmlite.binding.add_symbol``, like the MuJoCo functions of the period loop:
+nothing is baked into numba's on-disk cache) and the ahead-of-time callback through two
+pointers its module keeps (set once a process); the callback acts only for the data whose
 address the context holds, so any other MuJoCo use in the process is untouched, and the
 previous callback is restored after every call of :meth:`StageCoupling.steps`. One coupled
 plant steps at a time per process (a lock; MuJoCo releases the GIL in ``mj_step``). Without
