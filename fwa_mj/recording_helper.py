@@ -57,6 +57,21 @@ def can_fork() -> bool:
             and threading.active_count() == 1 and "rerun" not in sys.modules)
 
 
+def _detach_std_streams() -> None:
+    """The child's stdin, stdout and stderr on /dev/null: it reports to the parent through its
+    pipe only, and nothing it or a process it starts prints can reach the command's output
+    after the command has ended (seen: with the helper forked at the start of `fwa-mj run`,
+    an interrupt in start-up left a one-frame BrokenPipeError traceback on the command's
+    stderr in about one run in eight on a loaded machine, from a Python process started
+    while the recording stack imported; tests/test_runs.py)."""
+    with contextlib.suppress(OSError):
+        null = os.open(os.devnull, os.O_RDWR)
+        for fd in (0, 1, 2):
+            os.dup2(null, fd)
+        if null > 2:
+            os.close(null)
+
+
 def _die_with_parent(parent: int) -> None:
     """Linux: SIGKILL this process when its parent dies; elsewhere the child ends when the
     parent's end of the pipe closes, once it is idle."""
@@ -212,6 +227,7 @@ def start() -> RecordingHelper | None:
                 signal.signal(sig, signal.SIG_IGN)
             os.close(req_w)
             os.close(rep_r)
+            _detach_std_streams()
             drop_inherited_locks()  # a killed parent's stage must not stay locked by us
             _die_with_parent(parent)
             _serve(Connection(req_r), Connection(rep_w))
