@@ -37,6 +37,7 @@ def _flight(overrides: dict[str, Any], aot: bool) -> tuple[Any, Any, Any]:
     ctrl = make_controller(sc)
     loop = ClosedLoop(sc)
     with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(_aot, "_chosen", {})  # kernels chosen once a process: afresh here
         if not aot:  # numba's cached kernels, as without the module
             mp.setattr(_aot, "kernel", lambda name, fallback: fallback)
         res = simulate(sc, plant=loop.plant, controller=ctrl)
@@ -99,6 +100,7 @@ def _mujoco_flight(scenario: str, overrides: dict[str, Any], aot: bool) -> tuple
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(stages, "_BUILT", False)  # the plant finds its callback afresh
         mp.setattr(stages, "_COMPILED", None)
+        mp.setattr(_aot, "_chosen", {})  # and its kernels (chosen once a process)
         if not aot:  # numba's cached kernels and cfunc, as without the module
             mp.setattr(_aot, "kernel", lambda name, fallback: fallback)
             mp.setattr(_aot, "_modules", {**_aot._modules, _aot.MUJOCO_MODULE: None})

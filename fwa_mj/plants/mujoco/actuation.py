@@ -444,9 +444,7 @@ def _book_work_kernel(fd: Array, di: IntArray, qpos: Array,
     """:func:`_book_work` for a period's end, called from Python with these arguments: ahead
     of time when they have the export's types (fwa_mj/_aot.py; an actuation's own buffers and
     MuJoCo's arrays, checked once), else numba's kernel."""
-    args = (fd, di, qpos, qvel)
-    return (_aot.kernel("mujoco_book_work", _book_work_nb)
-            if _aot.accepts("mujoco_book_work", args) else _book_work_nb)
+    return _aot.chosen("mujoco_book_work", _book_work_nb, (fd, di, qpos, qvel))
 
 
 def _hold_target(fd: Array, di: IntArray, i: int, u: float, qpos: Array, qvel: Array) -> None:

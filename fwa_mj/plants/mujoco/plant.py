@@ -1326,11 +1326,9 @@ class MujocoPlant(PlantBase):
             args = (0, 0.0, fb, ib, dist_tab, wind_tab, d.ctrl, d.qpos, d.qvel,
                     d.warning.number, d.site_xpos, d.site_xmat, d.xipos, d.cvel, d.subtree_com,
                     d.xfrc_applied)
-            if self.aero_backend == "numba" and name is not None and _aot.accepts(name, args):
-                self._substep = _aot.kernel(name, self._substep)
-            check_args = (d.qpos, d.qvel, d.warning.number, self._seen)
-            if _aot.accepts("mujoco_check_state", check_args):
-                self._check = _aot.kernel("mujoco_check_state", _check_state_nb)
+            if self.aero_backend == "numba" and name is not None:
+                self._substep = _aot.chosen(name, self._substep, args)
+            self._choose_check()
         sub = self._substep
         stages = self._stages
         kin, com_pos, com_vel, mj_step = (mujoco.mj_kinematics, mujoco.mj_comPos,
@@ -1417,12 +1415,8 @@ class MujocoPlant(PlantBase):
             # ahead of time when the arguments have the export's types (fwa_mj/_aot.py):
             # they are the plant's own buffers and MuJoCo's arrays, the same every period
             self._loop_chosen = True
-            self._loop = (_aot.kernel("mujoco_period_loop", self._loop)
-                          if _aot.accepts("mujoco_period_loop", args) else self._loop)
-            check_args = (d.qpos, d.qvel, d.warning.number, self._seen)
-            self._check = (_aot.kernel("mujoco_check_state", _check_state_nb)
-                           if _aot.accepts("mujoco_check_state", check_args)
-                           else _check_state_nb)
+            self._loop = _aot.chosen("mujoco_period_loop", self._loop, args)
+            self._choose_check()
         try:
             code, k = self._loop(*args)
         finally:
@@ -1434,6 +1428,13 @@ class MujocoPlant(PlantBase):
         if code != _OK:
             self._set_reason(code, t0 + n * dt)
         return n
+
+    def _choose_check(self) -> None:
+        """The state check a period's end calls from Python: ahead of time when its arguments
+        (MuJoCo's arrays and the plant's warning counts) have the export's types."""
+        d = self.data
+        self._check = _aot.chosen("mujoco_check_state", _check_state_nb,
+                                  (d.qpos, d.qvel, d.warning.number, self._seen))
 
     def _fill_wind(self, t: float, row: Array, each: bool) -> None:
         """Evaluate the wind callable: at the com into row (3,), or at every element."""
