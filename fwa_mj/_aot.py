@@ -81,14 +81,14 @@ EXPORTS: dict[str, tuple[str, str, str]] = {
 }
 #: the MuJoCo plant's exports (:data:`MUJOCO_MODULE`): the period loop, the kernels it calls
 #: from Python at a period's end, the flapping mode's allocation, and the RK4 stage callback
-#: (fwa_mj/plants/mujoco/_stage_body.py); MuJoCo's warning counters are a strided view
+#: (fwa_mj/plants/mujoco/stepping/_stage_body.py); MuJoCo's warning counters are a strided view
 _I8 = "i8[::1]"
 #: the actuation modes' step kernels (the per-step path's, which held runs and trims fly)
 _SUBSTEP = (f"i8(i8,f8,{_C1},{_I8},{_C2},{_C2},{_C1},{_C1},{_C1},i4[:],{_C2},{_C2},{_C2},{_C2},"
             f"{_C2},{_C2})")
 MUJOCO_EXPORTS: dict[str, tuple[str, str, str]] = {
     "mujoco_period_loop": (
-        "fwa_mj.plants.mujoco.loop", "period_loop",
+        "fwa_mj.plants.mujoco.stepping.loop", "period_loop",
         f"UniTuple(i8,2)(i8,i8,i8,f8,f8,i8,{_C1},{_I8},{_C2},{_C2},{_C1},{_C1},{_C1},i4[:],"
         f"{_C2},{_C2},{_C2},{_C2},{_C2},{_C2},{_C2},{_C2},{_C1},i8,i8,i8,{_C1},i8,i8,{_C1},"
         f"{_C2},{_C2},{_C2},{_C2},{_I8},{_C1})"),
@@ -106,8 +106,8 @@ MUJOCO_EXPORTS: dict[str, tuple[str, str, str]] = {
     "mujoco_wrench_sum": ("fwa_mj.allocation", "_wrench_sum",
                           f"void({_C1},{_C1},{_C1},{_C1},f8[:,:,:,::1],f8[:,:,::1],f8[:,:,::1],"
                           f"{_C2},f8,{_C1},{_C1},{_C1})"),
-    "mujoco_stage_bind": ("fwa_mj.plants.mujoco._stage_body", "stage_bind", "void(i8,i8)"),
-    "mujoco_stage_callback_address": ("fwa_mj.plants.mujoco._stage_body",
+    "mujoco_stage_bind": ("fwa_mj.plants.mujoco.stepping._stage_body", "stage_bind", "void(i8,i8)"),
+    "mujoco_stage_callback_address": ("fwa_mj.plants.mujoco.stepping._stage_body",
                                       "stage_callback_address", "i8()"),
 }
 _MODULES: dict[str, dict[str, tuple[str, str, str]]] = {MODULE: EXPORTS,
@@ -166,7 +166,7 @@ def _preload_mujoco() -> bool:
     undefined ``mj_*`` symbols resolve to it; False if there is none to load."""
     import ctypes
 
-    from fwa_mj.plants.mujoco.loop import library_path
+    from fwa_mj.plants.mujoco.stepping.loop import library_path
 
     path = library_path()
     if path is None:

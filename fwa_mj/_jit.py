@@ -35,8 +35,9 @@ _PACKAGE = Path(__file__).resolve().parent
 #: signatures the ahead-of-time module is built with
 KERNEL_MODULES = ("_jit.py", "_aot.py", "allocation.py", "plants/reduced/plant.py",
                   "plants/mujoco/aero.py", "plants/mujoco/plant.py", "plants/mujoco/actuation.py",
-                  "plants/mujoco/loop.py", "plants/mujoco/stages.py",
-                  "plants/mujoco/_stage_callback.py", "plants/mujoco/_stage_body.py",
+                  "plants/mujoco/stepping/loop.py", "plants/mujoco/stepping/stages.py",
+                  "plants/mujoco/stepping/_stage_callback.py",
+                  "plants/mujoco/stepping/_stage_body.py",
                   "estimators/_kernels.py",
                   "control/ladrc_mpc/_kernels.py")
 CACHE_DIR_ENV = "FWA_MJ_CACHE_DIR"

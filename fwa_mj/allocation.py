@@ -681,7 +681,7 @@ def map_key(sc: Scenario) -> str:
     """sha256 of everything the map of `sc` depends on (module doc)."""
     from fwa_mj.config import resolved_aircraft
     from fwa_mj.plants.mujoco.config import physics_step, stage_coupled
-    from fwa_mj.plants.mujoco.files import model_file
+    from fwa_mj.plants.mujoco.model.files import model_file
 
     t = _tunnel_scenario(sc)
     mj = t.plant.mujoco
@@ -739,8 +739,8 @@ def build_wrench_map(sc: Scenario) -> WrenchMap:
     """
     from fwa_mj.plants.base import PlantState
     from fwa_mj.plants.mujoco.actuation import FlappingActuation
+    from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
     from fwa_mj.plants.mujoco.plant import MujocoPlant
-    from fwa_mj.plants.mujoco.trim import zoh_mean
 
     t0 = time.perf_counter()
     t = _tunnel_scenario(sc)
@@ -797,7 +797,7 @@ def _rate_derivatives(plant: Any, act: Any, Vg: Array, u0: Array) -> Array:
     body axis (a rotary balance, :meth:`MujocoPlant.hold_run` with ``omega_B``), by central
     differences, at the nominal drive settings u0 (the second beat, as the wing table)."""
     from fwa_mj.plants.base import PlantState
-    from fwa_mj.plants.mujoco.trim import zoh_mean
+    from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
 
     dt = plant.timestep_s
     ne = plant.elements.count

@@ -613,7 +613,7 @@ def _speeds(text: str) -> list[float]:
 
 
 def cmd_trim(args: argparse.Namespace) -> int:
-    from fwa_mj.plants.mujoco.trim import trim_report
+    from fwa_mj.plants.mujoco.analysis.trim import trim_report
     from fwa_mj.scenario import find_scenario, load_scenario
 
     sc = load_scenario(find_scenario(args.scenario), {"plant.kind": "mujoco"})
@@ -627,7 +627,7 @@ def cmd_trim(args: argparse.Namespace) -> int:
 def _trim_envelope(sc: Any, args: argparse.Namespace) -> int:
     """`fwa-mj trim --envelope`: the flapping aircraft's level-flight envelope (table, JSON,
     PNG; docs/design.md §12)."""
-    from fwa_mj.plants.mujoco.envelope import flight_envelope
+    from fwa_mj.plants.mujoco.analysis.envelope import flight_envelope
 
     env = flight_envelope(sc, args.sweep)
     print(env.format())
@@ -880,7 +880,7 @@ def _main(argv: Sequence[str] | None) -> int:
             parser.print_help()
             return EXIT_BAD_INPUT
         if getattr(args, "no_limits", False):  # the model check's size limits too (load time)
-            from fwa_mj.plants.mujoco.model_check import NO_LIMITS_ENV
+            from fwa_mj.plants.mujoco.model.check import NO_LIMITS_ENV
 
             os.environ[NO_LIMITS_ENV] = "1"
         return int(args.func(args))

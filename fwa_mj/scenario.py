@@ -237,8 +237,8 @@ def get_dotted(data: Any, dotted: str) -> Any:
 
 def resolve_model_path(model: str, scenario_dir: Path | None) -> Path:
     """The MJCF file a ``plant.mujoco.model`` value names (see
-    :func:`fwa_mj.plants.mujoco.files.model_file`)."""
-    from fwa_mj.plants.mujoco.files import model_file
+    :func:`fwa_mj.plants.mujoco.model.files.model_file`)."""
+    from fwa_mj.plants.mujoco.model.files import model_file
 
     return model_file(model, scenario_dir)
 

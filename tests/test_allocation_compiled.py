@@ -108,8 +108,8 @@ def _held_turning_mean(sc, V: float, omega_B: np.ndarray) -> np.ndarray:
     here with the plant's own hold_run, not through the map's build."""
     from fwa_mj.allocation import element_wrench
     from fwa_mj.plants.base import PlantState
+    from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
     from fwa_mj.plants.mujoco.plant import MujocoPlant
-    from fwa_mj.plants.mujoco.trim import zoh_mean
 
     plant = MujocoPlant(sc, wind_tunnel=True)
     act = plant.actuation

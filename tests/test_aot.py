@@ -16,7 +16,7 @@ import pytest
 from fwa_mj import _aot, _jit, load_scenario, simulate
 from fwa_mj.control.ladrc_mpc import _kernels
 from fwa_mj.plants.mujoco import plant as mujoco_plant
-from fwa_mj.plants.mujoco import stages
+from fwa_mj.plants.mujoco.stepping import stages
 from fwa_mj.plants.reduced import plant as reduced_plant
 from fwa_mj.sim import ClosedLoop, make_controller
 

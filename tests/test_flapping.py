@@ -22,9 +22,9 @@ from fwa_mj.allocation import (
 )
 from fwa_mj.plants.base import PlantState
 from fwa_mj.plants.mujoco.actuation import FlappingActuation
+from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
 from fwa_mj.plants.mujoco.config import MujocoPlantConfig
 from fwa_mj.plants.mujoco.plant import MujocoPlant
-from fwa_mj.plants.mujoco.trim import zoh_mean
 
 REST = PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
 WEIGHT_N = 0.6 * 9.8
@@ -370,7 +370,7 @@ def test_compiled_wing_interpolation_equals_the_numpy_reference(cruise_map) -> N
 
 
 def test_envelope_is_reproducible_from_a_fresh_and_a_cached_map(cruise_map, tmp_path) -> None:
-    from fwa_mj.plants.mujoco.envelope import TOLERANCE, flight_envelope
+    from fwa_mj.plants.mujoco.analysis.envelope import TOLERANCE, flight_envelope
 
     sc, wmap = cruise_map  # built into its own fresh cache by the fixture
     speeds = [0.0, 4.5, 5.0, 6.0]

@@ -681,7 +681,7 @@ def test_a_huge_height_field_is_refused_unless_limits_are_lifted(tmp_path: Path,
     only the size and cell limits: the regular-file rule stays)."""
     import xml.etree.ElementTree as ET
 
-    from fwa_mj.plants.mujoco import model_check
+    from fwa_mj.plants.mujoco.model import check as model_check
 
     model = _model(tmp_path, '<hfield name="h" nrow="5000" ncol="5000" size="1 1 1 1"/>')
     code, err = _validate_model(tmp_path, model, capsys)

@@ -16,9 +16,9 @@ from fwa_mj.config import ConstantDist, DisturbanceConfig, Scenario
 from fwa_mj.disturbances import Disturbance
 from fwa_mj.plants.base import PlantState
 from fwa_mj.plants.mujoco import aero
+from fwa_mj.plants.mujoco.analysis.trim import trim_report, zoh_mean
 from fwa_mj.plants.mujoco.config import physics_step
 from fwa_mj.plants.mujoco.plant import MujocoPlant, flap_schedule
-from fwa_mj.plants.mujoco.trim import trim_report, zoh_mean
 from fwa_mj.rotations import euler_to_quat, quat_to_rotmat
 
 TABLE1_I = np.diag([0.015, 0.015, 0.030])

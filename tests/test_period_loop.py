@@ -1,4 +1,4 @@
-"""The compiled period loop (fwa_mj/plants/mujoco/loop.py) against the per-step path.
+"""The compiled period loop (fwa_mj/plants/mujoco/stepping/loop.py) against the per-step path.
 
 Both take the same operations in the same order, so after N periods the state, the applied
 wrench, the aerodynamic telemetry and the IMU samples must be equal bit for bit (not close:
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from fwa_mj import load_scenario, simulate
-from fwa_mj.plants.mujoco import loop
+from fwa_mj.plants.mujoco.stepping import loop
 from fwa_mj.sim import initial_state, make_plant
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"

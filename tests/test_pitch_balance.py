@@ -1,6 +1,6 @@
 """Pitch balance of the flapping airframe (docs/design.md §12, "Pitch balance";
-fwa_mj/plants/mujoco/balance.py): the rule that places the wing, the derivation it rests on,
-and the shipped model held to both."""
+fwa_mj/plants/mujoco/analysis/balance.py): the rule that places the wing, the derivation it
+rests on, and the shipped model held to both."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS, make_scenario
 
-from fwa_mj.plants.mujoco.balance import (
+from fwa_mj.plants.mujoco.analysis.balance import (
     BALANCE_TOLERANCE_NM,
     cruise_trim,
     held_beat_mean,
@@ -104,8 +104,8 @@ def test_the_flapping_scenarios_moment_limits_are_the_allocators_authority(name:
     from fwa_mj.allocation import MOMENT_ARM_M, Allocator, load_or_build
     from fwa_mj.config import HelixRef
     from fwa_mj.plants.mujoco.actuation import FlappingActuation
-    from fwa_mj.plants.mujoco.balance import moment_authority
-    from fwa_mj.plants.mujoco.trim import reference_speed
+    from fwa_mj.plants.mujoco.analysis.balance import moment_authority
+    from fwa_mj.plants.mujoco.analysis.trim import reference_speed
 
     sc = make_scenario(SCENARIOS / f"{name}.yaml")
     ref = sc.reference

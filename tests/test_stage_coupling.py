@@ -1,4 +1,4 @@
-"""The wrench mode's inputs evaluated at every RK4 stage (fwa_mj/plants/mujoco/stages.py,
+"""The wrench mode's inputs evaluated at every RK4 stage (fwa_mj/plants/mujoco/stepping/stages.py,
 docs/design.md §9, "Stage coupling"): what it changes, where it acts and what it leaves alone."""
 
 from __future__ import annotations
@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from fwa_mj import load_scenario, simulate
-from fwa_mj.plants.mujoco import stages
 from fwa_mj.plants.mujoco.config import (
     STEP_HELD_S,
     STEP_STAGE_COUPLED_S,
@@ -16,6 +15,7 @@ from fwa_mj.plants.mujoco.config import (
     physics_step,
 )
 from fwa_mj.plants.mujoco.plant import MujocoPlant
+from fwa_mj.plants.mujoco.stepping import stages
 from fwa_mj.schema import ConfigError
 from fwa_mj.sim import initial_state
 

@@ -356,7 +356,7 @@ def _first_period_s(env: dict[str, str] | None = None) -> float:
 
 def bench_speed(repeats: int, cold: bool) -> dict[str, Any]:
     """The figures of issue #12 as a user meets them (docs/performance.md), medians."""
-    from fwa_mj.plants.mujoco import loop
+    from fwa_mj.plants.mujoco.stepping import loop
 
     out: dict[str, Any] = {}
     _fwa_mj_run([str(SCENARIO), "--plant", "mujoco", "--no-record"])  # warm caches

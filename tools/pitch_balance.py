@@ -5,9 +5,9 @@ cruise trim, the wing shift that zeroes its pitching moment, and the static stab
     python tools/pitch_balance.py                      # flapping_cruise's airframe at 5 m/s
     python tools/pitch_balance.py SCENARIO --speed 4.5
 
-The rule (fwa_mj/plants/mujoco/balance.py): the beat-mean pitching moment is zero at the cruise
-trim with zero elevator. The shipped models/ornithopter.xml places its wings by it; this tool
-recomputes the shift (about 0 for a balanced airframe).
+The rule (fwa_mj/plants/mujoco/analysis/balance.py): the beat-mean pitching moment is zero at
+the cruise trim with zero elevator. The shipped models/ornithopter.xml places its wings by it;
+this tool recomputes the shift (about 0 for a balanced airframe).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ AMPLITUDES_DEG = (30.0, 45.0)
 def main(argv: list[str] | None = None) -> int:
     from fwa_mj import load_scenario
     from fwa_mj.allocation import load_or_build
-    from fwa_mj.plants.mujoco.balance import pitch_balance, pitch_moment_table
+    from fwa_mj.plants.mujoco.analysis.balance import pitch_balance, pitch_moment_table
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios/flapping_cruise.yaml"))
@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
           f"the com ({'stable' if b.stable else 'UNSTABLE'})")
     from fwa_mj.config import HelixRef, resolved_aircraft
     from fwa_mj.plants.mujoco.actuation import FlappingActuation
-    from fwa_mj.plants.mujoco.balance import moment_authority
+    from fwa_mj.plants.mujoco.analysis.balance import moment_authority
 
     ac = resolved_aircraft(sc)
     lo, hi = FlappingActuation(sc, None).bounds()

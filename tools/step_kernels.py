@@ -49,6 +49,17 @@ def export(commit: str, folder: Path) -> None:
         path.write_text(path.read_text().replace("fwa_mj", REF))
 
 
+def _module(pkg: str, *names: str) -> Any:
+    """The first of the modules `names` (relative to `pkg`) that `pkg` has: the MuJoCo plant's
+    modules moved into sub-packages (#24 item 3), and the other commit may predate the move."""
+    for name in names[:-1]:
+        try:
+            return importlib.import_module(pkg + name)
+        except ModuleNotFoundError:
+            pass
+    return importlib.import_module(pkg + names[-1])
+
+
 def pieces(pkg: str, mode: str, n_calls: int) -> dict[str, Any]:
     """{piece: () -> us per call} for the package `pkg`."""
     import mujoco
@@ -56,7 +67,7 @@ def pieces(pkg: str, mode: str, n_calls: int) -> dict[str, Any]:
 
     scm = importlib.import_module(pkg + ".scenario")
     sim = importlib.import_module(pkg + ".sim")
-    loop = importlib.import_module(pkg + ".plants.mujoco.loop")
+    loop = _module(pkg, ".plants.mujoco.stepping.loop", ".plants.mujoco.loop")
     act = importlib.import_module(pkg + ".plants.mujoco.actuation")
     plant_mod = importlib.import_module(pkg + ".plants.mujoco.plant")
     aero = importlib.import_module(pkg + ".plants.mujoco.aero")

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from fwa_mj.config import Scenario
 from fwa_mj.metrics import saturation_axes
 from fwa_mj.outputs import OutputError
-from fwa_mj.plants.mujoco.files import model_file
+from fwa_mj.plants.mujoco.model.files import model_file
 from fwa_mj.record.blueprint import (
     ANGLES,
     AXES,

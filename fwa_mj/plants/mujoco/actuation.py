@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from fwa_mj import _aot
 from fwa_mj._jit import jit
 from fwa_mj.plants.mujoco.config import physics_step
-from fwa_mj.plants.mujoco.model_check import MOTORS, SERVO_JOINTS, SETTINGS, TAIL_SURFACES
+from fwa_mj.plants.mujoco.model.check import MOTORS, SERVO_JOINTS, SETTINGS, TAIL_SURFACES
 
 # the shared pieces of the plant's kernel (this module is imported by the plant at build time,
 # after plant.py is loaded; numba reads these as globals when it compiles the flapping kernel;
@@ -122,13 +122,14 @@ _DI_WRENCH_LEN = _DI_LEN + 5
 #: the damping at v0 (Euler) or at v1 (implicit, implicitfast: linearised backward Euler in kv).
 SCHEME_PATH, SCHEME_HELD_EXPLICIT_KV, SCHEME_HELD_IMPLICIT_KV = 0.0, 1.0, 2.0
 #: RK4 with the servo targets evaluated at every stage (``plant.mujoco.coupling: stage``,
-#: :mod:`fwa_mj.plants.mujoco.stages`): the work is RK4's own quadrature of the stage powers
+#: :mod:`fwa_mj.plants.mujoco.stepping.stages`): the work is RK4's own quadrature of the stage
+#: powers
 SCHEME_STAGES = 3.0
 #: RK4's weights of its four stages (b of the Butcher tableau)
 RK4_WEIGHTS = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
 #: RK4's stage times as fractions of the step (c of the tableau), stages 2-4
 _STAGE_C = (0.5, 0.5, 1.0)
-#: kernel numbers of the compiled period loop (fwa_mj/plants/mujoco/loop.py)
+#: kernel numbers of the compiled period loop (fwa_mj/plants/mujoco/stepping/loop.py)
 KERNEL_WRENCH, KERNEL_FLAPPING = 0, 1
 
 
@@ -138,8 +139,8 @@ class Actuation(Protocol):
     #: extra floats / ints the mode keeps at the end of the plant's packed buffers
     n_float: int
     n_int: int
-    #: which kernel the compiled period loop (:mod:`fwa_mj.plants.mujoco.loop`) runs for this
-    #: mode (KERNEL_WRENCH, KERNEL_FLAPPING); None: the mode steps from Python
+    #: which kernel the compiled period loop (:mod:`fwa_mj.plants.mujoco.stepping.loop`) runs
+    #: for this mode (KERNEL_WRENCH, KERNEL_FLAPPING); None: the mode steps from Python
     loop_kernel: int | None
 
     def configure(self, spec: mujoco.MjSpec, sc: Scenario) -> None:
@@ -156,7 +157,8 @@ class Actuation(Protocol):
 
     def stage_kernel(self, backend: str) -> Callable[..., None] | None:
         """The kernel of RK4's stages 1-3 when the inputs are coupled per stage
-        (:mod:`fwa_mj.plants.mujoco.stages`); None: the mode holds its inputs over a step."""
+        (:mod:`fwa_mj.plants.mujoco.stepping.stages`); None: the mode holds its inputs over a
+        step."""
 
     def reset(self) -> None:
         """Actuators at rest, in their nominal state (t = 0)."""
@@ -552,9 +554,9 @@ def _stage_wrench(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: A
                   site_xmat: Array, xipos: Array, cvel: Array, subtree_com: Array,
                   xfrc: Array) -> None:
     """RK4 stage i (1, 2, 3) of physics step k, at the stage's time t and state, when the
-    inputs are coupled per stage (:mod:`fwa_mj.plants.mujoco.stages`, docs/design.md §9): the
-    wing servos' targets from the schedule at t, the aerodynamics and the disturbance into
-    xfrc_applied (the step's wind and disturbance rows, held over the step), and the stage's
+    inputs are coupled per stage (:mod:`fwa_mj.plants.mujoco.stepping.stages`, docs/design.md
+    §9): the wing servos' targets from the schedule at t, the aerodynamics and the disturbance
+    into xfrc_applied (the step's wind and disturbance rows, held over the step), and the stage's
     share of the servo work. The motors keep the step's command (the controller's zero-order
     hold). Stage 0 is the step kernel's (:func:`_substep_wrench`), at the same state; it
     filled the wind buffer from row k, so the stages leave it (:func:`_air_and_disturbance`).

@@ -154,7 +154,7 @@ STEP_HELD_S = 0.00025
 
 def stage_coupled(cfg: MujocoPlantConfig) -> bool:
     """Whether the plant evaluates its inputs at every RK4 stage (``coupling``; built for RK4,
-    :mod:`fwa_mj.plants.mujoco.stages`)."""
+    :mod:`fwa_mj.plants.mujoco.stepping.stages`)."""
     return cfg.coupling != "step" and cfg.integrator == "RK4"
 
 

@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from fwa_mj.config import HelixRef
 from fwa_mj.metrics import AXES, SATURATION_TOL, finite, tone
-from fwa_mj.plants.mujoco.model_check import MOTORS, SETTINGS, TAIL_SURFACES
+from fwa_mj.plants.mujoco.model.check import MOTORS, SETTINGS, TAIL_SURFACES
 from fwa_mj.rotations import wrap_angle
 
 if TYPE_CHECKING:

@@ -5,7 +5,8 @@ The plant owns MuJoCo. It loads ``models/ornithopter.xml`` through :class:`mujoc
 it up from the scenario (timestep, integrator, gravity, actuator limits, wing strips, held
 wings) and fits the fuselage's inertial so that the composite mass and inertia about the "com"
 site equal the scenario's aircraft (article Table 1) at the mid-stroke pose (see
-:func:`_fit_fuselage`). Ids are looked up by name once; nothing outside this module slices qpos.
+:func:`fwa_mj.plants.mujoco.model.build._fit_fuselage`). Ids are looked up by name once;
+nothing outside this module slices qpos.
 
 Two rates (STYLE.md): :meth:`MujocoPlant.step` advances one control period ts, which must be a
 whole number of physics steps dt (default 0.5 ms). Within the period, before every physics step:
@@ -22,9 +23,10 @@ whole number of physics steps dt (default 0.5 ms). Within the period, before eve
 
 Steps 2-3 are one compiled numba call on the fast path, and with numba and MuJoCo's shared
 library at hand the whole period, steps 1-4 for every physics step, is one compiled call
-(:mod:`fwa_mj.plants.mujoco.loop`, bit for bit the same; docs/performance.md). MuJoCo's warning
-counters and the state's finiteness are read every step: a NaN ends the run with a reason
-(``warnings()``), never a silent reset (auto-reset is disabled in the model and enforced here).
+(:mod:`fwa_mj.plants.mujoco.stepping.loop`, bit for bit the same; docs/performance.md).
+MuJoCo's warning counters and the state's finiteness are read every step: a NaN ends the run
+with a reason (``warnings()``), never a silent reset (auto-reset is disabled in the model and
+enforced here).
 
 The compiled kernels are cached on disk keyed by the source of every kernel module
 (:mod:`fwa_mj._jit`), so editing the aerodynamics recompiles this file's kernels too.
@@ -38,7 +40,6 @@ import os
 import sys
 from collections.abc import Callable
 from contextlib import nullcontext
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -54,18 +55,19 @@ from fwa_mj.plants.base import PlantBase, PlantState
 from fwa_mj.plants.mujoco import aero
 from fwa_mj.plants.mujoco.aero import wrench_compiled as _wrench_c
 from fwa_mj.plants.mujoco.config import physics_step, stage_coupled
-from fwa_mj.plants.mujoco.files import model_file
-from fwa_mj.plants.mujoco.model_check import (
+from fwa_mj.plants.mujoco.model.build import MassProperties, _composite, _fit_fuselage
+from fwa_mj.plants.mujoco.model.check import (
     BODIES,
     IMU_SENSORS,
     IMU_SITE,
     SENSORS,
     SERVO_JOINTS,
 )
-from fwa_mj.rotations import quat_to_rotmat, rotmat_to_quat
+from fwa_mj.plants.mujoco.model.files import model_file
+from fwa_mj.rotations import quat_to_rotmat
 
 if TYPE_CHECKING:
-    from fwa_mj.plants.mujoco.stages import StageCoupling
+    from fwa_mj.plants.mujoco.stepping.stages import StageCoupling
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -77,8 +79,7 @@ TimeDisturbance = Callable[[Array], tuple[Array, Array]]
 #: wind(t, p_W) -> (3,) m/s world-frame air velocity at p_W
 WindField = Callable[[float, Array], Array]
 
-__all__ = ["MujocoPlant", "MassProperties", "flap_schedule", "FUSELAGE_DRAG_AREA_M2",
-           "PITCH_TRANSITION_SHARPNESS"]
+__all__ = ["MujocoPlant", "flap_schedule", "FUSELAGE_DRAG_AREA_M2", "PITCH_TRANSITION_SHARPNESS"]
 
 #: Fuselage drag areas (C_D S) along body x, y, z, m^2 (article Eq. 5 gives no values).
 #: x: C_D 0.4 (blunt nose, exposed battery and motor) on the frontal area pi 0.025^2;
@@ -90,7 +91,7 @@ FUSELAGE_DRAG_AREA_M2 = (0.4 * math.pi * 0.025**2, 1.2 * 0.40 * 0.05, 1.2 * 0.40
 #: feathering and 5.5 Hz near 3e3 rad/s^2 (a 0.4 N m peak servo torque per wing).
 PITCH_TRANSITION_SHARPNESS = 3.0
 
-# the names the plant looks up, shared with the load-time check (model_check.py)
+# the names the plant looks up, shared with the load-time check (model/check.py)
 _BODIES, _SERVO_JOINTS, _SENSORS = BODIES, SERVO_JOINTS, SENSORS
 _WINGS = ("wing_left", "wing_right")
 #: MJCF sensors of the IMU at the "imu" site (docs/design.md §13)
@@ -108,23 +109,6 @@ _DIST_AHEAD = 100
 _S_AMP, _S_BIAS, _S_OMEGA, _S_PMID, _S_PHALF, _S_KAPPA, _S_INVTANH, _S_LEN = range(8)
 # return codes of the per-step check
 _OK, _MJ_WARNING, _NONFINITE = 0, 1, 2
-
-
-@dataclass(frozen=True)
-class MassProperties:
-    """Composite mass properties at the mid-stroke pose, from MuJoCo's computed quantities.
-
-    mass_kg; com_B (3,) m, centre of mass in the fuselage frame (the com site is the origin);
-    inertia_B (3, 3) kg m^2 about the com site, fuselage axes; deficit_kgm2: how far Iz falls
-    short of the target because MuJoCo requires A + B >= C of every body (0 when the target is
-    reachable; with a dihedral stroke bias it is 2 sum(m z^2) of the model, 6.6e-5 kg m^2 or
-    0.22 % of Iz at the default 5 deg; see :func:`_fit_fuselage`).
-    """
-
-    mass_kg: float
-    com_B: Array
-    inertia_B: Array
-    deficit_kgm2: float
 
 
 # ------------------------------------------------------------------------------ schedule
@@ -456,123 +440,6 @@ def _rot_x(angle: float) -> Array:
     return np.array([math.cos(angle / 2), math.sin(angle / 2), 0.0, 0.0])
 
 
-def _fit_fuselage(spec: mujoco.MjSpec, model: mujoco.MjModel, qpos_mid: Array,
-                  mass_kg: float, inertia_kgm2: Array) -> float:
-    """Set the fuselage's inertial so the composite equals (mass, diag inertia) at qpos_mid.
-
-    Everything is taken from MuJoCo's computed quantities at the mid-stroke pose with the
-    fuselage at the origin: the other bodies' masses, centres of mass (xipos) and rotated
-    inertias (ximat diag(body_inertia) ximat^T), shifted to the com site (parallel axes). The
-    fuselage gets the remaining mass, a centre of mass that puts the composite's at the com
-    site, and the remaining inertia about its own centre of mass.
-
-    The remainder must satisfy A + B >= C (MuJoCo checks it, exactly). Table 1 is planar
-    (Iz = Ix + Iy), i.e. sum(m z^2) = 0 about the com, because Ix + Iy - Iz = 2 sum(m z^2) for
-    any mass distribution: every gram above or below the com plane (the wings at a dihedral
-    stroke bias) makes the exact target unreachable, whatever the distribution. Then the
-    fuselage's Izz is lowered by the least amount that makes it physical
-    (:func:`_planar_deficit`), so Ix, Iy and the zero products of inertia stay exact and only
-    Iz falls short; the amount (kg m^2) is returned. Returns 0 when the target is met. No
-    ``balanceinertia`` (which would replace all three moments by their mean).
-    """
-    data = mujoco.MjData(model)
-    data.qpos[:] = qpos_mid
-    mujoco.mj_kinematics(model, data)
-    fus = model.body("fuselage").id
-    s = data.site("com").xpos.copy()
-    m_o = 0.0
-    first = np.zeros(3)
-    I_o = np.zeros((3, 3))
-    for b in range(1, model.nbody):
-        if b == fus:
-            continue
-        if model.body_rootid[b] != fus:
-            raise ValueError(f"body {model.body(b).name!r} is not part of the aircraft")
-        mb = float(model.body_mass[b])
-        R = data.ximat[b].reshape(3, 3)
-        d = data.xipos[b] - s
-        I_o += R @ np.diag(model.body_inertia[b]) @ R.T + mb * (d @ d * np.eye(3) - np.outer(d, d))
-        m_o += mb
-        first += mb * d
-    m_f = mass_kg - m_o
-    if m_f <= 0:
-        raise ValueError(f"aircraft mass {mass_kg} kg does not exceed the wings' and tail's "
-                         f"{m_o:.4g} kg")
-    c_f = -first / m_f
-    I_f = (np.diag(inertia_kgm2) - I_o
-           - m_f * (c_f @ c_f * np.eye(3) - np.outer(c_f, c_f)))
-    I_f = 0.5 * (I_f + I_f.T)
-    if np.linalg.eigvalsh(I_f)[0] <= 0:
-        raise ValueError(f"inertia {tuple(inertia_kgm2)} kg m^2 is smaller than the wings' and "
-                         f"tail's own about the centre of mass; cannot fit the fuselage")
-    deficit = _planar_deficit(I_f)
-    I_f[2, 2] -= deficit
-    lam, V = np.linalg.eigh(I_f)
-    if np.linalg.det(V) < 0:
-        V[:, 0] = -V[:, 0]
-    lam[2] = min(lam[2], lam[0] + lam[1])  # rounding only: MuJoCo checks A + B >= C exactly
-    body = spec.body("fuselage")
-    body.mass = m_f
-    body.ipos = c_f + s  # in the fuselage frame (the fuselage sits at the origin here)
-    body.iquat = rotmat_to_quat(V)
-    body.inertia = lam
-    body.fullinertia = np.full(6, np.nan)
-    body.explicitinertial = True
-    return deficit
-
-
-def _planar_deficit(inertia: Array) -> float:
-    """Smallest d >= 0 such that inertia - d e_z e_z^T is physical (A + B >= C).
-
-    A tensor I is physical iff its second moment S = tr(I)/2 - I is positive semi-definite;
-    lowering I_zz by d adds d/2 to S_zz and takes d/2 from S_xx and S_yy. Bisection on the
-    smallest eigenvalue of S; keeps I_xx, I_yy and the products of inertia as they are.
-    """
-    def lowest(d: float) -> float:
-        J = inertia.copy()
-        J[2, 2] -= d
-        return float(np.linalg.eigvalsh(0.5 * np.trace(J) * np.eye(3) - J)[0])
-
-    if lowest(0.0) >= 0.0:
-        return 0.0
-    lo, hi = 0.0, max(1e-12, -4.0 * lowest(0.0))
-    for _ in range(60):
-        if lowest(hi) >= 0.0:
-            break
-        hi *= 2.0
-    else:
-        raise ValueError("cannot make the fuselage's inertia physical by lowering I_zz")
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if lowest(mid) >= 0.0:
-            hi = mid
-        else:
-            lo = mid
-        if hi - lo <= 1e-15 * max(1.0, hi):
-            break
-    return hi
-
-
-def _composite(model: mujoco.MjModel, qpos_mid: Array) -> MassProperties:
-    """Mass, com and inertia about the com site at qpos_mid (fuselage at the origin)."""
-    data = mujoco.MjData(model)
-    data.qpos[:] = qpos_mid
-    mujoco.mj_kinematics(model, data)
-    s = data.site("com").xpos.copy()
-    mass = 0.0
-    first = np.zeros(3)
-    inertia = np.zeros((3, 3))
-    for b in range(1, model.nbody):
-        mb = float(model.body_mass[b])
-        R = data.ximat[b].reshape(3, 3)
-        d = data.xipos[b] - s
-        inertia += R @ np.diag(model.body_inertia[b]) @ R.T + mb * (
-            d @ d * np.eye(3) - np.outer(d, d))
-        mass += mb
-        first += mb * d
-    return MassProperties(mass, first / mass, inertia, 0.0)
-
-
 # ------------------------------------------------------------------------------ the plant
 
 
@@ -594,7 +461,7 @@ class MujocoPlant(PlantBase):
     aerodynamic element instead, slower). None: the scenario's plant.mujoco.wind terms
     (uniform in space).
     model_path: MJCF file (default plant.mujoco.model, found by
-    :func:`fwa_mj.plants.mujoco.files.model_file`).
+    :func:`fwa_mj.plants.mujoco.model.files.model_file`).
     """
 
     #: True while MuJoCo's derived kinematics match qpos (after mj_forward, before a step)
@@ -634,7 +501,7 @@ class MujocoPlant(PlantBase):
         self.actuation = make_actuation(scenario, wind_tunnel=wind_tunnel)
         stage_kernel = self.actuation.stage_kernel(self.aero_backend)
         #: the aerodynamics, disturbance and wing schedule evaluated at every RK4 stage
-        #: (plant.mujoco.coupling, :mod:`fwa_mj.plants.mujoco.stages`, docs/design.md §9)
+        #: (plant.mujoco.coupling, :mod:`fwa_mj.plants.mujoco.stepping.stages`, docs/design.md §9)
         self.stage_coupled = stage_coupled(cfg) and stage_kernel is not None
         if cfg.coupling == "stage" and not self.stage_coupled:
             raise ValueError("plant.mujoco.coupling: stage coupling is built for RK4 only")
@@ -731,7 +598,7 @@ class MujocoPlant(PlantBase):
         self._m_addr, self._d_addr = int(model._address), int(self.data._address)
         self._stages: StageCoupling | None = None
         if self.stage_coupled:
-            from fwa_mj.plants.mujoco.stages import StageCoupling
+            from fwa_mj.plants.mujoco.stepping.stages import StageCoupling
 
             kernel_id = self.actuation.loop_kernel
             assert stage_kernel is not None and kernel_id is not None
@@ -749,7 +616,7 @@ class MujocoPlant(PlantBase):
         # the stage callback's context, which the compiled loop sets per step (empty: none)
         self._loop_ctx: tuple[IntArray, Array] = (np.zeros(1, dtype=np.int64), np.zeros(1))
         if self._stages is not None and self._stages.compiled:
-            from fwa_mj.plants.mujoco.stages import CTX_F, CTX_I
+            from fwa_mj.plants.mujoco.stepping.stages import CTX_F, CTX_I
 
             self._loop_ctx = (CTX_I, CTX_F)
         self._no_imu = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
@@ -834,7 +701,7 @@ class MujocoPlant(PlantBase):
         return q
 
     def _period_loop(self, backend: str) -> tuple[Callable[..., tuple[int, int]] | None, int]:
-        """The compiled period loop (:mod:`fwa_mj.plants.mujoco.loop`) and the actuation's
+        """The compiled period loop (:mod:`fwa_mj.plants.mujoco.stepping.loop`) and the actuation's
         kernel number in it, or (None, 0): the per-step path (the numpy aerodynamics, no
         numba, no loadable libmujoco; the last is said once per process)."""
         kernel = self.actuation.loop_kernel
@@ -844,7 +711,7 @@ class MujocoPlant(PlantBase):
             _say_once(f"fwa-mj: the MuJoCo plant steps from Python, one call per physics step "
                       f"and RK4 stage (slower; same results): {self._stages.reason}")
             return None, 0
-        from fwa_mj.plants.mujoco import loop
+        from fwa_mj.plants.mujoco.stepping import loop
 
         if loop.period_loop is None:
             _say_once(f"fwa-mj: the MuJoCo plant steps from Python, one call per physics step "

@@ -101,9 +101,9 @@ def _period_loop(kernel: int, m: int, d: int, t0: float, dt: float, n: int, fb: 
     m, d: the mjModel / mjData addresses; kernel: KERNEL_WRENCH or KERNEL_FLAPPING (numba
     cannot cache a loop that takes a compiled function as an argument); the arrays
     are the plant's (see MujocoPlant._advance); imu_every = 0: no IMU samples; ctx_i, ctx_f:
-    the RK4 stage callback's context (:mod:`fwa_mj.plants.mujoco.stages`: the step index and
-    start time are set before each step), or length-1 arrays when the plant is not coupled
-    per stage.
+    the RK4 stage callback's context (:mod:`fwa_mj.plants.mujoco.stepping.stages`: the step
+    index and start time are set before each step), or length-1 arrays when the plant is not
+    coupled per stage.
     """
     coupled = ctx_i.shape[0] > 1
     for k in range(n):

@@ -61,7 +61,8 @@ __all__ = ["PitchBalance", "cruise_trim", "held_beat_mean", "moment_authority", 
 #: angle-of-attack step of the static-stability central difference
 ALPHA_STEP_RAD = math.radians(2.0)
 #: the balanced trim's pitching moment may be this far from zero: the envelope's feasibility
-#: tolerance for moments, 1 % of the weight at 0.1 m (fwa_mj.plants.mujoco.envelope.TOLERANCE)
+#: tolerance for moments, 1 % of the weight at 0.1 m
+#: (fwa_mj.plants.mujoco.analysis.envelope.TOLERANCE)
 BALANCE_TOLERANCE_NM = 0.01 * 0.6 * 9.8 * 0.1
 
 
@@ -150,7 +151,7 @@ class _Tunnel:
         from fwa_mj.allocation import element_wrench
         from fwa_mj.plants.base import PlantState
         from fwa_mj.plants.mujoco.actuation import FlappingActuation
-        from fwa_mj.plants.mujoco.trim import zoh_mean
+        from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
 
         p = self.plant
         act = p.actuation
@@ -190,7 +191,7 @@ def pitch_balance(sc: Scenario, airspeed_mps: float | None = None) -> PitchBalan
     from fwa_mj.allocation import load_or_build
     from fwa_mj.config import resolved_aircraft
     from fwa_mj.plants.mujoco.actuation import FlappingActuation
-    from fwa_mj.plants.mujoco.trim import reference_speed
+    from fwa_mj.plants.mujoco.analysis.trim import reference_speed
 
     mj = dataclasses.replace(sc.plant.mujoco, actuation="flapping")
     sc = dataclasses.replace(sc, plant=sc.plant.with_settings("mujoco", mujoco=mj))
@@ -214,7 +215,7 @@ def moment_authority(wmap: WrenchMap, V: float, weight_N: float, lower: Array, u
     bisection on each axis and sign, `iterations` halvings of [0, 0.5] N m, rounded down to
     1e-3 N m."""
     from fwa_mj.allocation import MOMENT_ARM_M, Allocator
-    from fwa_mj.plants.mujoco.envelope import TOLERANCE
+    from fwa_mj.plants.mujoco.analysis.envelope import TOLERANCE
 
     alloc = Allocator(wmap, lower, upper)
     u0 = cruise_trim(wmap, V, weight_N, lower, upper)

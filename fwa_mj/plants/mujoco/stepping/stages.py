@@ -20,18 +20,18 @@ the step kernel's own, at the same state. What stays held over the step: the mot
 (given per physics step).
 
 The callback is compiled (no Python per stage): the C function of the MuJoCo plant's
-ahead-of-time module when it loads (fwa_mj/_aot.py, :mod:`fwa_mj.plants.mujoco._stage_body`),
-else a numba ``cfunc``. MuJoCo's callbacks are process-wide
-and take only (model, data), so the plant that steps puts the addresses of its buffers in a
-process-wide context (:data:`CTX_I`, :data:`CTX_F`), whose addresses the cfunc finds by
-symbol name (``llvmlite.binding.add_symbol``, like the MuJoCo functions of the period loop:
-nothing is baked into numba's on-disk cache) and the ahead-of-time callback through two
+ahead-of-time module when it loads (fwa_mj/_aot.py,
+:mod:`fwa_mj.plants.mujoco.stepping._stage_body`), else a numba ``cfunc``. MuJoCo's callbacks
+are process-wide and take only (model, data), so the plant that steps puts the addresses of its
+buffers in a process-wide context (:data:`CTX_I`, :data:`CTX_F`), whose addresses the cfunc
+finds by symbol name (``llvmlite.binding.add_symbol``, like the MuJoCo functions of the period
+loop: nothing is baked into numba's on-disk cache) and the ahead-of-time callback through two
 pointers its module keeps (set once a process); the callback acts only for the data whose
-address the context holds, so any other MuJoCo use in the process is untouched, and the
-previous callback is restored after every call of :meth:`StageCoupling.steps`. One coupled
-plant steps at a time per process (a lock; MuJoCo releases the GIL in ``mj_step``). Without
-numba, or with the numpy aerodynamics (the reference path), the callback is a Python function
-set with ``mujoco.set_mjcb_control``: the same kernels, so the same numbers.
+address the context holds, so any other MuJoCo use in the process is untouched, and the previous
+callback is restored after every call of :meth:`StageCoupling.steps`. One coupled plant steps at
+a time per process (a lock; MuJoCo releases the GIL in ``mj_step``). Without numba, or with the
+numpy aerodynamics (the reference path), the callback is a Python function set with
+``mujoco.set_mjcb_control``: the same kernels, so the same numbers.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 
 from fwa_mj._jit import HAVE_NUMBA
 from fwa_mj.plants.mujoco.actuation import _STAGE_C
-from fwa_mj.plants.mujoco.loop import library_path
+from fwa_mj.plants.mujoco.stepping.loop import library_path
 
 if TYPE_CHECKING:
     from fwa_mj.plants.mujoco.plant import MujocoPlant
@@ -87,7 +87,7 @@ def _build_callback() -> tuple[int | None, str]:
         mod.mujoco_stage_bind(int(CTX_I.ctypes.data), int(CTX_F.ctypes.data))
         return int(mod.mujoco_stage_callback_address()), ""
     try:
-        from fwa_mj.plants.mujoco import _stage_callback
+        from fwa_mj.plants.mujoco.stepping import _stage_callback
     except Exception as exc:  # noqa: BLE001 - any failure means: the Python callback
         return None, f"{type(exc).__name__}: {exc}"
     address = _stage_callback.callback.address

@@ -1,12 +1,12 @@
-"""The body of the RK4 stage callback (:mod:`fwa_mj.plants.mujoco.stages`), and its
+"""The body of the RK4 stage callback (:mod:`fwa_mj.plants.mujoco.stepping.stages`), and its
 ahead-of-time form (needs numba).
 
 :func:`stage_body` is what MuJoCo's ``mjcb_control`` does in every RK4 stage while a
 stage-coupled plant steps, given the process-wide context (``stages.CTX_I``, ``CTX_F``) as
 arrays. Two callbacks run it:
 
-- the numba ``cfunc`` of :mod:`fwa_mj.plants.mujoco._stage_callback`, which finds the context
-  by symbol name (``llvmlite.binding.add_symbol``) and loads from numba's kernel cache;
+- the numba ``cfunc`` of :mod:`fwa_mj.plants.mujoco.stepping._stage_callback`, which finds the
+  context by symbol name (``llvmlite.binding.add_symbol``) and loads from numba's kernel cache;
 - the ahead-of-time one (:func:`stage_callback_address`, built into the MuJoCo plant's
   ahead-of-time module by :mod:`fwa_mj._aot`): a C function ``void (const mjModel*, mjData*)``
   defined inside that module, which finds the context through two pointers the module keeps
@@ -32,7 +32,7 @@ from fwa_mj.plants.mujoco.actuation import (
     _stage_flapping_nb,
     _stage_wrench_nb,
 )
-from fwa_mj.plants.mujoco.stages import (
+from fwa_mj.plants.mujoco.stepping.stages import (
     _CF_LEN,
     _CI_CTRL,
     _CI_CVEL,
@@ -73,7 +73,7 @@ def _i64(typingctx: Any, addr: Any) -> Any:
 
 def _stage_body(ci: Any, cf: Any, d: int) -> None:  # pragma: no cover - runs inside mj_step
     """mjcb_control(m, d) with the context ci (stages.CTX_I), cf (CTX_F): stages 2-4 of the
-    step the context names (the module doc of :mod:`fwa_mj.plants.mujoco.stages`)."""
+    step the context names (the module doc of :mod:`fwa_mj.plants.mujoco.stepping.stages`)."""
     if ci[CI_DATA] != d:
         return
     s = ci[CI_STAGE] + 1

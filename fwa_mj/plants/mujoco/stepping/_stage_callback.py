@@ -1,4 +1,4 @@
-"""The compiled RK4 stage callback of :mod:`fwa_mj.plants.mujoco.stages` (needs numba).
+"""The compiled RK4 stage callback of :mod:`fwa_mj.plants.mujoco.stepping.stages` (needs numba).
 
 A module of its own, imported only when a stage-coupled plant is built with numba and
 without the MuJoCo plant's ahead-of-time module (fwa_mj/_aot.py): the callback and the
@@ -9,7 +9,7 @@ cache entry in every process and compiled afresh, about 0.85 s).
 The context's addresses are registered as symbols before the callback is compiled or loaded
 (``llvmlite.binding.add_symbol``); the compiled code refers to them by name, as the period
 loop refers to MuJoCo's functions, so nothing process-specific is baked into the cache. The
-callback's body is :func:`fwa_mj.plants.mujoco._stage_body.stage_body`, which the
+callback's body is :func:`fwa_mj.plants.mujoco.stepping._stage_body.stage_body`, which the
 ahead-of-time callback runs too.
 """
 
@@ -22,8 +22,8 @@ from llvmlite import ir
 from numba import carray, cfunc, types
 from numba.extending import intrinsic
 
-from fwa_mj.plants.mujoco._stage_body import stage_body
-from fwa_mj.plants.mujoco.stages import _CF_LEN, _CI_LEN, CTX_F, CTX_I
+from fwa_mj.plants.mujoco.stepping._stage_body import stage_body
+from fwa_mj.plants.mujoco.stepping.stages import _CF_LEN, _CI_LEN, CTX_F, CTX_I
 
 _SYM_I, _SYM_F = "fwa_mj_stage_ctx_i", "fwa_mj_stage_ctx_f"
 llvm.add_symbol(_SYM_I, CTX_I.ctypes.data)

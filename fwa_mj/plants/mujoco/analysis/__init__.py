@@ -1,0 +1,2 @@
+"""Analyses on the MuJoCo plant held in a virtual wind tunnel: the trim report (:mod:`.trim`),
+the flight envelope (:mod:`.envelope`) and the pitch balance (:mod:`.balance`)."""
