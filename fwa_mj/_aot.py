@@ -92,13 +92,13 @@ MUJOCO_EXPORTS: dict[str, tuple[str, str, str]] = {
         f"UniTuple(i8,2)(i8,i8,i8,f8,f8,i8,{_C1},{_I8},{_C2},{_C2},{_C1},{_C1},{_C1},i4[:],"
         f"{_C2},{_C2},{_C2},{_C2},{_C2},{_C2},{_C2},{_C2},{_C1},i8,i8,i8,{_C1},i8,i8,{_C1},"
         f"{_C2},{_C2},{_C2},{_C2},{_I8},{_C1})"),
-    "mujoco_substep_wrench": ("fwa_mj.plants.mujoco.actuation", "_substep_wrench_nb",
+    "mujoco_substep_wrench": ("fwa_mj.plants.mujoco.actuation.wrench", "_substep_wrench_nb",
                               _SUBSTEP),
-    "mujoco_substep_flapping": ("fwa_mj.plants.mujoco.actuation", "_substep_flapping_nb",
-                                _SUBSTEP),
+    "mujoco_substep_flapping": ("fwa_mj.plants.mujoco.actuation.flapping",
+                                "_substep_flapping_nb", _SUBSTEP),
     "mujoco_check_state": ("fwa_mj.plants.mujoco.plant", "_check_state_nb",
                            f"i8({_C1},{_C1},i4[:],{_I8})"),
-    "mujoco_book_work": ("fwa_mj.plants.mujoco.actuation", "_book_work_nb",
+    "mujoco_book_work": ("fwa_mj.plants.mujoco.actuation.servos", "_book_work_nb",
                          f"void({_C1},{_I8},{_C1},{_C1})"),
     "mujoco_allocate_map": ("fwa_mj.allocation", "_allocate_map",
                             f"i8({_C1},{_C1},{_C1},{_C1},f8[:,:,:,::1],f8[:,:,::1],f8[:,:,::1],"

@@ -34,7 +34,9 @@ _PACKAGE = Path(__file__).resolve().parent
 #: the modules whose kernels may call (and so compile in) each other's, and _aot.py, whose
 #: signatures the ahead-of-time module is built with
 KERNEL_MODULES = ("_jit.py", "_aot.py", "allocation.py", "plants/reduced/plant.py",
-                  "plants/mujoco/aero.py", "plants/mujoco/plant.py", "plants/mujoco/actuation.py",
+                  "plants/mujoco/aero.py", "plants/mujoco/plant.py",
+                  "plants/mujoco/actuation/servos.py", "plants/mujoco/actuation/wrench.py",
+                  "plants/mujoco/actuation/flapping.py",
                   "plants/mujoco/stepping/loop.py", "plants/mujoco/stepping/stages.py",
                   "plants/mujoco/stepping/_stage_callback.py",
                   "plants/mujoco/stepping/_stage_body.py",

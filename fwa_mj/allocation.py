@@ -738,7 +738,7 @@ def build_wrench_map(sc: Scenario) -> WrenchMap:
     deflection.
     """
     from fwa_mj.plants.base import PlantState
-    from fwa_mj.plants.mujoco.actuation import FlappingActuation
+    from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
     from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
@@ -955,7 +955,7 @@ class Allocator:
 
 def allocator_for(sc: Scenario) -> Allocator:
     """The allocator of a flapping-mode scenario: its map (cached) and its settings' bounds."""
-    from fwa_mj.plants.mujoco.actuation import FlappingActuation
+    from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
 
     wmap = load_or_build(sc)
     lo, hi = FlappingActuation(sc, None).bounds()

@@ -190,9 +190,9 @@ def test_held_beat_drive_power_equals_the_joint_damping_dissipation(
         timestep_s: float | None) -> None:
     """Energy balance over whole beats, no air: the wing's energy returns to its value every
     beat, so the drive's mean power is the joints' mean dissipation c q'^2 (sampled at 200
-    phases of 11 beats), and undamped wings take no mean power. The wrench mode books the
-    servo work per step as the flapping mode does (actuation._book_work), so this holds at
-    the shipped step (None) as at 0.125 ms: the damping's share within 1 % of its
+    phases of 11 beats), and undamped wings take no mean power. The wrench mode books the servo
+    work per step as the flapping mode does (actuation.servos._book_work), so this holds at the
+    shipped step (None) as at 0.125 ms: the damping's share within 1 % of its
     dissipation, the undamped mean within 0.5 % of the mean |power|. (At 0.5 ms the two are
     1.6 % apart, measured; there the oracle itself is not exact: the dissipation sampled at
     the steps' ends leaves out the rate's bending within a step, about dt^2 (kp / I) / 6 =
@@ -286,7 +286,7 @@ def test_drive_torque_limit_share_is_the_share_of_steps_mujoco_clamps(monkeypatc
     in between inside each beat. The per-period share each hinge spent there is MuJoCo's own
     clamped force counted step by step, exactly, and the metric is its mean over the window;
     with a 100 N m limit the drive never reaches it."""
-    from fwa_mj.plants.mujoco.actuation import FlappingActuation
+    from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
 
     _, up = FlappingActuation(load_scenario("flapping_cruise"), None).bounds()
     u = np.array([up[0], up[1], up[2], 0.0, 0.0])

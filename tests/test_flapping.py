@@ -21,7 +21,7 @@ from fwa_mj.allocation import (
     map_key,
 )
 from fwa_mj.plants.base import PlantState
-from fwa_mj.plants.mujoco.actuation import FlappingActuation
+from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
 from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
 from fwa_mj.plants.mujoco.config import MujocoPlantConfig
 from fwa_mj.plants.mujoco.plant import MujocoPlant
@@ -220,7 +220,7 @@ def test_power_balance_over_a_held_beat(tmp_path, integrator: str, timestep_s: f
     within a step the wings' reaction moves a 0.5 kg fuselage enough (and the pin then throws
     that motion away) to blur the balance by several per cent; a 600 kg one does not move.
     The wings, their servos and their aerodynamics are the same. The servo work is booked per
-    physics step as the integrator applied it (fwa_mj.plants.mujoco.actuation._book_work).
+    physics step as the integrator applied it (fwa_mj.plants.mujoco.actuation.servos._book_work).
     The semi-implicit integrators (Euler, implicit, implicitfast) book the held torque times
     the mean rate, the torque's exact share of the step's kinetic energy, and close the
     balance to about 0.01 % at the shipped 0.25 ms (None: plant.mujoco.timestep_s's default).

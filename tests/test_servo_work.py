@@ -1,5 +1,5 @@
 """How MuJoCo's integrators apply a position servo's torque over one step, against the model
-the wing servos' work is booked with (fwa_mj.plants.mujoco.actuation.servo_scheme,
+the wing servos' work is booked with (fwa_mj.plants.mujoco.actuation.servos.servo_scheme,
 held_servo_torque; docs/design.md §12). The oracle is MuJoCo itself: one mj_step of a single
 hinge, whose rate change M (v1 - v0) / dt is the torque the step held."""
 
@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from fwa_mj.plants.mujoco.actuation import (
+from fwa_mj.plants.mujoco.actuation.servos import (
     SCHEME_HELD_EXPLICIT_KV,
     SCHEME_HELD_IMPLICIT_KV,
     SCHEME_PATH,

@@ -130,7 +130,7 @@ def _drive_targets_at(plant: MujocoPlant, frac: float) -> np.ndarray:
     """The flap drive's wing-servo targets a fraction `frac` of the way through the step just
     begun, from the step's starting drive state, written out from docs/design.md §12: f and
     the amplitudes on their exact first-order paths, the phase by the trapezoid of f."""
-    from fwa_mj.plants.mujoco import actuation as A
+    from fwa_mj.plants.mujoco.actuation import servos as A
 
     fd = plant.actuation._fd  # type: ignore[attr-defined]
     dt = plant.timestep_s
@@ -162,7 +162,7 @@ def test_the_flap_drives_last_stage_targets_are_the_steps_end() -> None:
     """In the flapping mode, with the frequency and amplitudes moving (a new command), the
     servo targets left in ctrl after a period are the drive's at the end of its last step
     (RK4's fourth stage); the step's end state itself is what the drive advanced to."""
-    from fwa_mj.plants.mujoco.actuation import _D_AL, _D_F
+    from fwa_mj.plants.mujoco.actuation.servos import _D_AL, _D_F
 
     sc = load_scenario("flapping_cruise", {"plant.mujoco.coupling": "stage"})
     plant = MujocoPlant(sc, wind_tunnel=True)

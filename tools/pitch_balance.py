@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{b.dFz_dalpha:+.2f} N/rad: neutral point {1e3 * b.static_margin_m:.1f} mm behind "
           f"the com ({'stable' if b.stable else 'UNSTABLE'})")
     from fwa_mj.config import HelixRef, resolved_aircraft
-    from fwa_mj.plants.mujoco.actuation import FlappingActuation
+    from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
     from fwa_mj.plants.mujoco.analysis.balance import moment_authority
 
     ac = resolved_aircraft(sc)

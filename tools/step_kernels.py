@@ -68,7 +68,7 @@ def pieces(pkg: str, mode: str, n_calls: int) -> dict[str, Any]:
     scm = importlib.import_module(pkg + ".scenario")
     sim = importlib.import_module(pkg + ".sim")
     loop = _module(pkg, ".plants.mujoco.stepping.loop", ".plants.mujoco.loop")
-    act = importlib.import_module(pkg + ".plants.mujoco.actuation")
+    act = _module(pkg, f".plants.mujoco.actuation.{mode}", ".plants.mujoco.actuation")
     plant_mod = importlib.import_module(pkg + ".plants.mujoco.plant")
     aero = importlib.import_module(pkg + ".plants.mujoco.aero")
     scen = "paper_spiral_disturbed" if mode == "wrench" else "flapping_cruise"

@@ -944,7 +944,7 @@ class MujocoPlant(PlantBase):
     def applied(self) -> tuple[Array, Array]:
         """(F_B, M_B) delivered over the last period: in wrench mode the motors' period mean
         after limits and lag; in flapping mode the map's wrench of the actuators' state
-        (:meth:`fwa_mj.plants.mujoco.actuation.FlappingActuation.applied`)."""
+        (:meth:`fwa_mj.plants.mujoco.actuation.flapping.FlappingActuation.applied`)."""
         return self.actuation.applied()
 
     def warnings(self) -> str | None:
@@ -1186,7 +1186,8 @@ class MujocoPlant(PlantBase):
             # ahead of time when the arguments have the export's types (fwa_mj/_aot.py): the
             # plant's own buffers and MuJoCo's arrays, the same every call
             self._substep_chosen = True
-            from fwa_mj.plants.mujoco.actuation import KERNEL_FLAPPING, KERNEL_WRENCH
+            from fwa_mj.plants.mujoco.actuation.flapping import KERNEL_FLAPPING
+            from fwa_mj.plants.mujoco.actuation.wrench import KERNEL_WRENCH
 
             name = {KERNEL_WRENCH: "mujoco_substep_wrench",
                     KERNEL_FLAPPING: "mujoco_substep_flapping"}.get(self._loop_kernel_id)

@@ -150,7 +150,7 @@ class _Tunnel:
         over the second beat at settings u in the uniform wind wind_W (m/s)."""
         from fwa_mj.allocation import element_wrench
         from fwa_mj.plants.base import PlantState
-        from fwa_mj.plants.mujoco.actuation import FlappingActuation
+        from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
         from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
 
         p = self.plant
@@ -190,7 +190,7 @@ def pitch_balance(sc: Scenario, airspeed_mps: float | None = None) -> PitchBalan
 
     from fwa_mj.allocation import load_or_build
     from fwa_mj.config import resolved_aircraft
-    from fwa_mj.plants.mujoco.actuation import FlappingActuation
+    from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
     from fwa_mj.plants.mujoco.analysis.trim import reference_speed
 
     mj = dataclasses.replace(sc.plant.mujoco, actuation="flapping")

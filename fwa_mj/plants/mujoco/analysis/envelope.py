@@ -31,7 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj.allocation import MIRROR, MOMENT_ARM_M, Allocator, WrenchMap, load_or_build
-from fwa_mj.plants.mujoco.actuation import SETTINGS, FlappingActuation
+from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
+from fwa_mj.plants.mujoco.model.check import SETTINGS
 
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario

@@ -26,12 +26,9 @@ from numba import carray, types
 from numba.extending import intrinsic
 
 from fwa_mj._jit import jit
-from fwa_mj.plants.mujoco.actuation import (
-    _STAGE_C,
-    KERNEL_WRENCH,
-    _stage_flapping_nb,
-    _stage_wrench_nb,
-)
+from fwa_mj.plants.mujoco.actuation.flapping import _stage_flapping_nb
+from fwa_mj.plants.mujoco.actuation.servos import _STAGE_C
+from fwa_mj.plants.mujoco.actuation.wrench import KERNEL_WRENCH, _stage_wrench_nb
 from fwa_mj.plants.mujoco.stepping.stages import (
     _CF_LEN,
     _CI_CTRL,

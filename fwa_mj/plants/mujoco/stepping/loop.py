@@ -37,12 +37,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj._jit import HAVE_NUMBA, jit
-from fwa_mj.plants.mujoco.actuation import (
-    KERNEL_FLAPPING,
-    KERNEL_WRENCH,
-    _substep_flapping_nb,
-    _substep_wrench_nb,
-)
+from fwa_mj.plants.mujoco.actuation.flapping import KERNEL_FLAPPING, _substep_flapping_nb
+from fwa_mj.plants.mujoco.actuation.wrench import KERNEL_WRENCH, _substep_wrench_nb
 from fwa_mj.plants.mujoco.plant import _OK
 
 Array = NDArray[np.float64]

@@ -8,16 +8,16 @@ plant's error is first order in the step however accurate the integrator (measur
 hover's position error halves with the step, 0.15 mm at 0.25 ms; docs/timestep_study.md).
 
 MuJoCo calls its control callback ``mjcb_control`` in every stage, after the position and
-velocity stages and before the actuation (src/engine/engine_forward.c, ``mj_forwardSkip``;
-the documented place to set ``ctrl`` and ``xfrc_applied`` from the current state). While a
+velocity stages and before the actuation (src/engine/engine_forward.c, ``mj_forwardSkip``; the
+documented place to set ``ctrl`` and ``xfrc_applied`` from the current state). While a
 stage-coupled plant steps, :class:`StageCoupling` installs a callback there that, in stages 2-4,
 writes the servo targets at the stage's time (the wrench mode's schedule, or the flap drive's
 and the tail's), the aerodynamics at the stage's state into ``xfrc_applied`` and the
 disturbance, and books the stage's servo work (the actuation mode's stage kernel,
-:func:`fwa_mj.plants.mujoco.actuation._stage_wrench`, ``_stage_flapping``). Stage 1 is
-the step kernel's own, at the same state. What stays held over the step: the motors' command
-(the controller's zero-order hold, which is the real thing), the wind and disturbance rows
-(given per physics step).
+:func:`fwa_mj.plants.mujoco.actuation.wrench._stage_wrench`, ``flapping._stage_flapping``).
+Stage 1 is the step kernel's own, at the same state. What stays held over the step: the motors'
+command (the controller's zero-order hold, which is the real thing), the wind and disturbance
+rows (given per physics step).
 
 The callback is compiled (no Python per stage): the C function of the MuJoCo plant's
 ahead-of-time module when it loads (fwa_mj/_aot.py,
@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj._jit import HAVE_NUMBA
-from fwa_mj.plants.mujoco.actuation import _STAGE_C
+from fwa_mj.plants.mujoco.actuation.servos import _STAGE_C
 from fwa_mj.plants.mujoco.stepping.loop import library_path
 
 if TYPE_CHECKING:
