@@ -100,10 +100,10 @@ MUJOCO_EXPORTS: dict[str, tuple[str, str, str]] = {
                            f"i8({_C1},{_C1},i4[:],{_I8})"),
     "mujoco_book_work": ("fwa_mj.plants.mujoco.actuation.servos", "_book_work_nb",
                          f"void({_C1},{_I8},{_C1},{_C1})"),
-    "mujoco_allocate_map": ("fwa_mj.allocation", "_allocate_map",
+    "mujoco_allocate_map": ("fwa_mj.plants.flapping.allocator", "_allocate_map",
                             f"i8({_C1},{_C1},{_C1},{_C1},f8[:,:,:,::1],f8[:,:,::1],f8[:,:,::1],"
                             f"{_C2},{_C1},{_C1},{_C1},{_C1},f8,{_C1},{_C1},f8,{_C1},{_C1},{_C1})"),
-    "mujoco_wrench_sum": ("fwa_mj.allocation", "_wrench_sum",
+    "mujoco_wrench_sum": ("fwa_mj.plants.flapping.wrench_map", "_wrench_sum",
                           f"void({_C1},{_C1},{_C1},{_C1},f8[:,:,:,::1],f8[:,:,::1],f8[:,:,::1],"
                           f"{_C2},f8,{_C1},{_C1},{_C1})"),
     "mujoco_stage_bind": ("fwa_mj.plants.mujoco.stepping._stage_body", "stage_bind", "void(i8,i8)"),

@@ -8,7 +8,8 @@ import pytest
 from conftest import SCENARIOS, make_scenario
 from scipy.optimize import lsq_linear, minimize
 
-from fwa_mj.allocation import _box_qp, allocator_for
+from fwa_mj.plants.flapping.allocator import _box_qp
+from fwa_mj.plants.mujoco.analysis.tunnel import allocator_for
 
 
 def test_box_qp_is_the_bounded_least_squares_optimum() -> None:
@@ -106,9 +107,9 @@ def _held_turning_mean(sc, V: float, omega_B: np.ndarray) -> np.ndarray:
     """(6,) beat-mean aerodynamic wrench of the whole aircraft held level in a headwind V,
     turning at the body rate omega_B, at the nominal drive settings (second beat), measured
     here with the plant's own hold_run, not through the map's build."""
-    from fwa_mj.allocation import element_wrench
     from fwa_mj.plants.base import PlantState
     from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
+    from fwa_mj.plants.mujoco.analysis.tunnel import element_wrench
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
     plant = MujocoPlant(sc, wind_tunnel=True)

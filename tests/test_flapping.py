@@ -11,18 +11,17 @@ import pytest
 from conftest import SCENARIOS, make_scenario
 from scipy.optimize import minimize
 
-from fwa_mj.allocation import (
-    MIRROR,
-    Allocator,
-    WrenchMap,
+from fwa_mj.plants.base import PlantState
+from fwa_mj.plants.flapping.allocator import Allocator
+from fwa_mj.plants.flapping.wrench_map import MIRROR, WrenchMap
+from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
+from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
+from fwa_mj.plants.mujoco.analysis.tunnel import (
     build_wrench_map,
     element_wrench,
     load_or_build,
     map_key,
 )
-from fwa_mj.plants.base import PlantState
-from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
-from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
 from fwa_mj.plants.mujoco.config import MujocoPlantConfig
 from fwa_mj.plants.mujoco.plant import MujocoPlant
 

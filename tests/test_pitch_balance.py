@@ -81,8 +81,8 @@ def test_the_shipped_airframe_trims_cruise_with_the_elevator_centred_and_is_stab
 def test_the_cruise_trim_solves_level_flight_on_the_map(tmp_path) -> None:
     """cruise_trim returns a setting whose map wrench is level (F_z = weight, F_x = 0 within
     1e-6 of the weight) with the tail centred, and refuses an airspeed with no level trim."""
-    from fwa_mj.allocation import load_or_build
     from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
+    from fwa_mj.plants.mujoco.analysis.tunnel import load_or_build
 
     sc = make_scenario(SCENARIOS / "flapping_cruise.yaml")
     wmap = load_or_build(sc)
@@ -101,11 +101,12 @@ def test_the_flapping_scenarios_moment_limits_are_the_allocators_authority(name:
     computes at its trim (the rule in balance.py): what tools/pitch_balance.py prints. A map
     or airframe change that moves the authority fails here until the scenario follows. And the
     bisection found a real edge: 10 % more on some sign of each axis is no longer met."""
-    from fwa_mj.allocation import MOMENT_ARM_M, Allocator, load_or_build
     from fwa_mj.config import HelixRef
+    from fwa_mj.plants.flapping.allocator import MOMENT_ARM_M, Allocator
     from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
     from fwa_mj.plants.mujoco.analysis.balance import moment_authority
     from fwa_mj.plants.mujoco.analysis.trim import reference_speed
+    from fwa_mj.plants.mujoco.analysis.tunnel import load_or_build
 
     sc = make_scenario(SCENARIOS / f"{name}.yaml")
     ref = sc.reference

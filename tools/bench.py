@@ -561,7 +561,7 @@ def bench_flapping(repeats: int, duration_s: float,
     period goes: the allocator's solve, and the attitude MPC's QP, which works harder on the
     flapping plant (its mean solve time in each mode). overrides: dotted keys set on the
     scenario of both modes (``--set plant.mujoco.integrator=implicitfast``)."""
-    from fwa_mj.allocation import load_or_build
+    from fwa_mj.plants.mujoco.analysis.tunnel import load_or_build
 
     cruise = ROOT / "scenarios" / "flapping_cruise.yaml"
     with tempfile.TemporaryDirectory() as cache:

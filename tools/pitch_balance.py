@@ -27,8 +27,8 @@ AMPLITUDES_DEG = (30.0, 45.0)
 
 def main(argv: list[str] | None = None) -> int:
     from fwa_mj import load_scenario
-    from fwa_mj.allocation import load_or_build
     from fwa_mj.plants.mujoco.analysis.balance import pitch_balance, pitch_moment_table
+    from fwa_mj.plants.mujoco.analysis.tunnel import load_or_build
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios/flapping_cruise.yaml"))

@@ -121,7 +121,7 @@ def _check_inertia(sc: Scenario) -> list[Issue]:
 
 def _check_model(path: Path, aero: AeroConfig, *, imu: bool = False) -> list[Issue]:
     """Compile the MJCF once at load, so a broken model is bad input, not a crash mid-run; a
-    model that lacks the rig's names is refused with them listed (model_check; the IMU's
+    model that lacks the rig's names is refused with them listed (model/check.py; the IMU's
     site and sensors only when `imu` is on)."""
     import mujoco
 

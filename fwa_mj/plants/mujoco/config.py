@@ -87,7 +87,8 @@ class TailConfig:
 @dataclass(frozen=True)
 class AllocationConfig:
     """The control allocator of ``actuation: flapping`` (docs/design.md §12,
-    :mod:`fwa_mj.allocation`): the cycle-averaged wrench map built by a virtual wind tunnel."""
+    :mod:`fwa_mj.plants.flapping`): the cycle-averaged wrench map built by a virtual wind
+    tunnel."""
 
     max_airspeed_mps: float = num(8.0, "largest airspeed of the map's grid", "m/s", lo=0,
                                   lo_open=True, hi=40)

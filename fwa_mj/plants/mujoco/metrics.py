@@ -10,7 +10,8 @@ from numpy.typing import NDArray
 
 from fwa_mj.config import HelixRef
 from fwa_mj.metrics import AXES, SATURATION_TOL, finite, tone
-from fwa_mj.plants.mujoco.model.check import MOTORS, SETTINGS, TAIL_SURFACES
+from fwa_mj.plants.flapping.settings import SETTINGS
+from fwa_mj.plants.mujoco.model.check import MOTORS, TAIL_SURFACES
 from fwa_mj.rotations import wrap_angle
 
 if TYPE_CHECKING:

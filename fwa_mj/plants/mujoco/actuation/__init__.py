@@ -15,7 +15,7 @@ kernel, its per-period command and what it reports as delivered. The plant calls
   through their position servos, whose torque is limited (``forcerange``). The tail becomes an
   all-moving elevator (hinge about body y) and rudder (hinge about body z) on position servos
   with ``ctrlrange`` +-range and a slew-rate limit. Per control period the body wrench demand
-  goes through the control allocator (:mod:`fwa_mj.allocation`) to the five commands
+  goes through the control allocator (:mod:`fwa_mj.plants.flapping`) to the five commands
   (f, A_L, A_R, elevator, rudder).
 
 Each mode is a module of this package (:mod:`.wrench`, :mod:`.flapping`); the wing servos'
@@ -104,7 +104,7 @@ class Actuation(Protocol):
 def _flapping(sc: Scenario, wind_tunnel: bool) -> FlappingActuation:
     if wind_tunnel:
         return FlappingActuation(sc, None)
-    from fwa_mj.allocation import allocator_for
+    from fwa_mj.plants.mujoco.analysis.tunnel import allocator_for
 
     return FlappingActuation(sc, allocator_for(sc))
 

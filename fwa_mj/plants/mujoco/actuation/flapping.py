@@ -14,6 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj._jit import jit
+from fwa_mj.plants.flapping import settings as flapping_settings
+from fwa_mj.plants.flapping.settings import SETTING_UNITS, SETTINGS
 from fwa_mj.plants.mujoco.actuation.history import _rows_padded, actuator_history
 from fwa_mj.plants.mujoco.actuation.servos import (
     _D_AA,
@@ -57,7 +59,7 @@ from fwa_mj.plants.mujoco.actuation.servos import (
     servo_scheme,
 )
 from fwa_mj.plants.mujoco.config import physics_step
-from fwa_mj.plants.mujoco.model.check import MOTORS, SERVO_JOINTS, SETTINGS, TAIL_SURFACES
+from fwa_mj.plants.mujoco.model.check import MOTORS, SERVO_JOINTS, TAIL_SURFACES
 
 # the shared pieces of the plant's kernel (this module is imported by the plant at build time,
 # after plant.py is loaded; numba reads these as globals when it compiles the mode's kernels;
@@ -78,8 +80,8 @@ from fwa_mj.plants.mujoco.plant import (
 )
 
 if TYPE_CHECKING:
-    from fwa_mj.allocation import Allocator
     from fwa_mj.config import Scenario
+    from fwa_mj.plants.flapping.allocator import Allocator
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
 Array = NDArray[np.float64]
@@ -287,9 +289,9 @@ _stage_flapping_nb = jit(_stage_flapping)
 class FlappingActuation:
     """Flap drive and tail servos, commanded through the control allocator (docs/design.md §12).
 
-    allocator: the :class:`fwa_mj.allocation.Allocator` that maps each period's body wrench
-    demand to settings; None (the virtual wind tunnel): the demand is ignored and the settings
-    are set with :meth:`set_settings`.
+    allocator: the :class:`fwa_mj.plants.flapping.allocator.Allocator` that maps each period's
+    body wrench demand to settings; None (the virtual wind tunnel): the demand is ignored and
+    the settings are set with :meth:`set_settings`.
     """
 
     n_float = _D_LEN
@@ -312,12 +314,9 @@ class FlappingActuation:
 
     def bounds(self) -> tuple[Array, Array]:
         """(5,) lower and upper bounds of the settings (Hz, rad), in :data:`SETTINGS` order."""
-        d, tl = self._drive_cfg, self._tail_cfg
-        a_lo, a_hi = (math.radians(v) for v in d.amplitude_range_deg)
-        r = math.radians(tl.range_deg)
-        lo = np.array([d.frequency_range_hz[0], a_lo, a_lo, -r, -r])
-        hi = np.array([d.frequency_range_hz[1], a_hi, a_hi, r, r])
-        return lo, hi
+        d = self._drive_cfg
+        return flapping_settings.bounds(d.frequency_range_hz, d.amplitude_range_deg,
+                                        self._tail_cfg.range_deg)
 
     def nominal(self) -> Array:
         """(5,) settings at t = 0: the aircraft's frequency and the schedule's amplitude."""
@@ -590,6 +589,6 @@ class FlappingActuation:
             padded_poses = _rows_padded(poses, n)
             out["surface_poses"] = {name: padded_poses[:, i]
                                     for i, name in enumerate(TAIL_SURFACES)}
-        out["actuators"] = actuator_history(SETTINGS, ("Hz", "rad", "rad", "rad", "rad"),
+        out["actuators"] = actuator_history(SETTINGS, SETTING_UNITS,
                                             self.lower, self.upper, act_rows, n)
         return out

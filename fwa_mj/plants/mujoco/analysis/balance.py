@@ -10,7 +10,7 @@ rig computes, never a number picked by flying scenarios:
 elevator**, where the cruise trim is the symmetric flap setting (frequency f, amplitude A on
 both sides) that gives level flight at the cruise airspeed with the body level and both tail
 surfaces centred: beat-mean F_z = m g and F_x = 0 (solved on the wrench map,
-:mod:`fwa_mj.allocation`).
+:mod:`fwa_mj.plants.flapping.wrench_map`).
 
 Why a fore-and-aft shift of the wing does it exactly: with the body held (as the map and the
 trim are measured) the wings' air velocities do not depend on where the hinge sits on the body
@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj.allocation import WrenchMap
+from fwa_mj.plants.flapping.wrench_map import WrenchMap
 
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario
@@ -134,11 +134,12 @@ def cruise_trim(wmap: WrenchMap, V: float, weight_N: float, lower: Array,
 
 
 class _Tunnel:
-    """The wind-tunnel plant of the map (:func:`fwa_mj.allocation.build_wrench_map`), for
-    held-body beats at any settings and airflow."""
+    """The wind-tunnel plant of the map
+    (:func:`fwa_mj.plants.mujoco.analysis.tunnel.build_wrench_map`), for held-body beats at any
+    settings and airflow."""
 
     def __init__(self, sc: Scenario):
-        from fwa_mj.allocation import _tunnel_scenario, _wing_masks
+        from fwa_mj.plants.mujoco.analysis.tunnel import _tunnel_scenario, _wing_masks
         from fwa_mj.plants.mujoco.plant import MujocoPlant
 
         self.plant = MujocoPlant(_tunnel_scenario(sc), wind_tunnel=True)
@@ -148,10 +149,10 @@ class _Tunnel:
     def beat(self, u: Array, wind_W: Array) -> tuple[Array, Array]:
         """(6,) whole aircraft and (6,) wings: beat-mean wrench (body = world, about the com)
         over the second beat at settings u in the uniform wind wind_W (m/s)."""
-        from fwa_mj.allocation import element_wrench
         from fwa_mj.plants.base import PlantState
         from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
         from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
+        from fwa_mj.plants.mujoco.analysis.tunnel import element_wrench
 
         p = self.plant
         act = p.actuation
@@ -188,10 +189,10 @@ def pitch_balance(sc: Scenario, airspeed_mps: float | None = None) -> PitchBalan
     reference's mean horizontal speed; module doc)."""
     import dataclasses
 
-    from fwa_mj.allocation import load_or_build
     from fwa_mj.config import resolved_aircraft
     from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
     from fwa_mj.plants.mujoco.analysis.trim import reference_speed
+    from fwa_mj.plants.mujoco.analysis.tunnel import load_or_build
 
     mj = dataclasses.replace(sc.plant.mujoco, actuation="flapping")
     sc = dataclasses.replace(sc, plant=sc.plant.with_settings("mujoco", mujoco=mj))
@@ -214,7 +215,7 @@ def moment_authority(wmap: WrenchMap, V: float, weight_N: float, lower: Array, u
     (module doc), for a level turn at bank bank_rad (lift demand weight / cos(bank));
     bisection on each axis and sign, `iterations` halvings of [0, 0.5] N m, rounded down to
     1e-3 N m."""
-    from fwa_mj.allocation import MOMENT_ARM_M, Allocator
+    from fwa_mj.plants.flapping.allocator import MOMENT_ARM_M, Allocator
     from fwa_mj.plants.mujoco.analysis.envelope import TOLERANCE
 
     alloc = Allocator(wmap, lower, upper)

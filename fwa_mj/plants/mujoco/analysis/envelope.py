@@ -3,16 +3,17 @@ docs/design.md §12): over airspeed from 0 to the map's maximum, the settings fo
 flight at the least mechanical power, whether there are any, the margin left on every
 actuator, and the hover verdict.
 
-Everything comes from the scenario's wrench map (:mod:`fwa_mj.allocation`; the body held level,
-airflow along body x): level flight at airspeed V is ``W(V, u) = (0, 0, m g, 0, 0, 0)`` on the
-axes the aircraft can act on (F_x, F_z, and the pitch, roll and yaw moments; F_y is the map's
-own, zero for symmetric settings). Candidates: a grid over frequency, amplitude (both sides
-equal) and elevator, each refined by the allocator (:class:`fwa_mj.allocation.Allocator`)
-towards the level demand; a candidate is *feasible* when every force residual is within
-:data:`TOLERANCE` of the weight and every moment residual within TOLERANCE of the weight
-times :data:`fwa_mj.allocation.MOMENT_ARM_M`. Among the feasible ones the least power (the
-map's servo power) wins. Margin: per setting, the distance to its nearer bound as a fraction of
-its range (0: at a bound).
+Everything comes from the scenario's wrench map (:mod:`fwa_mj.plants.flapping.wrench_map`; the
+body held level, airflow along body x): level flight at airspeed V is
+``W(V, u) = (0, 0, m g, 0, 0, 0)`` on the axes the aircraft can act on (F_x, F_z, and the
+pitch, roll and yaw moments; F_y is the map's own, zero for symmetric settings). Candidates: a
+grid over frequency, amplitude (both sides equal) and elevator, each refined by the allocator
+(:class:`fwa_mj.plants.flapping.allocator.Allocator`) towards the level demand; a candidate is
+*feasible* when every force residual is within :data:`TOLERANCE` of the weight and every moment
+residual within TOLERANCE of the weight times
+:data:`fwa_mj.plants.flapping.allocator.MOMENT_ARM_M`. Among the feasible ones the least power
+(the map's servo power) wins. Margin: per setting, the distance to its nearer bound as a
+fraction of its range (0: at a bound).
 
 What it cannot say: the map knows no angle of attack, so trim with the body pitched (the way
 an aircraft normally trims speed) is outside it; the wingbeat's ripple is not in a
@@ -30,9 +31,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj.allocation import MIRROR, MOMENT_ARM_M, Allocator, WrenchMap, load_or_build
+from fwa_mj.plants.flapping.allocator import MOMENT_ARM_M, Allocator
+from fwa_mj.plants.flapping.settings import SETTINGS
+from fwa_mj.plants.flapping.wrench_map import MIRROR, WrenchMap
 from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
-from fwa_mj.plants.mujoco.model.check import SETTINGS
+from fwa_mj.plants.mujoco.analysis.tunnel import load_or_build
 
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario

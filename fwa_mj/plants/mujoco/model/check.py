@@ -41,9 +41,8 @@ BODIES = ("fuselage", "wing_left", "wing_right", "tail")
 SERVO_JOINTS = ("flap_left", "flap_right", "pitch_left", "pitch_right")
 #: the six motors at the centre of mass that deliver the controller's F_B and M_B
 MOTORS = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")
-#: the flapping mode's actuator settings, in the allocator's order (units: Hz, rad, rad, rad,
-#: rad), and its tail surfaces (docs/design.md §12)
-SETTINGS = ("frequency", "amplitude_left", "amplitude_right", "elevator", "rudder")
+#: the flapping mode's tail surfaces, bodies its actuation adds (docs/design.md §12; its
+#: settings' names are fwa_mj.plants.flapping.settings.SETTINGS)
 TAIL_SURFACES = ("elevator", "rudder")
 #: MJCF sensors at the com site that the measurements come from, with their dimensions
 SENSORS = {"com_pos": 3, "com_linvel": 3, "com_quat": 4, "com_gyro": 3}
