@@ -3,8 +3,8 @@
 A :class:`Column` names one number of a run's metrics dict (:func:`fwa_mj.metrics.
 compute_metrics`): its column name in files, its path into the dict, the unit it is shown in,
 a short label and how many significant digits people see. The sweep CSV and summary
-(:mod:`fwa_mj.sweep`), `fwa-mj compare` (:mod:`fwa_mj.compare`) and the CLI's run summary
-(:func:`fwa_mj.cli.summary_table`) take their columns from :data:`METRICS`, so the same quantity
+(:mod:`fwa_mj.sweep`), `fwa-mj compare` (:mod:`fwa_mj.compare`) and the run summary
+(:func:`fwa_mj.summary.summary_table`) take their columns from :data:`METRICS`, so the same quantity
 has the same name, unit and number format wherever it appears. Files keep the exact values
 in SI units (each table picks its columns and their order); only the human text is rounded
 and, where people read degrees (the recording's plots do), converted: attitude errors are

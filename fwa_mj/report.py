@@ -301,7 +301,7 @@ def run_figure(res: RunResult, metrics: Mapping[str, Any]) -> Figure:
 
 
 def _metrics_text(metrics: Mapping[str, Any]) -> str:
-    from fwa_mj.cli import summary_table
+    from fwa_mj.summary import summary_table
 
     return summary_table(dict(metrics))
 

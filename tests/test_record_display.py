@@ -15,13 +15,13 @@ import pytest
 import rerun.blueprint as rrb
 
 from fwa_mj import record
-from fwa_mj.cli import summary_table
 from fwa_mj.columns import METRICS, TERMINAL_WIDTH, wrap_rows
 from fwa_mj.metrics import compute_metrics
 from fwa_mj.record import blueprint, writer
 from fwa_mj.record.writer import yaw_reference_unwrapped
 from fwa_mj.scenario import scenario_from_dict
 from fwa_mj.sim import ExitStatus, RunResult, simulate
+from fwa_mj.summary import summary_table
 
 HELIX: dict[str, Any] = {
     "name": "display_helix", "duration_s": 2.0, "evaluation_start_s": 0.5,
