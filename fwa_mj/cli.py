@@ -17,10 +17,17 @@ from types import FrameType
 from typing import Any
 
 from fwa_mj import __version__, interrupts
+from fwa_mj.commands import (
+    EXIT_BAD_INPUT,
+    EXIT_DIVERGED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    Subcommand,
+    overrides,
+    set_value,
+)
 from fwa_mj.outputs import OutputError
 from fwa_mj.schema import ConfigError
-
-EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
 class _StopFlag:
@@ -121,64 +128,6 @@ def process_age_s() -> float | None:
 # ------------------------------------------------------------------------------- commands
 
 
-def _set_value(text: str) -> tuple[str, str]:
-    """argparse type of --set: 'dotted.key=value' (the value parsed later, as YAML)."""
-    key, eq, value = text.partition("=")
-    if not eq or not key.strip():
-        raise argparse.ArgumentTypeError(f"expected dotted.key=value, got {text!r}")
-    return key.strip(), value
-
-
-def _yaml_value(key: str, text: str, flag: str) -> Any:
-    """A --set or --params value read as a YAML scalar or flow collection (``3``, ``1e-3``,
-    ``[10, 10, 12]``, ``{wn: 4}``), strictly as a scenario file is read; typing and range
-    checks are the schema's."""
-    import yaml
-
-    from fwa_mj.scenario import parse_yaml_text
-    from fwa_mj.schema import ConfigError, Issue
-
-    try:
-        return parse_yaml_text(text, f"{flag} {key}")
-    except ConfigError as exc:
-        raise ConfigError(f"{flag} {key}={text}", [Issue(key, i.message) for i in exc.issues])\
-            from exc
-    except yaml.YAMLError as exc:  # pragma: no cover - parse_yaml_text converts these
-        raise ConfigError(flag, [Issue(key, f"not a YAML value: {exc}")]) from exc
-
-
-def _overrides(args: argparse.Namespace) -> dict[str, Any]:
-    """The dotted-key overrides of the command line: --plant, --controller, --seed,
-    --entry, --params, then every --set in order (a later one wins)."""
-    from fwa_mj.schema import ConfigError, Issue
-
-    ov: dict[str, Any] = {}
-    if getattr(args, "plant", None):
-        ov["plant.kind"] = args.plant
-    if getattr(args, "controller", None):
-        ov["controller.kind"] = args.controller
-    if getattr(args, "seed", None) is not None:
-        ov["seed"] = args.seed
-    entry = getattr(args, "entry", None)
-    if entry:
-        module, colon, cls = entry.rpartition(":")
-        if colon and module.endswith(".py"):  # a file: relative to here, not to the scenario
-            entry = f"{Path(module).resolve()}:{cls}"
-        ov["controller.entry"] = entry
-        ov.setdefault("controller.kind", "custom")
-    params = getattr(args, "params", None)
-    if params is not None:
-        value = _yaml_value("controller.params", params, "--params")
-        if not isinstance(value, dict):
-            raise ConfigError("--params", [Issue("controller.params", (
-                f"expected a mapping such as '{{wn: 4.0, zeta: 0.9}}' (YAML or JSON), got "
-                f"{params!r}"))])
-        ov["controller.params"] = value
-    for key, text in getattr(args, "set", None) or ():
-        ov[key] = _yaml_value(key, text, "--set")
-    return ov
-
-
 def _whole(minimum: int) -> Any:
     """argparse type: a whole number >= minimum."""
 
@@ -261,14 +210,14 @@ def _cmd_run(args: argparse.Namespace, helper: Any) -> int:
     scenario_path: Path | None
     if args.from_manifest:
         sc = scenario_from_manifest(Path(args.from_manifest), verify=not args.ignore_hashes)
-        ov = _overrides(args)
+        ov = overrides(args)
         if ov:
             sc = scenario_from_dict(scenario_to_dict(sc), args.from_manifest, ov)
         scenario_path = None
         inputs = [Path(args.from_manifest)]
     else:
         scenario_path = find_scenario(args.scenario)
-        sc = load_scenario(scenario_path, _overrides(args))
+        sc = load_scenario(scenario_path, overrides(args))
         inputs = [scenario_path]
     _guard(args, [sc], str(inputs[0]))
     _notice_cold_kernels(args, [sc.plant.kind])
@@ -366,12 +315,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
         path = find_scenario(name)
         try:
             if _is_sweep(path, args.sweep):
-                study = load_sweep(path, overrides=_overrides(args))
+                study = load_sweep(path, overrides=overrides(args))
                 print(f"{path}: ok (sweep {study.name}: {study.total} samples of "
                       f"{study.scenario_path}, {len(study.params)} parameters, plant "
                       f"{study.base.plant.kind}, controller {study.base.controller.kind})")
                 continue
-            sc = load_scenario(path, _overrides(args))
+            sc = load_scenario(path, overrides(args))
         except ConfigError as exc:
             print(exc, file=sys.stderr)
             bad += 1
@@ -424,7 +373,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.seeds is not None and not args.no_limits:
         check_count(args.seeds, MAX_SEEDS, "seeds", "--seeds")
     path = find_scenario(args.scenario)
-    ov = _overrides(args)
+    ov = overrides(args)
     plan = plan_compare(path, args.controllers or default_controllers(),
                         args.plants or default_plants(), args.seeds, variants=args.variants,
                         overrides=ov)
@@ -459,7 +408,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from fwa_mj.sweep import ProgressBar, fly_sample, load_sweep, run_sweep, summary_markdown
     from fwa_mj.sweep.execute import new_sweep_folder, newest_sweep_folder
 
-    study = load_sweep(Path(args.sweep), overrides=_overrides(args), samples=args.samples)
+    study = load_sweep(Path(args.sweep), overrides=overrides(args), samples=args.samples)
     if not args.no_limits:
         check_workers(args.workers)
         check_count(study.total, MAX_SWEEP_SAMPLES, "samples in a sweep", str(args.sweep))
@@ -566,7 +515,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def _set_option(p: argparse.ArgumentParser, what: str = "the scenario") -> None:
-    p.add_argument("--set", action="append", type=_set_value, metavar="KEY=VALUE",
+    p.add_argument("--set", action="append", type=set_value, metavar="KEY=VALUE",
                    help=f"set a dotted key of {what}, e.g. --set plant.limits.force_N=[10,10,"
                    f"12]; the value is YAML, checked as in the file (repeatable; a later "
                    f"one wins)")
@@ -623,6 +572,7 @@ def _output_options(p: argparse.ArgumentParser, *, force: bool, record_help: str
 
 def build_parser() -> argparse.ArgumentParser:
     from fwa_mj.registry import CONTROLLERS, controllers, plants
+    from fwa_mj.registry import commands as component_commands
 
     p = argparse.ArgumentParser(
         prog="fwa-mj", description="MuJoCo validation rig for flapping-wing aircraft "
@@ -776,7 +726,17 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--sweep", action="store_true", help="the sweep file format instead")
     sc.set_defaults(func=cmd_schema)
 
+    for command in component_commands():
+        _add_command(sub, command)
     return p
+
+
+def _add_command(sub: Any, command: Subcommand) -> None:
+    """A component's declared command as a subcommand (fwa_mj/commands.py)."""
+    p = sub.add_parser(command.name, help=command.help,
+                       description=command.description or command.help)
+    command.add_arguments(p)
+    p.set_defaults(func=command.run)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -3,8 +3,10 @@
 A component is one folder and one registration (docs/design.md, "Components"): it declares its
 settings (a frozen dataclass read by the scenario schema, whose fields become keys of the
 ``plant:`` or ``controller:`` section), its factory, its load-time checks, the telemetry it
-records and the metrics it adds. The core (runner, CLI, compare, sweep, manifest, metrics,
-recording) asks this module; it never tests a ``kind`` string.
+records, the metrics it adds and the commands of ``fwa-mj`` it adds (a
+:class:`fwa_mj.commands.Subcommand` each, e.g. the MuJoCo plant's ``trim``). The core
+(runner, CLI, compare, sweep, manifest, metrics, recording) asks this module; it never tests
+a ``kind`` string.
 
 Built-in components register themselves when their package is imported; this module imports
 them on first use (:func:`plants`, :func:`controllers`), so importing the registry is cheap and
@@ -33,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:  # the registry is imported by config.py: no runtime import of the core here
+    from fwa_mj.commands import Subcommand
     from fwa_mj.config import AircraftConfig, Scenario
     from fwa_mj.control.base import Controller, ControllerContext
     from fwa_mj.estimators.base import Estimator
@@ -43,7 +46,7 @@ if TYPE_CHECKING:  # the registry is imported by config.py: no runtime import of
 __all__ = ["Telemetry", "PlantBuild", "PlantComponent", "ControllerComponent", "Registry",
            "PLANTS", "CONTROLLERS", "register_plant", "register_controller", "plant_component",
            "controller_component", "plants", "controllers", "EstimatorComponent", "ESTIMATORS",
-           "register_estimator", "estimator_component", "estimators"]
+           "register_estimator", "estimator_component", "estimators", "commands"]
 
 Window = NDArray[np.bool_]
 #: metrics(result, window) -> entries merged into metrics.json (window: rows after
@@ -111,6 +114,9 @@ class PlantComponent:
     #: named variants `fwa-mj compare --variants` flies side by side, {label: dotted scenario
     #: overrides} (e.g. the MuJoCo plant's actuation modes); empty: the plant as configured
     variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    #: the commands of `fwa-mj` this plant adds (the MuJoCo plant's `trim`); a name a
+    #: built-in command or another component's command has is refused at registration
+    commands: tuple[Subcommand, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -136,6 +142,8 @@ class ControllerComponent:
     #: flown by `fwa-mj compare` when no --controllers are given (False for a controller that
     #: needs settings of the user's, such as `custom`)
     compare_by_default: bool = True
+    #: the commands of `fwa-mj` this controller adds (as PlantComponent.commands)
+    commands: tuple[Subcommand, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -178,13 +186,16 @@ class Registry(Generic[C]):
     """Components of one slot ('plant' or 'controller'): the built-ins in their fixed order,
     then the others in registration order (whichever module happens to be imported first).
 
-    builtins: (component name, module that registers it) pairs.
+    builtins: (component name, module that registers it) pairs. check(slot, component):
+    raises ValueError for a component this slot refuses, beyond the checks every slot makes.
     """
 
-    def __init__(self, slot: str, builtins: tuple[tuple[str, str], ...], group: str):
+    def __init__(self, slot: str, builtins: tuple[tuple[str, str], ...], group: str, *,
+                 check: Callable[[str, C], None] | None = None):
         self.slot = slot
         self._builtins = builtins
         self._group = group
+        self._check: Callable[[str, C], None] | None = check
         self._items: dict[str, C] = {}
         self._loaded = False
         self._lock = threading.RLock()
@@ -224,6 +235,8 @@ class Registry(Generic[C]):
                 if clash:
                     raise ValueError(f"{self.slot} {name!r}: settings keys {sorted(clash)} are "
                                      f"taken by the {self.slot} {other.name!r}")
+            if self._check is not None:
+                self._check(self.slot, component)
             self._items[name] = component
         return component
 
@@ -252,12 +265,37 @@ class Registry(Generic[C]):
         return name in self._items
 
 
+def _check_commands(slot: str, component: PlantComponent | ControllerComponent) -> None:
+    """A component's commands need names of their own: none a built-in command's, none twice,
+    none another registered component's (whichever of two registers second is refused)."""
+    from fwa_mj.commands import command_name_problem
+
+    owners: list[tuple[str, PlantComponent | ControllerComponent]] = [
+        ("plant", c) for c in PLANTS._items.values()]  # registered so far: nothing loaded
+    owners += [("controller", c) for c in CONTROLLERS._items.values()]
+    seen: set[str] = set()
+    for command in component.commands:
+        problem = command_name_problem(command.name)
+        if problem is not None:
+            raise ValueError(f"{slot} {component.name!r}: {problem}")
+        if command.name in seen:
+            raise ValueError(f"{slot} {component.name!r}: command {command.name!r} declared "
+                             f"twice")
+        seen.add(command.name)
+        for other_slot, other in owners:
+            if (other_slot, other.name) != (slot, component.name) and \
+                    command.name in {c.name for c in other.commands}:
+                raise ValueError(f"{slot} {component.name!r}: command {command.name!r} is "
+                                 f"declared by the {other_slot} {other.name!r} already")
+
+
 PLANTS: Registry[PlantComponent] = Registry(
     "plant", (("reduced", "fwa_mj.plants.reduced"), ("mujoco", "fwa_mj.plants.mujoco")),
-    "fwa_mj.plants")
+    "fwa_mj.plants", check=_check_commands)
 CONTROLLERS: Registry[ControllerComponent] = Registry(
     "controller", (("ladrc_mpc", "fwa_mj.control.ladrc_mpc"), ("pid", "fwa_mj.control.pid"),
-                   ("custom", "fwa_mj.control.custom")), "fwa_mj.controllers")
+                   ("custom", "fwa_mj.control.custom")), "fwa_mj.controllers",
+    check=_check_commands)
 
 
 ESTIMATORS: Registry[EstimatorComponent] = Registry(
@@ -311,3 +349,9 @@ def controllers() -> tuple[str, ...]:
 def estimators() -> tuple[str, ...]:
     """Names of the registered estimators."""
     return ESTIMATORS.names()
+
+
+def commands() -> tuple[Subcommand, ...]:
+    """The commands the registered plants, then controllers, add to `fwa-mj`."""
+    return tuple(command for slot in (PLANTS, CONTROLLERS) for component in slot
+                 for command in component.commands)

@@ -87,7 +87,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from fwa_mj import compute_metrics, load_scenario, simulate  # noqa: E402
-from fwa_mj.cli import _set_value, _yaml_value  # noqa: E402
+from fwa_mj.commands import set_value, yaml_value  # noqa: E402
 from fwa_mj.plants.mujoco.config import physics_step  # noqa: E402
 from fwa_mj.schema import ConfigError  # noqa: E402
 
@@ -96,7 +96,7 @@ SCENARIO = ROOT / "scenarios" / "paper_spiral_disturbed.yaml"
 
 def _flapping_set_value(key: str, text: str) -> Any:
     """A --set value, read as ``fwa-mj run --set`` reads it."""
-    return _yaml_value(key, text, "--set")
+    return yaml_value(key, text, "--set")
 
 
 def _median(xs: list[float]) -> float:
@@ -663,7 +663,7 @@ def main() -> int:
                     action="append")
     ap.add_argument("--flapping-duration", type=float, default=10.0,
                     help="seconds of flapping_cruise per run in the flapping section")
-    ap.add_argument("--set", action="append", type=_set_value, metavar="KEY=VALUE",
+    ap.add_argument("--set", action="append", type=set_value, metavar="KEY=VALUE",
                     help="flapping section: a dotted scenario key set in both modes, as "
                     "fwa-mj run --set (e.g. plant.mujoco.integrator=implicitfast)")
     ap.add_argument("--cold", action="store_true",

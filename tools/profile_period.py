@@ -45,7 +45,7 @@ sys.path.insert(0, str(ROOT))
 
 from fwa_mj import load_scenario, simulate  # noqa: E402
 from fwa_mj import sim as sim_mod  # noqa: E402
-from fwa_mj.cli import _set_value, _yaml_value  # noqa: E402
+from fwa_mj.commands import set_value, yaml_value  # noqa: E402
 from fwa_mj.schema import ConfigError  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "paper_spiral_disturbed.yaml"
@@ -381,14 +381,14 @@ def main() -> int:
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
     ap.add_argument("--flapping", action="store_true",
                     help="flapping_cruise in both actuation modes (module doc)")
-    ap.add_argument("--set", action="append", type=_set_value, metavar="KEY=VALUE",
+    ap.add_argument("--set", action="append", type=set_value, metavar="KEY=VALUE",
                     help="with --flapping: a scenario key set in both modes")
     args = ap.parse_args()
     global _clock
     _clock = time.thread_time if args.clock == "cpu" else time.perf_counter
     if args.flapping:
         try:
-            ov = {key: _yaml_value(key, text, "--set") for key, text in args.set or ()}
+            ov = {key: yaml_value(key, text, "--set") for key, text in args.set or ()}
             return flapping_tables(args.duration, args.repeats, ov, args.clock)
         except ConfigError as exc:  # a bad --set: the schema's message, exit 2
             print(f"error: {exc}", file=sys.stderr)
