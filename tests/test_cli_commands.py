@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from fwa_mj.cli import build_parser, main
+from fwa_mj.cli import BUILTINS, build_parser, main
 from fwa_mj.commands import (
     BUILTIN_COMMANDS,
     EXIT_BAD_INPUT,
@@ -105,12 +105,15 @@ def test_a_components_command_has_the_clis_error_handling(echo_plant: None, caps
     assert main(["echo-scenario", "no_such_scenario"]) == EXIT_BAD_INPUT
 
 
-def test_the_builtin_names_are_the_clis_own_commands() -> None:
-    """BUILTIN_COMMANDS (what registration refuses) is exactly what the CLI builds itself."""
-    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    declared = {c.name for c in commands()}
-    assert set(sub.choices) - declared == set(BUILTIN_COMMANDS)
-    assert declared <= set(sub.choices)
+def test_the_builtin_names_are_the_clis_own_commands(capsys) -> None:
+    """BUILTIN_COMMANDS (what registration refuses) is exactly what the CLI builds itself,
+    and the parser has each component's command besides."""
+    assert tuple(c.name for c in BUILTINS) == BUILTIN_COMMANDS
+    for command in (*BUILTINS, *commands()):
+        with pytest.raises(SystemExit) as e:
+            main([command.name, "--help"])
+        assert e.value.code == 0
+        assert capsys.readouterr().out.startswith(f"usage: fwa-mj {command.name}")
 
 
 @pytest.mark.parametrize("name", BUILTIN_COMMANDS)

@@ -80,24 +80,24 @@ def test_a_new_modification_time_loads_the_cache_instead_of_compiling(tmp_path: 
 
 def test_a_cold_cache_is_announced_once_per_plant(tmp_path: Path, monkeypatch, capsys) -> None:
     """Before a plant's kernels are compiled for this version the first flight compiles them
-    (10-20 s), so run, compare and sweep say so on stderr first (fwa_mj.cli
-    ._notice_cold_kernels); once the plant's cache folder exists they say nothing; a plant
+    (10-20 s), so run, compare and sweep say so on stderr first (fwa_mj.cli.common
+    .notice_cold_kernels); once the plant's cache folder exists they say nothing; a plant
     without kernels, and --quiet, never."""
     from types import SimpleNamespace
 
-    from fwa_mj.cli import _notice_cold_kernels
+    from fwa_mj.cli.common import notice_cold_kernels
 
     monkeypatch.setenv(_jit.CACHE_DIR_ENV, str(tmp_path))
     loud, quiet = SimpleNamespace(quiet=False), SimpleNamespace(quiet=True)
     assert not _jit.cache_is_warm("reduced") and not _jit.cache_is_warm("mujoco")
     assert _jit.cache_is_warm("my_own_plant")  # no kernels to compile
-    _notice_cold_kernels(quiet, ["reduced"])
+    notice_cold_kernels(quiet, ["reduced"])
     assert capsys.readouterr().err == ""
-    _notice_cold_kernels(loud, ["mujoco", "reduced", "reduced"])
+    notice_cold_kernels(loud, ["mujoco", "reduced", "reduced"])
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "mujoco and reduced plant" in err
     (tmp_path / _jit.kernel_sources_digest()[:20] / "plants" / "reduced").mkdir(parents=True)
-    _notice_cold_kernels(loud, ["reduced", "my_own_plant"])
+    notice_cold_kernels(loud, ["reduced", "my_own_plant"])
     assert capsys.readouterr().err == ""
-    _notice_cold_kernels(loud, ["mujoco"])
+    notice_cold_kernels(loud, ["mujoco"])
     assert "mujoco plant" in capsys.readouterr().err

@@ -305,7 +305,7 @@ def bench_sensors(repeats: int) -> dict[str, Any]:
 _FIRST_PERIOD_CHILD = """
 import os, sys
 import fwa_mj.sim as _sim
-from fwa_mj.cli import process_age_s
+from fwa_mj.cli.common import process_age_s
 _orig = _sim.simulate
 def _simulate(sc, progress=None, stop=None, **kw):
     polls = []

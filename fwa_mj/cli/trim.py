@@ -1,0 +1,73 @@
+"""`fwa-mj trim`: the MuJoCo aircraft's cycle-averaged wing forces in hover and level flight,
+or with --envelope its level-flight envelope."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from fwa_mj.commands import EXIT_BAD_INPUT, EXIT_OK, Subcommand
+
+
+def _speeds(text: str) -> list[float]:
+    try:
+        speeds = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated speeds in m/s, got "
+                                         f"{text!r}") from None
+    if not speeds or not all(math.isfinite(v) and v >= 0 for v in speeds):
+        raise argparse.ArgumentTypeError(f"expected finite speeds >= 0 m/s, got {text!r}")
+    return speeds
+
+
+def run(args: argparse.Namespace) -> int:
+    from fwa_mj.plants.mujoco.trim import trim_report
+    from fwa_mj.scenario import find_scenario, load_scenario
+
+    sc = load_scenario(find_scenario(args.scenario), {"plant.kind": "mujoco"})
+    if args.envelope:
+        return _trim_envelope(sc, args)
+    report = trim_report(sc, speed_mps=args.speed, sweep_mps=args.sweep or ())
+    print(report.format())
+    return EXIT_OK
+
+
+def _trim_envelope(sc: Any, args: argparse.Namespace) -> int:
+    """`fwa-mj trim --envelope`: the flapping aircraft's level-flight envelope (table, JSON,
+    PNG; docs/design.md §12)."""
+    from fwa_mj.plants.mujoco.envelope import flight_envelope
+
+    env = flight_envelope(sc, args.sweep)
+    print(env.format())
+    out = Path(args.out) if args.out else Path("runs")
+    if args.out and not out.is_dir():
+        print(f"fwa-mj trim: --out {args.out}: no such folder", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    for path in env.write(out):
+        print(f"  wrote {path}")
+    return EXIT_OK
+
+
+def add_arguments(tr: argparse.ArgumentParser) -> None:
+    tr.add_argument("scenario", nargs="?", help="scenario file, or the name of a shipped one")
+    tr.add_argument("--speed", type=float, metavar="V",
+                    help="level-flight airspeed, m/s (default: the reference's mean speed)")
+    tr.add_argument("--sweep", type=_speeds, metavar="V1,V2,...",
+                    help="also report these airspeeds, m/s (with --envelope: only these)")
+    tr.add_argument("--envelope", action="store_true",
+                    help="the flapping aircraft's level-flight envelope over airspeed: least-"
+                    "power trim, feasibility, actuator margins, hover verdict; writes "
+                    "<scenario>.envelope.json and .png into --out (default runs/)")
+    tr.add_argument("--out", help="output folder for --envelope (must exist; default runs/)")
+
+
+COMMAND = Subcommand(
+    name="trim", help="cycle-averaged wing forces in hover and level flight",
+    description="Hold the MuJoCo aircraft of SCENARIO (default: the headline scenario) still "
+    "while its wings flap, and print the aerodynamic force and moment averaged over one "
+    "wingbeat in hover and in level flight at the reference's speed, and what is left for the "
+    "actuators to supply against their limits.",
+    add_arguments=add_arguments, run=run)
