@@ -151,3 +151,14 @@ def test_a_command_declared_twice_by_one_component_is_refused() -> None:
     with pytest.raises(ValueError, match="command 'echo-scenario' declared twice"):
         register_plant(_plant("echo_plant", ECHO, ECHO))
     assert "echo_plant" not in PLANTS
+
+
+def test_trim_is_the_mujoco_plants_own_command() -> None:
+    """`fwa-mj trim` is declared by the MuJoCo plant, not built into the CLI, so a second
+    `trim` is refused with the plant named."""
+    assert [c.name for c in PLANTS.get("mujoco").commands] == ["trim"]
+    assert "trim" not in BUILTIN_COMMANDS and "trim" not in {c.name for c in BUILTINS}
+    mine = Subcommand(name="trim", help="mine", add_arguments=_echo_arguments, run=_echo)
+    with pytest.raises(ValueError, match="command 'trim' is declared by the plant 'mujoco'"):
+        register_controller(_controller("echo_ctl", mine))
+    assert "echo_ctl" not in CONTROLLERS

@@ -1,10 +1,11 @@
 """The `fwa-mj` command line: a thin layer over the Python API, and the top layer of the package
 (nothing in fwa_mj imports it; tests/test_cli_layering.py checks).
 
-One module per built-in command (run, validate, trim, compare, sweep, view, report, schema),
-each declaring a :class:`fwa_mj.commands.Subcommand`; :mod:`fwa_mj.cli.common` holds what
-several share. The registered components' own commands (:func:`fwa_mj.registry.commands`) are
-added beside them. The `fwa-mj` script enters through fwa_mj/_entry.py.
+One module per built-in command (run, validate, compare, sweep, view, report, schema), each
+declaring a :class:`fwa_mj.commands.Subcommand`; :mod:`fwa_mj.cli.common` holds what several
+share. The registered components' own commands (:func:`fwa_mj.registry.commands`; the MuJoCo
+plant's ``trim``) are added after them, so the CLI names no component. The `fwa-mj` script
+enters through fwa_mj/_entry.py.
 
 Exit codes: 0 completed, 3 diverged, 2 bad input, 130 interrupted.
 """
@@ -18,7 +19,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from fwa_mj import __version__, interrupts
-from fwa_mj.cli import compare, report, run, schema, sweep, trim, validate, view
+from fwa_mj.cli import compare, report, run, schema, sweep, validate, view
 from fwa_mj.commands import EXIT_BAD_INPUT, EXIT_INTERRUPTED, Subcommand
 from fwa_mj.outputs import OutputError
 from fwa_mj.schema import ConfigError
@@ -26,9 +27,9 @@ from fwa_mj.schema import ConfigError
 __all__ = ["main", "build_parser", "BUILTINS"]
 
 #: the command line's own commands, in the order `fwa-mj --help` lists them
-BUILTINS: tuple[Subcommand, ...] = (run.COMMAND, validate.COMMAND, trim.COMMAND,
-                                    compare.COMMAND, sweep.COMMAND, view.COMMAND,
-                                    report.COMMAND, schema.COMMAND)
+BUILTINS: tuple[Subcommand, ...] = (run.COMMAND, validate.COMMAND, compare.COMMAND,
+                                    sweep.COMMAND, view.COMMAND, report.COMMAND,
+                                    schema.COMMAND)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fwa_mj.paths import data_root
+from fwa_mj.plants.mujoco.commands import TRIM
 from fwa_mj.plants.mujoco.config import (
     DEFAULT_MODEL,
     AeroConfig,
@@ -157,6 +158,6 @@ def _warm_up() -> None:
 register_plant(PlantComponent(
     name="mujoco", doc="the MJCF ornithopter: flapping wings, blade-element aerodynamics",
     settings=MujocoSettings, build=build, checks=checks, resolve=resolve,
-    input_files=_input_files, metrics=_metrics, warm_up=_warm_up,
+    input_files=_input_files, metrics=_metrics, warm_up=_warm_up, commands=(TRIM,),
     variants={"wrench": {"plant.mujoco.actuation": "wrench"},
               "flapping": {"plant.mujoco.actuation": "flapping"}}))

@@ -1,5 +1,6 @@
-"""`fwa-mj trim`: the MuJoCo aircraft's cycle-averaged wing forces in hover and level flight,
-or with --envelope its level-flight envelope."""
+"""The MuJoCo plant's own command, `fwa-mj trim` (declared in the plant's registration, added
+to the command line by the CLI): the cycle-averaged wing forces in hover and level flight, or
+with --envelope the flapping aircraft's level-flight envelope (docs/design.md §12)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fwa_mj.commands import EXIT_BAD_INPUT, EXIT_OK, Subcommand
+from fwa_mj.commands import EXIT_BAD_INPUT, EXIT_OK, Subcommand, scenario_from_args
+
+__all__ = ["TRIM"]
 
 
 def _speeds(text: str) -> list[float]:
@@ -23,11 +26,23 @@ def _speeds(text: str) -> list[float]:
     return speeds
 
 
-def run(args: argparse.Namespace) -> int:
-    from fwa_mj.plants.mujoco.trim import trim_report
-    from fwa_mj.scenario import find_scenario, load_scenario
+def _trim_arguments(tr: argparse.ArgumentParser) -> None:
+    tr.add_argument("scenario", nargs="?", help="scenario file, or the name of a shipped one")
+    tr.add_argument("--speed", type=float, metavar="V",
+                    help="level-flight airspeed, m/s (default: the reference's mean speed)")
+    tr.add_argument("--sweep", type=_speeds, metavar="V1,V2,...",
+                    help="also report these airspeeds, m/s (with --envelope: only these)")
+    tr.add_argument("--envelope", action="store_true",
+                    help="the flapping aircraft's level-flight envelope over airspeed: least-"
+                    "power trim, feasibility, actuator margins, hover verdict; writes "
+                    "<scenario>.envelope.json and .png into --out (default runs/)")
+    tr.add_argument("--out", help="output folder for --envelope (must exist; default runs/)")
 
-    sc = load_scenario(find_scenario(args.scenario), {"plant.kind": "mujoco"})
+
+def _trim(args: argparse.Namespace) -> int:
+    from fwa_mj.plants.mujoco.trim import trim_report
+
+    sc = scenario_from_args(args, fixed={"plant.kind": "mujoco"})
     if args.envelope:
         return _trim_envelope(sc, args)
     report = trim_report(sc, speed_mps=args.speed, sweep_mps=args.sweep or ())
@@ -51,23 +66,10 @@ def _trim_envelope(sc: Any, args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def add_arguments(tr: argparse.ArgumentParser) -> None:
-    tr.add_argument("scenario", nargs="?", help="scenario file, or the name of a shipped one")
-    tr.add_argument("--speed", type=float, metavar="V",
-                    help="level-flight airspeed, m/s (default: the reference's mean speed)")
-    tr.add_argument("--sweep", type=_speeds, metavar="V1,V2,...",
-                    help="also report these airspeeds, m/s (with --envelope: only these)")
-    tr.add_argument("--envelope", action="store_true",
-                    help="the flapping aircraft's level-flight envelope over airspeed: least-"
-                    "power trim, feasibility, actuator margins, hover verdict; writes "
-                    "<scenario>.envelope.json and .png into --out (default runs/)")
-    tr.add_argument("--out", help="output folder for --envelope (must exist; default runs/)")
-
-
-COMMAND = Subcommand(
+TRIM = Subcommand(
     name="trim", help="cycle-averaged wing forces in hover and level flight",
     description="Hold the MuJoCo aircraft of SCENARIO (default: the headline scenario) still "
     "while its wings flap, and print the aerodynamic force and moment averaged over one "
     "wingbeat in hover and in level flight at the reference's speed, and what is left for the "
     "actuators to supply against their limits.",
-    add_arguments=add_arguments, run=run)
+    add_arguments=_trim_arguments, run=_trim)
