@@ -28,11 +28,16 @@ from fwa_mj.registry import controller_component, plant_component
 from fwa_mj.schema import ConfigError, Issue
 
 __all__ = ["CodeRef", "scenario_code", "require_code_allowed", "inspect_code", "ALLOW_FLAG",
-           "NO_LIMITS_FLAG", "history_bytes", "default_memory_limit", "check_memory",
-           "check_count", "check_workers", "study_scenarios", "MAX_SEEDS", "MAX_SWEEP_SAMPLES"]
+           "NO_LIMITS_FLAG", "NO_LIMITS_ENV", "history_bytes", "default_memory_limit",
+           "check_memory", "check_count", "check_workers", "study_scenarios", "MAX_SEEDS",
+           "MAX_SWEEP_SAMPLES"]
 
 ALLOW_FLAG = "--allow-code"
 NO_LIMITS_FLAG = "--no-limits"
+#: set to "1" by the command line's --no-limits, for load-time checks of a component that
+#: has size limits of its own to lift them too (the MuJoCo plant's model check reads it under
+#: the same name: the core names no component's module)
+NO_LIMITS_ENV = "FWA_MJ_NO_LIMITS"
 #: caps a command line may lift with --no-limits (docs/design.md, "Hostile input")
 MAX_SEEDS = 1000
 MAX_SWEEP_SAMPLES = 100_000

@@ -72,8 +72,8 @@ def _main(argv: Sequence[str] | None) -> int:
         if args.command is None:
             parser.print_help()
             return EXIT_BAD_INPUT
-        if getattr(args, "no_limits", False):  # the model check's size limits too (load time)
-            from fwa_mj.plants.mujoco.model_check import NO_LIMITS_ENV
+        if getattr(args, "no_limits", False):  # components' size limits too (load time)
+            from fwa_mj.security import NO_LIMITS_ENV
 
             os.environ[NO_LIMITS_ENV] = "1"
         return int(args.func(args))
