@@ -132,9 +132,6 @@ def process_age_s() -> float | None:
         return None if started is None else time.perf_counter() - started
 
 
-# ------------------------------------------------------------------------------- commands
-
-
 # ------------------------------------------------------------------ argparse types and options
 
 
@@ -158,19 +155,6 @@ nonnegative = whole(0)
 positive = whole(1)
 
 
-def wrote(files: Sequence[Path], folder: Path | None) -> str:
-    """Where the results went, wrapped to 100 columns."""
-    import textwrap
-
-    if folder is not None:
-        text = (f"wrote {folder}/ ({', '.join(p.name for p in files)}); {folder.parent}/latest "
-                f"points there")
-    else:
-        text = "wrote " + ", ".join(str(p) for p in files)
-    return textwrap.fill(text, width=100, initial_indent="  ", subsequent_indent="    ",
-                         break_long_words=False, break_on_hyphens=False)
-
-
 def names(options: Sequence[str]) -> Any:
     """argparse type: a comma-separated list of names from `options` (order kept, no repeats)."""
 
@@ -186,6 +170,7 @@ def names(options: Sequence[str]) -> Any:
 
 
 def set_option(p: argparse.ArgumentParser, what: str = "the scenario") -> None:
+    """--set KEY=VALUE, repeatable (read by fwa_mj.commands.overrides)."""
     p.add_argument("--set", action="append", type=set_value, metavar="KEY=VALUE",
                    help=f"set a dotted key of {what}, e.g. --set plant.limits.force_N=[10,10,"
                    f"12]; the value is YAML, checked as in the file (repeatable; a later "
@@ -193,6 +178,7 @@ def set_option(p: argparse.ArgumentParser, what: str = "the scenario") -> None:
 
 
 def custom_options(p: argparse.ArgumentParser) -> None:
+    """--entry and --params: fly a controller class of the user's own."""
     p.add_argument("--entry", metavar="FILE.py:CLASS", help="fly your own controller class "
                    "('file.py:Class', relative to here, or 'package.module:Class'); implies "
                    "--controller custom")
@@ -234,6 +220,19 @@ def security_options(p: argparse.ArgumentParser) -> None:
 
 
 # ------------------------------------------------------------------ outputs and exit codes
+
+
+def wrote(files: Sequence[Path], folder: Path | None) -> str:
+    """Where the results went, wrapped to 100 columns."""
+    import textwrap
+
+    if folder is not None:
+        text = (f"wrote {folder}/ ({', '.join(p.name for p in files)}); {folder.parent}/latest "
+                f"points there")
+    else:
+        text = "wrote " + ", ".join(str(p) for p in files)
+    return textwrap.fill(text, width=100, initial_indent="  ", subsequent_indent="    ",
+                         break_long_words=False, break_on_hyphens=False)
 
 
 def out_lock(args: argparse.Namespace) -> Any:

@@ -45,13 +45,13 @@ def run(args: argparse.Namespace) -> int:
         check_workers(args.workers)
         check_count(study.total, MAX_SWEEP_SAMPLES, "samples in a sweep", str(args.sweep))
     guard(args, study_scenarios(study), str(args.sweep),
-           at_once=1 if args.sample is not None else (args.workers or 1))
+          at_once=1 if args.sample is not None else (args.workers or 1))
     notice_cold_kernels(args, [s.plant.kind for s in study_scenarios(study)])
     if args.sample is not None:
         if args.resume or args.scheduler:
             raise OutputError("--sample flies one sample alone: drop --resume and --scheduler")
         progress = Progress(f"{study.name} sample {args.sample}",
-                             enabled=show_progress(args))
+                            enabled=show_progress(args))
         with StopFlag() as stop:
             res, metrics, files, values = fly_sample(
                 study, args.sample, Path(args.out) if args.out is not None else None,
