@@ -90,7 +90,7 @@ def test_the_entry_script_is_the_one_module_above_the_cli() -> None:
     ("from . import cli", "fwa_mj.report", False),
     ("from .cli.run import run", "fwa_mj", True),
     ("from ...cli import main", "fwa_mj.plants.mujoco", True),
-    ("from ...cli import common", "fwa_mj.plants.mujoco.trim", False),
+    ("from ....cli import common", "fwa_mj.plants.mujoco.analysis.trim", False),
     ("def f():\n    from fwa_mj.cli import summary_table\n", "fwa_mj.report", False),
     ("import importlib\nimportlib.import_module('fwa_mj.cli')", "fwa_mj.jobs", False),
     ("__import__('fwa_mj.cli.run')", "fwa_mj.jobs", False),

@@ -11,20 +11,19 @@ import pytest
 from conftest import SCENARIOS, make_scenario
 from scipy.optimize import minimize
 
-from fwa_mj.allocation import (
-    MIRROR,
-    Allocator,
-    WrenchMap,
+from fwa_mj.plants.base import PlantState
+from fwa_mj.plants.flapping.allocator import Allocator
+from fwa_mj.plants.flapping.wrench_map import MIRROR, WrenchMap
+from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
+from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
+from fwa_mj.plants.mujoco.analysis.tunnel import (
     build_wrench_map,
     element_wrench,
     load_or_build,
     map_key,
 )
-from fwa_mj.plants.base import PlantState
-from fwa_mj.plants.mujoco.actuation import FlappingActuation
 from fwa_mj.plants.mujoco.config import MujocoPlantConfig
 from fwa_mj.plants.mujoco.plant import MujocoPlant
-from fwa_mj.plants.mujoco.trim import zoh_mean
 
 REST = PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
 WEIGHT_N = 0.6 * 9.8
@@ -220,7 +219,7 @@ def test_power_balance_over_a_held_beat(tmp_path, integrator: str, timestep_s: f
     within a step the wings' reaction moves a 0.5 kg fuselage enough (and the pin then throws
     that motion away) to blur the balance by several per cent; a 600 kg one does not move.
     The wings, their servos and their aerodynamics are the same. The servo work is booked per
-    physics step as the integrator applied it (fwa_mj.plants.mujoco.actuation._book_work).
+    physics step as the integrator applied it (fwa_mj.plants.mujoco.actuation.servos._book_work).
     The semi-implicit integrators (Euler, implicit, implicitfast) book the held torque times
     the mean rate, the torque's exact share of the step's kinetic energy, and close the
     balance to about 0.01 % at the shipped 0.25 ms (None: plant.mujoco.timestep_s's default).
@@ -370,7 +369,7 @@ def test_compiled_wing_interpolation_equals_the_numpy_reference(cruise_map) -> N
 
 
 def test_envelope_is_reproducible_from_a_fresh_and_a_cached_map(cruise_map, tmp_path) -> None:
-    from fwa_mj.plants.mujoco.envelope import TOLERANCE, flight_envelope
+    from fwa_mj.plants.mujoco.analysis.envelope import TOLERANCE, flight_envelope
 
     sc, wmap = cruise_map  # built into its own fresh cache by the fixture
     speeds = [0.0, 4.5, 5.0, 6.0]

@@ -356,7 +356,7 @@ def _first_period_s(env: dict[str, str] | None = None) -> float:
 
 def bench_speed(repeats: int, cold: bool) -> dict[str, Any]:
     """The figures of issue #12 as a user meets them (docs/performance.md), medians."""
-    from fwa_mj.plants.mujoco import loop
+    from fwa_mj.plants.mujoco.stepping import loop
 
     out: dict[str, Any] = {}
     _fwa_mj_run([str(SCENARIO), "--plant", "mujoco", "--no-record"])  # warm caches
@@ -561,7 +561,7 @@ def bench_flapping(repeats: int, duration_s: float,
     period goes: the allocator's solve, and the attitude MPC's QP, which works harder on the
     flapping plant (its mean solve time in each mode). overrides: dotted keys set on the
     scenario of both modes (``--set plant.mujoco.integrator=implicitfast``)."""
-    from fwa_mj.allocation import load_or_build
+    from fwa_mj.plants.mujoco.analysis.tunnel import load_or_build
 
     cruise = ROOT / "scenarios" / "flapping_cruise.yaml"
     with tempfile.TemporaryDirectory() as cache:

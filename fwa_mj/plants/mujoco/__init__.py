@@ -24,8 +24,8 @@ from fwa_mj.plants.mujoco.config import (
     WindConfig,
     physics_step,
 )
-from fwa_mj.plants.mujoco.files import model_file
-from fwa_mj.plants.mujoco.model_check import check_files, check_names, model_files
+from fwa_mj.plants.mujoco.model.check import check_files, check_names, model_files
+from fwa_mj.plants.mujoco.model.files import model_file
 from fwa_mj.registry import PlantBuild, PlantComponent, register_plant
 from fwa_mj.schema import Issue
 
@@ -122,7 +122,7 @@ def _check_inertia(sc: Scenario) -> list[Issue]:
 
 def _check_model(path: Path, aero: AeroConfig, *, imu: bool = False) -> list[Issue]:
     """Compile the MJCF once at load, so a broken model is bad input, not a crash mid-run; a
-    model that lacks the rig's names is refused with them listed (model_check; the IMU's
+    model that lacks the rig's names is refused with them listed (model/check.py; the IMU's
     site and sensors only when `imu` is on)."""
     import mujoco
 

@@ -40,7 +40,7 @@ def _trim_arguments(tr: argparse.ArgumentParser) -> None:
 
 
 def _trim(args: argparse.Namespace) -> int:
-    from fwa_mj.plants.mujoco.trim import trim_report
+    from fwa_mj.plants.mujoco.analysis.trim import trim_report
 
     sc = scenario_from_args(args, fixed={"plant.kind": "mujoco"})
     if args.envelope:
@@ -53,7 +53,7 @@ def _trim(args: argparse.Namespace) -> int:
 def _trim_envelope(sc: Any, args: argparse.Namespace) -> int:
     """`fwa-mj trim --envelope`: the flapping aircraft's level-flight envelope (table, JSON,
     PNG; docs/design.md §12)."""
-    from fwa_mj.plants.mujoco.envelope import flight_envelope
+    from fwa_mj.plants.mujoco.analysis.envelope import flight_envelope
 
     env = flight_envelope(sc, args.sweep)
     print(env.format())
