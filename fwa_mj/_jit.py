@@ -4,24 +4,26 @@ Kernels decorated with :func:`jit` are written in the subset of Python that numb
 (floats, numpy arrays, loops), so without numba they run unchanged, only slower.
 Set FWA_MJ_NO_NUMBA=1 to force the plain-Python path (the tests compare the two).
 
-The on-disk cache (docs/performance.md, "Start-up"). Numba's own cache sits in
-``__pycache__`` beside each file and is keyed by that file's modification time, so a fresh
-clone (new mtimes) compiles every kernel again (some 10-20 s), and a kernel that inlines a
-kernel of another file (the MuJoCo plant's period loop inlines the aerodynamics) goes stale
-silently when only that other file is edited. :class:`ContentCacheLocator` replaces both rules
-for the kernels of this package: the cache lives in a user cache folder
-(``$FWA_MJ_CACHE_DIR``, else ``$XDG_CACHE_HOME/fwa-mj/numba``, else ``~/.cache/fwa-mj/numba``),
-in a subfolder named by the SHA-256 of the source of every module that defines kernels
-(:func:`kernel_sources_digest`). Any clone with the same source shares the compiled code; any
-edit of any kernel module compiles afresh (never a stale kernel); numba still keys each entry
-on the CPU and its own version. ``NUMBA_CACHE_DIR`` set by the user takes precedence (numba's
-own rule), and an unwritable folder falls back to numba's default.
+The on-disk cache (docs/performance.md, "The kernel cache"). numba keys each cached kernel by
+its own file's modification time, so a kernel that calls a kernel of another file (the MuJoCo
+plant's step kernel calls the aerodynamics, the actuation modes' kernels, the schedule) would
+stay stale when only that other file is edited. This module therefore points numba's cache
+(``NUMBA_CACHE_DIR``, numba's public setting, read when numba is imported) at a folder named by
+the SHA-256 of the source of every module that defines kernels (:data:`KERNEL_MODULES`,
+:func:`kernel_sources_digest`): any edit of any kernel module compiles afresh, never a stale
+kernel. It must do so before numba is imported, so the package imports numba here and
+nowhere earlier. The folder is :func:`cache_dir` ``("numba-<digest>")`` under
+``$FWA_MJ_CACHE_DIR``, else ``$XDG_CACHE_HOME/fwa-mj``, else ``~/.cache/fwa-mj``. When the
+user sets ``NUMBA_CACHE_DIR``, or numba was imported before this module, numba's own rule
+applies (:data:`DIGEST_CACHE` is False), which is right for an installed package whose files
+do not change.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -31,18 +33,17 @@ import numpy as np
 F = TypeVar("F", bound=Callable[..., Any])
 
 _PACKAGE = Path(__file__).resolve().parent
-#: the modules whose kernels may call (and so compile in) each other's, and _aot.py, whose
-#: signatures the ahead-of-time module is built with
-KERNEL_MODULES = ("_jit.py", "_aot.py", "plants/flapping/wrench_map.py",
+#: the modules whose kernels may call (and so compile in) each other's
+KERNEL_MODULES = ("_jit.py", "plants/flapping/wrench_map.py",
                   "plants/flapping/allocator.py", "plants/reduced/plant.py",
-                  "plants/mujoco/aero.py", "plants/mujoco/plant.py",
+                  "plants/mujoco/aero.py",
                   "plants/mujoco/actuation/servos.py", "plants/mujoco/actuation/wrench.py",
-                  "plants/mujoco/actuation/flapping.py",
-                  "plants/mujoco/stepping/loop.py", "plants/mujoco/stepping/stages.py",
-                  "plants/mujoco/stepping/_stage_callback.py",
-                  "plants/mujoco/stepping/_stage_body.py",
+                  "plants/mujoco/actuation/drive.py",
+                  "plants/mujoco/stepping/layout.py", "plants/mujoco/stepping/kernels.py",
+                  "plants/mujoco/stepping/evaluate.py", "plants/mujoco/stepping/compiled.py",
                   "estimators/_kernels.py",
                   "control/ladrc_mpc/_kernels.py")
+#: the user's cache folder for the rig's compiled code (numba's kernels, the MuJoCo plugin)
 CACHE_DIR_ENV = "FWA_MJ_CACHE_DIR"
 
 _digest: str | None = None
@@ -65,88 +66,47 @@ def kernel_sources_digest() -> str:
 
 
 def cache_root() -> Path:
-    """The user cache folder of the compiled kernels (before the digest subfolder)."""
+    """The user cache folder of the rig's compiled code (:data:`CACHE_DIR_ENV`)."""
     env = os.environ.get(CACHE_DIR_ENV)
     if env:
         return Path(env)
     xdg = os.environ.get("XDG_CACHE_HOME")
     base = Path(xdg) if xdg else Path.home() / ".cache"
-    return base / "fwa-mj" / "numba"
+    return base / "fwa-mj"
 
 
-_njit: Any = None
-try:  # pragma: no cover - depends on the environment
-    if os.environ.get("FWA_MJ_NO_NUMBA"):
-        raise ImportError("disabled by FWA_MJ_NO_NUMBA")
-    from numba import njit as _njit
-except ImportError:  # pragma: no cover
-    _njit = None
-HAVE_NUMBA = _njit is not None
+def cache_dir(name: str) -> Path:
+    """The folder `name` under :func:`cache_root` for compiled code the rig will run (numba's
+    kernels, the MuJoCo plugin's library): the one place such a folder is chosen, made
+    private to the user (mode 0700) when it is created."""
+    path = cache_root() / name
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    return path
 
 
-def cache_is_warm(plant_kind: str) -> bool:
-    """False when this version's kernels for the plant `plant_kind` are not yet compiled on
-    this machine (the cache holds a folder per :func:`kernel_sources_digest` and kernel
-    module): the first flight then compiles them, some 10-20 s (docs/performance.md,
-    "Start-up"). True for a plant without kernels, without numba, or with numba's own cache
-    (``NUMBA_CACHE_DIR``), where the rig cannot tell."""
-    prefix = f"plants/{plant_kind}/"
-    if not HAVE_NUMBA or os.environ.get("NUMBA_CACHE_DIR") \
-            or not any(rel.startswith(prefix) for rel in KERNEL_MODULES):
-        return True
-    return (cache_root() / kernel_sources_digest()[:20] / prefix).is_dir()
-
-
-def _install_locator() -> bool:
-    """Put :class:`ContentCacheLocator` first in numba's list (False: numba's default rules)."""
-    if not HAVE_NUMBA or os.environ.get("NUMBA_CACHE_DIR"):
+def _point_numba_at_digest_folder() -> bool:
+    """Set ``NUMBA_CACHE_DIR`` to this source's folder before numba is imported; False when
+    the user set it, numba is already imported, or the folder cannot be made."""
+    if os.environ.get("NUMBA_CACHE_DIR") or "numba" in sys.modules:
         return False
     try:
-        from numba.core import caching
-    except ImportError:  # pragma: no cover - numba's internals moved
-        return False
-    base = getattr(caching, "_CacheLocator", None)
-    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
-    if base is None or impl is None or not hasattr(impl, "_locator_classes"):
-        return False  # pragma: no cover
-
-    class ContentCacheLocator(base):  # type: ignore[misc, valid-type]
-        """This package's kernels, cached by source content in the user cache folder."""
-
-        def __init__(self, py_func: Any, py_file: str):
-            self._py_file = py_file
-            self._lineno = py_func.__code__.co_firstlineno
-            rel = Path(py_file).resolve().relative_to(_PACKAGE).with_suffix("")
-            self._cache_path = str(cache_root() / kernel_sources_digest()[:20] / rel)
-
-        def get_cache_path(self) -> str:
-            return self._cache_path
-
-        def get_source_stamp(self) -> str:
-            return kernel_sources_digest()
-
-        def get_disambiguator(self) -> str:
-            return str(self._lineno)
-
-        @classmethod
-        def from_function(cls, py_func: Any, py_file: str) -> Any:
-            try:
-                Path(py_file).resolve().relative_to(_PACKAGE)
-            except (ValueError, OSError):
-                return None  # not one of ours: numba's own locators
-            self = cls(py_func, py_file)
-            try:
-                self.ensure_cache_path()
-            except OSError:
-                return None  # unwritable: numba's own locators (__pycache__)
-            return self
-
-    globals()["ContentCacheLocator"] = ContentCacheLocator
-    impl._locator_classes.insert(0, ContentCacheLocator)
+        folder = cache_dir(f"numba-{kernel_sources_digest()[:20]}")
+    except OSError:
+        return False  # an unwritable cache: numba's own (beside the sources)
+    os.environ["NUMBA_CACHE_DIR"] = str(folder)
     return True
 
 
-CONTENT_CACHE = _install_locator()
+_njit: Any = None
+DIGEST_CACHE = False
+if not os.environ.get("FWA_MJ_NO_NUMBA"):
+    DIGEST_CACHE = _point_numba_at_digest_folder()
+    try:  # pragma: no cover - depends on the environment
+        from numba import njit as _njit
+    except ImportError:  # pragma: no cover
+        _njit = None
+        DIGEST_CACHE = False
+HAVE_NUMBA = _njit is not None
 
 
 def vec3(a: Any) -> Any:

@@ -263,16 +263,16 @@ def _drive_at(u: np.ndarray, torque_limit_Nm: float, monkeypatch: pytest.MonkeyP
     plant = MujocoPlant(sc, wind_tunnel=True)
     act = plant.actuation
     act.allocator = _FixedSettings(u)  # type: ignore[assignment]
-    plant._loop = None  # the per-step path: every mj_step is a Python call we can watch
     ids = [plant.model.actuator(f"flap_{s}_servo").id for s in ("left", "right")]
     lim = plant.model.actuator_forcerange[ids, 1]
     assert np.allclose(lim, torque_limit_Nm)
     hits: list[np.ndarray] = []
     step = mujoco.mj_step
 
-    def watched(m: Any, d: Any) -> None:
-        step(m, d)
-        hits.append(np.abs(d.actuator_force[ids]) >= lim * (1 - 1e-12))
+    def watched(m: Any, d: Any, nstep: int = 1) -> None:
+        for _ in range(nstep):  # a period's steps one at a time, so we can watch each
+            step(m, d)
+            hits.append(np.abs(d.actuator_force[ids]) >= lim * (1 - 1e-12))
 
     monkeypatch.setattr(mujoco, "mj_step", watched)
     res = simulate(sc, plant=plant)

@@ -1,9 +1,9 @@
-"""The wrench mode's inputs evaluated at every RK4 stage (fwa_mj/plants/mujoco/stepping/stages.py,
-docs/design.md §9, "Stage coupling"): what it changes, where it acts and what it leaves alone."""
+"""The wrench mode's inputs evaluated at every RK4 stage (fwa_mj/plants/mujoco/stepping/evaluate.py,
+docs/design.md §9, "Stage coupling"): what it changes and where it acts (what it leaves alone:
+tests/test_stepping.py)."""
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -15,7 +15,6 @@ from fwa_mj.plants.mujoco.config import (
     physics_step,
 )
 from fwa_mj.plants.mujoco.plant import MujocoPlant
-from fwa_mj.plants.mujoco.stepping import stages
 from fwa_mj.schema import ConfigError
 from fwa_mj.sim import initial_state
 
@@ -69,33 +68,6 @@ def test_the_servo_targets_are_the_schedules_at_the_last_stage(coupling: str) ->
         j = 3 * int(sel)
         want[i] = sched[j] + ff[0] * sched[j + 1] + ff[1] * sched[j + 2]
     np.testing.assert_allclose(plant.data.ctrl[plant._servo_act], want, rtol=0, atol=1e-12)
-
-
-def test_the_callback_is_restored_and_acts_on_its_own_data_only() -> None:
-    """While the plant steps it owns MuJoCo's process-wide control callback; afterwards the
-    previous one is back, the context names no data, and another model's mj_forward runs the
-    user's callback, not the plant's."""
-    calls: list[int] = []
-
-    def mine(m: object, d: object) -> None:
-        calls.append(1)
-
-    plant = _plant("stage")
-    other_m = mujoco.MjModel.from_xml_string(
-        "<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>")
-    other_d = mujoco.MjData(other_m)
-    mujoco.set_mjcb_control(mine)
-    try:
-        plant.step(0.0, np.zeros(3), np.zeros(3))
-        assert calls == []  # the plant's steps ran its callback, not the user's
-        assert mujoco.get_mjcb_control() is mine
-        assert stages.CTX_I[stages.CI_DATA] == 0
-        xfrc = other_d.xfrc_applied.copy()
-        mujoco.mj_forward(other_m, other_d)
-        assert calls == [1]
-        np.testing.assert_array_equal(other_d.xfrc_applied, xfrc)
-    finally:
-        mujoco.set_mjcb_control(None)
 
 
 def test_the_python_callback_flies_as_the_compiled_one() -> None:

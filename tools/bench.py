@@ -30,8 +30,8 @@ Sections
   speed    issue #12's figures as a user meets them (docs/performance.md): the real-time
            factor `fwa-mj run` reports (metrics.json) for paper_spiral_disturbed on MuJoCo
            (target >= 40x) and on the reduced plant with OSQP (>= 100x) and daqp (>= 200x);
-           the MuJoCo plant's cost per physics step over bare mj_step (<= 2x), with the
-           compiled period loop and the per-step path side by side in one process; a 30 s
+           the MuJoCo plant's cost per physics step over bare mj_step (<= 2x), (the
+           engine plugin's path); a 30 s
            MuJoCo `fwa-mj run` end to end with its recording (<= 1.5 s); warm start-up to the
            end of the first control period (<= 1 s); --cold adds a start with an empty
            kernel cache.
@@ -356,7 +356,7 @@ def _first_period_s(env: dict[str, str] | None = None) -> float:
 
 def bench_speed(repeats: int, cold: bool) -> dict[str, Any]:
     """The figures of issue #12 as a user meets them (docs/performance.md), medians."""
-    from fwa_mj.plants.mujoco.stepping import loop
+    from fwa_mj.plants.mujoco.stepping import plugin
 
     out: dict[str, Any] = {}
     _fwa_mj_run([str(SCENARIO), "--plant", "mujoco", "--no-record"])  # warm caches
@@ -372,14 +372,14 @@ def bench_speed(repeats: int, cold: bool) -> dict[str, Any]:
             continue
         out[f"reduced_{solver}_run_realtime_factor"] = _median([r["realtime_factor"]
                                                                 for r in red])
-    # the plant against bare mj_step, and the two period paths, in this process
+    # the plant against bare mj_step, in this process (the plugin's Python fallback is
+    # another process's: FWA_MJ_NO_PLUGIN=1 is read once a process)
     sc = load_scenario(SCENARIO, {"plant.kind": "mujoco", "duration_s": 5.0})
     from fwa_mj.sim import initial_state, make_plant
 
-    per_step: dict[str, list[float]] = {"compiled": [], "per_step": [], "bare": []}
+    per_step: dict[str, list[float]] = {"compiled": [], "bare": []}
     F, M = np.array([0.0, 0.0, 5.9]), np.zeros(3)
-    plants: dict[str, Any] = {"compiled": make_plant(sc), "per_step": make_plant(sc)}
-    plants["per_step"]._loop = None
+    plants: dict[str, Any] = {"compiled": make_plant(sc)}
     n_per = 100
     for _ in range(repeats):  # alternate, so a slow spell of the machine hits all three
         for key, p in plants.items():
@@ -391,10 +391,9 @@ def bench_speed(repeats: int, cold: bool) -> dict[str, Any]:
             per_step[key].append((time.perf_counter() - t0) / (n_per * p.substeps))
         n_bare = n_per * plants["compiled"].substeps
         per_step["bare"].append(_bare_step_seconds(sc, n_bare) / n_bare)
-    c, ps, b = (_median(per_step[k]) * 1e6 for k in ("compiled", "per_step", "bare"))
-    out.update({"plant_us_per_step_compiled": c, "plant_us_per_step_per_step_path": ps,
-                "bare_us_per_step": b, "plant_ratio_to_bare": c / b,
-                "per_step_path_over_compiled": ps / c, "compiled_loop": loop.AVAILABLE})
+    c, b = (_median(per_step[k]) * 1e6 for k in ("compiled", "bare"))
+    out.update({"plant_us_per_step_compiled": c, "bare_us_per_step": b,
+                "plant_ratio_to_bare": c / b, "plugin": plugin.library()[0] is not None})
     warm = [_first_period_s() for _ in range(repeats)]
     out["warm_first_period_s"] = _median(warm)
     if cold:  # a fresh, empty kernel cache: every kernel compiles (tens of seconds)

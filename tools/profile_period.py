@@ -10,8 +10,8 @@ Flies the scenario with a timer around each stage of the closed loop (the runner
 observe / controller / checks / fly, and inside them the LESO, the MPC and its QP, the plant's
 physics) and prints microseconds per control period by stage, median over --repeats flights;
 for the MuJoCo plant also the cost of one physics step by part (bare mj_step, MuJoCo's
-kinematics refresh, the compiled aerodynamics kernel), timed in isolation, and the period
-loop's two paths (compiled, per-step) in the same process. The timers cost about 0.2 us
+kinematics refresh, plant.step per physics step through the engine plugin), timed in
+isolation (FWA_MJ_NO_PLUGIN=1 profiles the plugin's Python fallback). The timers cost about 0.2 us
 each (a handful per period), so the stage figures add up to slightly more than a flight
 without them. The clock is this thread's CPU time (--clock wall for wall time): on a machine
 shared with other work it counts only this process's, though caches shared with the others
@@ -91,30 +91,13 @@ def _actuation_timers(timers: _Timers, plant: Any) -> list[Callable[[], None]]:
 
 
 def _timed_kernels(timers: _Timers, labels: dict[str, str]) -> Callable[[], None]:
-    """Time the kernels the controller picks at its first period (fwa_mj._aot.kernel: the
-    ahead-of-time build or numba's cached kernel) under `labels`; returns the undo."""
-    from fwa_mj import _aot
+    """Time the LADRC-MPC's compiled kernels (module attributes of
+    fwa_mj.control.ladrc_mpc._kernels, which the controller calls through the module) under
+    `labels`; returns the undo."""
+    from fwa_mj.control.ladrc_mpc import _kernels
 
-    pick = _aot.kernel
-    acc = timers.s
-
-    def timed_pick(name: str, fallback: Callable[..., Any]) -> Callable[..., Any]:
-        fn = pick(name, fallback)
-        if name not in labels:
-            return fn
-        label = labels[name]
-
-        def timed(*a: Any) -> Any:
-            t0 = _clock()
-            try:
-                return fn(*a)
-            finally:
-                acc[label] += _clock() - t0
-
-        return timed
-
-    _aot.kernel = timed_pick  # type: ignore[assignment]
-    return lambda: setattr(_aot, "kernel", pick)
+    undo = [timers.wrap(_kernels, name, label) for name, label in labels.items()]
+    return lambda: [u() for u in undo] and None
 
 
 def _stage_flight(sc: Any, compiled: bool) -> tuple[dict[str, float], int]:
@@ -124,8 +107,6 @@ def _stage_flight(sc: Any, compiled: bool) -> tuple[dict[str, float], int]:
     timers = _Timers()
     ctrl = make_controller(sc)
     loop = ClosedLoop(sc)
-    if not compiled and hasattr(loop.plant, "_loop"):
-        loop.plant._loop = None  # type: ignore[attr-defined]
     undo = [timers.wrap(ClosedLoop, "observe", "observe: sensors, estimator, reference, "
                         "state checks"),
             timers.wrap(ClosedLoop, "verdict", "checks: command"),
@@ -176,10 +157,11 @@ def stage_table(plant: str, duration: float, repeats: int, compiled: bool = True
 
 
 def physics_step_parts(reps: int = 4000) -> dict[str, float]:
-    """us per physics step of the MuJoCo plant's parts, each timed alone (same model)."""
+    """us per physics step of the MuJoCo plant's parts, each timed alone (same model): MuJoCo's
+    kinematics refresh from Python, a bare mj_step, and plant.step per physics step (the
+    engine plugin's path; FWA_MJ_NO_PLUGIN=1 for the Python fallback)."""
     import mujoco
 
-    from fwa_mj.plants.mujoco.plant import _substep_nb
     from fwa_mj.sim import initial_state, make_plant
 
     sc = load_scenario(SCENARIO, {"plant.kind": "mujoco", "duration_s": 5.0})
@@ -197,31 +179,18 @@ def physics_step_parts(reps: int = 4000) -> dict[str, float]:
         mujoco.mj_comVel(m, d)
     out["mj_kinematics + mj_comPos + mj_comVel (from Python)"] = (
         (_clock() - t0) / reps * 1e6)
-    tables = p._tables(np.zeros(p.substeps), False, None)
-    args = (p._fb, p._ib, *tables, d.ctrl, d.qpos, d.qvel, d.warning.number, d.site_xpos,
-            d.site_xmat, d.xipos, d.cvel, d.subtree_com, d.xfrc_applied)
-    _substep_nb(0, 0.05, *args)  # numba's load (the flights fly the ahead-of-time module)
-    t0 = _clock()
-    for _ in range(reps):
-        _substep_nb(0, 0.05, *args)
-    out["kernel: checks, actuation, aerodynamics, disturbance (numba, from Python)"] = (
-        (_clock() - t0) / reps * 1e6)
     t0 = _clock()
     for _ in range(reps):
         mujoco.mj_step(m, d)
     out[f"bare mj_step ({sc.plant.mujoco.integrator})"] = (_clock() - t0) / reps * 1e6
-    for label, compiled in (("compiled period loop", True), ("per-step path", False)):
-        q: Any = make_plant(sc)
-        if not compiled:
-            q._loop = None
-        q.reset(initial_state(sc))
-        n = max(20, reps // q.substeps // 2)
-        q.step(0.0, F, M)
-        t0 = _clock()
-        for k in range(1, n + 1):
-            q.step(0.01 * k, F, M)
-        out[f"plant.step per physics step, {label}"] = (
-            (_clock() - t0) / (n * q.substeps) * 1e6)
+    q: Any = make_plant(sc)
+    q.reset(initial_state(sc))
+    n = max(20, reps // q.substeps // 2)
+    q.step(0.0, F, M)
+    t0 = _clock()
+    for k in range(1, n + 1):
+        q.step(0.01 * k, F, M)
+    out["plant.step per physics step"] = (_clock() - t0) / (n * q.substeps) * 1e6
     return out
 
 
@@ -394,9 +363,8 @@ def main() -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
     for plant in args.plant or ["reduced", "mujoco"]:
-        paths = [True, False] if plant == "mujoco" else [True]
-        tables = [stage_table(plant, args.duration, args.repeats, c) for c in paths]
-        head = "  compiled  per-step" if plant == "mujoco" else "      us"
+        tables = [stage_table(plant, args.duration, args.repeats)]
+        head = "      us"
         print(f"\n{plant}: us per control period ({args.clock} time, median of "
               f"{args.repeats} flights of {args.duration:g} s){head}")
         for k in tables[0]:

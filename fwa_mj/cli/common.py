@@ -74,18 +74,14 @@ PROGRESS_ENV = "FWA_MJ_PROGRESS"
 
 
 def notice_cold_kernels(args: argparse.Namespace, plant_kinds: Sequence[str]) -> None:
-    """Say on stderr (unless --quiet) that the first flight will compile the kernels, when
-    this version has not compiled them for one of these plants on this machine yet: the
-    first run would otherwise sit silent for 10-20 s."""
-    from fwa_mj._jit import cache_is_warm
+    """Say on stderr (unless --quiet), when a flight of these plants compiles the rig's
+    kernels (this version's first on this machine), that it does, and on a terminal how far
+    it got (:mod:`fwa_mj.compile_progress`): the first run would otherwise sit silent for
+    some tens of seconds."""
+    from fwa_mj import compile_progress
 
-    if getattr(args, "quiet", False):
-        return
-    cold = sorted({k for k in plant_kinds if not cache_is_warm(k)})
-    if cold:
-        print(f"fwa-mj: compiling the rig's kernels for the {' and '.join(cold)} plant on this "
-              "machine, once per fwa-mj version (about 10-20 s; later runs load them)",
-              file=sys.stderr, flush=True)
+    compile_progress.install(plant_kinds, quiet=bool(getattr(args, "quiet", False)),
+                             live=sys.stderr.isatty())
 
 
 def show_progress(args: argparse.Namespace) -> bool:

@@ -21,7 +21,6 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj import _aot
 from fwa_mj.estimators._kernels import mahony_block
 from fwa_mj.rotations import quat_to_euler
 
@@ -84,8 +83,6 @@ class MahonyFilter:
         if self._Rs.shape[0] != n:
             self._Rs = np.empty((n, 3, 3))
         yaw_err = self._yaw_err
-        # every argument made the same way at each call, so the ahead-of-time build is
-        # chosen once (fwa_mj/_aot.py)
         args = (self.q, self.bias, self.omega, np.ascontiguousarray(gyro_B, dtype=float),
                 np.ascontiguousarray(accel_B, dtype=float), float(dt_s), self.kp,
                 self.ki, self.yaw_kp / max(self.kp, 1e-12),
@@ -94,7 +91,7 @@ class MahonyFilter:
                 0.0 if self.gate is None else float(self.gate), self.g,
                 self._no_v if v_B is None else np.ascontiguousarray(v_B, dtype=float),
                 bool(self.centripetal and v_B is not None), self._Rs, self._q_mid, self._R)
-        _aot.chosen("mahony_block", mahony_block, args)(*args)
+        mahony_block(*args)
         self._yaw_err = None  # the error was worked off over these samples
         return self._Rs
 

@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj import _aot
 from fwa_mj.control.base import Measurement
 from fwa_mj.estimators._kernels import (
     N_STATE,
@@ -122,8 +121,7 @@ class PositionKf:
         args = (self.x, self.P, self.Q, np.ascontiguousarray(f_B, dtype=float),
                 np.ascontiguousarray(R, dtype=float), self.dt, self.g, self.phi,
                 self._rx, self._rP, self._rf, self._rR, int(self.i), self._F, self._T)
-        # the same types at every call: the ahead-of-time build chosen once (fwa_mj/_aot.py)
-        _aot.chosen("kf_predict_block", kf_predict_block, args)(*args)
+        kf_predict_block(*args)
         self.i += f_B.shape[0]
         base = self._base
         if self._fused and self._fused[0][0] < base:
@@ -146,7 +144,7 @@ class PositionKf:
         PHt, K = self._ws[idx.shape[0]]
         args = (self.x, self.P, idx, np.ascontiguousarray(z), np.ascontiguousarray(r2), white,
                 PHt, K, self._T)
-        nis = _aot.chosen("kf_fuse", kf_fuse, args)(*args)
+        nis = kf_fuse(*args)
         if record:
             self.nis.append((fix.source, fix.t, float(nis), white))
 
@@ -176,7 +174,7 @@ class PositionKf:
         for j in [*later, self.i]:
             args = (self.x, self.P, self.Q, self.dt, self.g, self.phi, self._rx, self._rP,
                     self._rf, self._rR, int(j0), int(j), self._F, self._T)
-            _aot.chosen("kf_repropagate", kf_repropagate, args)(*args)
+            kf_repropagate(*args)
             for jj, f in self._fused:
                 if jj == j:
                     self._fuse(f, False)

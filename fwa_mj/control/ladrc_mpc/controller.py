@@ -14,12 +14,10 @@ for bit the reference (docs/performance.md, "One control period").
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj import _aot, _jit
+from fwa_mj import _jit
 from fwa_mj._jit import vec3
 from fwa_mj.config import AttitudeRefConfig
 from fwa_mj.control.attitude_ref import AttitudeReference
@@ -65,9 +63,6 @@ class LadrcMpc:
         self._R_prev = np.eye(3)
         self._x6 = np.zeros(6)
         self._euler_ok = np.zeros(3)
-        #: ladrc_period, compiled ahead of time when the buffers' types allow
-        #: (fwa_mj/_aot.py); chosen at the first compiled period
-        self._ladrc_period: Any = None
 
     def reset(self, measurement: Measurement) -> None:
         self.position.reset(measurement.p_W, measurement.v_W)
@@ -126,14 +121,7 @@ class LadrcMpc:
                 self._R_prev, self._euler_ok, euler, vec3(measurement.omega_B),
                 vec3(measurement.applied_F_B), vec3(measurement.p_W), vec3(reference.p_W),
                 flags, out, self._x6)
-        kernel = self._ladrc_period
-        if kernel is None:
-            # the controller's own buffers (updated in place, never replaced) and vec3's
-            # vectors: one check of the types holds for every period
-            kernel = self._ladrc_period = (_aot.kernel("ladrc_period", _kernels.ladrc_period)
-                                           if _aot.accepts("ladrc_period", args)
-                                           else _kernels.ladrc_period)
-        kernel(*args)
+        _kernels.ladrc_period(*args)
         pos._fresh = False
         U, F_B, force_W = out[0], out[1], out[2]
         euler_ref, ref_rates = self.attitude_reference.with_rates(

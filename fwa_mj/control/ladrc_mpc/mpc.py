@@ -48,7 +48,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from fwa_mj import _aot, _jit, interrupts
+from fwa_mj import _jit, interrupts
 from fwa_mj.control.base import Array, SignalInterrupt
 from fwa_mj.control.ladrc_mpc import _kernels
 from fwa_mj.control.ladrc_mpc.config import MpcConfig
@@ -198,10 +198,6 @@ class AttitudeMpc:
         self._lin_arr = np.zeros(3)  # the linearisation rates as the kernel reads them
         self._pqs = np.zeros(3)
         self._no_lin = np.zeros(3)
-        #: mpc_prepare and mpc_accept, compiled ahead of time where the types allow
-        #: (fwa_mj/_aot.py); chosen at the first compiled solve
-        self._prepare: Any = None
-        self._accept: Any = None
 
         self.relinearizations = 0
         lin = self._condense(np.zeros(3))
@@ -397,15 +393,7 @@ class AttitudeMpc:
             lin_rates, dtype=np.float64).reshape(3)
         args = (self._w, self._G, self._qlu, self._n, self._m, self._terminal, self._pqs)
         thr = float(self.cfg.relinearize_radps)
-        prepare = self._prepare
-        if prepare is None:
-            # x, r2 and lin are made contiguous float64 above, the rest are this MPC's own
-            # buffers: one check of the types holds for every solve
-            prepare = self._prepare = (
-                _aot.kernel("mpc_prepare", _kernels.mpc_prepare)
-                if _aot.accepts("mpc_prepare", (x, r2, lin, lin_rates is not None,
-                                                self._lin_arr, thr, True, *args))
-                else _kernels.mpc_prepare)
+        prepare = _kernels.mpc_prepare
         code = prepare(x, r2, lin, lin_rates is not None, self._lin_arr, thr, True, *args)
         if code == _kernels.RELINEARIZE:
             p, q, s = (float(v) for v in self._pqs)
@@ -422,14 +410,7 @@ class AttitudeMpc:
             return self._fallback(status_name, iters, t0, reseed=True)
         M_B = np.empty(N_U)
         acc = (z, y, self._z, self._y, self.du_max, self.u_max, self._w_u, self._du, M_B)
-        accept = self._accept
-        if accept is None:
-            accept = self._accept = (_aot.kernel("mpc_accept", _kernels.mpc_accept)
-                                     if _aot.accepts("mpc_accept", acc)
-                                     else _kernels.mpc_accept)
-        if accept is not _kernels.mpc_accept and not (_vector_ok(z) and _vector_ok(y)):
-            accept = _kernels.mpc_accept  # the solver's arrays, checked every time
-        if not accept(*acc):
+        if not _kernels.mpc_accept(*acc):
             return self._fallback(STATUS_NONFINITE_SOLUTION, iters, t0, reseed=True)
         self._plan_next = 1
         self.consecutive_failures = 0
@@ -732,7 +713,6 @@ class _DaqpQp:
         self._sense = self._sense0.copy()
         self.max_iter = int(max_iter)
         self.compiled = compiled  # warm starts by _kernels.active_set
-        self._active_set: Any = None  # it or its ahead-of-time build (fwa_mj/_aot.py)
         self._y = np.zeros(m)
         # the workspace's own inputs, kept alive and filled in place each solve
         self._f = np.zeros(n)
@@ -755,15 +735,7 @@ class _DaqpQp:
         """Seed the active set from a dual y (m,): nonzero multipliers mark active rows."""
         if self.compiled and type(y) is np.ndarray and y.dtype == np.float64 \
                 and y.shape == self._sense.shape:
-            set_active = self._active_set
-            if set_active is None:
-                set_active = self._active_set = (
-                    _aot.kernel("active_set", _kernels.active_set)
-                    if _aot.accepts("active_set", (self._sense, self._sense0, y))
-                    else _kernels.active_set)
-            if set_active is not _kernels.active_set and not y.flags.c_contiguous:
-                set_active = _kernels.active_set  # DAQP's multipliers, checked every time
-            set_active(self._sense, self._sense0, y)  # the same, in one call
+            _kernels.active_set(self._sense, self._sense0, y)  # the same, in one call
         else:
             self._sense[:] = self._sense0
             self._sense[(np.asarray(y) != 0) & (self._sense0 == 0)] = 1
@@ -812,12 +784,6 @@ class _DaqpQp:
         else:
             model.update(f=f, bupper=bu, blower=bl, sense=self._sense)
         self._new_matrices = self._seeded = False
-
-
-def _vector_ok(a: Any) -> bool:
-    """A C-contiguous float64 vector: what the compiled mpc_accept reads without a check."""
-    return (type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 1
-            and a.flags.c_contiguous)
 
 
 def _tri_indptr(n: int) -> Array:

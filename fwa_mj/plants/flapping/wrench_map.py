@@ -249,13 +249,8 @@ _jacobian_map = jit(_jacobian_map)
 
 
 def _map_kernel(name: str, fallback: Any, args: tuple[Any, ...]) -> Any:
-    """The ahead-of-time build of a per-period map kernel (fwa_mj/_aot.py: a flapping flight
-    then never starts numba's compiler), or numba's kernel: chosen once a process from the
-    first call's arguments, whose types are the same at every call (the map's tables are
-    C-ordered float64, :class:`WrenchMap`; the rest made by the caller)."""
-    from fwa_mj import _aot
-
-    return _aot.chosen(name, fallback, args)
+    """The per-period map kernel: numba's (the ahead-of-time builds are gone)."""
+    return fallback
 
 
 @dataclass(frozen=True)
@@ -281,8 +276,7 @@ class WrenchMap:
     rates: Array | None = None
 
     def __post_init__(self) -> None:
-        # C-ordered float64 tables (the same numbers): what the compiled allocation's
-        # ahead-of-time build is declared for (fwa_mj/_aot.py, _map_kernel)
+        # C-ordered float64 tables (the same numbers): one specialisation of each kernel
         for name in ("airspeeds", "frequencies", "amplitudes", "deflections", "wing_left",
                      "elevator", "rudder", "fuselage"):
             object.__setattr__(self, name,

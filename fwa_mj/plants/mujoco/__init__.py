@@ -42,7 +42,8 @@ MAX_STEPS_PER_PERIOD = 10_000
 
 
 def build(b: PlantBuild) -> MujocoPlant:
-    """The MuJoCo plant of a scenario, fitted to the resolved (mismatched) aircraft."""
+    """The MuJoCo plant of a scenario, fitted to the resolved (mismatched) aircraft; in the
+    flapping mode with its control allocator, made from the wind tunnel's (cached) map."""
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
     sc = b.scenario
@@ -51,7 +52,13 @@ def build(b: PlantBuild) -> MujocoPlant:
         from fwa_mj.wind import WindModel
 
         wind = WindModel(sc.wind, sc.control_period_s, sc.seed).field
-    return MujocoPlant(sc, disturbance=b.disturbance, wind=wind, aircraft=b.aircraft)
+    allocator = None
+    if sc.plant.mujoco.actuation == "flapping":
+        from fwa_mj.plants.mujoco.analysis.tunnel import allocator_for
+
+        allocator = allocator_for(sc)
+    return MujocoPlant(sc, disturbance=b.disturbance, wind=wind, aircraft=b.aircraft,
+                       allocator=allocator)
 
 
 def resolve(sc: Scenario, scenario_dir: Path | None) -> Scenario:

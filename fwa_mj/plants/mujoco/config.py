@@ -155,7 +155,7 @@ STEP_HELD_S = 0.00025
 
 def stage_coupled(cfg: MujocoPlantConfig) -> bool:
     """Whether the plant evaluates its inputs at every RK4 stage (``coupling``; built for RK4,
-    :mod:`fwa_mj.plants.mujoco.stepping.stages`)."""
+    :mod:`fwa_mj.plants.mujoco.stepping.evaluate`)."""
     return cfg.coupling != "step" and cfg.integrator == "RK4"
 
 

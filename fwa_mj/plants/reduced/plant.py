@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj import _aot
 from fwa_mj._jit import clip3, jit, vec3
 from fwa_mj.config import AircraftConfig, LimitsConfig
 from fwa_mj.imu import ImuSamples
@@ -189,9 +188,6 @@ class ReducedPlant(PlantBase):
         self._h = h
         self._prm = np.array([self._m, self._g, *self._I, h])
         self._finite: bool | None = None  # the state's finiteness after step_period
-        #: step_period, compiled ahead of time when its arguments' types allow (fwa_mj/_aot.py);
-        #: chosen at the first period
-        self._step_period: Any = None
         self._stage_offsets = np.arange(2 * self.substeps + 1) * (h / 2.0)
         self._zeros = np.zeros((2 * self.substeps + 1, 3))
         self._chunk: tuple[Array, Array] | None = None
@@ -232,7 +228,6 @@ class ReducedPlant(PlantBase):
         self._M_avg = np.zeros(3)
         self._log_wind = []
         self._finite = None
-        self._step_period = None  # chosen again at the next period
 
     def step(self, t: float, F_B: Array, M_B: Array) -> None:
         if self._lag_s <= 0.0 and not self._imu_every and self._wind is None:
@@ -243,14 +238,7 @@ class ReducedPlant(PlantBase):
                 o1, o2, j0 = self._zeros, self._zeros, 0
             args = (self._x, vec3(F_B), vec3(M_B), self._F_lim, self._M_lim, self._F_act,
                     self._M_act, o1, o2, j0, self._prm, self._o1_body, self.substeps)
-            kernel = self._step_period
-            if kernel is None:
-                # the buffers are this plant's own and the tables are made contiguous float64
-                # below, so one check of the types holds for every period
-                kernel = self._step_period = (_aot.kernel("step_period", step_period)
-                                              if _aot.accepts("step_period", args)
-                                              else step_period)
-            self._finite = kernel(*args)
+            self._finite = step_period(*args)
             return
         self._finite = None
         F_cmd = np.clip(F_B, -self._F_lim, self._F_lim)

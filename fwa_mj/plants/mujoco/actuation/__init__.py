@@ -43,6 +43,7 @@ from fwa_mj.plants.mujoco.actuation.wrench import WrenchActuation
 
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario
+    from fwa_mj.plants.flapping.allocator import Allocator
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
 Array = NDArray[np.float64]
@@ -54,12 +55,9 @@ __all__ = ["Actuation", "make_actuation", "MODES", "actuator_history"]
 class Actuation(Protocol):
     """What the MuJoCo plant asks of an actuation mode (docs/design.md §12)."""
 
-    #: extra floats / ints the mode keeps at the end of the plant's packed buffers
-    n_float: int
-    n_int: int
-    #: which kernel the compiled period loop (:mod:`fwa_mj.plants.mujoco.stepping.loop`) runs
-    #: for this mode (KERNEL_WRENCH, KERNEL_FLAPPING); None: the mode steps from Python
-    loop_kernel: int | None
+    #: the mode's kernels in the plant's per-step evaluation
+    #: (fwa_mj/plants/mujoco/stepping/evaluate.py: KERNEL_WRENCH, KERNEL_FLAPPING)
+    kernel: int
 
     def configure(self, spec: mujoco.MjSpec, sc: Scenario) -> None:
         """Edit the model before it is compiled (actuators, ranges, joints)."""
@@ -67,22 +65,13 @@ class Actuation(Protocol):
     def motor_ids(self, model: mujoco.MjModel) -> IntArray:
         """(6,) ids of the body-wrench motors the shared kernel writes (zeros: none)."""
 
-    def bind(self, plant: MujocoPlant, fd: Array, di: IntArray) -> None:
-        """Look ids up in the compiled model and fill the mode's part of the buffers."""
-
-    def substep(self, backend: str) -> Callable[..., int]:
-        """The per-physics-step kernel ('numba' or 'numpy' aerodynamics)."""
-
-    def stage_kernel(self, backend: str) -> Callable[..., None] | None:
-        """The kernel of RK4's stages 1-3 when the inputs are coupled per stage
-        (:mod:`fwa_mj.plants.mujoco.stepping.stages`); None: the mode holds its inputs over a
-        step."""
+    def bind(self, plant: MujocoPlant) -> tuple[Array, IntArray]:
+        """Look ids up in the compiled model; the mode's drive buffers (floats, ints), filled,
+        which its kernels get at every physics step
+        (:mod:`fwa_mj.plants.mujoco.actuation.servos`)."""
 
     def reset(self) -> None:
         """Actuators at rest, in their nominal state (t = 0)."""
-
-    def after_steps(self) -> None:
-        """A run of physics steps has ended (a period, or a held run)."""
 
     def command(self, t: float, F_B: Array, M_B: Array) -> None:
         """Turn the body wrench demand of the period starting at t into actuator commands."""
@@ -101,22 +90,26 @@ class Actuation(Protocol):
         (:func:`actuator_history`), the one form metrics and recordings read."""
 
 
-def _flapping(sc: Scenario, wind_tunnel: bool) -> FlappingActuation:
-    if wind_tunnel:
-        return FlappingActuation(sc, None)
-    from fwa_mj.plants.mujoco.analysis.tunnel import allocator_for
+def _flapping(sc: Scenario, allocator: Allocator | None, wind_tunnel: bool) -> Actuation:
+    if allocator is None and not wind_tunnel:
+        raise ValueError("plant.mujoco.actuation: flapping needs its control allocator: build "
+                         "the plant with fwa_mj.sim.make_plant (the component's build makes it "
+                         "from the wind tunnel's map), or pass allocator=...")
+    return FlappingActuation(sc, allocator)
 
-    return FlappingActuation(sc, allocator_for(sc))
 
-
-#: the actuation modes by their ``plant.mujoco.actuation`` name: factory(scenario, wind_tunnel)
-MODES: dict[str, Callable[[Scenario, bool], Actuation]] = {
-    "wrench": lambda sc, wind_tunnel: WrenchActuation(sc),
+#: the actuation modes by their ``plant.mujoco.actuation`` name:
+#: factory(scenario, allocator, wind_tunnel)
+MODES: dict[str, Callable[[Scenario, Allocator | None, bool], Actuation]] = {
+    "wrench": lambda sc, allocator, wind_tunnel: WrenchActuation(sc),
     "flapping": _flapping,
 }
 
 
-def make_actuation(sc: Scenario, *, wind_tunnel: bool = False) -> Actuation:
-    """The actuation mode of the scenario (``plant.mujoco.actuation``). wind_tunnel: a flapping
-    plant without an allocator (settings set directly; the map is built on such a plant)."""
-    return MODES[sc.plant.mujoco.actuation](sc, wind_tunnel)
+def make_actuation(sc: Scenario, *, allocator: Allocator | None = None,
+                   wind_tunnel: bool = False) -> Actuation:
+    """The actuation mode of the scenario (``plant.mujoco.actuation``). allocator: the
+    flapping mode's (made by the component's build, :func:`fwa_mj.plants.mujoco.build`);
+    wind_tunnel: a flapping plant without an allocator (settings set directly; the map is
+    built on such a plant)."""
+    return MODES[sc.plant.mujoco.actuation](sc, allocator, wind_tunnel)

@@ -6,26 +6,19 @@ period through the control allocator (the package doc of :mod:`fwa_mj.plants.muj
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj._jit import jit
 from fwa_mj.plants.flapping import settings as flapping_settings
 from fwa_mj.plants.flapping.settings import SETTING_UNITS, SETTINGS
+from fwa_mj.plants.mujoco.actuation.drive import KERNEL_FLAPPING
 from fwa_mj.plants.mujoco.actuation.history import _rows_padded, actuator_history
 from fwa_mj.plants.mujoco.actuation.servos import (
     _D_AA,
     _D_AF,
-    _D_AL,
-    _D_ALC,
-    _D_AR,
-    _D_ARC,
-    _D_DE,
-    _D_DEC,
     _D_DMAX,
     _D_DR,
     _D_DRC,
@@ -33,51 +26,21 @@ from fwa_mj.plants.mujoco.actuation.servos import (
     _D_F,
     _D_FC,
     _D_HAVE_PREV,
-    _D_KP,
-    _D_KV,
     _D_LEN,
     _D_PHASE,
     _D_SCHEME,
-    _D_STEP0,
     _D_TLIM,
     _D_TORQUE_LIMITED,
     _D_WORK,
-    _DI_DADR,
     _DI_ELEV,
     _DI_LEN,
-    _DI_QADR,
     _DI_RUD,
-    _STAGE_C,
-    RK4_WEIGHTS,
     SCHEME_STAGES,
     _bind_servo,
-    _book_work_kernel,
-    _book_work_nb,
-    _drive_views_nb,
-    _hold_target_nb,
-    _stage_power_nb,
     servo_scheme,
 )
 from fwa_mj.plants.mujoco.config import physics_step
 from fwa_mj.plants.mujoco.model.check import MOTORS, SERVO_JOINTS, TAIL_SURFACES
-
-# the shared pieces of the plant's kernel (this module is imported by the plant at build time,
-# after plant.py is loaded; numba reads these as globals when it compiles the mode's kernels;
-# its on-disk cache keys on the source of every kernel module, fwa_mj/_jit.py)
-from fwa_mj.plants.mujoco.plant import (
-    _FB_HEAD,
-    _FB_PER_ELEMENT,
-    _IB_HEAD,
-    _IB_NE,
-    _IB_SEEN,
-    _OK,
-    _air_and_disturbance_nb,
-    _air_and_disturbance_numpy,
-    _check_state_nb,
-    _servo_views,
-    _servo_views_nb,
-    _span,
-)
 
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario
@@ -90,9 +53,6 @@ IntArray = NDArray[np.int64]
 __all__ = ["FlappingActuation", "KERNEL_FLAPPING"]
 
 _MOTORS = MOTORS  # the six body-wrench motors, which this mode removes (model/check.py)
-#: this mode's kernel number in the compiled period loop (fwa_mj/plants/mujoco/stepping/loop.py)
-KERNEL_FLAPPING = 1
-
 # Tail servos (flapping mode). The surfaces are thin plates hinged at their quarter chord
 # (where the blade-element force acts, so the aerodynamic hinge moment is small): elevator
 # 4 g, rudder 2 g. kp 2 N m/rad on J ~ 3.4e-5 kg m^2 (elevator about its hinge) is about
@@ -100,190 +60,6 @@ KERNEL_FLAPPING = 1
 # less than a degree). Well inside RK4's stability at 0.5 ms.
 _ELEVATOR_MASS_KG, _RUDDER_MASS_KG = 0.004, 0.002
 _TAIL_SERVO_KP, _TAIL_SERVO_KV = 2.0, 0.013
-
-
-def _drive_targets(phase: float, f: float, amp_l: float, amp_r: float, sp: Array,
-                   servo_act: IntArray, servo_sel: IntArray, servo_ff: Array,
-                   ctrl: Array) -> None:
-    """The wing servos' targets at drive phase `phase`, frequency f and the sides' amplitudes
-    into ctrl: flap A sin(phase) + bias, feathering as the wrench mode's schedule, each with
-    its velocity and acceleration feedforward (see :func:`_drive`)."""
-    w = 2.0 * math.pi * f
-    s = math.sin(phase)
-    c = math.cos(phase)
-    k = sp[5]
-    th = math.tanh(k * c)
-    sech2 = 1.0 - th * th
-    ud = -k * w * s
-    udd = -k * w * w * c
-    half, inv, mid, bias = sp[4], sp[6], sp[3], sp[1]
-    pitch = mid + half * th * inv
-    pitch_d = half * inv * sech2 * ud
-    pitch_dd = half * inv * (sech2 * udd - 2.0 * sech2 * th * ud * ud)
-    for i in range(servo_act.shape[0]):
-        if servo_sel[i] == 0:
-            A = amp_l if i % 2 == 0 else amp_r
-            q0, q1, q2 = A * s + bias, A * w * c, -A * w * w * s
-        else:
-            q0, q1, q2 = pitch, pitch_d, pitch_dd
-        ctrl[servo_act[i]] = q0 + servo_ff[i, 0] * q1 + servo_ff[i, 1] * q2
-
-
-_drive_targets_nb = jit(_drive_targets)
-
-
-def _drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray, servo_sel: IntArray,
-           servo_ff: Array, ctrl: Array, qpos: Array, qvel: Array) -> None:
-    """Flap drive and tail servos for one physics step (docs/design.md §12).
-
-    Books the last step's servo work (:func:`_book_work`), writes the wing servo targets at the
-    current phase with each side's amplitude (velocity and acceleration feedforward as in the
-    wrench mode's schedule, :func:`_drive_targets`) and the tail servo targets, counts each
-    flap hinge whose servo torque kp (u - q) - kv q' at this step's start is at the drive's
-    torque limit (what MuJoCo clamps to ``forcerange``; the whole step's torque with Euler and
-    implicitfast, RK4's first stage), then advances the drive: frequency and amplitudes first
-    order (exact step), tail targets rate-limited, phase by the trapezoid of f. With the
-    inputs coupled per RK4 stage (SCHEME_STAGES) the step's starting drive state is kept for
-    :func:`_stage_drive` and the first stage's servo work booked instead.
-    sp: the schedule parameters of :func:`fwa_mj.plants.mujoco.plant.flap_schedule` (bias,
-    feathering, kappa); its amplitude and frequency are not used here.
-    """
-    phase, f = fd[_D_PHASE], fd[_D_F]
-    _book_work_nb(fd, di, qpos, qvel)
-    dt = fd[_D_DT]
-    _drive_targets_nb(phase, f, fd[_D_AL], fd[_D_AR], sp, servo_act, servo_sel, servo_ff, ctrl)
-    stages = fd[_D_SCHEME] == SCHEME_STAGES
-    for i in range(servo_act.shape[0]):
-        u = ctrl[servo_act[i]]
-        if i < 2:  # the flap hinges: MuJoCo clamps this step's servo torque to the limit
-            tau = fd[_D_KP + i] * (u - qpos[di[_DI_QADR + i]]) - fd[_D_KV + i] * qvel[
-                di[_DI_DADR + i]]
-            if abs(tau) >= fd[_D_TLIM]:
-                fd[_D_TORQUE_LIMITED + i] += 1.0
-        if not stages:  # the held target, for _book_work after the step
-            _hold_target_nb(fd, di, i, u, qpos, qvel)
-    if stages:
-        for j in range(6):  # phase, f, A_L, A_R, elevator, rudder
-            fd[_D_STEP0 + j] = fd[_D_PHASE + j]
-        _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[0])
-    else:
-        fd[_D_HAVE_PREV] = 1.0
-    ctrl[di[_DI_ELEV]] = fd[_D_DE]
-    ctrl[di[_DI_RUD]] = fd[_D_DR]
-    af, aa, dmax = fd[_D_AF], fd[_D_AA], fd[_D_DMAX]
-    f_new = fd[_D_FC] + (f - fd[_D_FC]) * af
-    fd[_D_F] = f_new
-    fd[_D_AL] = fd[_D_ALC] + (fd[_D_AL] - fd[_D_ALC]) * aa
-    fd[_D_AR] = fd[_D_ARC] + (fd[_D_AR] - fd[_D_ARC]) * aa
-    for j in range(2):
-        step = fd[_D_DEC + j] - fd[_D_DE + j]
-        fd[_D_DE + j] += min(max(step, -dmax), dmax)
-    phase += math.pi * (f + f_new) * dt
-    if phase >= 2.0 * math.pi:
-        phase -= 2.0 * math.pi
-    fd[_D_PHASE] = phase
-
-
-def _stage_drive(fd: Array, di: IntArray, sp: Array, servo_act: IntArray,
-                 servo_sel: IntArray, servo_ff: Array, ctrl: Array, c: float) -> None:
-    """The drive's targets a fraction c of the way through the step :func:`_drive` began
-    (RK4's later stages): frequency and amplitudes on their exact first-order paths
-    (x_c + (x0 - x_c) a^c), the phase by the trapezoid of f over c dt, the tail targets on
-    the step's rate-limited ramp; at c = 1 they are the step's end values :func:`_drive`
-    stored."""
-    dt = fd[_D_DT]
-    phase0, f0 = fd[_D_STEP0], fd[_D_STEP0 + 1]
-    f = fd[_D_FC] + (f0 - fd[_D_FC]) * fd[_D_AF] ** c
-    phase = phase0 + math.pi * (f0 + f) * c * dt
-    aa = fd[_D_AA] ** c
-    amp_l = fd[_D_ALC] + (fd[_D_STEP0 + 2] - fd[_D_ALC]) * aa
-    amp_r = fd[_D_ARC] + (fd[_D_STEP0 + 3] - fd[_D_ARC]) * aa
-    _drive_targets_nb(phase, f, amp_l, amp_r, sp, servo_act, servo_sel, servo_ff, ctrl)
-    dmax = fd[_D_DMAX]
-    for j in range(2):
-        d0 = fd[_D_STEP0 + 4 + j]
-        ctrl[di[_DI_ELEV + j]] = d0 + c * min(max(fd[_D_DEC + j] - d0, -dmax), dmax)
-
-
-_stage_drive_nb = jit(_stage_drive)
-
-
-_drive_nb = jit(_drive)
-
-
-def _substep_flapping(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
-                      wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
-                      warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array,
-                      xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array) -> int:
-    """The plant's per-step kernel (:func:`fwa_mj.plants.mujoco.plant._substep_numba`) with
-    the flap drive and tail servos in place of the schedule and the motors (compiled); the
-    wind, aerodynamics and disturbance are that kernel's own (`_air_and_disturbance`)."""
-    code = _check_state_nb(qpos, qvel, warn, _span(ib, _IB_SEEN, _IB_HEAD - _IB_SEEN))
-    if code != _OK:
-        return code
-    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
-    fd, di = _drive_views_nb(fb, ib)
-    _drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, qpos, qvel)
-    _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
-                            subtree_com, xfrc, True)
-    return _OK
-
-
-def _substep_flapping_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
-                            wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
-                            warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array,
-                            xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array) -> int:
-    """:func:`_substep_flapping` with the vectorised numpy aerodynamics (called from Python)."""
-    code = _check_state_nb(qpos, qvel, warn, ib[_IB_SEEN:_IB_HEAD])
-    if code != _OK:
-        return code
-    sp, servo_act, servo_sel, servo_ff = _servo_views(fb, ib)
-    ne = int(ib[_IB_NE])
-    _drive_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], ib[_IB_HEAD + 6 * ne:], sp, servo_act,
-              servo_sel, servo_ff, ctrl, qpos, qvel)
-    _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
-                               cvel, subtree_com, xfrc, True)
-    return _OK
-
-
-_substep_flapping_nb = jit(_substep_flapping)
-
-
-def _stage_flapping(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: Array,
-                    wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array, site_xpos: Array,
-                    site_xmat: Array, xipos: Array, cvel: Array, subtree_com: Array,
-                    xfrc: Array) -> None:
-    """RK4 stage i (1, 2, 3) of physics step k in the flapping mode (:func:`_stage_wrench`'s
-    twin): the drive's servo and tail targets at the stage's fraction of the step
-    (:func:`_stage_drive`), the aerodynamics and the disturbance, the stage's servo work. As
-    in :func:`_stage_wrench`, the wind buffer is the step kernel's, and stage 2 keeps the
-    targets stage 1 wrote at the same fraction of the step (c = 1/2)."""
-    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
-    fd, di = _drive_views_nb(fb, ib)
-    if i != 2:
-        _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
-    _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
-                            subtree_com, xfrc, False)
-    _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[i])
-
-
-def _stage_flapping_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray,
-                          dist_tab: Array, wind_tab: Array, ctrl: Array, qpos: Array,
-                          qvel: Array, site_xpos: Array, site_xmat: Array, xipos: Array,
-                          cvel: Array, subtree_com: Array, xfrc: Array) -> None:
-    """:func:`_stage_flapping` with the vectorised numpy aerodynamics (called from Python)."""
-    sp, servo_act, servo_sel, servo_ff = _servo_views(fb, ib)
-    ne = int(ib[_IB_NE])
-    fd = fb[_FB_HEAD + _FB_PER_ELEMENT * ne:]
-    di = ib[_IB_HEAD + 6 * ne:]
-    if i != 2:  # stage 2 is at stage 1's fraction of the step (see _stage_flapping)
-        _stage_drive_nb(fd, di, sp, servo_act, servo_sel, servo_ff, ctrl, _STAGE_C[i - 1])
-    _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
-                               cvel, subtree_com, xfrc, False)
-    _stage_power_nb(fd, di, servo_act, ctrl, qpos, qvel, RK4_WEIGHTS[i])
-
-
-_stage_flapping_nb = jit(_stage_flapping)
 
 
 class FlappingActuation:
@@ -294,9 +70,7 @@ class FlappingActuation:
     the settings are set with :meth:`set_settings`.
     """
 
-    n_float = _D_LEN
-    n_int = _DI_LEN
-    loop_kernel: int | None = KERNEL_FLAPPING
+    kernel = KERNEL_FLAPPING
 
     def __init__(self, sc: Scenario, allocator: Allocator | None = None):
         cfg = sc.plant.mujoco
@@ -383,13 +157,13 @@ class FlappingActuation:
     def motor_ids(self, model: mujoco.MjModel) -> IntArray:
         return np.zeros(6, dtype=np.int64)  # no motors: the flapping kernel never writes them
 
-    def bind(self, plant: MujocoPlant, fd: Array, di: IntArray) -> None:
+    def bind(self, plant: MujocoPlant) -> tuple[Array, IntArray]:
         if plant.hold:
             raise ValueError("plant.mujoco.actuation: flapping needs flapping wings "
                              "(plant.mujoco.flapping.hold: false)")
         m = plant.model
+        fd, di = np.zeros(_D_LEN), np.zeros(_DI_LEN, dtype=np.int64)
         self._plant, self._fd, self._di = plant, fd, di
-        self._book: Callable[..., None] | None = None  # _book_work_kernel's choice
         di[_DI_ELEV] = m.actuator("elevator_servo").id
         di[_DI_RUD] = m.actuator("rudder_servo").id
         if list(plant._joint_qadr) != ["flap_left", "flap_right", "pitch_left", "pitch_right"]:
@@ -408,14 +182,7 @@ class FlappingActuation:
         fd[_D_DT] = self._dt
         fd[_D_TLIM] = float(d.torque_limit_Nm)
         fd[_D_SCHEME] = SCHEME_STAGES if plant.stage_coupled else servo_scheme(m)
-
-    def substep(self, backend: str) -> Callable[..., int]:
-        return _substep_flapping_nb if backend == "numba" else _substep_flapping_numpy
-
-    def stage_kernel(self, backend: str) -> Callable[..., None] | None:
-        """The kernel of RK4's later stages (:func:`_stage_flapping`), for
-        ``plant.mujoco.coupling: stage``."""
-        return _stage_flapping_nb if backend == "numba" else _stage_flapping_numpy
+        return fd, di
 
     # ---- state
 
@@ -451,13 +218,6 @@ class FlappingActuation:
             for j in range(2):
                 d.qpos[self._tail_qadr[j]] = u[3 + j]
                 d.qvel[self._tail_dadr[j]] = 0.0
-
-    def after_steps(self) -> None:
-        """Book the work of the last step taken."""
-        p = self._plant
-        if self._book is None:
-            self._book = _book_work_kernel(self._fd, self._di, p.data.qpos, p.data.qvel)
-        self._book(self._fd, self._di, p.data.qpos, p.data.qvel)
 
     def reset(self) -> None:
         self._fd[_D_HAVE_PREV] = 0.0

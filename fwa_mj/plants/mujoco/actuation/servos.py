@@ -8,20 +8,14 @@ booking kernels.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj import _aot
 from fwa_mj._jit import jit
-
-# the plant's buffer layout (this module is imported by the plant at build time, after plant.py
-# is loaded; numba reads these as globals when it compiles the kernels; its on-disk cache keys
-# on the source of every kernel module, fwa_mj/_jit.py)
-from fwa_mj.plants.mujoco.plant import _FB_HEAD, _FB_PER_ELEMENT, _IB_HEAD, _IB_NE, _span
+from fwa_mj.plants.mujoco.stepping.layout import IB_NSERVO, IB_SERVO_ACT
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -52,18 +46,14 @@ _DI_QADR = 2   # (4,)
 _DI_DADR = 6   # (4,)
 _DI_LEN = 10
 # the wrench mode keeps the work-booking slots of the drive buffer (_D_DT, _D_TLIM, _D_KP ...
-# _D_SCHEME; _DI_QADR, _DI_DADR) and, after them, the wing servos' actuator ids and their count
-# (0 when the wings are held: no servos, nothing booked)
-_DI_SERVO = _DI_LEN  # (4,)
-_DI_NSERVO = _DI_LEN + 4
-_DI_WRENCH_LEN = _DI_LEN + 5
+# _D_SCHEME; _DI_QADR, _DI_DADR); the wing servos' actuator ids are the plant's (ib)
 #: How MuJoCo's integrator applies a position servo's torque kp (u - q) - kv q' over a step
 #: (:func:`servo_scheme`): RK4 integrates it along the path; Euler, implicit and implicitfast
 #: are semi-implicit Euler (v1 = v0 + dt M^-1 f, q1 = q0 + dt v1) with the spring held at q0 and
 #: the damping at v0 (Euler) or at v1 (implicit, implicitfast: linearised backward Euler in kv).
 SCHEME_PATH, SCHEME_HELD_EXPLICIT_KV, SCHEME_HELD_IMPLICIT_KV = 0.0, 1.0, 2.0
 #: RK4 with the servo targets evaluated at every stage (``plant.mujoco.coupling: stage``,
-#: :mod:`fwa_mj.plants.mujoco.stepping.stages`): the work is RK4's own quadrature of the stage
+#: :mod:`fwa_mj.plants.mujoco.stepping.evaluate`): the work is RK4's own quadrature of the stage
 #: powers
 SCHEME_STAGES = 3.0
 #: RK4's weights of its four stages (b of the Butcher tableau)
@@ -186,14 +176,6 @@ def _book_work(fd: Array, di: IntArray, qpos: Array, qvel: Array) -> None:
 _book_work_nb = jit(_book_work)
 
 
-def _book_work_kernel(fd: Array, di: IntArray, qpos: Array,
-                      qvel: Array) -> Callable[..., None]:
-    """:func:`_book_work` for a period's end, called from Python with these arguments: ahead
-    of time when they have the export's types (fwa_mj/_aot.py; an actuation's own buffers and
-    MuJoCo's arrays, checked once), else numba's kernel."""
-    return _aot.chosen("mujoco_book_work", _book_work_nb, (fd, di, qpos, qvel))
-
-
 def _hold_target(fd: Array, di: IntArray, i: int, u: float, qpos: Array, qvel: Array) -> None:
     """Keep wing servo i's target u for the step about to be taken and its joint's state at
     the step's start, for :func:`_book_work` after it."""
@@ -205,7 +187,7 @@ def _hold_target(fd: Array, di: IntArray, i: int, u: float, qpos: Array, qvel: A
 _hold_target_nb = jit(_hold_target)
 
 
-def _stage_power(fd: Array, di: IntArray, acts: IntArray, ctrl: Array, qpos: Array,
+def _stage_power(fd: Array, di: IntArray, ib: IntArray, ctrl: Array, qpos: Array,
                  qvel: Array, weight: float) -> None:
     """Book one RK4 stage's share of the wing servos' work (SCHEME_STAGES): weight x dt x the
     servo power kp (u - q) - kv q', times q', at the stage's state and targets (ctrl), the
@@ -213,24 +195,12 @@ def _stage_power(fd: Array, di: IntArray, acts: IntArray, ctrl: Array, qpos: Arr
     weights b = (1, 2, 2, 1) / 6 over the four stages, this is RK4's own quadrature of the
     power over the step, exact to the integrator's order (docs/design.md §12, "Power")."""
     dt, tlim = fd[_D_DT], fd[_D_TLIM]
-    for i in range(acts.shape[0]):  # the wing servos: flap left, right, pitch left, right
+    for i in range(ib[IB_NSERVO]):  # the wing servos: flap left, right, pitch left, right
         q, v = qpos[di[_DI_QADR + i]], qvel[di[_DI_DADR + i]]
-        tau = fd[_D_KP + i] * (ctrl[acts[i]] - q) - fd[_D_KV + i] * v
+        tau = fd[_D_KP + i] * (ctrl[ib[IB_SERVO_ACT + i]] - q) - fd[_D_KV + i] * v
         if i < 2:  # the flap hinges are torque-limited
             tau = min(max(tau, -tlim), tlim)
         fd[_D_WORK + i] += weight * dt * tau * v
 
 
 _stage_power_nb = jit(_stage_power)
-
-
-def _drive_views(fb: Array, ib: IntArray) -> tuple[Array, IntArray]:
-    """The actuation mode's ends of the plant's packed buffers (fd: the drive floats, di: the
-    drive ints, laid out as _D_* and _DI_*), as views (compiled: borrowed,
-    :func:`fwa_mj.plants.mujoco.plant._rows`)."""
-    ne = ib[_IB_NE]
-    f0, i0 = _FB_HEAD + _FB_PER_ELEMENT * ne, _IB_HEAD + 6 * ne
-    return _span(fb, f0, fb.shape[0] - f0), _span(ib, i0, ib.shape[0] - i0)
-
-
-_drive_views_nb = jit(_drive_views)

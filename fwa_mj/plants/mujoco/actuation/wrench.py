@@ -6,7 +6,6 @@ lagged body wrench, while the wings flap on the fixed schedule of ``plant.mujoco
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -22,47 +21,17 @@ from fwa_mj.plants.mujoco.actuation.servos import (
     _D_SCHEME,
     _D_TLIM,
     _D_WORK,
-    _DI_NSERVO,
-    _DI_SERVO,
-    _DI_WRENCH_LEN,
+    _DI_LEN,
     RK4_WEIGHTS,
     SCHEME_STAGES,
     _bind_servo,
-    _book_work_kernel,
-    _book_work_nb,
-    _drive_views_nb,
     _hold_target_nb,
     _stage_power_nb,
     servo_scheme,
 )
 from fwa_mj.plants.mujoco.model.check import MOTORS, SERVO_JOINTS
-
-# the shared pieces of the plant's kernel (this module is imported by the plant at build time,
-# after plant.py is loaded; numba reads these as globals when it compiles the mode's kernels;
-# its on-disk cache keys on the source of every kernel module, fwa_mj/_jit.py)
-from fwa_mj.plants.mujoco.plant import (
-    _FB_APPLIED,
-    _FB_CMD,
-    _FB_HEAD,
-    _FB_LAG,
-    _FB_LAGSTATE,
-    _FB_PER_ELEMENT,
-    _FB_SCHED,
-    _IB_HEAD,
-    _IB_MOTOR,
-    _IB_NE,
-    _IB_SEEN,
-    _OK,
-    _actuate_nb,
-    _air_and_disturbance_nb,
-    _air_and_disturbance_numpy,
-    _check_state_nb,
-    _servo_targets_nb,
-    _servo_views,
-    _servo_views_nb,
-    _span,
-    _substep_numpy,
-)
+from fwa_mj.plants.mujoco.stepping.kernels import actuate, air_and_disturbance, servo_targets
+from fwa_mj.plants.mujoco.stepping.layout import IB_NSERVO, IB_SERVO_ACT
 
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario
@@ -74,7 +43,7 @@ IntArray = NDArray[np.int64]
 __all__ = ["WrenchActuation", "KERNEL_WRENCH"]
 
 _MOTORS = MOTORS  # the six body-wrench motors (names shared with model/check.py)
-#: this mode's kernel number in the compiled period loop (fwa_mj/plants/mujoco/stepping/loop.py)
+#: this mode's kernels in the per-step evaluation (fwa_mj/plants/mujoco/stepping/evaluate.py)
 KERNEL_WRENCH = 0
 
 
@@ -82,13 +51,11 @@ class WrenchActuation:
     """Six ideal motors at the com (docs/design.md §9): limits and optional first-order lag.
 
     The wings flap on the schedule's servos; their work is booked per physics step as the
-    flapping mode books it (:func:`_book_work`, in the kernel :func:`_substep_wrench`), so the
-    wing power both modes report is the same accounting: the work of the period's steps over
-    its length."""
+    flapping mode books it (the servos' booking, in :func:`step_wrench`), so the wing power
+    both modes report is the same accounting: the work of the period's steps over its
+    length."""
 
-    n_float = _D_LEN
-    n_int = _DI_WRENCH_LEN
-    loop_kernel: int | None = KERNEL_WRENCH
+    kernel = KERNEL_WRENCH
 
     def __init__(self, sc: Scenario):
         lim = sc.plant.limits
@@ -108,11 +75,11 @@ class WrenchActuation:
     def motor_ids(self, model: mujoco.MjModel) -> IntArray:
         return np.array([model.actuator(n).id for n in _MOTORS], dtype=np.int64)
 
-    def bind(self, plant: MujocoPlant, fd: Array, di: IntArray) -> None:
+    def bind(self, plant: MujocoPlant) -> tuple[Array, IntArray]:
         self._cmd = plant._cmd
         self._applied_sum = plant._applied_sum
+        fd, di = np.zeros(_D_LEN), np.zeros(_DI_LEN, dtype=np.int64)
         self._plant, self._fd, self._di = plant, fd, di
-        self._book: Callable[..., None] | None = None  # _book_work_kernel's choice
         self._dt = plant.timestep_s
         self._power_W = np.zeros(2)
         m = plant.model
@@ -120,23 +87,14 @@ class WrenchActuation:
         if names and names != list(SERVO_JOINTS):
             raise ValueError(f"the wing servos must be {', '.join(SERVO_JOINTS)}, in this "
                              "order (the work booking indexes them)")
-        di[_DI_NSERVO] = len(names)
         for i, name in enumerate(names):
             a = _bind_servo(m, fd, di, i, name)
             if int(plant._servo_act[i]) != a.id:
                 raise ValueError("the schedule's servo actuators are not in joint order")
-            di[_DI_SERVO + i] = a.id
         fd[_D_DT] = self._dt
         fd[_D_TLIM] = math.inf  # the schedule's servos have no torque limit
         fd[_D_SCHEME] = SCHEME_STAGES if plant.stage_coupled else servo_scheme(m)
-
-    def substep(self, backend: str) -> Callable[..., int]:
-        return _substep_wrench_nb if backend == "numba" else _substep_wrench_numpy
-
-    def stage_kernel(self, backend: str) -> Callable[..., None] | None:
-        """The kernel of RK4's later stages (:func:`_stage_wrench`), for
-        ``plant.mujoco.coupling: stage``."""
-        return _stage_wrench_nb if backend == "numba" else _stage_wrench_numpy
+        return fd, di
 
     def reset(self) -> None:
         self._applied[:] = 0.0
@@ -144,13 +102,6 @@ class WrenchActuation:
         self._fd[_D_HAVE_PREV] = 0.0
         self._fd[_D_WORK:_D_WORK + 4] = 0.0
         self._power_W[:] = 0.0
-
-    def after_steps(self) -> None:
-        """Book the work of the last step taken."""
-        p = self._plant
-        if self._book is None:
-            self._book = _book_work_kernel(self._fd, self._di, p.data.qpos, p.data.qvel)
-        self._book(self._fd, self._di, p.data.qpos, p.data.qvel)
 
     def command(self, t: float, F_B: Array, M_B: Array) -> None:
         self._demand[0:3], self._demand[3:6] = F_B, M_B
@@ -192,103 +143,61 @@ class WrenchActuation:
                                               self._rows, n)}
 
 
-def _book_schedule_servos(fb: Array, ib: IntArray, ctrl: Array, qpos: Array,
+def _book_schedule_servos(fd: Array, di: IntArray, ib: IntArray, ctrl: Array, qpos: Array,
                           qvel: Array) -> None:
-    """The wrench mode's servo work: book the last step's (:func:`_book_work`) and keep the
-    targets the schedule wrote into ctrl for this step (nothing when the wings are held);
-    with the targets evaluated per stage (SCHEME_STAGES), book this step's first stage
-    (:func:`_stage_power`; :func:`_stage_wrench` books the other three)."""
-    fd, di = _drive_views_nb(fb, ib)
-    if di[_DI_NSERVO] == 0:
+    """The wrench mode's servo work at a step's first evaluation: keep the targets the
+    schedule wrote into ctrl for this step, whose work is booked when the step ends
+    (:func:`fwa_mj.plants.mujoco.actuation.servos._book_work`; nothing when the wings are
+    held); with the targets evaluated per stage (SCHEME_STAGES), book this step's first stage
+    (:func:`_stage_power`; :func:`stage_wrench` books the other three)."""
+    if ib[IB_NSERVO] == 0:
         return
     if fd[_D_SCHEME] == SCHEME_STAGES:
-        _stage_power_nb(fd, di, _span(di, _DI_SERVO, di[_DI_NSERVO]), ctrl, qpos, qvel,
-                        RK4_WEIGHTS[0])
+        _stage_power_nb(fd, di, ib, ctrl, qpos, qvel, RK4_WEIGHTS[0])
         return
-    _book_work_nb(fd, di, qpos, qvel)
     for i in range(4):
-        _hold_target_nb(fd, di, i, ctrl[di[_DI_SERVO + i]], qpos, qvel)
+        _hold_target_nb(fd, di, i, ctrl[ib[IB_SERVO_ACT + i]], qpos, qvel)
     fd[_D_HAVE_PREV] = 1.0
 
 
 _book_schedule_servos_nb = jit(_book_schedule_servos)
 
 
-def _substep_wrench(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
-                    wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
-                    warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array, xipos: Array,
-                    cvel: Array, subtree_com: Array, xfrc: Array) -> int:
-    """The plant's per-step kernel (:func:`fwa_mj.plants.mujoco.plant._substep_numba`: checks,
-    schedule and motors, aerodynamics, disturbance) and the wing servos' work booking
-    (compiled). _substep_numba's statements are written out here rather than called: the
-    nested call, with its 16 arguments, cost about 0.2 us a physics step."""
-    code = _check_state_nb(qpos, qvel, warn, _span(ib, _IB_SEEN, _IB_HEAD - _IB_SEEN))
-    if code != _OK:
-        return code
-    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
-    _actuate_nb(t, sp, servo_act, servo_sel, servo_ff, _span(ib, _IB_MOTOR, 6),
-                _span(fb, _FB_CMD, 6), _span(fb, _FB_LAG, 2), _span(fb, _FB_LAGSTATE, 6),
-                _span(fb, _FB_APPLIED, 6), _span(fb, _FB_SCHED, 6), ctrl)
-    _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
-                            subtree_com, xfrc, True)
-    _book_schedule_servos_nb(fb, ib, ctrl, qpos, qvel)
-    return _OK
+def _step_wrench(tk: float, row: Array, aero: bool, fb: Array, ib: IntArray, ff: Array,
+                 fd: Array, di: IntArray, elem_i: IntArray, elem_f: Array, wind: Array,
+                 elem_out: Array, parts: Array, ctrl: Array, qpos: Array, qvel: Array,
+                 site_xpos: Array, site_xmat: Array, xipos: Array, cvel: Array,
+                 subtree_com: Array, xfrc: Array) -> None:
+    """A physics step's first evaluation in the wrench mode, at the step's start time tk and
+    state: the schedule's servo targets and the motors (:func:`actuate`), the aerodynamics and
+    the disturbance of the step's table row, the wing servos' work booking."""
+    actuate(tk, fb, ib, ff, ctrl)
+    air_and_disturbance(row, True, aero, fb, ib, elem_i, elem_f, wind, elem_out, parts,
+                        site_xpos, site_xmat, xipos, cvel, subtree_com, xfrc)
+    _book_schedule_servos_nb(fd, di, ib, ctrl, qpos, qvel)
 
 
-def _substep_wrench_numpy(k: int, t: float, fb: Array, ib: IntArray, dist_tab: Array,
-                          wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
-                          warn: NDArray[np.int32], site_xpos: Array, site_xmat: Array,
-                          xipos: Array, cvel: Array, subtree_com: Array, xfrc: Array) -> int:
-    """:func:`_substep_wrench` with the vectorised numpy aerodynamics (called from Python)."""
-    code = _substep_numpy(k, t, fb, ib, dist_tab, wind_tab, ctrl, qpos, qvel, warn,
-                          site_xpos, site_xmat, xipos, cvel, subtree_com, xfrc)
-    if code == _OK:
-        _book_schedule_servos_nb(fb, ib, ctrl, qpos, qvel)
-    return code
+step_wrench = jit(_step_wrench)
 
 
-_substep_wrench_nb = jit(_substep_wrench)
-
-
-def _stage_wrench(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: Array,
-                  wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array, site_xpos: Array,
-                  site_xmat: Array, xipos: Array, cvel: Array, subtree_com: Array,
-                  xfrc: Array) -> None:
-    """RK4 stage i (1, 2, 3) of physics step k, at the stage's time t and state, when the
-    inputs are coupled per stage (:mod:`fwa_mj.plants.mujoco.stepping.stages`, docs/design.md
-    §9): the wing servos' targets from the schedule at t, the aerodynamics and the disturbance
-    into xfrc_applied (the step's wind and disturbance rows, held over the step), and the stage's
-    share of the servo work. The motors keep the step's command (the controller's zero-order
-    hold). Stage 0 is the step kernel's (:func:`_substep_wrench`), at the same state; it
-    filled the wind buffer from row k, so the stages leave it (:func:`_air_and_disturbance`).
-    Stage 2 is at the time of stage 1 (RK4's c = 1/2 for both): the targets stage 1 wrote into
-    ctrl are the schedule's at t and stay (MuJoCo does not write ctrl)."""
-    sp, servo_act, servo_sel, servo_ff = _servo_views_nb(fb, ib)
+def _stage_wrench(i: int, t: float, row: Array, aero: bool, fb: Array, ib: IntArray,
+                  ff: Array, fd: Array, di: IntArray, elem_i: IntArray, elem_f: Array,
+                  wind: Array, elem_out: Array, parts: Array, ctrl: Array, qpos: Array,
+                  qvel: Array, site_xpos: Array, site_xmat: Array, xipos: Array, cvel: Array,
+                  subtree_com: Array, xfrc: Array) -> None:
+    """RK4 stage i (1, 2, 3) of a physics step, at the stage's time t and state, when the
+    inputs are coupled per stage (docs/design.md §9, "Stage coupling"): the wing servos'
+    targets from the schedule at t, the aerodynamics and the disturbance into xfrc_applied (the
+    step's table row, held over the step), and the stage's share of the servo work. The
+    motors keep the step's command (the controller's zero-order hold). Stage 0 is
+    :func:`step_wrench`'s, at the same state; it filled the element wind from the row, so the
+    stages leave it. Stage 2 is at the time of stage 1 (RK4's c = 1/2 for both): the targets
+    stage 1 wrote into ctrl are the schedule's at t and stay (MuJoCo does not write ctrl)."""
     if i != 2:
-        _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, _span(fb, _FB_SCHED, 6),
-                          ctrl)
-    _air_and_disturbance_nb(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos, cvel,
-                            subtree_com, xfrc, False)
-    fd, di = _drive_views_nb(fb, ib)
-    _stage_power_nb(fd, di, _span(di, _DI_SERVO, di[_DI_NSERVO]), ctrl, qpos, qvel,
-                    RK4_WEIGHTS[i])
+        servo_targets(t, fb, ib, ff, ctrl)
+    air_and_disturbance(row, False, aero, fb, ib, elem_i, elem_f, wind, elem_out, parts,
+                        site_xpos, site_xmat, xipos, cvel, subtree_com, xfrc)
+    _stage_power_nb(fd, di, ib, ctrl, qpos, qvel, RK4_WEIGHTS[i])
 
 
-def _stage_wrench_numpy(i: int, t: float, k: int, fb: Array, ib: IntArray, dist_tab: Array,
-                        wind_tab: Array, ctrl: Array, qpos: Array, qvel: Array,
-                        site_xpos: Array, site_xmat: Array, xipos: Array, cvel: Array,
-                        subtree_com: Array, xfrc: Array) -> None:
-    """:func:`_stage_wrench` with the vectorised numpy aerodynamics (called from Python)."""
-    sp, servo_act, servo_sel, servo_ff = _servo_views(fb, ib)
-    if i != 2:  # stage 2 is at stage 1's time (see _stage_wrench)
-        _servo_targets_nb(t, sp, servo_act, servo_sel, servo_ff, fb[_FB_SCHED:_FB_SCHED + 6],
-                          ctrl)
-    _air_and_disturbance_numpy(k, fb, ib, dist_tab, wind_tab, site_xpos, site_xmat, xipos,
-                               cvel, subtree_com, xfrc, False)
-    ne = int(ib[_IB_NE])
-    di = ib[_IB_HEAD + 6 * ne:]
-    _stage_power_nb(fb[_FB_HEAD + _FB_PER_ELEMENT * ne:], di,
-                    di[_DI_SERVO:_DI_SERVO + di[_DI_NSERVO]], ctrl, qpos, qvel, RK4_WEIGHTS[i])
-
-
-_stage_wrench_nb = jit(_stage_wrench)
+stage_wrench = jit(_stage_wrench)

@@ -164,7 +164,8 @@ def trim_report(scenario: Scenario, speed_mps: float | None = None,
     else:
         notes = []
     sc = dataclasses.replace(scenario, plant=dataclasses.replace(scenario.plant, kind="mujoco"))
-    plant = MujocoPlant(sc)
+    # held runs only: the flapping mode's allocator is not needed (the wind tunnel's plant)
+    plant = MujocoPlant(sc, wind_tunnel=sc.plant.mujoco.actuation == "flapping")
     e = np.radians(np.asarray(scenario.initial.euler_deg, dtype=float))
     q = euler_to_quat(float(e[0]), float(e[1]), float(e[2]))
     R = quat_to_rotmat(q)
