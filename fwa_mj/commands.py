@@ -13,11 +13,13 @@ Not a controller's :class:`fwa_mj.control.base.Command`: a command here is a wor
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+# the naming rule lives below the registry, which checks it (this module loads scenarios)
+from fwa_mj.command_names import BUILTIN_COMMANDS, command_name_problem
 
 if TYPE_CHECKING:
     import argparse
@@ -31,12 +33,6 @@ __all__ = ["Subcommand", "BUILTIN_COMMANDS", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_
 #: how every command ends (README "When a run fails"): completed, bad input, diverged,
 #: interrupted
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
-
-#: the command line's own commands (fwa_mj/cli/): no component may declare one of these names
-BUILTIN_COMMANDS = ("run", "validate", "compare", "sweep", "view", "report", "schema")
-
-_NAME = re.compile(r"[a-z][a-z0-9]*(-[a-z0-9]+)*")
-
 
 @dataclass(frozen=True)
 class Subcommand:
@@ -56,16 +52,6 @@ class Subcommand:
     add_arguments: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace], int]
     description: str | None = None
-
-
-def command_name_problem(name: str) -> str | None:
-    """Why `name` cannot be a component's command, or None when it can."""
-    if not _NAME.fullmatch(name):
-        return (f"command name {name!r}: expected lower-case letters and digits, words joined "
-                f"by single hyphens (such as 'trim' or 'wind-tunnel')")
-    if name in BUILTIN_COMMANDS:
-        return f"command name {name!r} is a built-in command of fwa-mj"
-    return None
 
 
 # ------------------------------------------------------------------ scenario overrides

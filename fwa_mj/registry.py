@@ -268,7 +268,7 @@ class Registry(Generic[C]):
 def _check_commands(slot: str, component: PlantComponent | ControllerComponent) -> None:
     """A component's commands need names of their own: none a built-in command's, none twice,
     none another registered component's (whichever of two registers second is refused)."""
-    from fwa_mj.commands import command_name_problem
+    from fwa_mj.command_names import command_name_problem
 
     owners: list[tuple[str, PlantComponent | ControllerComponent]] = [
         ("plant", c) for c in PLANTS._items.values()]  # registered so far: nothing loaded

@@ -45,8 +45,7 @@ def _python_plant(sc: Any, monkeypatch: pytest.MonkeyPatch) -> Any:
     """The same plant stepped from Python (what a machine without a C compiler flies)."""
     with monkeypatch.context() as mp:
         mp.setattr(plugin, "library", lambda: (None, "no C compiler (test)"))
-        mp.setattr(plant_mod, "_said", {"x"})
-        mp.setattr(plant_mod, "_say_once", lambda message: None)
+        mp.setattr(plugin, "fallback_notice", lambda why: None)
         p = make_plant(sc)
     assert not p._stepper.compiled  # type: ignore[attr-defined]
     return p
@@ -134,7 +133,7 @@ def test_a_nan_stops_both_paths_at_the_same_step(where: str,
     plants = [plant_mod.MujocoPlant(sc, **kw)]
     with monkeypatch.context() as mp:
         mp.setattr(plugin, "library", lambda: (None, "no C compiler (test)"))
-        mp.setattr(plant_mod, "_say_once", lambda message: None)
+        mp.setattr(plugin, "fallback_notice", lambda why: None)
         plants.append(plant_mod.MujocoPlant(sc, **kw))
     reasons, states = [], []
     for p in plants:
@@ -160,7 +159,7 @@ def test_a_nan_stops_both_paths_at_the_same_step(where: str,
 def test_without_the_plugin_the_plant_says_so_once_and_flies(
         monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.setattr(plugin, "library", lambda: (None, "no C compiler (cc) to build it"))
-    monkeypatch.setattr(plant_mod, "_said", set())
+    monkeypatch.setattr(plugin, "_said", set())
     sc = _scenario({})
     first, second = make_plant(sc), make_plant(sc)
     err = capsys.readouterr().err

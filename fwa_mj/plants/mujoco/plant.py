@@ -26,10 +26,7 @@ silent reset (auto-reset is disabled in the model and enforced here).
 
 from __future__ import annotations
 
-import inspect
 import math
-import os
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -58,8 +55,13 @@ from fwa_mj.plants.mujoco.model.setup import (
 from fwa_mj.plants.mujoco.stepping import layout as L
 from fwa_mj.plants.mujoco.stepping import plugin
 from fwa_mj.plants.mujoco.stepping.kernels import SP_LEN, flap_schedule
-from fwa_mj.plants.mujoco.stepping.stepper import Stepper
-from fwa_mj.plants.mujoco.stepping.tables import RunTables, TimeDisturbance, step_times
+from fwa_mj.plants.mujoco.stepping.stepper import Stepper, writable_record
+from fwa_mj.plants.mujoco.stepping.tables import (
+    RunTables,
+    TimeDisturbance,
+    step_times,
+    takes_one_argument,
+)
 from fwa_mj.plants.mujoco.telemetry import Telemetry
 from fwa_mj.rotations import quat_to_rotmat
 
@@ -172,7 +174,7 @@ class MujocoPlant(PlantBase):
         self._dist_state: StateDisturbance | None = None
         self._o1_body = False
         if disturbance is not None:
-            if hasattr(disturbance, "o1_body") or _takes_one_argument(disturbance):
+            if hasattr(disturbance, "o1_body") or takes_one_argument(disturbance):
                 self._dist_vec = cast(TimeDisturbance, disturbance)
                 self._o1_body = bool(getattr(disturbance, "o1_body", False))
             else:
@@ -195,9 +197,7 @@ class MujocoPlant(PlantBase):
         if lib is not None:
             plugin.add_to_spec(spec, lib)
         else:
-            _say_once(f"fwa-mj: the MuJoCo plant steps from Python, one call per physics step "
-                      f"and RK4 stage (slower; the same numbers): {why}. A C compiler and "
-                      f"numba make it fast (README, \"Install\").")
+            plugin.fallback_notice(why)
         model = spec.compile()
         self.spec, self.model = spec, model
         self.data = mujoco.MjData(model)
@@ -511,7 +511,7 @@ class MujocoPlant(PlantBase):
         wind = np.zeros(3) if wind_W is None else np.asarray(wind_W, dtype=float)
         rec = None
         if elements is not None:
-            rec = elements if _writable_record(elements, n_steps, self.elements.count) \
+            rec = elements if writable_record(elements, n_steps, self.elements.count) \
                 else np.zeros((n_steps, self.elements.count, 6))
         self._kinematics_current = False
         tab = self._stepper.table(1)
@@ -584,31 +584,3 @@ class MujocoPlant(PlantBase):
         else:
             self._reason = f"non-finite state at t = {t:.6g} s"
         self._seen[:] = self.data.warning.number
-
-
-def _writable_record(a: Any, n: int, ne: int) -> bool:
-    """a is an array the kernel can write an element record of n steps into directly."""
-    return (isinstance(a, np.ndarray) and a.ndim == 3 and a.shape[0] >= n
-            and a.shape[1:] == (ne, 6) and a.dtype == np.float64 and a.flags.c_contiguous
-            and a.flags.writeable)
-
-
-_said: set[str] = set()
-
-
-def _say_once(message: str) -> None:
-    """Print message to stderr the first time it comes up in this process."""
-    if message not in _said and not os.environ.get(plugin.NO_PLUGIN_ENV):
-        _said.add(message)
-        print(message, file=sys.stderr)
-
-
-def _takes_one_argument(fn: Any) -> bool:
-    """True for a callable of one (time-array) argument: the vectorised disturbance form."""
-    try:
-        params = [p for p in inspect.signature(fn).parameters.values()
-                  if p.default is inspect.Parameter.empty
-                  and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
-    except (TypeError, ValueError):
-        return False
-    return len(params) == 1

@@ -30,6 +30,7 @@ import os
 import shlex
 import shutil
 import subprocess
+import sys
 import sysconfig
 import tempfile
 import threading
@@ -41,7 +42,7 @@ import mujoco
 from fwa_mj import _jit, compile_progress
 from fwa_mj.plants.mujoco.stepping import layout
 
-__all__ = ["Library", "library", "NO_PLUGIN_ENV", "add_to_spec", "INSTANCE"]
+__all__ = ["Library", "library", "NO_PLUGIN_ENV", "add_to_spec", "INSTANCE", "fallback_notice"]
 
 #: set to 1 to step the MuJoCo plant from Python (the plugin's fallback, slower)
 NO_PLUGIN_ENV = "FWA_MJ_NO_PLUGIN"
@@ -160,3 +161,17 @@ def add_to_spec(spec: mujoco.MjSpec, lib: Library) -> None:
     """Give the model an instance of the plugin (the plant's, :data:`INSTANCE`)."""
     spec.activate_plugin(lib.plugin_name)
     spec.add_plugin(name=INSTANCE, plugin_name=lib.plugin_name, active=True)
+
+
+_said: set[str] = set()
+
+
+def fallback_notice(why: str) -> None:
+    """Say on stderr, once a process for each reason, that a plant steps from Python (unless
+    the user chose so with :data:`NO_PLUGIN_ENV`)."""
+    message = (f"fwa-mj: the MuJoCo plant steps from Python, one call per physics step and RK4 "
+               f"stage (slower; the same numbers): {why}. A C compiler and numba make it fast "
+               f"(README, \"Install\").")
+    if message not in _said and not os.environ.get(NO_PLUGIN_ENV):
+        _said.add(message)
+        print(message, file=sys.stderr)

@@ -33,7 +33,7 @@ from fwa_mj.plants.mujoco.stepping.kernels import check_state
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["Stepper", "StepHook"]
+__all__ = ["Stepper", "StepHook", "writable_record"]
 
 #: hook(k, t_k): fill step k's table row (or the element wind) before the step is taken
 StepHook = Callable[[int, float], None]
@@ -250,3 +250,10 @@ class Stepper:
         imu[g0 + 3 * j:g0 + 3 * j + 3] = sd[ga:ga + 3]
         imu[a0 + 3 * j:a0 + 3 * j + 3] = sd[aa:aa + 3]
         ci[L.CI_IMU_PENDING] = 0
+
+
+def writable_record(a: Any, n: int, ne: int) -> bool:
+    """a is an array the kernel can write an element record of n steps into directly."""
+    return (isinstance(a, np.ndarray) and a.ndim == 3 and a.shape[0] >= n
+            and a.shape[1:] == (ne, 6) and a.dtype == np.float64 and a.flags.c_contiguous
+            and a.flags.writeable)

@@ -4,6 +4,7 @@ a control period from Python, so the steps themselves need none."""
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from typing import Any
 
@@ -14,7 +15,7 @@ from fwa_mj.plants.mujoco.stepping.layout import TAB_DIST, TAB_WIND
 
 Array = NDArray[np.float64]
 
-__all__ = ["RunTables", "TimeDisturbance", "DIST_AHEAD"]
+__all__ = ["RunTables", "TimeDisturbance", "DIST_AHEAD", "step_times", "takes_one_argument"]
 
 #: disturbance(t (n,)) -> (o1 (n, 3), o2 (n, 3)): fwa_mj.disturbances.Disturbance's form
 TimeDisturbance = Callable[[Array], tuple[Array, Array]]
@@ -90,3 +91,14 @@ def step_times(t0: float, n: int, dt: float) -> Array:
     times *= dt
     times += t0
     return times
+
+
+def takes_one_argument(fn: Any) -> bool:
+    """True for a callable of one (time-array) argument: the vectorised disturbance form."""
+    try:
+        params = [p for p in inspect.signature(fn).parameters.values()
+                  if p.default is inspect.Parameter.empty
+                  and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    except (TypeError, ValueError):
+        return False
+    return len(params) == 1
