@@ -1,5 +1,5 @@
-"""The MuJoCo plant's engine plugin: its per-step kernel inside ``mj_step`` (docs/design.md
-§11, "Inside mj_step"; docs/performance.md, "One supported way to be fast").
+"""The MuJoCo plant's engine plugin: its per-step kernel inside ``mj_step`` (docs/performance.md,
+"One supported way to be fast").
 
 MuJoCo's engine plugins are its documented way to run compiled code inside ``mj_step``
 (``mjplugin.h``; its own ``plugin/elasticity`` and ``plugin/actuator`` are built so). A

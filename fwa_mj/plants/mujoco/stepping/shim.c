@@ -1,6 +1,6 @@
-// The MuJoCo plant's engine plugin (docs/design.md §11, "Inside mj_step"): a passive-force
-// plugin whose compute and advance callbacks hand the plant's compiled kernel the arrays of the
-// mjData they are called with.
+// The MuJoCo plant's engine plugin (docs/performance.md, "One supported way to be fast"): a
+// passive-force plugin whose compute and advance callbacks hand the plant's compiled kernel the
+// arrays of the mjData they are called with.
 //
 // Compiled at first use against the installed MuJoCo's own headers (so mjData's layout is the
 // installed version's) by fwa_mj/plants/mujoco/stepping/plugin.py, which passes the context's
