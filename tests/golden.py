@@ -1,17 +1,26 @@
-"""Flatten and compare metrics dicts exactly: the one implementation shared by
+"""Flatten and compare metrics dicts: the one implementation shared by
 tests/test_golden_metrics.py and tools/golden_metrics.py.
 
-Exact means exact: floats compare by their bits (float.hex), so 0.1 + 0.2 is not 0.3, -0.0 is
-not 0.0 and NaN equals NaN; an int is not a float of the same value; strings and None compare
-with ==. Nested dicts become "a.b" paths and lists "a[0]" paths; an empty dict or list is a
-leaf of its own, so a section that empties out shows as a difference.
+The golden cases compare within stated tolerances, never by bits (#24 item 2; docs/testing.md,
+"The golden table across machines"). A closed loop carries the last bits of what it calls
+beyond the rig's source (libm, numpy's SIMD loops, MuJoCo, and the order of the rig's own sums)
+on, and how far depends on the flight, so a case's tolerance is what was measured between two
+platforms for it (:func:`case_tolerance`):
 
-Exact holds on the platform the table was made on (:func:`platform_fingerprint`: the CPU the
-compiled kernels and numpy's SIMD loops are built for, and the versions of Python and of the
-numerical packages). On another, the last bits of libm, numpy's SIMD loops and MuJoCo differ,
-and a closed loop carries them on: :func:`compare_across_platforms` then compares within
-:data:`CROSS_PLATFORM_RTOL`, and leaves out the cases the table records as platform-sensitive
-(docs/testing.md, "The golden table across machines").
+- a case recorded as not platform-sensitive: floats within :data:`CROSS_PLATFORM_RTOL`
+  relative (absolute 1e-12 near zero), which it held between two CPUs with margin;
+- a platform-sensitive case whose floats moved by at most :data:`BOUNDED_SPREAD` relative:
+  within :data:`SPREAD_FACTOR` times its measured spread, and the other leaves that moved then
+  (the MPC's iteration maximum, which moves by whole termination checks) compared by type only;
+- a case that moved by more (the flapping mode's mostly saturated loop, which moved by a few
+  per cent to a factor of three): no bound holds across CPUs, so it is compared within
+  :data:`CROSS_PLATFORM_RTOL` on the table's own platform (:func:`platform_fingerprint`), where
+  only a change of the rig's arithmetic can move it, and left out elsewhere.
+
+Ints, strings, None, NaN and the key set always compare exactly (bar the moved leaves above).
+Nested dicts become "a.b" paths and lists "a[0]" paths; an empty dict or list is a leaf of its
+own, so a section that empties out shows as a difference. :func:`compare` without a tolerance
+is the exact comparison (float bits: 0.1 + 0.2 is not 0.3, -0.0 is not 0.0, NaN equals NaN).
 """
 
 from __future__ import annotations
@@ -23,7 +32,8 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["flatten", "compare", "same", "strip", "case_keys", "fly_case", "PLANTS",
-           "platform_fingerprint", "compare_across_platforms", "spread", "CROSS_PLATFORM_RTOL"]
+           "platform_fingerprint", "compare_across_platforms", "spread", "CROSS_PLATFORM_RTOL",
+           "case_tolerance", "compare_case", "SPREAD_FACTOR", "BOUNDED_SPREAD"]
 
 PLANTS = ("reduced", "mujoco")
 
@@ -51,9 +61,11 @@ def same(a: Any, b: Any) -> bool:
     return bool(a == b)
 
 
-def compare(expected: Any, actual: Any, rtol: float | None = None) -> list[str]:
+def compare(expected: Any, actual: Any, rtol: float | None = None,
+            loose: tuple[str, ...] = ()) -> list[str]:
     """One line per key path where `actual` differs from `expected` (empty: identical);
-    with rtol, floats equal within it (:func:`compare_across_platforms`)."""
+    with rtol, floats equal within it (:func:`compare_across_platforms`); the paths in
+    `loose` compared by type only."""
     e, a = flatten(expected), flatten(actual)
     diffs = []
     for path in sorted(e.keys() | a.keys()):
@@ -61,6 +73,9 @@ def compare(expected: Any, actual: Any, rtol: float | None = None) -> list[str]:
             diffs.append(f"{path}: missing (expected {e[path]!r})")
         elif path not in e:
             diffs.append(f"{path}: unexpected {a[path]!r}")
+        elif path in loose:
+            if type(e[path]) is not type(a[path]):
+                diffs.append(f"{path}: expected a {type(e[path]).__name__}, got {a[path]!r}")
         elif not (same(e[path], a[path]) if rtol is None else _close(e[path], a[path], rtol)):
             diffs.append(f"{path}: expected {e[path]!r}, got {a[path]!r}")
     return diffs
@@ -70,6 +85,13 @@ def compare(expected: Any, actual: Any, rtol: float | None = None) -> list[str]:
 #: metrics moved by more between two platforms is platform-sensitive (:func:`spread`)
 CROSS_PLATFORM_RTOL = 1e-5
 _ATOL = 1e-12
+#: a platform-sensitive case may move by this many times its measured spread: the spread is
+#: one pair of platforms' (a third may differ more), and a reordered sum of the rig's own moves
+#: a case by the same kind of amount
+SPREAD_FACTOR = 4.0
+#: the largest measured spread a case is given a bound for across platforms; the wrench mode's
+#: sensitive cases moved by at most 1.1e-2, the flapping mode's by 1.9 to 35
+BOUNDED_SPREAD = 0.05
 #: the packages whose numerical code a flight runs
 _PACKAGES = ("numpy", "scipy", "mujoco", "numba", "llvmlite", "osqp", "daqp")
 
@@ -123,6 +145,36 @@ def compare_across_platforms(expected: Any, actual: Any,
     """:func:`compare` with floats equal within rtol (absolute 1e-12 near zero); ints,
     strings, None and the key set still compare exactly."""
     return compare(expected, actual, rtol)
+
+
+def case_tolerance(table: dict[str, Any], key: str,
+                   same_platform: bool) -> tuple[float | None, tuple[str, ...], str]:
+    """(rtol, loose paths, why) for the case `key` of the golden table (module doc); rtol
+    None: the case is not compared here, for the reason given."""
+    moved = table.get("platform_sensitive", {}).get(key)
+    if moved is None:
+        return CROSS_PLATFORM_RTOL, (), "not platform-sensitive"
+    worst = float(moved["max_relative"])
+    if worst <= BOUNDED_SPREAD:
+        return (max(CROSS_PLATFORM_RTOL, SPREAD_FACTOR * worst), tuple(moved["other"]),
+                f"platform-sensitive, spread {worst:g}")
+    if same_platform:
+        return CROSS_PLATFORM_RTOL, (), f"platform-sensitive beyond a bound (spread {worst:g}), " \
+            "on the table's platform"
+    return None, (), (f"platform-sensitive beyond a bound (between two platforms its floats "
+                      f"moved by up to {worst:g} relative, other leaves: "
+                      f"{', '.join(moved['other']) or 'none'}): compared on the table's "
+                      f"platform only")
+
+
+def compare_case(table: dict[str, Any], key: str, actual: Any,
+                 same_platform: bool) -> tuple[list[str] | None, str]:
+    """(differences, why that tolerance) of case `key`'s metrics `actual` against the table;
+    differences None: the case is not compared on this platform."""
+    rtol, loose, why = case_tolerance(table, key, same_platform)
+    if rtol is None:
+        return None, why
+    return compare(table["cases"][key], actual, rtol, loose), f"within {rtol:g} relative ({why})"
 
 
 def spread(one: Any, other: Any) -> tuple[float, list[str]]:

@@ -1,20 +1,21 @@
 """Golden metrics: today's metrics of every shipped scenario on both plants, stored so that a
-refactor can show it changes nothing, to the last digit.
+refactor can show it changes nothing beyond each case's stated tolerance (tests/golden.py).
 
     python tools/golden_metrics.py --check            # re-fly every case, list differences
     python tools/golden_metrics.py --update           # rewrite tests/data/golden_metrics.json
     python tools/golden_metrics.py --check --only faults/   # only cases whose key contains it
     python tools/golden_metrics.py --update --same-code  # on a new platform, the code unchanged
 
-The table records the platform it was made on (tests/golden.py, platform_fingerprint); on
-another, --check and the test compare within a tolerance and leave out the cases recorded as
-platform-sensitive: those that moved by more than it when the same code was re-flown on a
-new platform (--update --same-code; docs/testing.md, "The golden table across machines").
+The table records the platform it was made on (tests/golden.py, platform_fingerprint) and the
+cases that moved between two platforms when the same code was re-flown on a new one
+(--update --same-code): --check and the test compare each case within the tolerance its
+measured spread gives, and leave out off the table's platform the cases without a bound across
+CPUs (docs/testing.md, "The golden table across machines").
 
 A case is "<scenario path>|<plant>" for every scenarios/*.yaml and scenarios/faults/*.yaml
 (not the sweeps) on the reduced and the MuJoCo plant, flown with the scenario's own controller
 through the public API (load_scenario, simulate, compute_metrics). tests/test_golden_metrics.py
-checks the same table; the flattening and the exact comparison live in tests/golden.py.
+checks the same table; the flattening and the comparisons live in tests/golden.py.
 With --only, --update rewrites just the selected cases and keeps the others.
 """
 
@@ -34,8 +35,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 from golden import (  # noqa: E402
     CROSS_PLATFORM_RTOL,
     case_keys,
-    compare,
-    compare_across_platforms,
+    case_tolerance,
+    compare_case,
     fly_case,
     platform_fingerprint,
     spread,
@@ -81,16 +82,16 @@ def check(only: str | None) -> int:
             print(f"{key}: {where}")
             bad += 1
     same_platform = table.get("platform") == platform_fingerprint()
-    sensitive = {} if same_platform else table.get("platform_sensitive", {})
+    skipped = {k: case_tolerance(table, k, same_platform)[2] for k in table["cases"]
+               if case_tolerance(table, k, same_platform)[0] is None}
     if not same_platform:
-        print(f"another platform than the table's: floats within {CROSS_PLATFORM_RTOL:g} "
-              f"relative, {len(sensitive)} platform-sensitive cases left out")
+        print(f"another platform than the table's: {len(skipped)} platform-sensitive cases "
+              f"without a bound across CPUs left out")
     keys = [k for k in shipped if k in table["cases"] and (only is None or only in k)
-            and k not in sensitive]
+            and k not in skipped]
     for key, metrics in _fly(keys).items():
-        diffs = (compare(table["cases"][key], metrics) if same_platform
-                 else compare_across_platforms(table["cases"][key], metrics))
-        for d in diffs:
+        diffs, _ = compare_case(table, key, metrics, same_platform)
+        for d in diffs or []:
             print(f"{key}: {d}")
         bad += bool(diffs)
     print(f"{len(keys)} cases checked, {bad} with differences")

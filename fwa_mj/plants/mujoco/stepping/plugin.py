@@ -171,7 +171,7 @@ def fallback_notice(why: str) -> None:
     the user chose so with :data:`NO_PLUGIN_ENV`)."""
     message = (f"fwa-mj: the MuJoCo plant steps from Python, one call per physics step and RK4 "
                f"stage (slower; the same numbers): {why}. A C compiler and numba make it fast "
-               f"(README, \"Install\").")
+               f"(README, \"Speed\").")
     if message not in _said and not os.environ.get(NO_PLUGIN_ENV):
         _said.add(message)
         print(message, file=sys.stderr)
