@@ -84,16 +84,23 @@ def cache_dir(name: str) -> Path:
     return path
 
 
+#: the ``NUMBA_CACHE_DIR`` this module set, which child processes inherit with it: a child
+#: (a sweep worker, a process of another source version) that finds the two equal chooses its
+#: own digest's folder instead of taking the parent's for the user's setting
+RIG_SET_ENV = "FWA_MJ_NUMBA_CACHE_DIR_SET"
+
+
 def _point_numba_at_digest_folder() -> bool:
     """Set ``NUMBA_CACHE_DIR`` to this source's folder before numba is imported; False when
     the user set it, numba is already imported, or the folder cannot be made."""
-    if os.environ.get("NUMBA_CACHE_DIR") or "numba" in sys.modules:
+    own = os.environ.get("NUMBA_CACHE_DIR")
+    if (own and own != os.environ.get(RIG_SET_ENV)) or "numba" in sys.modules:
         return False
     try:
         folder = cache_dir(f"numba-{kernel_sources_digest()[:20]}")
     except OSError:
         return False  # an unwritable cache: numba's own (beside the sources)
-    os.environ["NUMBA_CACHE_DIR"] = str(folder)
+    os.environ["NUMBA_CACHE_DIR"] = os.environ[RIG_SET_ENV] = str(folder)
     return True
 
 

@@ -84,9 +84,24 @@ def test_the_users_own_numba_cache_dir_wins(tmp_path: Path) -> None:
     own = tmp_path / "own"
     env = {**os.environ, _jit.CACHE_DIR_ENV: str(tmp_path / "rig"), "NUMBA_CACHE_DIR": str(own)}
     env.pop("FWA_MJ_NO_NUMBA", None)
+    env.pop(_jit.RIG_SET_ENV, None)
     out = _run(env)
     assert "digest_cache False" in out and f"dir {own}" in out
     assert any(own.rglob("*.nbi")) and not (tmp_path / "rig").exists()
+
+
+@needs_numba
+def test_a_child_chooses_its_own_digest_folder_not_the_parents(tmp_path: Path) -> None:
+    """A NUMBA_CACHE_DIR the rig set (another source version's folder, inherited from a
+    parent process) is not the user's: the child points numba at its own digest's folder."""
+    parents = str(tmp_path / "numba-of-another-version")
+    env = {**os.environ, _jit.CACHE_DIR_ENV: str(tmp_path), "NUMBA_CACHE_DIR": parents,
+           _jit.RIG_SET_ENV: parents}
+    env.pop("FWA_MJ_NO_NUMBA", None)
+    out = _run(env)
+    folder = tmp_path / f"numba-{_jit.kernel_sources_digest()[:20]}"
+    assert "digest_cache True" in out and f"dir {folder}" in out
+    assert not Path(parents).exists()
 
 
 @needs_numba

@@ -133,9 +133,9 @@ def _load() -> tuple[Library | None, str]:
         return None, "no C compiler (cc) to build its plugin"
     if lib is None or not (_mujoco_dir() / "include" / "mujoco" / "mujoco.h").is_file():
         return None, f"no MuJoCo library and headers in {_mujoco_dir()}"
-    key = _key(cc, lib)
-    name = f"fwa_mj.stepping.{key[:12]}"
     try:
+        key = _key(cc, lib)  # reads the shim's source: an install without it has no plugin
+        name = f"fwa_mj.stepping.{key[:12]}"
         dest = _jit.cache_dir(f"mujoco-plugin-{key[:20]}") / "libfwa_mj_stepping.so"
         digest = dest.with_suffix(".sha256")
         if not (dest.is_file() and digest.is_file() and digest.read_text() == _sha256(dest)):
