@@ -130,8 +130,35 @@ class WaypointsRef:
     segment_s: float = num(4.0, "duration of each segment", "s", lo=1e-3, hi=1e6)
 
 
+@dataclass(frozen=True)
+class CruiseRef:
+    """Straight flight at speed_mps along heading_deg from start_m (the flapping scenarios,
+    docs/autopilot.md), climbing at climb_mps, with an optional step in height (the article's
+    5 m step, §4.1, at cruise) and an optional step in speed (the reference point moves at
+    speed_mps + speed_step_mps from speed_step_time_s on; its position stays continuous)."""
+
+    start_m: tuple[float, float, float] = vec((0.0, 0.0, 0.0), "position at t = 0", "m")
+    heading_deg: float = num(0.0, "direction of flight, counter-clockwise from +x", "deg",
+                             lo=-360, hi=360)
+    speed_mps: float = num(5.0, "horizontal speed", "m/s", lo=0, hi=100)
+    climb_mps: float = num(0.0, "vertical speed", "m/s", lo=-50, hi=50)
+    height_step_m: float = num(0.0, "height added at height_step_time_s", "m", lo=-1e4,
+                               hi=1e4)
+    height_step_time_s: float = num(0.0, "time of the height step", "s", lo=0)
+    speed_step_mps: float = num(0.0, "horizontal speed added at speed_step_time_s", "m/s",
+                                lo=-100, hi=100)
+    speed_step_time_s: float = num(0.0, "time of the speed step", "s", lo=0)
+
+    def check(self) -> list[tuple[str, str]]:
+        if self.speed_mps + self.speed_step_mps < 0:
+            return [("speed_step_mps", f"expected speed_mps + speed_step_mps >= 0, got "
+                     f"{self.speed_mps + self.speed_step_mps:g}")]
+        return []
+
+
 REFERENCES = {
     "step": StepRef,
+    "cruise": CruiseRef,
     "helix": HelixRef,
     "lissajous": LissajousRef,
     "figure8": FigureEightRef,

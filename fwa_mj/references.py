@@ -12,7 +12,14 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj.config import FigureEightRef, HelixRef, LissajousRef, StepRef, WaypointsRef
+from fwa_mj.config import (
+    CruiseRef,
+    FigureEightRef,
+    HelixRef,
+    LissajousRef,
+    StepRef,
+    WaypointsRef,
+)
 from fwa_mj.control.base import Reference
 
 Array = NDArray[np.float64]
@@ -38,6 +45,32 @@ class StepTrajectory:
     def sample(self, t: float) -> Reference:
         p = self._target if t >= self._t else self._start
         return Reference(p.copy(), self._zero.copy(), self._zero.copy())
+
+
+class CruiseTrajectory:
+    """Straight flight with a height step and a speed step (:class:`fwa_mj.config.CruiseRef`).
+
+    Along the heading: s(t) = V t + dV (t - t_v) for t >= t_v; height z0 + vz t + dh for
+    t >= t_h. The steps are steps of the reference (its acceleration is zero away from them);
+    a controller shapes them into something its aircraft can fly.
+    """
+
+    def __init__(self, cfg: CruiseRef):
+        h = math.radians(cfg.heading_deg)
+        self._dir = np.array([math.cos(h), math.sin(h), 0.0])
+        self._p0 = np.asarray(cfg.start_m, float)
+        self._V, self._vz = cfg.speed_mps, cfg.climb_mps
+        self._dh, self._th = cfg.height_step_m, cfg.height_step_time_s
+        self._dV, self._tv = cfg.speed_step_mps, cfg.speed_step_time_s
+
+    def sample(self, t: float) -> Reference:
+        late = t - self._tv
+        s = self._V * t + (self._dV * late if late >= 0 else 0.0)
+        V = self._V + (self._dV if late >= 0 else 0.0)
+        z = self._vz * t + (self._dh if t >= self._th else 0.0)
+        p = self._p0 + s * self._dir + np.array([0.0, 0.0, z])
+        v = V * self._dir + np.array([0.0, 0.0, self._vz])
+        return Reference(p, v, np.zeros(3))
 
 
 class HelixTrajectory:
@@ -116,6 +149,8 @@ def make_reference(cfg: object) -> Trajectory:
         return StepTrajectory(cfg)
     if isinstance(cfg, HelixRef):
         return HelixTrajectory(cfg)
+    if isinstance(cfg, CruiseRef):
+        return CruiseTrajectory(cfg)
     if isinstance(cfg, LissajousRef):
         return LissajousTrajectory.from_config(cfg)
     if isinstance(cfg, FigureEightRef):

@@ -70,6 +70,7 @@ class Command:
     U_W: Array | None = None
     telemetry: Mapping[str, Any] | None = None
     failed: str | None = None
+    actuators: Array | None = None
 
 
 @dataclass(frozen=True)
