@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fwa_mj.config import StepRef
+from fwa_mj.config import CruiseRef, StepRef
 from fwa_mj.registry import controller_component, estimator_component, plant_component
 from fwa_mj.rotations import wrap_angle
 from fwa_mj.sim import RunResult
@@ -81,6 +81,67 @@ def step_metrics(t: Array, y: Array, y0: float, y1: float, t_step: float,
         settle = None  # never settled within the run
     return {"overshoot_pct": finite(overshoot), "rise_time_s": finite(rise),
             "settling_time_s": finite(settle)}
+
+
+#: airspeed band of the speed step's settling, m/s (docs/autopilot.md)
+SPEED_BAND_MPS = 0.2
+#: the speed step is judged this long after it, s
+SPEED_STEP_WINDOW_S = 5.0
+#: the moving mean's window without a flap frequency in the run, s
+_DEFAULT_BEAT_S = 0.2
+
+
+def beat_mean_airspeed(res: RunResult) -> Array:
+    """(n,) airspeed averaged over the last wingbeat at each period, m/s: the norm of the
+    velocity relative to the plant's wind (``extra['wind_W']``, still air without one),
+    averaged over 1 / f at the flap frequency the run's actuators report (a 0.2 s window
+    without one)."""
+    v = res.v_W - np.asarray(res.extra.get("wind_W", np.zeros((res.n, 3))))[:res.n]
+    speed = np.linalg.norm(v, axis=1)
+    ts = res.scenario.control_period_s
+    act = res.extra.get("actuators") or {}
+    names = tuple(act.get("names", ()))
+    f = (np.asarray(act["achieved"], dtype=float)[:, names.index("frequency")]
+         if "frequency" in names and "achieved" in act else np.array([]))
+    out = np.empty_like(speed)
+    c = np.concatenate([[0.0], np.cumsum(speed)])
+    for k in range(speed.size):
+        fk = f[k] if k < f.size and np.isfinite(f[k]) and f[k] > 0 else 1.0 / _DEFAULT_BEAT_S
+        n = max(1, min(k + 1, int(round(1.0 / (fk * ts)))))
+        out[k] = (c[k + 1] - c[k + 1 - n]) / n
+    return out
+
+
+def cruise_step_metrics(res: RunResult, ref: CruiseRef) -> dict[str, Any]:
+    """The steps of a cruise reference: ``step`` (the height step's overshoot, rise and 2 %
+    settling, as a step reference's) and ``speed_step`` (the beat-mean airspeed
+    SPEED_STEP_WINDOW_S after the step against the new speed, and when it last left the
+    SPEED_BAND_MPS band)."""
+    out: dict[str, Any] = {}
+    t = res.t
+    if ref.height_step_m != 0.0:
+        z = res.p_W[:, 2] - ref.climb_mps * t
+        z0 = ref.start_m[2]
+        out["step"] = {"axis": "z", **step_metrics(t, z, z0, z0 + ref.height_step_m,
+                                                   ref.height_step_time_s)}
+    if ref.speed_step_mps != 0.0:
+        target = math.hypot(ref.speed_mps + ref.speed_step_mps, ref.climb_mps)
+        V = beat_mean_airspeed(res) if res.n else np.zeros(0)
+        t_judge = ref.speed_step_time_s + SPEED_STEP_WINDOW_S
+        k = int(round(t_judge / res.scenario.control_period_s))
+        after = V[k] if 0 <= k < V.size else None
+        late = t >= ref.speed_step_time_s
+        outside = np.abs(V - target) > SPEED_BAND_MPS
+        settle = None
+        if late.any() and not outside[-1]:
+            bad = np.nonzero(outside & late)[0]
+            settle = float(t[bad[-1] + 1] - ref.speed_step_time_s) if bad.size else 0.0
+        out["speed_step"] = {"target_mps": target, "airspeed_after_mps": finite(after),
+                             "error_after_mps": finite(None if after is None
+                                                       else after - target),
+                             "judged_after_s": SPEED_STEP_WINDOW_S,
+                             "settling_time_s": finite(settle), "band_mps": SPEED_BAND_MPS}
+    return out
 
 
 def tone(t: Array, x: Array, f: float) -> complex:
@@ -163,6 +224,8 @@ def compute_metrics(res: RunResult) -> dict[str, Any]:
         axis = int(np.argmax(np.abs(d)))
         m["step"] = {"axis": AXES[axis], **step_metrics(t, res.p_W[:, axis], ref.start_m[axis],
                                                         ref.target_m[axis], ref.time_s)}
+    if isinstance(sc.reference, CruiseRef):
+        m.update(cruise_step_metrics(res, sc.reference))
     m.update(dict.fromkeys(COMPONENT_KEYS))
     for hook in (controller_component(sc).metrics, plant_component(sc).metrics,
                  estimator_component(sc).metrics):  # truth has none: its runs keep their keys

@@ -1,10 +1,12 @@
 # Level flight by the wings alone (docs/design.md §12): the MuJoCo ornithopter with no motors,
-# driven by its flap drive (frequency, amplitude per side) and its elevator and rudder through
-# the control allocator. A nearly straight path (a helix of 1 km radius, no climb) at 5 m/s,
-# the speed at which the wrench map trims the level aircraft exactly (README, "What the rig
-# found"), started at that speed; a 1 s, 1.5 m/s side gust at t = 10 s.
-# The controller is the article's LADRC-MPC with two changes a designer of a flapping aircraft
-# would make, said here because they are design choices, not tuning to a number:
+# its flap drive (frequency, amplitude per side), elevator and rudder flown by the ornithopter
+# autopilot (docs/autopilot.md). A nearly straight path (a helix of 1 km radius, no climb) at
+# 5 m/s, started at that speed; a 1 s, 1.5 m/s side gust at t = 10 s. The speed stays the one
+# the rig's rows have always flown here, so they stay comparable; the aircraft's least-power
+# speed lies higher (`fwa-mj trim flapping_cruise --envelope`).
+# `--controller ladrc_mpc` flies the article's LADRC-MPC through the control allocator with two
+# changes a designer of a flapping aircraft would make, said here because they are design
+# choices, not tuning to a number:
 # - attitude_reference force_direction: bank to point the demanded force (no body-y force);
 # - w0 = 3 rad/s (wc = 0.75 rad/s) instead of 60: the drive answers in 0.15-0.18 s, and the
 #   limits below are what the allocator can give about the level trim, so the controller's
@@ -31,7 +33,7 @@ plant:
   kind: mujoco
   limits:
     force_N: [5.0, 5.0, 10.0]
-    moment_Nm: [0.172, 0.109, 0.088]   # roll, pitch, yaw (see the top)
+    moment_Nm: [0.172, 0.109, 0.088]   # roll, pitch, yaw: the allocator's authority
   mujoco:
     actuation: flapping
     wind:
@@ -41,7 +43,9 @@ plant:
           onset_s: 10.0
           duration_s: 1.0
 controller:
-  kind: ladrc_mpc
+  kind: ornithopter_tecs
+  # the settings the article's LADRC-MPC flies with here (fwa-mj run NAME --controller
+  # ladrc_mpc; README, "What the rig found"): force_direction and w0 = 3 rad/s
   attitude_reference:
     mode: force_direction
   ladrc:

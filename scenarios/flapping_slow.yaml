@@ -4,9 +4,10 @@
 # weight, but its centre of pressure then lies far enough behind the centre of mass to pitch
 # the nose down by about 0.8 N m, and in still air the tail has nothing to answer with), and its
 # lowest feasible level speed is 4.5 m/s. So: level flight along +x at 4.5 m/s (a helix of 1 km
-# radius, no climb), started at that speed, no gust. Aircraft, allocator and controller as in
-# flapping_cruise.yaml (LADRC-MPC, attitude_reference force_direction, w0 = 3 rad/s); the
-# moment limits are the allocator's authority at the 4.5 m/s trim (`python
+# radius, no climb), started at that speed, no gust, flown by the ornithopter autopilot
+# (docs/autopilot.md); `--controller ladrc_mpc` flies the article's controller as in
+# flapping_cruise.yaml (force_direction, w0 = 3 rad/s), whose moment limits below are the
+# allocator's authority at the 4.5 m/s trim (`python
 # tools/pitch_balance.py scenarios/flapping_slow.yaml`, docs/design.md §12, "Pitch balance").
 name: flapping_slow
 description: "Level flight at 4.5 m/s, the lowest speed the envelope trims, on the wings alone"
@@ -31,7 +32,9 @@ plant:
   mujoco:
     actuation: flapping
 controller:
-  kind: ladrc_mpc
+  kind: ornithopter_tecs
+  # the settings the article's LADRC-MPC flies with here (fwa-mj run NAME --controller
+  # ladrc_mpc; README, "What the rig found"): force_direction and w0 = 3 rad/s
   attitude_reference:
     mode: force_direction
   ladrc:

@@ -1,8 +1,8 @@
 # A level coordinated turn by the wings alone (docs/design.md §12): radius 10 m at 5 m/s (a
-# circle in 12.6 s), so the coordinated bank is atan(V^2 / (g r)) = 14.3 deg, left wing down.
-# No gust. Aircraft, allocator and controller as in flapping_cruise.yaml:
-# The controller is the article's LADRC-MPC with two changes a designer of a flapping aircraft
-# would make, said here because they are design choices, not tuning to a number:
+# circle in 12.6 s), so the textbook bank is atan(V^2 / (g r)) = 14.3 deg, left wing down,
+# flown by the ornithopter autopilot (docs/autopilot.md: the turn is rudder-limited, and the
+# rudder's side force makes the bank it needs larger than the textbook's). No gust.
+# `--controller ladrc_mpc` flies the article's LADRC-MPC as in flapping_cruise.yaml:
 # - attitude_reference force_direction: bank to point the demanded force (no body-y force);
 # - w0 = 3 rad/s (wc = 0.75 rad/s) instead of 60: the drive answers in 0.15-0.18 s, and the
 #   limits below are what the allocator can give about the level trim, so the controller's
@@ -28,11 +28,13 @@ plant:
   kind: mujoco
   limits:
     force_N: [5.0, 5.0, 10.0]
-    moment_Nm: [0.172, 0.108, 0.088]   # roll, pitch, yaw (see the top)
+    moment_Nm: [0.172, 0.108, 0.088]   # roll, pitch, yaw: the allocator's authority
   mujoco:
     actuation: flapping
 controller:
-  kind: ladrc_mpc
+  kind: ornithopter_tecs
+  # the settings the article's LADRC-MPC flies with here (fwa-mj run NAME --controller
+  # ladrc_mpc; README, "What the rig found"): force_direction and w0 = 3 rad/s
   attitude_reference:
     mode: force_direction
   ladrc:
