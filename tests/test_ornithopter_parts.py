@@ -165,14 +165,6 @@ class _Derivs:
         self.d_alpha = np.zeros(6)
 
 
-class _Aero:
-    def __init__(self, d):
-        self.d = d
-
-    def derivatives(self, V, u, alpha=0.0, beta=0.0):
-        return self.d
-
-
 class _Limits:
     lower = np.array([3.0, math.radians(5), math.radians(5), -math.radians(30), -math.radians(30)])
     upper = np.array([9.0, math.radians(60), math.radians(60), math.radians(30), math.radians(30)])
@@ -196,7 +188,7 @@ def _steady_settings(share: float, turn_rate: float) -> tuple[LateralControl, fl
     for _ in range(2):  # the second period flies the sideslip the first commanded
         delta, rud = lat.update(np.array([phi, 0.0, 0.0]), omega,
                                 AirData(5.0, 0.0, lat.beta_cmd, 0.0), _Cmd(phi, turn_rate),
-                                _Energy(), _Aero(_Derivs()))
+                                _Energy(), _Derivs())
     return lat, delta, rud
 
 

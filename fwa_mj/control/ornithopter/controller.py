@@ -125,7 +125,7 @@ class OrnithopterTecs:
 
     def __init__(self, cfg: TecsConfig, aero: AeroDatabase, limits: ActuatorLimits, *,
                  mass_kg: float, gravity_mps2: float, inertia_kgm2: Sequence[float],
-                 ts: float):
+                 ts: float, frequency_tau_s: float = 0.0, amplitude_tau_s: float = 0.0):
         self.cfg = cfg
         self.aero = aero
         self.limits = limits
@@ -134,11 +134,13 @@ class OrnithopterTecs:
         self._beat = BeatMean(15, int(math.ceil(1.0 / (_SLOWEST_BEAT_HZ * ts))))
         self.guidance = PathGuidance(cfg.guidance, g=self.g, ts=self.ts)
         self.energy = EnergyControl(cfg.energy, cfg.pitch, cfg.ladrc, aero, limits,
-                                    mass_kg=mass_kg, g=self.g, ts=self.ts)
+                                    mass_kg=mass_kg, g=self.g, ts=self.ts,
+                                    frequency_tau_s=frequency_tau_s)
         self.pitch = PitchControl(cfg.pitch, cfg.ladrc, limits, inertia_kgm2=inertia_kgm2[1],
                                   ts=self.ts)
         self.lateral = LateralControl(cfg.lateral, cfg.ladrc, limits,
-                                      inertia_kgm2=inertia_kgm2[0], g=self.g, ts=self.ts)
+                                      inertia_kgm2=inertia_kgm2[0], g=self.g, ts=self.ts,
+                                      amplitude_tau_s=amplitude_tau_s)
         self._u: Array = 0.5 * (limits.lower + limits.upper)
         self._f_drive = float(self._u[0])
 
@@ -175,9 +177,12 @@ class OrnithopterTecs:
         air = air_data(v_rel, eul)
         wind_W = v - v_rel
         g_cmd = self.guidance.update(t, p, v, eul, air, wind_W, reference)
-        e_out = self.energy.update(air, float(p[2]), g_cmd, self._u)
-        de = self.pitch.update(eul, omega, air, e_out, self.aero)
-        delta, dr = self.lateral.update(eul, omega, air, g_cmd, e_out, self.aero)
+        trim = self.energy.trim(g_cmd, self._u)
+        # one set of derivatives a period, at the present condition and the trim's settings
+        derivs = self.aero.derivatives(max(air.V, 0.5), trim.settings(), air.alpha, air.beta)
+        e_out = self.energy.update(air, float(p[2]), g_cmd, trim, derivs)
+        de = self.pitch.update(eul, omega, air, e_out, self.aero, derivs)
+        delta, dr = self.lateral.update(eul, omega, air, g_cmd, e_out, derivs)
         A = e_out.amplitude_rad
         u = np.array([e_out.frequency_hz, A + delta, A - delta, de, dr])
         u = np.minimum(np.maximum(u, self.limits.lower), self.limits.upper)

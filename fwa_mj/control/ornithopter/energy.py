@@ -39,7 +39,7 @@ from fwa_mj.control.ornithopter.eso import FirstOrderEso
 
 Array = NDArray[np.float64]
 
-__all__ = ["EnergyControl", "EnergyOutput"]
+__all__ = ["EnergyControl", "EnergyOutput", "Trim"]
 
 #: time constant of the filtered airspeed derivative, s (a few beats)
 _VDOT_TAU_S = 0.3
@@ -49,6 +49,23 @@ _MAX_ACCEL_MPS2 = 1.5
 _SCHEDULE_STEP_MPS = 0.1
 #: the smallest thrust-per-hertz the frequency law divides by, N/Hz
 _MIN_DXDF = 0.05
+
+
+@dataclass(frozen=True)
+class Trim:
+    """The commanded condition's trim: alpha_rad, frequency_hz, elevator_rad, the symmetric
+    amplitude_rad flown and the load_factor 1 / cos(bank)."""
+
+    alpha_rad: float
+    frequency_hz: float
+    elevator_rad: float
+    amplitude_rad: float
+    load_factor: float
+
+    def settings(self) -> Array:
+        """(5,) the trim's settings (f, A_L, A_R, elevator, rudder)."""
+        A = self.amplitude_rad
+        return np.array([self.frequency_hz, A, A, self.elevator_rad, 0.0])
 
 
 @dataclass(frozen=True)
@@ -69,13 +86,17 @@ class EnergyControl:
     """TECS on the map's trim (module doc)."""
 
     def __init__(self, cfg: EnergyConfig, pitch: PitchConfig, ladrc: LadrcOptionConfig,
-                 aero: Any, limits: Any, *, mass_kg: float, g: float, ts: float):
+                 aero: Any, limits: Any, *, mass_kg: float, g: float, ts: float,
+                 frequency_tau_s: float = 0.0):
         self.cfg, self.pitch_cfg, self.ladrc = cfg, pitch, ladrc
         self.aero, self.limits = aero, limits
         self.m, self.g, self.ts = float(mass_kg), float(g), float(ts)
         self.W = self.m * self.g
         self._schedule: dict[int, float] = {}
         self._eso = FirstOrderEso(ladrc.energy_w0_radps, ts) if ladrc.enabled else None
+        # the drive's frequency follows its command with this lag: the observer is fed the
+        # correction the drive has applied, not the one commanded (the article's LESO rule)
+        self._lag = ts / (ts + frequency_tau_s) if frequency_tau_s > 0 else 1.0
         self.reset()
 
     def reset(self) -> None:
@@ -111,7 +132,23 @@ class EnergyControl:
         self._V_prev = V
         return self._Vdot
 
-    def update(self, air: Any, height_m: float, g_cmd: Any, u_prev: Array) -> EnergyOutput:
+    def trim(self, g_cmd: Any, u_prev: Array) -> Trim:
+        """The trim of the commanded condition (module doc): the database's inverse at the
+        commanded airspeed, climb angle, load factor and along-path acceleration."""
+        n = 1.0 / max(math.cos(g_cmd.bank_rad), 0.2)
+        A = self.amplitude(g_cmd.airspeed_mps)
+        X_w = self.W * math.sin(g_cmd.gamma_rad) + self.m * g_cmd.accel_mps2
+        Z_w = n * self.W * math.cos(g_cmd.gamma_rad)
+        guess = self._x if self._x is not None else (0.0, float(u_prev[0]), 0.0)
+        alpha0, f0, de0 = self.aero.inverse(g_cmd.airspeed_mps, X_w, Z_w, 0.0,
+                                            amplitude_rad=A, guess=guess)
+        self._x = (alpha0, f0, de0)
+        return Trim(alpha0, f0, de0, A, n)
+
+    def update(self, air: Any, height_m: float, g_cmd: Any, trim: Trim,
+               derivs: Any) -> EnergyOutput:
+        """The frequency and the pitch command about `trim`; derivs: the database's
+        derivatives at the present condition and the trim's settings."""
         c, g, ts = self.cfg, self.g, self.ts
         V = max(float(air.V), 0.5)
         Vdot = self._vdot(V)
@@ -121,42 +158,30 @@ class EnergyControl:
         gam_err = g_cmd.gamma_rad - float(air.gamma)
         acc_err = (Vdot_cmd - Vdot) / g
         eT, eB = gam_err + acc_err, gam_err - acc_err
-        n = 1.0 / max(math.cos(g_cmd.bank_rad), 0.2)
-        A = self.amplitude(g_cmd.airspeed_mps)
-        V_t = g_cmd.airspeed_mps
-        X_w = self.W * math.sin(g_cmd.gamma_rad) + self.m * g_cmd.accel_mps2
-        Z_w = n * self.W * math.cos(g_cmd.gamma_rad)
-        guess = self._x if self._x is not None else (0.0, float(u_prev[0]), 0.0)
-        alpha0, f0, de0 = self.aero.inverse(V_t, X_w, Z_w, 0.0, amplitude_rad=A, guess=guess)
-        self._x = (alpha0, f0, de0)
-        dXdf = self._thrust_per_hz(V, float(air.alpha), f0, A, de0)
+        alpha = float(air.alpha)
+        d = derivs.d_u
+        dXdf = max(math.cos(alpha) * float(d[0, 0]) - math.sin(alpha) * float(d[2, 0]),
+                   _MIN_DXDF)
+        f0 = trim.frequency_hz
         lo, hi = float(self.limits.lower[0]), float(self.limits.upper[0])
         lim = c.integrator_limit
         if self._eso is None:
-            df = self.W / dXdf * (c.total_gain * eT + c.total_integral_radps * self._iT)
-            f = f0 + df
+            f = f0 + self.W / dXdf * (c.total_gain * eT + c.total_integral_radps * self._iT)
             # integrate unless the frequency sits at the bound the error pushes it to
             if not ((f >= hi and eT > 0) or (f <= lo and eT < 0)):
                 self._iT = max(-lim, min(lim, self._iT + eT * ts))
         else:
-            df = self._eso_frequency(V, height_m, g_cmd, eT, dXdf)
-            f = f0 + df
+            f = f0 + self._eso_frequency(V, height_m, g_cmd, eT, dXdf)
         f = max(lo, min(hi, f))
-        self._df_applied = f - f0
-        pitch_up = (g_cmd.gamma_rad + alpha0 + c.balance_gain * eB
+        self._df_applied += (f - f0 - self._df_applied) * self._lag
+        pitch_up = (g_cmd.gamma_rad + trim.alpha_rad + c.balance_gain * eB
                     + c.balance_integral_radps * self._iB)
         p_lo, p_hi = math.radians(self.pitch_cfg.min_deg), math.radians(self.pitch_cfg.max_deg)
         if not ((pitch_up >= p_hi and eB > 0) or (pitch_up <= p_lo and eB < 0)):
             self._iB = max(-lim, min(lim, self._iB + eB * ts))
         pitch_up = max(p_lo, min(p_hi, pitch_up))
-        return EnergyOutput(f, A, pitch_up, alpha0, de0, n)
-
-    def _thrust_per_hz(self, V: float, alpha: float, f: float, A: float, de: float) -> float:
-        """d(thrust - drag along the flight path)/df at the present condition, N/Hz."""
-        u = np.array([f, A, A, de, 0.0])
-        d = self.aero.derivatives(V, u, alpha, 0.0).d_u
-        dX = math.cos(alpha) * float(d[0, 0]) - math.sin(alpha) * float(d[2, 0])
-        return max(dX, _MIN_DXDF)
+        return EnergyOutput(f, trim.amplitude_rad, pitch_up, trim.alpha_rad,
+                            trim.elevator_rad, trim.load_factor)
 
     def _eso_frequency(self, V: float, height_m: float, g_cmd: Any, eT: float,
                        dXdf: float) -> float:

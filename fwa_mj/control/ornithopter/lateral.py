@@ -53,7 +53,7 @@ class LateralControl:
     """Lateral law (module doc); inertia_kgm2: I_x of the nominal aircraft."""
 
     def __init__(self, cfg: LateralConfig, ladrc: LadrcOptionConfig, limits: Any, *,
-                 inertia_kgm2: float, g: float, ts: float):
+                 inertia_kgm2: float, g: float, ts: float, amplitude_tau_s: float = 0.0):
         self.cfg = cfg
         self.I = float(inertia_kgm2)
         self.g, self.ts = float(g), float(ts)
@@ -61,11 +61,15 @@ class LateralControl:
         self.r_lo, self.r_hi = float(limits.lower[4]), float(limits.upper[4])
         self.beta_cmd = 0.0
         self._eso = FirstOrderEso(ladrc.bank_w0_radps, ts) if ladrc.enabled else None
+        # the amplitudes follow their command with this lag: the observer is fed the roll rate
+        # the applied (lagged) command gives, as the article's LESO the applied control
+        self._lag = ts / (ts + amplitude_tau_s) if amplitude_tau_s > 0 else 1.0
         self.reset()
 
     def reset(self) -> None:
         self.beta_cmd = 0.0
         self._rate_fb = 0.0
+        self._rate_applied = 0.0
         self._i_bank = 0.0
         self._i_beta = 0.0
         if self._eso is not None:
@@ -84,14 +88,13 @@ class LateralControl:
         return max(-bmax, min(bmax, beta))
 
     def update(self, euler: Array, omega: Array, air: Any, g_cmd: Any, e_out: Any,
-               aero: Any) -> tuple[float, float]:
-        """(delta rad, rudder rad) for this period."""
+               derivs: Any) -> tuple[float, float]:
+        """(delta rad, rudder rad) for this period; derivs: the database's derivatives at the
+        present condition."""
         cfg = self.cfg
         phi, theta = float(euler[0]), float(euler[1])
         A = e_out.amplitude_rad
-        u = np.array([e_out.frequency_hz, A, A, e_out.elevator_trim_rad, 0.0])
-        d = aero.derivatives(max(float(air.V), 0.5), u, float(air.alpha), float(air.beta))
-        du, dom, dbe = d.d_u, d.d_omega, d.d_beta
+        du, dom, dbe = derivs.d_u, derivs.d_omega, derivs.d_beta
         M = np.array([[du[3, 1] - du[3, 2], du[3, 4]], [du[5, 1] - du[5, 2], du[5, 4]]])
         det = float(M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0])
         if abs(det) < _MIN_DET:
@@ -129,7 +132,7 @@ class LateralControl:
         if self._eso is None:
             return Lp * w * ((phi_cmd - phi) + w * self.cfg.bank_integral_ratio * self._i_bank)
         eso = self._eso
-        eso.update(phi, self._rate_fb)
+        eso.update(phi, self._rate_applied)
         rate = w * (phi_cmd - eso.z1) - eso.disturbance
-        self._rate_fb = rate
+        self._rate_applied += (rate - self._rate_applied) * self._lag
         return Lp * rate

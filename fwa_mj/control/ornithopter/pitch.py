@@ -36,13 +36,13 @@ _MIN_DMDE = 1e-3
 _I_LIMIT = 0.1
 
 
-def elevator_for_balance(aero: Any, V: float, u: Array, alpha: float,
-                         beta: float) -> tuple[float, float]:
+def elevator_for_balance(aero: Any, V: float, u: Array, alpha: float, beta: float,
+                         dM_de: float) -> tuple[float, float]:
     """(elevator rad that zeroes the map's pitching moment at (V, alpha, beta) and settings u,
-    dM_y/d elevator N m/rad there): one Newton step from u's elevator."""
+    the elevator effectiveness used, N m/rad): one Newton step from u's elevator with the
+    effectiveness dM_de (the database's dM_y/d elevator)."""
     M = float(aero.wrench(V, u, alpha, beta)[4])
-    dM = float(aero.derivatives(V, u, alpha, beta).d_u[4, 3])
-    dM = dM if dM > _MIN_DMDE else _MIN_DMDE
+    dM = dM_de if dM_de > _MIN_DMDE else _MIN_DMDE
     return float(u[3]) - M / dM, dM
 
 
@@ -64,12 +64,13 @@ class PitchControl:
         if self._eso is not None:
             self._eso.started = False
 
-    def update(self, euler: Array, omega: Array, air: Any, e_out: Any, aero: Any) -> float:
+    def update(self, euler: Array, omega: Array, air: Any, e_out: Any, aero: Any,
+               derivs: Any) -> float:
         c, ts = self.cfg, self.ts
         A = e_out.amplitude_rad
         u = np.array([e_out.frequency_hz, A, A, e_out.elevator_trim_rad, 0.0])
         de_ff, dM = elevator_for_balance(aero, max(float(air.V), 0.5), u, float(air.alpha),
-                                         float(air.beta))
+                                         float(air.beta), float(derivs.d_u[4, 3]))
         theta_cmd = -e_out.pitch_up_rad
         theta, q = float(euler[1]), float(omega[1])
         w, z = c.natural_radps, c.damping
