@@ -241,6 +241,9 @@ class NoiseConfig:
         (0.0, 0.0, 0.0), "roll/pitch/yaw noise sigma", "rad", lo=0)
     body_rate_sigma_radps: tuple[float, float, float] = vec((0.0, 0.0, 0.0),
                                                             "body-rate noise sigma", "rad/s", lo=0)
+    air_velocity_sigma_mps: tuple[float, float, float] = vec(
+        (0.0, 0.0, 0.0), "air-data noise sigma: the air velocity relative to the body, body "
+        "frame (Measurement.v_air_B)", "m/s", lo=0)
 
 
 @dataclass(frozen=True)

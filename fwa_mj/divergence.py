@@ -21,7 +21,11 @@ __all__ = ["non_finite_command", "controller_failed", "position_error", "Attitud
 
 
 def non_finite_command(cmd: Command) -> str | None:
-    """A command with a NaN or an infinity is never flown."""
+    """A command with a NaN or an infinity is never flown (a wrench, or actuator commands)."""
+    if cmd.actuators is not None:
+        if all(map(math.isfinite, np.ravel(cmd.actuators).tolist())):
+            return None
+        return "non-finite command"
     F, M = cmd.F_B, cmd.M_B
     if isinstance(F, np.ndarray) and isinstance(M, np.ndarray) and F.dtype == M.dtype == float:
         # six Python floats: a tenth of two np.all(np.isfinite(...)) on the hot path
@@ -29,7 +33,7 @@ def non_finite_command(cmd: Command) -> str | None:
                 all(map(math.isfinite, M.ravel().tolist())):
             return None
         return "non-finite command"
-    if np.all(np.isfinite(F)) and np.all(np.isfinite(M)):
+    if F is not None and M is not None and np.all(np.isfinite(F)) and np.all(np.isfinite(M)):
         return None
     return "non-finite command"
 

@@ -3,10 +3,13 @@
 A component is one folder and one registration (docs/design.md, "Components"): it declares its
 settings (a frozen dataclass read by the scenario schema, whose fields become keys of the
 ``plant:`` or ``controller:`` section), its factory, its load-time checks, the telemetry it
-records, the metrics it adds and the commands of ``fwa-mj`` it adds (a
-:class:`fwa_mj.commands.Subcommand` each, e.g. the MuJoCo plant's ``trim``). The core
-(runner, CLI, compare, sweep, manifest, metrics, recording) asks this module; it never tests
-a ``kind`` string.
+records, the metrics and recording plots it adds and the commands of ``fwa-mj`` it adds (a
+:class:`fwa_mj.commands.Subcommand` each, e.g. the MuJoCo plant's ``trim``). A controller
+declares what it outputs (a body wrench or an actuator set's commands) and a plant what it
+takes, with the actuators and the aerodynamic database a flight computer has for them; the
+loader refuses a controller whose output the plant cannot take. The core (runner, CLI,
+compare, sweep, manifest, metrics, recording) asks this module; it never tests a ``kind``
+string.
 
 Built-in components register themselves when their package is imported; this module imports
 them on first use (:func:`plants`, :func:`controllers`), so importing the registry is cheap and
@@ -26,7 +29,7 @@ import dataclasses
 import importlib
 import importlib.metadata
 import threading
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
@@ -34,16 +37,18 @@ from typing import TYPE_CHECKING, Any, Generic, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from fwa_mj.control.base import WRENCH  # a leaf module (numpy only): no cycle
+
 if TYPE_CHECKING:  # the registry is imported by config.py: no runtime import of the core here
     from fwa_mj.commands import Subcommand
     from fwa_mj.config import AircraftConfig, Scenario
-    from fwa_mj.control.base import Controller, ControllerContext
+    from fwa_mj.control.base import ActuatorSet, Controller, ControllerContext
     from fwa_mj.estimators.base import Estimator
     from fwa_mj.plants.base import Plant
     from fwa_mj.schema import Issue
     from fwa_mj.sim import RunResult
 
-__all__ = ["Telemetry", "PlantBuild", "PlantComponent", "ControllerComponent", "Registry",
+__all__ = ["Telemetry", "Plot", "PlantBuild", "PlantComponent", "ControllerComponent", "Registry",
            "PLANTS", "CONTROLLERS", "register_plant", "register_controller", "plant_component",
            "controller_component", "plants", "controllers", "EstimatorComponent", "ESTIMATORS",
            "register_estimator", "estimator_component", "estimators", "commands"]
@@ -56,6 +61,18 @@ MetricsHook = Callable[["RunResult", Window], Mapping[str, Any]]
 ChecksHook = Callable[["Scenario", "Path | None"], "list[Issue]"]
 #: resolve(scenario, scenario_dir) -> the scenario with relative paths made absolute etc.
 ResolveHook = Callable[["Scenario", "Path | None"], "Scenario"]
+#: plots(result) -> the time series a component adds to the recording
+PlotsHook = Callable[["RunResult"], "Sequence[Plot]"]
+
+
+def wrench_output(sc: Scenario) -> str:
+    """A controller's output unless its component says otherwise: a body wrench."""
+    return WRENCH
+
+
+def wrench_only(sc: Scenario) -> tuple[str, ...]:
+    """A plant's outputs taken unless its component says otherwise: a body wrench."""
+    return (WRENCH,)
 
 
 @dataclass(frozen=True)
@@ -76,6 +93,25 @@ class Telemetry:
         fill: Any = {"float": np.nan, "int": 0, "bool": False}[self.dtype]
         dt: Any = {"float": np.float64, "int": np.int64, "bool": np.bool_}[self.dtype]
         return np.full((n, *self.shape), fill, dtype=dt)
+
+
+@dataclass(frozen=True)
+class Plot:
+    """A time series a component adds to the recording (the recorder draws it; the component
+    computes it from the run, so the recorder names no component).
+
+    tab: the recording's tab it is drawn in (one tab per name, in order of appearance); path:
+    its entity path under ``plots/``; title: the view's title (with the unit); names (k,): a
+    line each; values (n, k): one row per control period (non-finite rows are left out);
+    bounds: (lower, upper) drawn as two lines over the run (None: none).
+    """
+
+    tab: str
+    path: str
+    title: str
+    names: tuple[str, ...]
+    values: NDArray[np.float64]
+    bounds: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -117,6 +153,21 @@ class PlantComponent:
     #: the commands of `fwa-mj` this plant adds (the MuJoCo plant's `trim`); a name a
     #: built-in command or another component's command has is refused at registration
     commands: tuple[Subcommand, ...] = ()
+    #: the controller outputs the plant takes as the scenario configures it: WRENCH and the
+    #: names of the actuator sets `actuators` describes; a controller declaring another output
+    #: is refused at load time, naming `outputs_key` (the setting that decides) and saying
+    #: `outputs_doc` (what would take it)
+    outputs: Callable[[Scenario], tuple[str, ...]] = wrench_only
+    outputs_key: str = "plant.kind"
+    outputs_doc: str = "this plant takes a body wrench only"
+    #: actuators(scenario, output) -> the ActuatorSet of an actuator output `outputs` lists
+    #: (names, units, bounds, dynamics), for the controller's context and the runner
+    actuators: Callable[[Scenario, str], ActuatorSet] | None = None
+    #: aero_database(scenario, output) -> the aerodynamic database a flight computer has for
+    #: a controller of that output (the flapping mode's wrench map), or None
+    aero_database: Callable[[Scenario, str], Any] | None = None
+    #: time series the plant adds to the recording (e.g. airspeed, angle of attack)
+    plots: PlotsHook | None = None
 
 
 @dataclass(frozen=True)
@@ -144,6 +195,13 @@ class ControllerComponent:
     compare_by_default: bool = True
     #: the commands of `fwa-mj` this controller adds (as PlantComponent.commands)
     commands: tuple[Subcommand, ...] = ()
+    #: output(scenario) -> what the controller outputs: WRENCH (Command.F_B, M_B) or the name
+    #: of an actuator set (Command.actuators), checked against the plant's `outputs` at load
+    #: time; output_key: the setting that decides it, named when the plant cannot take it
+    output: Callable[[Scenario], str] = wrench_output
+    output_key: str = "controller.kind"
+    #: time series the controller adds to the recording
+    plots: PlotsHook | None = None
 
 
 @dataclass(frozen=True)

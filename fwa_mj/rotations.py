@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 
 __all__ = [
+    "vector_to_body",
     "euler_to_quat",
     "quat_to_euler",
     "quat_to_rotmat",
@@ -63,6 +64,20 @@ def quat_to_rotmat(q: Array) -> Array:
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
     ])
+
+
+def vector_to_body(q_WB: Array, v_W: Array) -> Array:
+    """(3,) R_WB^T v_W: a world-frame vector in the body frame of the quaternion wxyz (any
+    norm: it is normalised). Written out in Python floats, a few microseconds cheaper than
+    quat_to_rotmat(q).T @ v for the one vector a control period needs."""
+    w, x, y, z = (float(c) for c in q_WB)
+    vx, vy, vz = (float(c) for c in v_W)
+    n2 = w * w + x * x + y * y + z * z
+    k = 2.0 / n2 if n2 > 0.0 else math.nan
+    return np.array([
+        (1 - k * (y * y + z * z)) * vx + k * (x * y + w * z) * vy + k * (x * z - w * y) * vz,
+        k * (x * y - w * z) * vx + (1 - k * (x * x + z * z)) * vy + k * (y * z + w * x) * vz,
+        k * (x * z + w * y) * vx + k * (y * z - w * x) * vy + (1 - k * (x * x + y * y)) * vz])
 
 
 def quat_to_euler(q: Array) -> Array:

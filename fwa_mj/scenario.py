@@ -3,8 +3,9 @@
 Safe YAML only; aliases, duplicate keys and tags are refused; unknown keys are refused with the
 nearest valid key suggested; every number must be finite and in range; cross-field checks
 (Nc <= Np, each LADRC channel's discrete closed loop stable, a whole number of plant sub-steps)
-run after the fields. Every problem in a file is reported at once, each naming the file, the key
-path, what was expected and what was found.
+run after the fields, then the selected components' own checks and whether the plant can take
+what the controller outputs (:func:`output_issues`). Every problem in a file is reported at
+once, each naming the file, the key path, what was expected and what was found.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import Any
 import yaml
 
 from fwa_mj.config import ComponentSlot, Scenario
+from fwa_mj.control.base import WRENCH
 from fwa_mj.paths import scenarios_dir
 from fwa_mj.registry import (
     CONTROLLERS,
@@ -34,7 +36,8 @@ from fwa_mj.schema import ConfigError, Issue, build
 
 __all__ = ["load_scenario", "scenario_from_dict", "scenario_to_dict", "ConfigError",
            "MAX_FILE_BYTES", "resolve_model_path", "find_scenario", "get_dotted",
-           "split_dotted", "HEADLINE", "json_issues", "MAX_DEPTH", "parse_yaml_text"]
+           "split_dotted", "HEADLINE", "json_issues", "MAX_DEPTH", "parse_yaml_text",
+           "OutputMismatch", "output_issues"]
 
 MAX_FILE_BYTES = 1_000_000
 HEADLINE = "paper_spiral_disturbed"
@@ -244,12 +247,45 @@ def resolve_model_path(model: str, scenario_dir: Path | None) -> Path:
 
 
 def _component_checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
-    """The load-time checks of the scenario's own plant, controller and estimator."""
-    issues: list[Issue] = []
+    """The load-time checks of the scenario's own plant, controller and estimator, and
+    whether the plant takes the controller's output."""
+    issues: list[Issue] = list(output_issues(sc))
     for comp in (controller_component(sc), plant_component(sc), estimator_component(sc)):
         if comp.checks is not None:
             issues.extend(comp.checks(sc, scenario_dir))
     return issues
+
+
+class OutputMismatch(Issue):
+    """The controller outputs what the plant, as configured, cannot take (an :class:`Issue`
+    of its own kind, so that compare can leave such a combination out and say so)."""
+
+
+def _output_words(output: str) -> str:
+    return ("a body wrench (F_B, M_B)" if output == WRENCH
+            else f"the actuator commands {output!r}")
+
+
+def output_issues(sc: Scenario) -> list[Issue]:
+    """[] when the plant takes what the controller outputs (``ControllerComponent.output``
+    against ``PlantComponent.outputs``, docs/design.md "Components"); else one
+    :class:`OutputMismatch` at the controller's key, naming the plant's deciding key and
+    value, what it takes and what would take the output."""
+    ctrl, plant = controller_component(sc), plant_component(sc)
+    output = ctrl.output(sc)
+    takes = plant.outputs(sc)
+    if output in takes:
+        return []
+    try:
+        value = get_dotted(scenario_to_dict(sc), plant.outputs_key)
+    except KeyError:
+        value = None
+    setting = f"{plant.outputs_key}: {value}" if value is not None else plant.outputs_key
+    taken = " or ".join(_output_words(o) for o in takes) + (" only" if len(takes) == 1 else "")
+    doc = plant.outputs_doc[:1].upper() + plant.outputs_doc[1:]
+    return [OutputMismatch(ctrl.output_key, (
+        f"the {ctrl.name} controller outputs {_output_words(output)}, but the {plant.name} "
+        f"plant with {setting} takes {taken}. {doc}."))]
 
 
 def _resolve(sc: Scenario, scenario_dir: Path | None) -> Scenario:

@@ -21,6 +21,7 @@ from fwa_mj.config import Scenario
 from fwa_mj.control.base import Measurement
 from fwa_mj.imu import ImuErrorModel, ImuSamples
 from fwa_mj.plants.base import PlantState
+from fwa_mj.rotations import vector_to_body
 
 Array = NDArray[np.float64]
 
@@ -32,6 +33,9 @@ class MeasurementChain:
 
     Order: noise -> outliers -> dropout (held or NaN) -> delay. The actuator feedback
     (applied_F_B, applied_M_B) is the flight computer's own and is never delayed or noisy.
+    The air data (v_air_B) is a sensor like the others: its noise and outliers come from a
+    generator of its own (:func:`source_rng` 'air_data'), so turning it on changes no other
+    reading; dropout and delay take it with the rest.
     """
 
     def __init__(self, sc: Scenario, n: int):
@@ -48,6 +52,15 @@ class MeasurementChain:
                 hit = g.random(n) < f.outlier_probability
                 signs = np.where(g.random((n, 3)) < 0.5, -1.0, 1.0)
                 self.noise[i] += hit[:, None] * signs * (f.outlier_sigma * s)
+        air_sig = np.asarray(cfg.air_velocity_sigma_mps, float)
+        self.air_noise: Array | None = None  # None: no noise (most runs; nothing drawn)
+        if np.any(air_sig > 0):
+            g = source_rng(sc.seed, "air_data")
+            self.air_noise = g.standard_normal((n, 3)) * air_sig
+            if f.outlier_probability > 0:
+                hit = g.random(n) < f.outlier_probability
+                signs = np.where(g.random((n, 3)) < 0.5, -1.0, 1.0)
+                self.air_noise += hit[:, None] * signs * (f.outlier_sigma * air_sig)
         ts = sc.control_period_s
         self._drop = (-1, -1)
         if f.dropout_start_s is not None:
@@ -59,20 +72,26 @@ class MeasurementChain:
         self._last: Measurement | None = None
 
     def read(self, k: int, t: float, s: PlantState, euler: Array, F_app: Array,
-             M_app: Array) -> Measurement:
-        """The reading of period k at time t from the true state s and its Euler angles."""
+             M_app: Array, v_air_B: Array | None = None) -> Measurement:
+        """The reading of period k at time t from the true state s, its Euler angles and the
+        true air velocity relative to the body v_air_B (3,) m/s, body frame (None: still
+        air, -R_WB^T v_W)."""
         nz = self.noise
+        if v_air_B is None:
+            v_air_B = vector_to_body(s.q_WB, -s.v_W)
+        air = v_air_B + self.air_noise[k] if self.air_noise is not None else v_air_B.copy()
         meas = Measurement(t=t, p_W=s.p_W + nz[0][k], v_W=s.v_W + nz[1][k],
                            euler=euler + nz[2][k], omega_B=s.omega_B + nz[3][k],
-                           applied_F_B=F_app, applied_M_B=M_app)
+                           applied_F_B=F_app, applied_M_B=M_app, v_air_B=air)
         if self._drop[0] <= k < self._drop[1]:
             if self._missing or self._last is None:
                 nan = np.full(3, np.nan)
-                meas = Measurement(t, nan, nan.copy(), nan.copy(), nan.copy(), F_app, M_app)
+                meas = Measurement(t, nan, nan.copy(), nan.copy(), nan.copy(), F_app, M_app,
+                                   nan.copy())
             else:
                 last = self._last
                 meas = Measurement(last.t, last.p_W, last.v_W, last.euler, last.omega_B,
-                                   F_app, M_app)
+                                   F_app, M_app, last.v_air_B)
         else:
             self._last = meas
         if self._delay == 0:
@@ -81,14 +100,15 @@ class MeasurementChain:
         if len(self._queue) > self._delay + 1:
             self._queue.pop(0)
         old = self._queue[0]  # the reading of `delay` periods ago (the oldest at the start)
-        return Measurement(old.t, old.p_W, old.v_W, old.euler, old.omega_B, F_app, M_app)
+        return Measurement(old.t, old.p_W, old.v_W, old.euler, old.omega_B, F_app, M_app,
+                           old.v_air_B)
 
 
 # ------------------------------------------------------------------ §13: IMU and position fixes
 # Generators of the §13 sources: children of the run's SeedSequence after the five above, so
 # turning a §13 source on never changes the noise of the chain above (or of another source).
 _SOURCE_INDEX = {"gyro": 5, "accel": 6, "mocap": 7, "gnss": 8, "barometer": 9,
-                 "turbulence": 10}
+                 "turbulence": 10, "air_data": 11}
 
 
 def source_rng(seed: int, source: str) -> np.random.Generator:

@@ -13,6 +13,7 @@ plots, records or writes files.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import time
@@ -27,6 +28,8 @@ from numpy.typing import NDArray
 from fwa_mj import divergence
 from fwa_mj.config import Scenario, resolved_aircraft
 from fwa_mj.control.base import (
+    WRENCH,
+    ActuatorSet,
     Command,
     Controller,
     ControllerContext,
@@ -71,6 +74,7 @@ class RunResult:
 
     Row k holds the state and measurement at t_k and the command applied over [t_k, t_k+1).
     Shapes: (n,) or (n, 3) unless noted; units SI (m, m/s, rad, rad/s, N, N m, m/s^2).
+    meas_v_air_B (in extra): the air-data reading the controller flew on, (n, 3) m/s.
     telemetry: the controller's own channels by name, (n, ...) each (e.g. the LADRC-MPC's
     ``eso_z`` (n, 3, 3), ``mpc_solve_s``); extra: the plant's own histories (e.g. the MuJoCo
     plant's ``body_poses``, ``wind_W``) and, for an invalid run, the ``traceback``.
@@ -104,19 +108,48 @@ class RunResult:
     t_end_s: float
     telemetry: Mapping[str, NDArray[Any]] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
+    #: (n, k) what an actuator-output controller asked of its k actuators (before the plant's
+    #: clipping); (n, 0) for a wrench-output controller, whose F_cmd, M_cmd hold its output
+    #: (and are NaN for an actuator output)
+    actuator_cmd: Array = field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def n(self) -> int:
         return int(self.t.size)
 
 
-def controller_context(sc: Scenario) -> ControllerContext:
-    """What the flight computer knows: the nominal aircraft, the limits, the period."""
+def _base_context(sc: Scenario) -> ControllerContext:
     ac, lim = sc.aircraft, sc.plant.limits
     return ControllerContext(
         mass_kg=ac.mass_kg, gravity_mps2=ac.gravity_mps2, inertia_kgm2=ac.inertia_kgm2,
         force_limit_N=lim.force_N, moment_limit_Nm=lim.moment_Nm,
         control_period_s=sc.control_period_s)
+
+
+def actuator_set(sc: Scenario, output: str) -> ActuatorSet | None:
+    """The actuators of `output` as the scenario's plant describes them (None for a wrench
+    output); ValueError for an output the plant does not take (the loader refuses those
+    first, :func:`fwa_mj.scenario.output_issues`)."""
+    if output == WRENCH:
+        return None
+    plant = plant_component(sc)
+    if output not in plant.outputs(sc) or plant.actuators is None:
+        raise ValueError(f"the {plant.name} plant does not describe actuators {output!r}")
+    return plant.actuators(sc, output)
+
+
+def controller_context(sc: Scenario) -> ControllerContext:
+    """What the flight computer knows: the nominal aircraft, the limits, the period; for a
+    controller declared to output actuator commands, those actuators and the aerodynamic
+    database the plant's component gives a flight computer (docs/design.md, "Components")."""
+    ctx = _base_context(sc)
+    output = controller_component(sc).output(sc)
+    if output == WRENCH:
+        return ctx
+    plant = plant_component(sc)
+    database = plant.aero_database(sc, output) if plant.aero_database is not None else None
+    return dataclasses.replace(ctx, output=output, actuators=actuator_set(sc, output),
+                               aero_database=database)
 
 
 def make_controller(sc: Scenario) -> Controller:
@@ -126,7 +159,7 @@ def make_controller(sc: Scenario) -> Controller:
 
 def make_estimator(sc: Scenario) -> Estimator:
     """The scenario's estimator, built by its registered component (docs/design.md §13)."""
-    return estimator_component(sc).build(sc, controller_context(sc))
+    return estimator_component(sc).build(sc, _base_context(sc))
 
 
 def make_plant(sc: Scenario, disturbance: Disturbance | None = None) -> Plant:
@@ -165,18 +198,50 @@ def _vector(cmd: Any, name: str, *, optional: bool) -> Array | None:
     return v
 
 
-def _checked(cmd: Any) -> Command:
-    """The controller's output as a Command of (3,) float vectors (copies; NaN is left for the
-    divergence check, docs/design.md §10); BadCommand for anything else: a broken controller
-    ends the run as invalid."""
+def _actuator_vector(cmd: Any, actuators: ActuatorSet) -> Array:
+    """Command.actuators as a (k,) float copy (NaN is left for the divergence check)."""
+    value, k = cmd.actuators, len(actuators)
+    if value is None:
+        raise BadCommand(f"Command.actuators: the controller is declared to output the "
+                         f"actuator commands {actuators.name!r} ({', '.join(actuators.names)}),"
+                         f" got none")
+    try:
+        v = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise BadCommand(f"Command.actuators: expected {k} numbers "
+                         f"({', '.join(actuators.names)}), got {type(value).__name__} "
+                         f"({exc})") from None
+    if v.shape != (k,):
+        raise BadCommand(f"Command.actuators: expected {k} numbers "
+                         f"({', '.join(actuators.names)}), got shape {v.shape}")
+    return v
+
+
+def _checked(cmd: Any, actuators: ActuatorSet | None = None) -> Command:
+    """The controller's output as a Command of float vectors (copies; NaN is left for the
+    divergence check, docs/design.md §10): (3,) F_B and M_B from a wrench-output controller,
+    (k,) actuators from one declared to output `actuators` and nothing of the other kind;
+    BadCommand for anything else: a broken controller ends the run as invalid."""
     if not isinstance(cmd, Command):
         raise BadCommand(f"update() returned {type(cmd).__name__}, not a Command")
-    F_B, M_B = _fast_copy(cmd.F_B), _fast_copy(cmd.M_B)  # the common case, without a call
-    if F_B is None:
-        F_B = _vector(cmd, "F_B", optional=False)
-    if M_B is None:
-        M_B = _vector(cmd, "M_B", optional=False)
-    assert F_B is not None and M_B is not None
+    u: Array | None = None
+    if actuators is None:
+        if cmd.actuators is not None:
+            raise BadCommand("Command.actuators: the controller is declared to output a body "
+                             "wrench (F_B, M_B), got actuator commands (declare the output: "
+                             "docs/design.md, \"Components\")")
+        F_B, M_B = _fast_copy(cmd.F_B), _fast_copy(cmd.M_B)  # the common case, without a call
+        if F_B is None:
+            F_B = _vector(cmd, "F_B", optional=False)
+        if M_B is None:
+            M_B = _vector(cmd, "M_B", optional=False)
+    else:
+        if cmd.F_B is not None or cmd.M_B is not None:
+            raise BadCommand(f"Command.F_B, M_B: the controller is declared to output the "
+                             f"actuator commands {actuators.name!r}, got a body wrench "
+                             f"(return Command(actuators=...) without F_B and M_B)")
+        u = _actuator_vector(cmd, actuators)
+        F_B = M_B = None
     telemetry = cmd.telemetry
     if telemetry is not None and type(telemetry) is not dict \
             and not isinstance(telemetry, Mapping):  # a dict passes without the ABC check
@@ -191,7 +256,7 @@ def _checked(cmd: Any) -> Command:
                    euler_ref=(euler_ref if euler_ref is not None
                               else _vector(cmd, "euler_ref", optional=True)),
                    U_W=U_W if U_W is not None else _vector(cmd, "U_W", optional=True),
-                   telemetry=telemetry, failed=cmd.failed)
+                   telemetry=telemetry, failed=cmd.failed, actuators=u)
 
 
 def _fast_copy(value: Any) -> Array | None:
@@ -202,11 +267,12 @@ def _fast_copy(value: Any) -> Array | None:
 
 
 def _controller_step(ctrl: Controller, k: int, t: float, meas: Any, ref: Any,
-                     tel: TelemetryLog) -> Command:
-    """reset (at k = 0) and update, the output checked and its telemetry logged."""
+                     tel: TelemetryLog, actuators: ActuatorSet | None) -> Command:
+    """reset (at k = 0) and update, the output checked against the declared output (the
+    actuators of an actuator output, None for a wrench) and its telemetry logged."""
     if k == 0:
         ctrl.reset(meas)
-    cmd = _checked(ctrl.update(t, meas, ref))
+    cmd = _checked(ctrl.update(t, meas, ref), actuators)
     if cmd.telemetry:
         try:
             tel.put(k, cmd.telemetry)
@@ -247,11 +313,19 @@ class ClosedLoop:
     so the two cannot drift apart. Per period k: ``obs = loop.observe(k)``, a command from the
     controller (or a policy), ``loop.verdict(obs, cmd)`` (a reason to stop, or None), then
     ``loop.fly(obs, cmd)`` (the plant's reason to stop, or None).
+
+    output: what the commands are (:data:`fwa_mj.control.base.WRENCH` or an actuator set the
+    plant takes; default: the scenario's controller's declared output); ``actuators`` is then
+    that set (None for a wrench), whose values at t = 0 the actuators hold until a delayed
+    command arrives (a wrench output gets zeros).
     """
 
     def __init__(self, sc: Scenario, *, plant: Plant | None = None,
-                 disturbance: Disturbance | None = None, estimator: Estimator | None = None):
+                 disturbance: Disturbance | None = None, estimator: Estimator | None = None,
+                 output: str | None = None):
         self.scenario = sc
+        self.output = output if output is not None else controller_component(sc).output(sc)
+        self.actuators = actuator_set(sc, self.output)
         self.control_period_s = sc.control_period_s
         self.n_periods = int(round(sc.duration_s / sc.control_period_s))
         self.disturbance = disturbance if disturbance is not None else Disturbance(
@@ -262,7 +336,7 @@ class ClosedLoop:
         self.suite = SensorSuite(sc)
         self.estimator = estimator if estimator is not None else make_estimator(sc)
         self._act_delay = sc.faults.actuator_delay_periods
-        self._cmd_queue: list[tuple[Array, Array]] = []
+        self._cmd_queue: list[Command] = []
         self._attitude_watch = divergence.AttitudeWatch(sc.divergence, sc.control_period_s)
         self._zero3 = np.zeros(3)
         self._s_next: PlantState | None = None
@@ -291,7 +365,8 @@ class ClosedLoop:
                 e_true[2] = yaw
         self._yaw_prev = yaw
         F_app, M_app = self._applied if k > 0 else (self._zero3, self._zero3)
-        chain = self.sensors.read(k, t, s, e_true, F_app, M_app)
+        chain = self.sensors.read(k, t, s, e_true, F_app, M_app,
+                                  self.plant.air_velocity_B(t, s))
         reading = self.suite.read(k, t, s, float(e_true[2]), chain,
                                   self.plant.imu_samples() if k > 0 else None)
         try:
@@ -315,15 +390,23 @@ class ClosedLoop:
 
     def fly(self, obs: Observation, cmd: Command) -> str | None:
         """Fly period k with `cmd` (it reaches the actuators act_delay periods late); the
-        plant's reason to stop, or None."""
+        plant's reason to stop, or None. A command with ``actuators`` goes to the plant's
+        :meth:`~fwa_mj.plants.base.Plant.step_actuators`, a wrench to its ``step``."""
         pl = self.plant
+        go: Command | None = cmd
         if self._act_delay:
-            self._cmd_queue.append((cmd.F_B, cmd.M_B))
-            F_go, M_go = (self._cmd_queue.pop(0) if len(self._cmd_queue) > self._act_delay
-                          else (self._zero3, self._zero3))
-            pl.step(obs.t, F_go, M_go)
+            self._cmd_queue.append(cmd)
+            go = self._cmd_queue.pop(0) if len(self._cmd_queue) > self._act_delay else None
+        if go is None:  # nothing has reached the actuators yet
+            if self.actuators is not None:
+                pl.step_actuators(obs.t, self.actuators.initial)
+            else:
+                pl.step(obs.t, self._zero3, self._zero3)
+        elif go.actuators is not None:
+            pl.step_actuators(obs.t, go.actuators)
         else:
-            pl.step(obs.t, cmd.F_B, cmd.M_B)
+            assert go.F_B is not None and go.M_B is not None
+            pl.step(obs.t, go.F_B, go.M_B)
         pl.log_step(obs.k)
         self._applied = pl.applied()
         warn = pl.warnings()
@@ -364,13 +447,15 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
     ctrl = controller if controller is not None else make_controller(sc)
     loop = ClosedLoop(sc, plant=plant, disturbance=disturbance, estimator=estimator)
     pl, n_max, est = loop.plant, loop.n_periods, loop.estimator
+    actuators = loop.actuators  # the declared actuator output (None: a wrench)
 
     H: dict[str, Array] = {
         k: np.full((n_max, 3), np.nan) for k in (
             "p_W", "v_W", "euler", "omega_B", "p_ref", "v_ref", "a_ref", "euler_ref",
             "meas_p", "meas_v", "meas_euler", "meas_omega", "F_cmd", "M_cmd", "F_applied",
-            "M_applied", "U_W", "v_next")}
+            "M_applied", "U_W", "v_next", "meas_v_air_B")}
     H["q_WB"] = np.full((n_max, 4), np.nan)
+    H["actuator_cmd"] = np.full((n_max, len(actuators) if actuators is not None else 0), np.nan)
     tel = TelemetryLog(component.telemetry, n_max)
 
     status, reason = ExitStatus.COMPLETED, ""
@@ -391,7 +476,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
                 break
             s, e_true, meas, ref = obs.state, obs.euler, obs.measurement, obs.reference
             try:
-                cmd = _controller_step(ctrl, k, t, meas, ref, tel)
+                cmd = _controller_step(ctrl, k, t, meas, ref, tel, actuators)
             except BadCommand as exc:  # the controller's output is unusable: keep what flew
                 status = ExitStatus.INVALID
                 reason = f"the controller returned a bad command at t = {t:.3f} s: {exc}"
@@ -418,7 +503,12 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             H["meas_p"][k], H["meas_euler"][k], H["meas_omega"][k] = (
                 meas.p_W, meas.euler, meas.omega_B)
             H["meas_v"][k] = meas.v_W
-            H["F_cmd"][k], H["M_cmd"][k] = cmd.F_B, cmd.M_B
+            if meas.v_air_B is not None:
+                H["meas_v_air_B"][k] = meas.v_air_B
+            if cmd.actuators is not None:
+                H["actuator_cmd"][k] = cmd.actuators
+            else:
+                H["F_cmd"][k], H["M_cmd"][k] = cmd.F_B, cmd.M_B
             if cmd.euler_ref is not None:
                 H["euler_ref"][k] = cmd.euler_ref
             if cmd.U_W is not None:
@@ -462,6 +552,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
         F_cmd=H["F_cmd"][:n], M_cmd=H["M_cmd"][:n], F_applied=H["F_applied"][:n],
         M_applied=H["M_applied"][:n], U_W=H["U_W"][:n], disturbance_true=dist_true,
         o1=o1_h, o2=o2_h, wall_s=time.perf_counter() - wall0, t_end_s=n * ts,
-        telemetry=tel.trimmed(n),
+        telemetry=tel.trimmed(n), actuator_cmd=H["actuator_cmd"][:n],
         extra={**pl.history(n), **est.history(n), **loop.suite.history(),
-               "meas_v_W": H["meas_v"][:n], **extra_info})
+               "meas_v_W": H["meas_v"][:n], "meas_v_air_B": H["meas_v_air_B"][:n],
+               **extra_info})

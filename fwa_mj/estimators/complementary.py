@@ -43,7 +43,7 @@ class ComplementaryEstimator(EstimatorBase):
         self._bias.append(self.filter.bias.copy())
         c = reading.chain
         return Measurement(t, c.p_W, c.v_W, self.filter.euler, self.filter.omega.copy(),
-                           c.applied_F_B, c.applied_M_B)
+                           c.applied_F_B, c.applied_M_B, c.v_air_B)
 
     def history(self, n: int) -> dict[str, Any]:
         """gyro_bias_estimate_B (n, 3) rad/s."""

@@ -227,7 +227,7 @@ class KalmanEstimator(EstimatorBase):
         self._b.append(x[6:9].copy())
         c = reading.chain
         return Measurement(t, x[0:3].copy(), x[3:6].copy(), self.attitude.euler,
-                           self.attitude.omega.copy(), c.applied_F_B, c.applied_M_B)
+                           self.attitude.omega.copy(), c.applied_F_B, c.applied_M_B, c.v_air_B)
 
     def history(self, n: int) -> dict[str, Any]:
         """accel_bias_estimate_B (n, 3) m/s^2; kf_whitened: {source: (fix times (m,),

@@ -1,8 +1,10 @@
 """What every plant provides to the runner (the runner owns the loop; the plant owns its physics).
 
 A plant is stepped one control period at a time with a body wrench held constant over the period
-(zero-order hold). It applies its own actuator limits (and lag, where it has one), reports what
-the actuators actually delivered, and reports the true state. Disturbances reach it as callables.
+(zero-order hold), or, where its component declares an actuator output
+(``PlantComponent.outputs``), with the commands of those actuators. It applies its own actuator
+limits (and lag, where it has one), reports what the actuators actually delivered, the true
+state and the air's velocity relative to the body. Disturbances reach it as callables.
 
 :class:`Plant` is the protocol the runner uses, every hook of it declared; :class:`PlantBase`
 gives the optional hooks their no-op defaults, so a new plant writes only what it has.
@@ -18,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj.imu import ImuSamples
+from fwa_mj.rotations import vector_to_body
 
 Array = NDArray[np.float64]
 
@@ -52,6 +55,14 @@ class Plant(Protocol):
     def step(self, t: float, F_B: Array, M_B: Array) -> None:
         """Advance one control period from t with the commanded (3,) F_B (N), (3,) M_B (N m)."""
 
+    def step_actuators(self, t: float, u: Array) -> None:
+        """Advance one control period from t with the (k,) commands of the actuator set the
+        controller outputs (one its component declares; values beyond a bound are clipped)."""
+
+    def air_velocity_B(self, t: float, state: PlantState) -> Array:
+        """(3,) the air's velocity relative to the body at t in `state`, body frame, m/s (the
+        plant's own wind minus the body's velocity: a headwind V gives (-V, 0, 0))."""
+
     def state(self) -> PlantState:
         """The true state now (a copy the caller may keep)."""
 
@@ -75,6 +86,15 @@ class PlantBase:
     """No-op defaults for the optional hooks of :class:`Plant`."""
 
     control_period_s: float
+
+    def step_actuators(self, t: float, u: Array) -> None:
+        """A plant that takes only a body wrench: never called (the loader refuses an
+        actuator output its component does not declare)."""
+        raise NotImplementedError(f"{type(self).__name__} takes no actuator commands")
+
+    def air_velocity_B(self, t: float, state: PlantState) -> Array:
+        """Still air by default: -R_WB^T v_W."""
+        return vector_to_body(state.q_WB, -state.v_W)
 
     def warnings(self) -> str | None:
         """Nothing to report by default."""

@@ -6,6 +6,15 @@ passed to it as given. The class is built as ``Class(params, context)`` and must
 controller protocol (:class:`fwa_mj.control.base.Controller`). A scenario that names code makes
 the rig import and run it: scenario files from others are like scripts.
 
+``controller.output`` says what the class returns: ``wrench`` (a body wrench, the default) or
+the name of an actuator set the plant takes (``flapping``: the MuJoCo plant's flap drive and
+tail, ``plant.mujoco.actuation: flapping``). The loader checks it against the plant before
+anything is imported (docs/design.md, "Components"). A class may declare it too, as a class
+attribute ``output = "flapping"``; then the scenario must say the same, or the controller is
+not built. Its context then holds those actuators and the aircraft's aerodynamic database, and
+each ``Command`` it returns must carry ``actuators`` and no wrench (else the run ends as
+invalid at the first command): a controller cannot be flown as the other kind by mistake.
+
 A controller that is meant to stay can instead register a component of its own
 (:func:`fwa_mj.registry.register_controller`, or the ``fwa_mj.controllers`` entry point of an
 installed package) and be flown by name.
@@ -39,6 +48,10 @@ class CustomSettings:
     entry: str | None = text(None, "custom controller 'package.module:Class' or "
                              "'file.py:Class'", nullable=True)
     params: dict[str, object] = mapping("custom controller parameters, passed as given")
+    output: str = text("wrench", "what the custom controller returns: wrench (Command.F_B, "
+                       "M_B) or the name of an actuator set the plant takes (flapping: "
+                       "Command.actuators = f Hz, A_L, A_R, elevator, rudder rad, on "
+                       "plant.mujoco.actuation: flapping)")
 
 
 def load_custom_controller(entry: str, params: dict[str, Any],
@@ -64,6 +77,10 @@ def load_custom_controller(entry: str, params: dict[str, Any],
     cls = getattr(module, attr, None)
     if cls is None:
         raise ValueError(f"controller.entry: module {mod_name!r} has no {attr!r}")
+    declared = getattr(cls, "output", None)
+    if isinstance(declared, str) and declared != ctx.output:
+        raise ValueError(f"controller.output: {entry} declares output = {declared!r}, but the "
+                         f"scenario says {ctx.output!r}; set controller.output: {declared}")
     try:
         ctrl = cls(params, ctx)
     except KeyboardInterrupt:
@@ -168,4 +185,5 @@ register_controller(ControllerComponent(
     name="custom", doc="your own controller class, named by controller.entry",
     settings=CustomSettings, build=build, checks=checks, resolve=resolve,
     metrics=lambda res, win: {"eso": eso_metrics(res, win)},
-    code=lambda sc: sc.controller.entry, input_files=input_files, compare_by_default=False))
+    code=lambda sc: sc.controller.entry, input_files=input_files, compare_by_default=False,
+    output=lambda sc: str(sc.controller.output), output_key="controller.output"))

@@ -82,7 +82,7 @@ class CascadedPid:
                     else getattr(last, f)) for f in fields}
         vals = {f: np.nan_to_num(v) for f, v in vals.items()}
         return Measurement(meas.t, vals["p_W"], vals["v_W"], vals["euler"], vals["omega_B"],
-                           meas.applied_F_B, meas.applied_M_B)
+                           meas.applied_F_B, meas.applied_M_B, meas.v_air_B)
 
     def reset(self, measurement: Measurement) -> None:
         self.reset_state()

@@ -2,9 +2,12 @@
 wings flap on hinges, with the article's aerodynamics written to ``xfrc_applied`` every
 physics step (docs/design.md §9).
 
-This module registers the component and holds its load-time checks; the plant itself
-(:mod:`fwa_mj.plants.mujoco.plant`) is imported only when a plant is built, so reading a
-scenario never pays MuJoCo's or numba's start-up.
+This module registers the component and holds its load-time checks and what it declares to
+the rig: the controller outputs each actuation mode takes (a body wrench in both; the flapping
+actuators' five settings in ``flapping``), those actuators and the aerodynamic database a
+flight computer commanding them has. The plant itself (:mod:`fwa_mj.plants.mujoco.plant`) is
+imported only when a plant is built, so reading a scenario never pays MuJoCo's or numba's
+start-up.
 """
 
 from __future__ import annotations
@@ -13,7 +16,9 @@ import dataclasses
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from fwa_mj.control.base import WRENCH, ActuatorSet
 from fwa_mj.paths import data_root
+from fwa_mj.plants.flapping import settings as flapping_settings
 from fwa_mj.plants.mujoco.commands import TRIM
 from fwa_mj.plants.mujoco.config import (
     DEFAULT_MODEL,
@@ -31,6 +36,7 @@ from fwa_mj.schema import Issue
 
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario
+    from fwa_mj.plants.flapping.wrench_map import WrenchMap
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
 __all__ = ["AeroConfig", "FlappingConfig", "MujocoPlantConfig", "MujocoSettings", "WindConfig",
@@ -151,6 +157,53 @@ def _metrics(res: Any, window: Any) -> dict[str, Any]:
     return {"wingbeat": wingbeat(res, window), "actuation": actuation(res, window)}
 
 
+#: what each actuation mode (plant.mujoco.actuation) takes from a controller
+MODE_OUTPUTS: dict[str, tuple[str, ...]] = {"wrench": (WRENCH,),
+                                            "flapping": (WRENCH, flapping_settings.OUTPUT)}
+
+
+def _outputs(sc: Scenario) -> tuple[str, ...]:
+    return MODE_OUTPUTS[sc.plant.mujoco.actuation]
+
+
+def flapping_actuators(sc: Scenario) -> ActuatorSet:
+    """The flapping mode's five settings as a flight computer knows them: the ranges,
+    slews and rate limit of ``plant.mujoco.flapping_drive`` and ``plant.mujoco.tail``, and
+    the values at t = 0 (the aircraft's frequency, the schedule's amplitude, the tail
+    centred)."""
+    import math
+
+    mj = sc.plant.mujoco
+    d, tail = mj.flapping_drive, mj.tail
+    lo, hi = flapping_settings.bounds(d.frequency_range_hz, d.amplitude_range_deg,
+                                      tail.range_deg)
+    initial = flapping_settings.nominal(sc.aircraft.flap_frequency_hz,
+                                        math.radians(mj.flapping.amplitude_deg), lo, hi)
+    return flapping_settings.actuator_set(
+        frequency_range_hz=d.frequency_range_hz, amplitude_range_deg=d.amplitude_range_deg,
+        tail_range_deg=tail.range_deg, frequency_tau_s=d.frequency_tau_s,
+        amplitude_tau_s=d.amplitude_tau_s, tail_rate_degps=tail.rate_degps,
+        torque_limit_Nm=d.torque_limit_Nm, initial=initial)
+
+
+def _actuators(sc: Scenario, output: str) -> ActuatorSet:
+    if output != flapping_settings.OUTPUT or output not in _outputs(sc):
+        raise ValueError(f"the MuJoCo plant with plant.mujoco.actuation: "
+                         f"{sc.plant.mujoco.actuation} has no actuators {output!r}")
+    return flapping_actuators(sc)
+
+
+def _aero_database(sc: Scenario, output: str) -> WrenchMap | None:
+    """The flapping mode's cycle-averaged wrench map, as the allocator has it (built, or read
+    from the cache, with ``allocation.coefficients`` when the scenario gives them: the flight
+    computer's model, not the plant's); None in wrench mode."""
+    if sc.plant.mujoco.actuation != "flapping":
+        return None
+    from fwa_mj.plants.mujoco.analysis.tunnel import load_or_build
+
+    return load_or_build(sc)
+
+
 def _warm_up() -> None:
     import fwa_mj.plants.mujoco.plant  # noqa: F401  (MuJoCo, numba kernels from the cache)
 
@@ -160,4 +213,9 @@ register_plant(PlantComponent(
     settings=MujocoSettings, build=build, checks=checks, resolve=resolve,
     input_files=_input_files, metrics=_metrics, warm_up=_warm_up, commands=(TRIM,),
     variants={"wrench": {"plant.mujoco.actuation": "wrench"},
-              "flapping": {"plant.mujoco.actuation": "flapping"}}))
+              "flapping": {"plant.mujoco.actuation": "flapping"}},
+    outputs=_outputs, outputs_key="plant.mujoco.actuation",
+    outputs_doc="the MuJoCo plant takes a body wrench in both actuation modes, and the flap "
+    "drive's and the tail's five settings directly (controller output 'flapping') with "
+    "plant.mujoco.actuation: flapping",
+    actuators=_actuators, aero_database=_aero_database))

@@ -152,8 +152,9 @@ def actuation(res: RunResult, win: NDArray[np.bool_]) -> dict[str, Any] | None:
                 if x.size else None
     out["tail_deflection_rms_deg"] = tail
     out.update(bank(res, win))
-    al = res.extra.get("allocation")  # the allocator's airspeed (flapping mode only)
-    speed = np.asarray(al["airspeed"], float)[flown, 0] if al is not None else np.zeros(0)
+    al = res.extra.get("allocation") or {}  # the allocator's airspeed (flapping mode, when
+    # the allocator flew: an actuator-output controller's run has none)
+    speed = np.asarray(al["airspeed"], float)[flown, 0] if "airspeed" in al else np.zeros(0)
     speed = speed[np.isfinite(speed)]
     out["airspeed_mean_mps"] = finite(float(np.mean(speed))) if speed.size else None
     f = achieved[:, names.index("frequency")] if "frequency" in names else np.zeros(0)

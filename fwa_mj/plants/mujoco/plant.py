@@ -890,6 +890,25 @@ class MujocoPlant(PlantBase):
             return
         self._snapshot()
         self.actuation.command(t, F, M)
+        self._fly_period(t)
+
+    def step_actuators(self, t: float, u: Array) -> None:
+        """Advance one control period from t with the actuation mode's own actuator commands
+        (the flapping mode's (5,) settings f Hz, A_L, A_R, elevator, rudder rad; clipped to
+        their bounds)."""
+        if self._reason is not None:
+            return  # the run has ended; never step a broken state
+        cmd = np.asarray(u, dtype=float)
+        if not np.isfinite(cmd).all():
+            self._reason = f"non-finite command at t = {t:.6g} s: actuators = {cmd.tolist()}"
+            return
+        self._snapshot()
+        self.actuation.command_actuators(t, cmd)
+        self._fly_period(t)
+
+    def _fly_period(self, t: float) -> None:
+        """The period's physics steps after the actuation took its command, then what was
+        delivered and the IMU's samples."""
         done = self._advance(t, self.substeps)
         self.actuation.finish(done)
         if self._imu_every and done == self.substeps:

@@ -59,4 +59,7 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
 
 register_plant(PlantComponent(
     name="reduced", doc="the article's 6-DOF rigid body (Eqs. 1-3, 9-11), RK4",
-    settings=ReducedSettings, build=build, checks=checks))
+    settings=ReducedSettings, build=build, checks=checks,
+    outputs_doc="the reduced plant is a rigid body driven by a body wrench and has no "
+    "actuators of its own yet; actuator commands ('flapping') fly on plant.kind: mujoco with "
+    "plant.mujoco.actuation: flapping"))

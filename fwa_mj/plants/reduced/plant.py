@@ -24,7 +24,7 @@ from fwa_mj._jit import clip3, jit, vec3
 from fwa_mj.config import AircraftConfig, LimitsConfig
 from fwa_mj.imu import ImuSamples
 from fwa_mj.plants.base import PlantBase, PlantState, stroke_angle
-from fwa_mj.rotations import quat_to_rotmat
+from fwa_mj.rotations import quat_to_rotmat, vector_to_body
 
 Array = NDArray[np.float64]
 
@@ -335,6 +335,14 @@ class ReducedPlant(PlantBase):
     def imu_samples(self) -> ImuSamples | None:
         """The IMU's true samples of the last period (None without an IMU)."""
         return self._imu
+
+    def air_velocity_B(self, t: float, state: PlantState) -> Array:
+        """(3,) the wind (the ``wind:`` section, the same field the drag feels) minus the
+        body's velocity, body frame, m/s; still air without wind."""
+        if self._wind is None:
+            return vector_to_body(state.q_WB, -state.v_W)
+        w = self._wind.at(t, state.p_W, state.v_W)
+        return vector_to_body(state.q_WB, np.asarray(w, dtype=float) - state.v_W)
 
     _CHUNK = 200  # control periods of disturbance evaluated at once (one numpy call each)
 

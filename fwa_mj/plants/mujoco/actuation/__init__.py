@@ -16,7 +16,8 @@ kernel, its per-period command and what it reports as delivered. The plant calls
   all-moving elevator (hinge about body y) and rudder (hinge about body z) on position servos
   with ``ctrlrange`` +-range and a slew-rate limit. Per control period the body wrench demand
   goes through the control allocator (:mod:`fwa_mj.plants.flapping`) to the five commands
-  (f, A_L, A_R, elevator, rudder).
+  (f, A_L, A_R, elevator, rudder), or a controller that outputs those five settings itself
+  (``controller.output: flapping``) gives them directly and the allocator is not asked.
 
 Each mode is a module of this package (:mod:`.wrench`, :mod:`.flapping`); the wing servos'
 work booking they share is :mod:`.servos`, the ``actuators`` history they report
@@ -86,6 +87,11 @@ class Actuation(Protocol):
 
     def command(self, t: float, F_B: Array, M_B: Array) -> None:
         """Turn the body wrench demand of the period starting at t into actuator commands."""
+
+    def command_actuators(self, t: float, u: Array) -> None:
+        """Take the controller's own actuator commands u for the period starting at t (a mode
+        whose actuators the MuJoCo plant's component declares as an output; clipped to their
+        bounds)."""
 
     def finish(self, steps: int) -> None:
         """The period's `steps` physics steps are done: update what was delivered."""

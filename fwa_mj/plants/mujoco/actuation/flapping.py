@@ -1,6 +1,7 @@
 """The flapping actuation mode (``plant.mujoco.actuation: flapping``, docs/design.md §12): the
 six motors are removed; the flap drive and the tail servos on MuJoCo, commanded each control
-period through the control allocator (the package doc of :mod:`fwa_mj.plants.mujoco.actuation`).
+period through the control allocator (the package doc of :mod:`fwa_mj.plants.mujoco.actuation`)
+or, for a controller that outputs the five settings itself, by those settings directly.
 """
 
 from __future__ import annotations
@@ -287,11 +288,13 @@ _stage_flapping_nb = jit(_stage_flapping)
 
 
 class FlappingActuation:
-    """Flap drive and tail servos, commanded through the control allocator (docs/design.md §12).
+    """Flap drive and tail servos, commanded through the control allocator (docs/design.md §12)
+    or directly (:meth:`command_actuators`).
 
     allocator: the :class:`fwa_mj.plants.flapping.allocator.Allocator` that maps each period's
-    body wrench demand to settings; None (the virtual wind tunnel): the demand is ignored and
-    the settings are set with :meth:`set_settings`.
+    body wrench demand to settings, and whose map gives the delivered wrench; None (the
+    virtual wind tunnel): the demand is ignored and the settings are set with
+    :meth:`set_settings`.
     """
 
     n_float = _D_LEN
@@ -320,8 +323,7 @@ class FlappingActuation:
 
     def nominal(self) -> Array:
         """(5,) settings at t = 0: the aircraft's frequency and the schedule's amplitude."""
-        return np.clip(np.array([self._f0, self._A0, self._A0, 0.0, 0.0]), self.lower,
-                       self.upper)
+        return flapping_settings.nominal(self._f0, self._A0, self.lower, self.upper)
 
     # ---- model edits
 
@@ -497,6 +499,18 @@ class FlappingActuation:
         self._last = {"demand": demand, "achievable": out.achievable, "residual": out.residual,
                       "settings_cmd": self.commanded(), "airspeed": np.array([out.airspeed_mps]),
                       "solve_s": np.array([out.solve_s])}
+
+    def command_actuators(self, t: float, u: Array) -> None:
+        """Take the period's (5,) settings from the controller (clipped to their ranges; the
+        runner keeps what was asked, and the metrics count the periods beyond a bound). The
+        allocator is not asked; its map still gives the delivered wrench (:meth:`finish`)."""
+        self.clear_work()
+        self._fd[_D_TORQUE_LIMITED:_D_TORQUE_LIMITED + 2] = 0.0
+        target = self.settings()  # the tail servos' rate-limited targets before the period
+        self.set_settings(u)
+        self._act = {"rate_limited": self._rate_limited(target, self.commanded()),
+                     "surface_poses": self._surface_poses()}
+        self._last = {"settings_cmd": self.commanded()}
 
     def _rate_limited(self, target: Array, cmd: Array) -> Array:
         """(5,) the fraction of the coming period each setting moves at its rate limit: the

@@ -159,6 +159,11 @@ class WrenchActuation:
         self._applied_sum[:] = 0.0
         self._fd[_D_WORK:_D_WORK + 4] = 0.0
 
+    def command_actuators(self, t: float, u: Array) -> None:
+        """The six motors take a body wrench only (the loader refuses an actuator output on
+        this mode: ``PlantComponent.outputs``)."""
+        raise NotImplementedError("actuation: wrench takes a body wrench only")
+
     def finish(self, steps: int) -> None:
         if steps:
             self._applied[:] = self._applied_sum / steps
