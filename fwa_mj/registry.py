@@ -352,7 +352,8 @@ PLANTS: Registry[PlantComponent] = Registry(
     "fwa_mj.plants", check=_check_commands)
 CONTROLLERS: Registry[ControllerComponent] = Registry(
     "controller", (("ladrc_mpc", "fwa_mj.control.ladrc_mpc"), ("pid", "fwa_mj.control.pid"),
-                   ("custom", "fwa_mj.control.custom")), "fwa_mj.controllers",
+                   ("custom", "fwa_mj.control.custom"),
+                   ("ornithopter_tecs", "fwa_mj.control.ornithopter")), "fwa_mj.controllers",
     check=_check_commands)
 
 

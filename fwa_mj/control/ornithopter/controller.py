@@ -121,11 +121,14 @@ def euler_rates(euler: Array, omega_B: Array) -> Array:
 class OrnithopterTecs:
     """The autopilot (module doc). cfg: its settings; aero: the flight computer's aerodynamic
     database; limits: the actuators' bounds; mass_kg, gravity_mps2, inertia_kgm2 (3,): the
-    nominal aircraft; ts: the control period, s."""
+    nominal aircraft; ts: the control period, s; frequency_tau_s, amplitude_tau_s: the drive's
+    lags (the LADRC option's observers take the applied control); initial (5,): the settings
+    at t = 0."""
 
     def __init__(self, cfg: TecsConfig, aero: AeroDatabase, limits: ActuatorLimits, *,
                  mass_kg: float, gravity_mps2: float, inertia_kgm2: Sequence[float],
-                 ts: float, frequency_tau_s: float = 0.0, amplitude_tau_s: float = 0.0):
+                 ts: float, frequency_tau_s: float = 0.0, amplitude_tau_s: float = 0.0,
+                 initial: Array | None = None):
         self.cfg = cfg
         self.aero = aero
         self.limits = limits
@@ -141,7 +144,10 @@ class OrnithopterTecs:
         self.lateral = LateralControl(cfg.lateral, cfg.ladrc, limits,
                                       inertia_kgm2=inertia_kgm2[0], g=self.g, ts=self.ts,
                                       amplitude_tau_s=amplitude_tau_s)
-        self._u: Array = 0.5 * (limits.lower + limits.upper)
+        # the settings at t = 0 (the actuators' initial states; mid-range when not given)
+        self._u0: Array = (0.5 * (limits.lower + limits.upper) if initial is None
+                           else np.asarray(initial, dtype=float).copy())
+        self._u: Array = self._u0.copy()
         self._f_drive = float(self._u[0])
 
     def reset(self, measurement: Measurement) -> None:
@@ -150,6 +156,7 @@ class OrnithopterTecs:
         self.energy.reset()
         self.pitch.reset()
         self.lateral.reset()
+        self._u = self._u0.copy()
         self._f_drive = float(self._u[0])
 
     # ---- per period
