@@ -53,7 +53,10 @@ Sections
            time per period goes (the allocator's solve; the attitude MPC's QP in each mode).
            --set KEY=VALUE sets a scenario key in both modes, e.g.
            --set plant.mujoco.integrator=implicitfast. Targets: >= 25x real time (issue
-           #12), ratio <= 1.3x.
+           #12), ratio <= 1.3x. The LADRC-MPC flies both modes; the ornithopter autopilot
+           (controller ornithopter_tecs, actuator commands, no QP) flies the flapping mode
+           alongside, and its wall time over the wrench-mode LADRC-MPC's is reported
+           (target <= 1.2x, issue #22).
   scale    (docs/scaling.md) parallel efficiency at 2 workers on each plant with enough
            samples that the one-off start-up (about 2 s per process: imports, numba cache
            loads) is a small share, split into the parent's start-up and the sweep itself;
@@ -576,12 +579,15 @@ def bench_flapping(repeats: int, duration_s: float,
             t0 = time.perf_counter()
             load_or_build(sc)
             cached.append(time.perf_counter() - t0)
-        walls: dict[str, list[float]] = {"flapping": [], "wrench": []}
-        qp_us: dict[str, list[float]] = {"flapping": [], "wrench": []}
+        walls: dict[str, list[float]] = {"flapping": [], "wrench": [], "autopilot": []}
+        qp_us: dict[str, list[float]] = {"flapping": [], "wrench": [], "autopilot": []}
         solve_us: list[float] = []
         status = {}
-        scs = {mode: load_scenario(cruise, {**ov, "plant.mujoco.actuation": mode})
-               for mode in walls}
+        scs = {mode: load_scenario(cruise, {**ov, "plant.mujoco.actuation": mode,
+                                            "controller.kind": "ladrc_mpc"})
+               for mode in ("flapping", "wrench")}
+        scs["autopilot"] = load_scenario(cruise, {**ov, "plant.mujoco.actuation": "flapping",
+                                                  "controller.kind": "ornithopter_tecs"})
         for msc in scs.values():
             simulate(msc)  # warm-up
         for _ in range(repeats):
@@ -593,7 +599,7 @@ def bench_flapping(repeats: int, duration_s: float,
                 qp_us[mode].append(float(np.mean(qp[np.isfinite(qp)])) * 1e6 if qp.size
                                    else float("nan"))
                 al = res.extra.get("allocation")
-                if al is not None:
+                if al is not None and mode == "flapping":
                     s_ = al["solve_s"][:, 0]
                     solve_us += list(s_[np.isfinite(s_)] * 1e6)
         n_periods = res.n
@@ -602,13 +608,16 @@ def bench_flapping(repeats: int, duration_s: float,
     return {"scenario": "flapping_cruise", "overrides": dict(overrides or {}), "sim_s": sim_s,
             "status": status, "realtime_factor_median": sim_s / wall["flapping"],
             "wall_s_median": wall, "ratio_flapping_to_wrench": wall["flapping"] / wall["wrench"],
+            "autopilot_realtime_factor_median": sim_s / wall["autopilot"],
+            "ratio_autopilot_to_wrench": wall["autopilot"] / wall["wrench"],
             "extra_us_per_period": (wall["flapping"] - wall["wrench"]) / n_periods * 1e6,
             "allocation_mean_us": float(np.mean(solve_us)),
             "allocation_median_us": float(np.median(solve_us)),
             "allocation_p99_us": float(np.percentile(solve_us, 99)),
             "mpc_qp_mean_us": {mode: _median(v) for mode, v in qp_us.items()},
             "map_build_cold_s": cold_s, "map_load_cached_s_median": _median(cached),
-            "target_realtime_factor": 25.0, "target_ratio": 1.3}
+            "target_realtime_factor": 25.0, "target_ratio": 1.3,
+            "target_ratio_autopilot": 1.2}
 
 
 class _Keep:
@@ -754,6 +763,12 @@ def main() -> int:
         print(f"flapping extra wall time per period {r['extra_us_per_period']:.0f} us: the "
               f"allocator's solve {r['allocation_mean_us']:.0f} us (mean); the attitude MPC's QP "
               f"{qp['flapping']:.0f} us against {qp['wrench']:.0f} us in wrench mode (mean)")
+        ra = r["ratio_autopilot_to_wrench"]
+        print(f"flapping the ornithopter autopilot (actuator commands, no QP): "
+              f"{r['autopilot_realtime_factor_median']:.2f}x real time, "
+              f"{r['status']['autopilot']}; its wall time over the wrench-mode LADRC-MPC's "
+              f"{ra:.2f}x (target <= {r['target_ratio_autopilot']:g}x: "
+              f"{'met' if ra <= r['target_ratio_autopilot'] else 'NOT met'})")
     if "scale" in sections or args.thousand:
         if "scale" in sections:
             results["scale"] = sc = bench_scale(tuple(args.scale_samples),
