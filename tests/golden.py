@@ -171,10 +171,25 @@ def _copy(x: Any) -> Any:
 
 def case_keys(root: Path) -> list[str]:
     """The case keys, "<scenario path relative to root>|<plant>", of every shipped scenario
-    (scenarios/*.yaml and scenarios/faults/*.yaml, not the sweeps) on every plant."""
+    (scenarios/*.yaml and scenarios/faults/*.yaml, not the sweeps) on every plant that can take
+    its controller's output (the ornithopter autopilot's actuator commands fly the MuJoCo
+    plant's flapping mode only: the loader refuses it elsewhere, tests/test_command_path.py)."""
+    from fwa_mj import ConfigError, load_scenario
+    from fwa_mj.scenario import OutputMismatch
+
     paths = sorted((root / "scenarios").glob("*.yaml")) + sorted(
         (root / "scenarios" / "faults").glob("*.yaml"))
-    return [f"{p.relative_to(root).as_posix()}|{plant}" for p in paths for plant in PLANTS]
+    keys = []
+    for p in paths:
+        for plant in PLANTS:
+            try:
+                load_scenario(p, {"plant.kind": plant})
+            except ConfigError as exc:
+                if exc.issues and all(isinstance(i, OutputMismatch) for i in exc.issues):
+                    continue
+                raise
+            keys.append(f"{p.relative_to(root).as_posix()}|{plant}")
+    return keys
 
 
 def fly_case(root: Path, key: str) -> dict[str, Any]:
