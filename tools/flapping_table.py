@@ -4,6 +4,7 @@ README's "What the rig found" (docs/autopilot.md, "Results").
 
     python tools/flapping_table.py                  # every flapping scenario, both controllers
     python tools/flapping_table.py --scenarios flapping_turn --controllers ornithopter_tecs
+    python tools/flapping_table.py --controllers ornithopter_tecs+ladrc   # the LADRC option
     python tools/flapping_table.py --half-step             # also at half the physics step
     python tools/flapping_table.py --json docs/flapping_results.json --md docs/flapping_results.md
 
@@ -33,6 +34,13 @@ SCENARIOS = ("flapping_cruise", "flapping_turn", "flapping_helix", "flapping_alt
              "flapping_speed_step", "flapping_turbulence", "flapping_sensors", "flapping_slow",
              "paper_spiral_flapping")
 CONTROLLERS = ("ornithopter_tecs", "ladrc_mpc")
+#: controller rows by name: the kind flown and the keys set on the scenario
+VARIANTS: dict[str, dict[str, Any]] = {
+    "ornithopter_tecs": {"controller.kind": "ornithopter_tecs"},
+    "ornithopter_tecs+ladrc": {"controller.kind": "ornithopter_tecs",
+                               "controller.tecs.ladrc.enabled": True},
+    "ladrc_mpc": {"controller.kind": "ladrc_mpc"},
+}
 
 
 def _get(d: Any, *keys: str) -> Any:
@@ -48,7 +56,7 @@ def fly(name: str, controller: str, overrides: dict[str, Any]) -> dict[str, Any]
     from fwa_mj import compute_metrics, load_scenario, simulate
 
     sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml",
-                       {"controller.kind": controller, **overrides})
+                       {**VARIANTS[controller], **overrides})
     t0 = time.perf_counter()
     res = simulate(sc)
     wall = time.perf_counter() - t0
@@ -103,7 +111,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
-    ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS))
+    ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS),
+                    choices=sorted(VARIANTS), help="rows: " + ", ".join(sorted(VARIANTS)))
     ap.add_argument("--half-step", action="store_true",
                     help="fly each again at half the physics step")
     ap.add_argument("--json", type=Path, help="write the rows (metrics included) here")
@@ -125,10 +134,10 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             if a.half_step:
                 from fwa_mj import load_scenario
+                from fwa_mj.plants.mujoco.config import physics_step
 
-                sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml",
-                                   {"controller.kind": ctl})
-                dt = sc.plant.mujoco.timestep_s or 0.001
+                sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml", VARIANTS[ctl])
+                dt = physics_step(sc.plant.mujoco)
                 half = fly(name, ctl, {"plant.mujoco.timestep_s": dt / 2})
                 r0, r1 = row["rmse_m"], half["rmse_m"]
                 s0, s1 = row["worst_saturation"] or 0.0, half["worst_saturation"] or 0.0
