@@ -135,6 +135,17 @@ METRICS: Mapping[str, Column] = {c.name: c for c in (
     Column("bank_mean_deg", ("actuation", "bank_mean_deg"), "deg", "mean bank", digits=3),
     Column("coordinated_bank_deg", ("actuation", "coordinated_bank_deg"), "deg",
            "coordinated bank", digits=3),
+    # how it flew (the MuJoCo plant's flight metrics, null on the reduced plant)
+    Column("along_track_error_mean_m", ("actuation", "along_track_error_mean_m"), "m",
+           "mean along-track error", digits=3),
+    Column("cross_track_rmse_m", ("actuation", "cross_track_rmse_m"), "m", "cross-track RMSE",
+           digits=3),
+    Column("airspeed_mean_mps", ("actuation", "air", "airspeed_mean_mps"), "m/s",
+           "mean airspeed", digits=3),
+    Column("angle_of_attack_mean_deg", ("actuation", "air", "angle_of_attack_mean_deg"), "deg",
+           "mean angle of attack", digits=3),
+    Column("energy_per_metre_J_per_m", ("actuation", "energy_per_metre_J_per_m"), "J/m",
+           "wing energy per metre", digits=3),
 )}
 
 

@@ -167,7 +167,9 @@ def compute_metrics(res: RunResult) -> dict[str, Any]:
     for hook in (controller_component(sc).metrics, plant_component(sc).metrics,
                  estimator_component(sc).metrics):  # truth has none: its runs keep their keys
         if hook is not None:
-            m.update(hook(res, win))
+            out = dict(hook(res, win))
+            m["control"].update(out.pop("control", None) or {})  # a component's say on it
+            m.update(out)
     exp = sc.expect
     if exp.status != "any" or exp.reason_contains or exp.max_position_rmse_m is not None:
         misses = check_expectation(exp, m)

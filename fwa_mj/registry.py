@@ -55,7 +55,8 @@ __all__ = ["Telemetry", "Plot", "PlantBuild", "PlantComponent", "ControllerCompo
 
 Window = NDArray[np.bool_]
 #: metrics(result, window) -> entries merged into metrics.json (window: rows after
-#: evaluation_start_s)
+#: evaluation_start_s); a ``control`` entry's keys replace the core's in its ``control``
+#: section (the MuJoCo plant's flapping mode counts saturation against its actuators' bounds)
 MetricsHook = Callable[["RunResult", Window], Mapping[str, Any]]
 #: checks(scenario, scenario_dir) -> problems found at load time (bad input, never a crash)
 ChecksHook = Callable[["Scenario", "Path | None"], "list[Issue]"]

@@ -92,4 +92,10 @@ def _actuation_rows(m: dict[str, Any], col: Any) -> list[tuple[str, str]]:
     if a["coordinated_bank_deg"] is not None:
         bank += f" (coordinated turn {col('coordinated_bank_deg')})"
     rows.append(("bank", bank))
+    if a.get("air", {}).get("airspeed_mean_mps") is not None:  # how it flew (flight metrics)
+        rows.append(("flight", f"airspeed {col('airspeed_mean_mps')}, angle of attack "
+                               f"{col('angle_of_attack_mean_deg')}, along track "
+                               f"{col('along_track_error_mean_m')}, cross-track RMSE "
+                               f"{col('cross_track_rmse_m')}, "
+                               f"{col('energy_per_metre_J_per_m')} of wing work"))
     return rows

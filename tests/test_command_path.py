@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from conftest import make_scenario
 
-from fwa_mj import simulate
+from fwa_mj import compute_metrics, simulate
 from fwa_mj.cli import main
 from fwa_mj.control.base import (
     Actuator,
@@ -316,7 +316,8 @@ CLIP_S = (2.0, 2.05)
 SHORT_CRUISE = {"duration_s": 4.0, "evaluation_start_s": 1.0}
 
 
-def test_a_custom_controller_of_this_file_flies_flapping_cruise_by_its_actuators() -> None:
+def test_a_custom_controller_of_this_file_flies_flapping_cruise_by_its_actuators(
+        tmp_path: Path) -> None:
     """The first 4 s of the shipped scenario, MuJoCo plant, flapping mode, flown by the
     actuators of GainMatrix; the commands beyond a bound are clipped and counted."""
     from fwa_mj.plants.flapping.settings import OUTPUT
@@ -346,6 +347,11 @@ def test_a_custom_controller_of_this_file_flies_flapping_cruise_by_its_actuators
     np.testing.assert_array_equal(act["command"], np.clip(asked, ctx.actuators.lower,
                                                           ctx.actuators.upper))
     assert np.isnan(res.F_cmd).all() and "demand" not in res.extra["allocation"]
+    metrics = compute_metrics(res)
+    beyond = int(np.sum(asked[:, 0] > ctx.actuators.upper[0]))
+    assert metrics["actuation"]["commands_clipped"]["frequency"] == beyond >= round(
+        (CLIP_S[1] - CLIP_S[0]) / sc.control_period_s)
+    _the_recording_shows_the_asked_commands_and_the_air_data(res, metrics, asked, tmp_path)
     # the delivered wrench is the map's at the actuators' state at each period's end, at the
     # airspeed there (the next period's air data: truth, no noise in this scenario)
     wmap = ctx.aero_database
@@ -354,6 +360,33 @@ def test_a_custom_controller_of_this_file_flies_flapping_cruise_by_its_actuators
         np.testing.assert_allclose(
             np.concatenate([res.F_applied[k], res.M_applied[k]]),
             wmap.wrench(V, res.extra["allocation"]["settings"][k]), rtol=0, atol=1e-9)
+
+
+def _the_recording_shows_the_asked_commands_and_the_air_data(
+        res: Any, metrics: dict[str, Any], asked: np.ndarray, tmp_path: Path) -> None:
+    """The Actuators tab draws what the controller asked (beyond the bound too) beside the
+    clipped command and the bounds; the Air tab the true airspeed and angle of attack."""
+    from test_record import NS, Readback, _verify
+
+    from fwa_mj import record
+    from fwa_mj.plants.mujoco.metrics import air_data
+
+    path = record.write_recording(res, metrics, tmp_path / "flap.rrd", active_tab="Air")
+    assert _verify(path).returncode == 0
+    rb = Readback(path)
+    assert {"/plots/actuators/frequency/asked", "/plots/actuators/frequency/range",
+            "/plots/air/airspeed", "/plots/air/angle_of_attack", "/plots/air/sideslip"} \
+        <= rb.entities
+    t, vals = rb.column("/plots/actuators/frequency/asked:Scalars:scalars")
+    rows = np.round(t / (res.scenario.control_period_s * NS)).astype(int)
+    np.testing.assert_array_equal(np.array(vals)[:, 0], asked[rows, 0])
+    assert max(v[0] for v in vals) > 9.0  # the asked beyond the bound is drawn as asked
+    V, alpha, _ = air_data(res)
+    for what, x in (("airspeed", V), ("angle_of_attack", np.degrees(alpha))):
+        t, vals = rb.column(f"/plots/air/{what}:Scalars:scalars")
+        rows = np.round(t / (res.scenario.control_period_s * NS)).astype(int)
+        np.testing.assert_allclose(np.array(vals)[:, 0], x[rows], rtol=0, atol=1e-9)
+    assert 4.0 < float(np.nanmean(V)) < 6.0  # the 5 m/s cruise
 
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "flapping_level.py"

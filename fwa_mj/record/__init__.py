@@ -36,9 +36,13 @@ Entity paths (timeline ``sim_time``, a duration from the start of the run):
     plots/mpc/{solve_time_us,iterations,fallbacks}   (when the controller has an MPC;
                                    fallbacks is the running count)
     plots/actuators/<actuator>     [commanded, achieved] of each actuator of the MuJoCo plant's
-                                   actuation mode (angles in deg), and .../range its bounds
+                                   actuation mode (angles in deg), .../range its bounds, and
+                                   .../asked what an actuator-output controller asked (before
+                                   the clipping to the bounds)
     plots/residual/{force,moment}  demanded minus achievable body wrench, N, N m
     plots/wing_power               [left, right] wing servo power, mean over a nominal beat, W
+    plots/air/{airspeed,angle_of_attack,sideslip}  [instantaneous, mean over a nominal beat]
+                                   of the true air data, m/s and deg (flapping mode)
     scenario                       TextDocument: the resolved scenario as YAML (static)
     metrics                        TextDocument: a summary and metrics.json (static)
 

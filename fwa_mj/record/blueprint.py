@@ -138,7 +138,7 @@ def _overview_controls(res: RunResult) -> rrb.EyeControls3D | None:
 def build_blueprint(res: RunResult, active_tab: str = "Position") -> rrb.Blueprint:
     """The default layout: on top the whole flight, a close-up that follows the aircraft and
     the metrics / scenario documents; below, the time series in tabs (`active_tab` first
-    shown: Position, Attitude, Force & moment, LESO, MPC, Estimation, Actuators)."""
+    shown: Position, Attitude, Force & moment, LESO, MPC, Estimation, Actuators, Air)."""
 
     def ts(origin: str, name: str, legend: bool = True,
            y_range: tuple[float, float] | None = None,
@@ -194,6 +194,11 @@ def build_blueprint(res: RunResult, active_tab: str = "Position") -> rrb.Bluepri
                   ts("plots/residual/moment", "residual moment (N m)"),
                   ts("plots/wing_power", "wing power, beat mean (W)")]
         tabs.append(rrb.Grid(*views, grid_columns=4, name="Actuators"))
+        if sc.plant.kind == "mujoco" and sc.plant.mujoco.actuation == "flapping":
+            tabs.append(rrb.Grid(ts("plots/air/airspeed", "airspeed (m/s)"),
+                                 ts("plots/air/angle_of_attack", "angle of attack (deg)"),
+                                 ts("plots/air/sideslip", "sideslip (deg)"),
+                                 grid_columns=3, name="Air"))
     names = [str(t.name) for t in tabs]
     overview = rrb.Spatial3DView(
         origin="world", contents=["$origin/**", f"-{CHASE_CAMERA}/**"],

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from fwa_mj.config import Scenario
 from fwa_mj.metrics import saturation_axes
 from fwa_mj.outputs import OutputError
+from fwa_mj.plants.mujoco.metrics import air_data
 from fwa_mj.plants.mujoco.model.files import model_file
 from fwa_mj.record.blueprint import (
     ANGLES,
@@ -416,11 +417,17 @@ class Writer:
         if act is None or self.res.n == 0:
             return
         t = np.array([self.res.t[0], self.res.t[-1]])
+        asked: Array | None = np.asarray(self.res.actuator_cmd, float)
+        if asked is None or asked.ndim != 2 or asked.shape[1] != len(act["names"]):
+            asked = None
         for i, name in enumerate(act["names"]):
             scale = 180.0 / np.pi if act["units"][i] == "rad" else 1.0
             self.series(f"plots/actuators/{name}",
                         np.c_[act["command"][:, i], act["achieved"][:, i]] * scale,
                         ["commanded", "achieved"], [_GREY, _BLUE], [1.5, 2.0])
+            if asked is not None:  # an actuator-output controller's own, before the clipping
+                self.series(f"plots/actuators/{name}/asked", asked[:, i] * scale,
+                            ["asked by the controller"], [_ORANGE], [1.0])
             bounds = np.array([act["lower"][i], act["upper"][i]]) * scale
             path = f"plots/actuators/{name}/range"
             self.rec.log(path, rr.SeriesLines(names=["lower", "upper"], colors=[_RED, _RED],
@@ -437,6 +444,20 @@ class Writer:
         self.series("plots/wing_power", _running_mean(np.asarray(act["wing_power_W"], float),
                                                       beat),
                     ["left wing", "right wing"], [_RED, _GREEN])
+        if self.sc.plant.mujoco.actuation == "flapping":
+            self.air()
+
+    def air(self) -> None:
+        """The true airspeed, angle of attack and sideslip (flapping mode; the MuJoCo plant's
+        metrics.air_data: the body's velocity relative to the wind, in its own frame), each
+        with its mean over a beat of the nominal frequency (the wingbeat swings them)."""
+        V, alpha, beta = air_data(self.res)
+        beat = max(1, int(round(1.0 / (self.sc.aircraft.flap_frequency_hz
+                                       * self.sc.control_period_s))))
+        for what, x in (("airspeed", V), ("angle_of_attack", np.degrees(alpha)),
+                        ("sideslip", np.degrees(beta))):
+            self.series(f"plots/air/{what}", np.c_[x, _running_mean(x[:, None], beat)[:, 0]],
+                        [what.replace("_", " "), "beat mean"], [_GREY, _BLUE], [1.0, 2.0])
 
     def estimation(self) -> None:
         """The estimate the controller flew on against the truth (only when an estimator

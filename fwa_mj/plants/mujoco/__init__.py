@@ -152,9 +152,19 @@ def _input_files(sc: Scenario) -> list[Path]:
 
 
 def _metrics(res: Any, window: Any) -> dict[str, Any]:
-    from fwa_mj.plants.mujoco.metrics import actuation, wingbeat
+    """wingbeat and actuation (with how the aircraft flew: fwa_mj/plants/mujoco/metrics.py
+    flight); in flapping mode the control section's saturation share counts the actuators' own
+    bounds."""
+    from fwa_mj.plants.mujoco.metrics import actuation, control_saturation, flight, wingbeat
 
-    return {"wingbeat": wingbeat(res, window), "actuation": actuation(res, window)}
+    act = actuation(res, window)
+    if act is not None:
+        act.update(flight(res, window))
+    out: dict[str, Any] = {"wingbeat": wingbeat(res, window), "actuation": act}
+    control = control_saturation(res)
+    if control is not None:
+        out["control"] = control
+    return out
 
 
 #: what each actuation mode (plant.mujoco.actuation) takes from a controller

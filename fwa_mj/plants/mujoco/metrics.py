@@ -12,13 +12,16 @@ from fwa_mj.config import HelixRef
 from fwa_mj.metrics import AXES, SATURATION_TOL, finite, tone
 from fwa_mj.plants.flapping.settings import SETTINGS
 from fwa_mj.plants.mujoco.model.check import MOTORS, TAIL_SURFACES
-from fwa_mj.rotations import wrap_angle
+from fwa_mj.rotations import vector_to_body, wrap_angle
 
 if TYPE_CHECKING:
     from fwa_mj.sim import RunResult
 
-__all__ = ["wingbeat", "tracking_error_amplitudes", "actuation", "bank", "ACTUATORS", "WRENCH_AXES",
-           "DRIVE_HINGES"]
+Array = NDArray[np.float64]
+
+__all__ = ["wingbeat", "tracking_error_amplitudes", "actuation", "bank", "flight",
+           "control_saturation", "air_data", "ACTUATORS", "WRENCH_AXES", "DRIVE_HINGES",
+           "BANK_LATE_S"]
 
 
 def tracking_error_amplitudes(res: RunResult, ok: NDArray[np.bool_],
@@ -190,4 +193,151 @@ def bank(res: RunResult, win: NDArray[np.bool_]) -> dict[str, float | None]:
         V = r * abs(w)
         out["coordinated_bank_deg"] = finite(
             -math.copysign(math.degrees(math.atan2(V * V, g * r)), w)) if g > 0 else None
+    return out
+
+
+#: the last part of the flight whose mean bank is reported besides the window's (s): a turn's
+#: settled bank, past the roll-in
+BANK_LATE_S = 5.0
+
+
+def control_saturation(res: RunResult) -> dict[str, float | None] | None:
+    """``control.saturation_fraction`` in flapping mode: the share of the run's flown periods
+    in which some actuator's command (the allocator's or the controller's own, after
+    clipping) is at one of its own bounds (as :func:`actuation` counts per actuator), not at
+    the scenario's wrench limits, which this mode does not have. None in wrench mode, whose
+    motors' bounds are the wrench limits the core counts against."""
+    act = res.extra.get("actuators")
+    if act is None or res.scenario.plant.mujoco.actuation != "flapping":
+        return None
+    cmd = np.asarray(act["command"], float)
+    cmd = cmd[np.all(np.isfinite(cmd), axis=1)]
+    lo, hi = np.asarray(act["lower"], float), np.asarray(act["upper"], float)
+    tol = SATURATION_TOL * (hi - lo) / 2.0
+    at_bound = ((cmd <= lo + tol) | (cmd >= hi - tol)).any(axis=1)
+    return {"saturation_fraction": _share(at_bound)}
+
+
+def flight(res: RunResult, win: NDArray[np.bool_]) -> dict[str, Any]:
+    """How the aircraft flew, over the window's finite rows (merged into ``actuation``):
+
+    - commands_clipped {actuator}: periods of the whole run whose command from an
+      actuator-output controller (RunResult.actuator_cmd, as asked) was beyond a bound and
+      was clipped to it; null for every actuator when the controller outputs a wrench;
+    - along_track_error_mean_m, along_track_rmse_m: the position error p - p_ref along the
+      reference's velocity direction (< 0: behind the reference); cross_track_error_mean_m,
+      cross_track_rmse_m: across it, horizontal (> 0: left of the track); rows whose
+      reference velocity has no horizontal direction are left out;
+    - air {airspeed_mean_mps, airspeed_min_mps, airspeed_max_mps, angle_of_attack_mean_deg,
+      angle_of_attack_rms_deg, sideslip_mean_deg, sideslip_rms_deg}: from the true body
+      velocity relative to the plant's wind, body frame (u, v, w), alpha = atan2(-w, u),
+      beta = asin(-v / V) (FLU: > 0 with the air from the right), instantaneous (the wingbeat
+      included: the means are the beat's means);
+    - bank_mean_last_5s_deg: the mean roll over the flight's last BANK_LATE_S (within the
+      window), a turn's settled bank;
+    - wing_energy_J, path_length_m, energy_per_metre_J_per_m: the wings' mechanical energy
+      (their servos' booked work) over the window, the distance flown (the sum of |dp|), and
+      their ratio.
+    """
+    out: dict[str, Any] = {"commands_clipped": _clipped(res)}
+    out.update(_track(res, win))
+    out["air"] = _air(res, win)
+    roll = res.euler[:, 0]
+    late = win & np.isfinite(roll) & (res.t >= res.t_end_s - BANK_LATE_S)
+    out["bank_mean_last_5s_deg"] = finite(math.degrees(float(np.mean(roll[late])))) \
+        if late.any() else None
+    out.update(_energy_per_metre(res, win))
+    return out
+
+
+def _clipped(res: RunResult) -> dict[str, int | None]:
+    counts: dict[str, int | None] = dict.fromkeys(ACTUATORS)
+    act = res.extra.get("actuators")
+    asked = np.asarray(res.actuator_cmd, float)
+    if act is None or asked.ndim != 2 or asked.shape[1] != len(act["names"]):
+        return counts
+    lo, hi = np.asarray(act["lower"], float), np.asarray(act["upper"], float)
+    beyond = (asked < lo) | (asked > hi)  # NaN compares False: a NaN row is an invalid run's
+    for i, name in enumerate(act["names"]):
+        counts[name] = int(np.sum(beyond[:, i]))
+    return counts
+
+
+def _track(res: RunResult, win: NDArray[np.bool_]) -> dict[str, float | None]:
+    e = res.p_W - res.p_ref
+    v = res.v_ref
+    h = np.hypot(v[:, 0], v[:, 1])
+    speed = np.linalg.norm(v, axis=1)
+    ok = win & np.all(np.isfinite(e), axis=1) & np.all(np.isfinite(v), axis=1) & (h > 1e-6)
+    e, v, h, speed = e[ok], v[ok], h[ok], speed[ok]
+    along = np.sum(e * v, axis=1) / speed if ok.any() else np.zeros(0)
+    cross = (-v[:, 1] * e[:, 0] + v[:, 0] * e[:, 1]) / h if ok.any() else np.zeros(0)
+
+    def mean(x: Array) -> float | None:
+        return finite(float(np.mean(x))) if x.size else None
+
+    def rms(x: Array) -> float | None:
+        return finite(float(np.sqrt(np.mean(x ** 2)))) if x.size else None
+
+    return {"along_track_error_mean_m": mean(along), "along_track_rmse_m": rms(along),
+            "cross_track_error_mean_m": mean(cross), "cross_track_rmse_m": rms(cross)}
+
+
+def air_data(res: RunResult) -> tuple[Array, Array, Array]:
+    """(n,) each: the true airspeed V (m/s), angle of attack alpha and sideslip beta (rad) per
+    period, from the body's velocity relative to the plant's wind (``wind_W``; still air when
+    the run has none) in the body frame (u, v, w): alpha = atan2(-w, u), beta = asin(-v / V)
+    (FLU: alpha > 0 with the air from below, beta > 0 with the air from the right). NaN where
+    the state is not finite or the body is at rest in the air. Instantaneous: the wingbeat is
+    in them."""
+    n = res.n
+    wind = res.extra.get("wind_W")
+    wind = np.zeros((n, 3)) if wind is None else np.asarray(wind, float)[:n]
+    V, alpha, beta = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    v_rel = np.asarray(res.v_W, float)[:n] - wind
+    q = np.asarray(res.q_WB, float)[:n]
+    for k in np.flatnonzero(np.all(np.isfinite(v_rel), axis=1) & np.all(np.isfinite(q), axis=1)):
+        u, v, w = vector_to_body(q[k], v_rel[k])
+        speed = math.sqrt(u * u + v * v + w * w)
+        if speed > 1e-6:
+            V[k], alpha[k] = speed, math.atan2(-w, u)
+            beta[k] = math.asin(max(-1.0, min(1.0, -v / speed)))
+    return V, alpha, beta
+
+
+def _air(res: RunResult, win: NDArray[np.bool_]) -> dict[str, float | None]:
+    V, alpha, beta = air_data(res)
+    ok = win & np.isfinite(V)
+    V, alpha, beta = V[ok], np.degrees(alpha[ok]), np.degrees(beta[ok])
+    out: dict[str, float | None] = dict.fromkeys(
+        ("airspeed_mean_mps", "airspeed_min_mps", "airspeed_max_mps", "angle_of_attack_mean_deg",
+         "angle_of_attack_rms_deg", "sideslip_mean_deg", "sideslip_rms_deg"))
+    if V.size:
+        out.update(airspeed_mean_mps=finite(float(np.mean(V))),
+                   airspeed_min_mps=finite(float(np.min(V))),
+                   airspeed_max_mps=finite(float(np.max(V))),
+                   angle_of_attack_mean_deg=finite(float(np.mean(alpha))),
+                   angle_of_attack_rms_deg=finite(float(np.sqrt(np.mean(alpha ** 2)))),
+                   sideslip_mean_deg=finite(float(np.mean(beta))),
+                   sideslip_rms_deg=finite(float(np.sqrt(np.mean(beta ** 2)))))
+    return out
+
+
+def _energy_per_metre(res: RunResult, win: NDArray[np.bool_]) -> dict[str, float | None]:
+    out: dict[str, float | None] = dict.fromkeys(
+        ("wing_energy_J", "path_length_m", "energy_per_metre_J_per_m"))
+    act = res.extra.get("actuators")
+    if act is None:
+        return out
+    ts = res.scenario.control_period_s
+    power = np.asarray(act["wing_power_W"], float)[:res.n]
+    ok = win & np.all(np.isfinite(power), axis=1)
+    energy = float(np.sum(power[ok])) * ts  # both wings, each period's mean power x its length
+    p = res.p_W[win]
+    p = p[np.all(np.isfinite(p), axis=1)]
+    length = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(p) > 1 else 0.0
+    out["wing_energy_J"] = finite(energy) if ok.any() else None
+    out["path_length_m"] = finite(length)
+    out["energy_per_metre_J_per_m"] = finite(energy / length) if ok.any() and length > 0 \
+        else None
     return out
