@@ -67,8 +67,11 @@ def fly(name: str, controller: str, overrides: dict[str, Any]) -> dict[str, Any]
     row = {
         "scenario": name, "controller": controller, "status": str(m.get("status")),
         "rmse_m": _get(m, "position_rmse_m", "norm"),
-        "along_track_rmse_m": _get(m, "track", "along_rmse_m"),
-        "cross_track_rmse_m": _get(m, "track", "cross_rmse_m"),
+        "along_track_rmse_m": act.get("along_track_rmse_m"),
+        "cross_track_rmse_m": act.get("cross_track_rmse_m"),
+        "bank_mean_last_5s_deg": act.get("bank_mean_last_5s_deg"),
+        "airspeed_mean_mps": _get(act, "air", "airspeed_mean_mps"),
+        "energy_per_metre_J_per_m": act.get("energy_per_metre_J_per_m"),
         "bank_mean_deg": act.get("bank_mean_deg"),
         "coordinated_bank_deg": act.get("coordinated_bank_deg"),
         "worst_saturation": act.get("saturation_max_fraction"),
