@@ -80,7 +80,7 @@ EXPORTS: dict[str, tuple[str, str, str]] = {
                        f"i8,i8,{_C2},{_C2})"),
 }
 #: the MuJoCo plant's exports (:data:`MUJOCO_MODULE`): the period loop, the kernels it calls
-#: from Python at a period's end, the flapping mode's allocation, and the RK4 stage callback
+#: from Python at a period's end and the RK4 stage callback
 #: (fwa_mj/plants/mujoco/stepping/_stage_body.py); MuJoCo's warning counters are a strided view
 _I8 = "i8[::1]"
 #: the actuation modes' step kernels (the per-step path's, which held runs and trims fly)
@@ -100,12 +100,6 @@ MUJOCO_EXPORTS: dict[str, tuple[str, str, str]] = {
                            f"i8({_C1},{_C1},i4[:],{_I8})"),
     "mujoco_book_work": ("fwa_mj.plants.mujoco.actuation.servos", "_book_work_nb",
                          f"void({_C1},{_I8},{_C1},{_C1})"),
-    "mujoco_allocate_map": ("fwa_mj.plants.flapping.allocator", "_allocate_map",
-                            f"i8({_C1},{_C1},{_C1},{_C1},f8[:,:,:,::1],f8[:,:,::1],f8[:,:,::1],"
-                            f"{_C2},{_C1},{_C1},{_C1},{_C1},f8,{_C1},{_C1},f8,{_C1},{_C1},{_C1})"),
-    "mujoco_wrench_sum": ("fwa_mj.plants.flapping.wrench_map", "_wrench_sum",
-                          f"void({_C1},{_C1},{_C1},{_C1},f8[:,:,:,::1],f8[:,:,::1],f8[:,:,::1],"
-                          f"{_C2},f8,{_C1},{_C1},{_C1})"),
     "mujoco_stage_bind": ("fwa_mj.plants.mujoco.stepping._stage_body", "stage_bind", "void(i8,i8)"),
     "mujoco_stage_callback_address": ("fwa_mj.plants.mujoco.stepping._stage_body",
                                       "stage_callback_address", "i8()"),

@@ -33,8 +33,10 @@ F = TypeVar("F", bound=Callable[..., Any])
 _PACKAGE = Path(__file__).resolve().parent
 #: the modules whose kernels may call (and so compile in) each other's, and _aot.py, whose
 #: signatures the ahead-of-time module is built with
-KERNEL_MODULES = ("_jit.py", "_aot.py", "plants/flapping/wrench_map.py",
-                  "plants/flapping/allocator.py", "plants/reduced/plant.py",
+KERNEL_MODULES = ("_jit.py", "_aot.py", "plants/flapping/interp.py",
+                  "plants/flapping/wrench_map.py", "plants/flapping/qp.py",
+                  "plants/flapping/solve.py", "plants/flapping/allocator.py",
+                  "plants/reduced/plant.py",
                   "plants/mujoco/aero.py", "plants/mujoco/plant.py",
                   "plants/mujoco/actuation/servos.py", "plants/mujoco/actuation/wrench.py",
                   "plants/mujoco/actuation/flapping.py",

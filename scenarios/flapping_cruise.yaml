@@ -31,7 +31,7 @@ plant:
   kind: mujoco
   limits:
     force_N: [5.0, 5.0, 10.0]
-    moment_Nm: [0.172, 0.109, 0.088]   # roll, pitch, yaw (see the top)
+    moment_Nm: [0.172, 0.108, 0.088]   # roll, pitch, yaw (see the top)
   mujoco:
     actuation: flapping
     wind:

@@ -27,7 +27,7 @@ plant:
   kind: mujoco
   limits:
     force_N: [5.0, 5.0, 10.0]
-    moment_Nm: [0.120, 0.073, 0.073]   # roll, pitch, yaw (see the top)
+    moment_Nm: [0.124, 0.071, 0.074]   # roll, pitch, yaw (see the top)
   mujoco:
     actuation: flapping
 controller:

@@ -8,7 +8,7 @@ import pytest
 from conftest import SCENARIOS, make_scenario
 from scipy.optimize import lsq_linear, minimize
 
-from fwa_mj.plants.flapping.allocator import _box_qp
+from fwa_mj.plants.flapping.qp import box_qp
 from fwa_mj.plants.mujoco.analysis.tunnel import allocator_for
 
 
@@ -23,7 +23,7 @@ def test_box_qp_is_the_bounded_least_squares_optimum() -> None:
         lo, hi = -rng.uniform(0.0, 1.0, 5), rng.uniform(0.0, 1.0, 5)
         lo[rng.random(5) < 0.2] = 0.0  # a variable starting on its bound
         x = np.empty(5)
-        _box_qp(A.T @ A, A.T @ b, lo, hi, x)
+        box_qp(A.T @ A, A.T @ b, lo, hi, x)
         assert np.all(x >= lo) and np.all(x <= hi)
         f = float(np.sum((A @ x - b) ** 2))
         trf = lsq_linear(A, b, bounds=(lo, hi), method="trf", tol=1e-14).x
@@ -71,20 +71,43 @@ def test_compiled_allocation_equals_the_reference(allocator) -> None:
     assert at_bound > 5  # the bounds were really exercised
 
 
-def test_compiled_map_wrench_is_the_sum_of_its_parts_bit_for_bit(allocator) -> None:
-    """WrenchMap.wrench (compiled, what the plant reports as delivered every period) adds the
-    parts in the order of WrenchMap.parts, so it equals their numpy sum exactly, inside the
-    grid, on its nodes and clipped beyond it."""
+def test_compiled_map_queries_equal_the_numpy_reference(allocator) -> None:
+    """WrenchMap.wrench, power_W and derivatives (compiled, what the plant reports as
+    delivered every period and the solvers follow) equal the map's numpy reference (its own
+    interpolant, einsum over the tensor product) inside the grid, on its nodes and clipped
+    beyond it, at any angle of attack and sideslip; on a node the wrench is the tables' sum."""
     m = allocator.map
+    g = m.grids
     rng = np.random.default_rng(5)
     lo, hi = allocator.lower, allocator.upper
-    points = [(float(V), rng.uniform(lo - 0.1 * allocator.span, hi + 0.1 * allocator.span))
-              for V in rng.uniform(-1.0, m.airspeeds[-1] + 1.0, 400)]
-    points += [(float(V), np.array([f, a, a, d, -d])) for V in m.airspeeds
-               for f in m.frequencies for a in m.amplitudes[::3] for d in m.deflections[::3]]
-    for V, u in points:
-        got, want = m.wrench(V, u), m.wrench_reference(V, u)
-        assert np.array_equal(got, want), (V, u, got - want)
+    a_lo, a_hi = m.alpha_range_rad()
+    b_lo, b_hi = m.sideslip_range_rad()
+    points = [(float(V), rng.uniform(lo - 0.1 * allocator.span, hi + 0.1 * allocator.span),
+               float(rng.uniform(a_lo - 0.1, a_hi + 0.1)), float(rng.uniform(b_lo - 0.1,
+                                                                            b_hi + 0.1)))
+              for V in rng.uniform(-1.0, m.airspeeds[-1] + 1.0, 300)]
+    points += [(float(V), np.array([f, a, a, d, -d]), float(al), 0.0) for V in m.airspeeds
+               for f in g.frequencies for a in g.amplitudes[::3] for d in g.deflections[::3]
+               for al in g.alphas[::2]]
+    for V, u, al, be in points:
+        got, want = m.wrench(V, u, al, be), m.wrench_reference(V, u, al, be)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12, err_msg=str((V, u)))
+        assert m.power_W(V, u, al, be) == pytest.approx(m.power_reference(V, u, al, be),
+                                                        rel=1e-12, abs=1e-12)
+        d, r = m.derivatives(V, u, al, be), m.derivatives_reference(V, u, al, be)
+        for a, b in zip(d, r, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10)
+    # on a node of every axis (u symmetric, no sideslip) the wrench is the tables' sum
+    i, a, j, k, e = 2, 3, 1, 2, 4
+    b0 = g.sideslips.size // 2
+    u = np.array([g.frequencies[j], g.amplitudes[k], g.amplitudes[k], g.deflections[e],
+                  g.deflections[e]])
+    from fwa_mj.plants.flapping.wrench_map import MIRROR
+
+    node = (m.wing_left[i, a, b0, j, k, :6] + MIRROR * m.wing_left[i, a, b0, j, k, :6]
+            + m.elevator[i, a, b0, e] + m.rudder[i, a, b0, e] + m.fuselage[i, a, b0])
+    np.testing.assert_allclose(m.wrench(g.airspeeds[i], u, g.alphas[a], 0.0), node,
+                               rtol=1e-12, atol=1e-12)
 
 
 def test_signal_at_scalar_is_row_zero_of_at_bit_for_bit() -> None:
@@ -103,10 +126,10 @@ def test_signal_at_scalar_is_row_zero_of_at_bit_for_bit() -> None:
             assert np.array_equal(s.at_scalar(float(t)), s.at(np.array([t]))[0]), t
 
 
-def _held_turning_mean(sc, V: float, omega_B: np.ndarray) -> np.ndarray:
+def _held_turning_mean(sc, V: float, omega_B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(6,) beat-mean aerodynamic wrench of the whole aircraft held level in a headwind V,
     turning at the body rate omega_B, at the nominal drive settings (second beat), measured
-    here with the plant's own hold_run, not through the map's build."""
+    here with the plant's own hold_run, not through the map's build; and those settings."""
     from fwa_mj.plants.base import PlantState
     from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
     from fwa_mj.plants.mujoco.analysis.tunnel import element_wrench
@@ -125,7 +148,8 @@ def _held_turning_mean(sc, V: float, omega_B: np.ndarray) -> np.ndarray:
     plant.hold_run(k0, wind_W=wind, omega_B=omega_B)
     plant.hold_run(n - k0, wind_W=wind, elements=rec, omega_B=omega_B)
     every = np.ones(plant.elements.count, dtype=bool)
-    return zoh_mean(element_wrench(rec, every), dt, beat - k0 * dt, 2.0 * beat - k0 * dt)
+    return (zoh_mean(element_wrench(rec, every), dt, beat - k0 * dt, 2.0 * beat - k0 * dt),
+            u0)
 
 
 def test_rate_derivatives_are_damping_and_predict_a_held_turning_body(
@@ -140,16 +164,16 @@ def test_rate_derivatives_are_damping_and_predict_a_held_turning_body(
     m = allocator.map
     ac = small_map_scenario.aircraft
     weight = ac.mass_kg * ac.gravity_mps2
-    D = m.rate_derivatives(5.0)
+    V, omega = 4.3, np.array([0.3, -0.2, 0.4])
+    still, u0 = _held_turning_mean(small_map_scenario, V, np.zeros(3))
+    D = m.rate_derivatives(5.0, u0)  # at the nominal drive (the free-flight fit's)
     assert D[3, 0] < -0.2 and D[4, 1] < 0.0 and D[5, 2] < 0.0
     assert D[3, 0] == pytest.approx(-0.3, abs=0.05)
     lateral, longitudinal = [1, 3, 5], [0, 2, 4]
     assert np.abs(D[lateral, 1]).max() < 1e-6 * np.abs(D).max() + 1e-9
     assert np.abs(D[np.ix_(longitudinal, [0, 2])]).max() < 1e-6 * np.abs(D).max() + 1e-9
-    V, omega = 4.3, np.array([0.3, -0.2, 0.4])
-    still = _held_turning_mean(small_map_scenario, V, np.zeros(3))
-    turning = _held_turning_mean(small_map_scenario, V, omega)
-    predicted = m.rate_wrench(V, omega)
+    turning, _ = _held_turning_mean(small_map_scenario, V, omega)
+    predicted = m.rate_wrench(V, omega, u0)
     assert np.abs(predicted[3:]).max() > 0.05  # a real moment, not noise
     assert np.abs((turning - still) - predicted).max() < 0.02 * weight
 
@@ -162,7 +186,7 @@ def test_allocation_with_body_rates_meets_the_demand_less_the_rate_wrench(alloca
     d = np.array([0.8, 0.0, 5.9, 0.02, -0.01, 0.03])
     v = np.array([-5.0, 0.0, 0.0])
     omega = np.array([0.4, 0.1, -0.5])
-    rate = m.rate_wrench(5.0, omega)
+    rate = m.rate_wrench(5.0, omega, u)  # at the drive of the last command
     with_rates = allocator.allocate(d, v, u, omega)
     shifted = allocator.allocate(d - rate, v, u)
     assert np.array_equal(with_rates.settings, shifted.settings)

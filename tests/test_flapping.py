@@ -12,8 +12,8 @@ from conftest import SCENARIOS, make_scenario
 from scipy.optimize import minimize
 
 from fwa_mj.plants.base import PlantState
-from fwa_mj.plants.flapping.allocator import Allocator
-from fwa_mj.plants.flapping.wrench_map import MIRROR, WrenchMap
+from fwa_mj.plants.flapping.allocator import WeightedLeastSquares
+from fwa_mj.plants.flapping.wrench_map import MIRROR, MapGrids, WrenchMap
 from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
 from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
 from fwa_mj.plants.mujoco.analysis.tunnel import (
@@ -142,7 +142,7 @@ def test_right_wing_is_the_mirror_of_the_left(cruise_map) -> None:
 def test_allocator_meets_a_feasible_demand(cruise_map) -> None:
     sc, wmap = cruise_map
     lo, hi = FlappingActuation(sc, None).bounds()
-    alloc = Allocator(wmap, lo, hi)
+    alloc = WeightedLeastSquares(wmap, lo, hi)
     u_star = np.array([6.2, 33 * DEG, 29 * DEG, 6 * DEG, -4 * DEG])
     V = 5.0
     demand = wmap.wrench(V, u_star)
@@ -156,7 +156,7 @@ def test_allocator_meets_a_feasible_demand(cruise_map) -> None:
 def test_body_y_force_is_reported_as_residual(cruise_map) -> None:
     sc, wmap = cruise_map
     lo, hi = FlappingActuation(sc, None).bounds()
-    alloc = Allocator(wmap, lo, hi)
+    alloc = WeightedLeastSquares(wmap, lo, hi)
     u0 = np.array([6.0, 32 * DEG, 32 * DEG, 0.0, 0.0])
     demand = wmap.wrench(5.0, u0) + np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
     out = alloc.allocate(demand, np.array([-5.0, 0.0, 0.0]), u0)
@@ -164,23 +164,26 @@ def test_body_y_force_is_reported_as_residual(cruise_map) -> None:
 
 
 def _linear_map() -> tuple[WrenchMap, Array]:
-    """A map that is linear in the settings (multilinear interpolation is then exact): the
-    allocator's problem is a convex bounded least squares with a known structure."""
+    """A map that is linear in the settings (the interpolant reproduces a linear function
+    exactly): the allocator's problem is a convex bounded least squares with a known
+    structure."""
     rng = np.random.default_rng(3)
-    V = np.array([0.0, 10.0])
-    f = np.array([3.0, 9.0])
-    A = np.array([0.0, 1.0])
-    d = np.array([-0.5, 0.5])
+    grids = MapGrids(airspeeds=np.array([0.0, 10.0]), alphas=np.array([-0.2, 0.2]),
+                     sideslips=np.array([-0.3, 0.0, 0.3]), frequencies=np.array([3.0, 9.0]),
+                     amplitudes=np.array([0.0, 1.0]), deflections=np.array([-0.5, 0.5]),
+                     rate_frequencies=np.array([6.0]), rate_amplitudes=np.array([0.5]))
+    f, A, d = grids.frequencies, grids.amplitudes, grids.deflections
     c_f, c_A, c_0 = rng.normal(size=6), rng.normal(size=6), rng.normal(size=6)
-    wing = np.zeros((2, 2, 2, 6))
+    wing = np.zeros((2, 2, 3, 2, 2, 8))
     for j in range(2):
         for k in range(2):
-            wing[:, j, k] = c_0 + c_f * f[j] + c_A * A[k]
+            wing[:, :, :, j, k, :6] = c_0 + c_f * f[j] + c_A * A[k]
     e_el, e_ru = rng.normal(size=6), rng.normal(size=6)
-    elev = np.stack([np.outer(d, e_el)] * 2)
-    rud = np.stack([np.outer(d, e_ru)] * 2)
+    elev = np.broadcast_to(np.outer(d, e_el), (2, 2, 3, 2, 6))
+    rud = np.broadcast_to(np.outer(d, e_ru), (2, 2, 3, 2, 6))
     J = np.column_stack([c_f + MIRROR * c_f, c_A, MIRROR * c_A, e_el, e_ru])
-    return WrenchMap(V, f, A, d, wing, elev, rud, np.zeros((2, 6)), np.zeros((2, 2, 2))), J
+    return WrenchMap(grids, wing, elev, rud, np.zeros((2, 2, 3, 6)), np.zeros((2, 1, 1, 6, 3)),
+                     0.6, 9.8), J
 
 
 Array = np.ndarray
@@ -190,7 +193,7 @@ def test_allocator_returns_the_weighted_least_squares_optimum_of_an_infeasible_d
     wmap, J = _linear_map()
     lo = np.array([3.0, 0.0, 0.0, -0.5, -0.5])
     hi = np.array([9.0, 1.0, 1.0, 0.5, 0.5])
-    alloc = Allocator(wmap, lo, hi)
+    alloc = WeightedLeastSquares(wmap, lo, hi, null_weight=0.0)
     demand = np.array([40.0, -3.0, 25.0, 2.0, -1.0, 0.5])  # far beyond the bounds
     u_prev = 0.5 * (lo + hi)
     out = alloc.allocate(demand, np.array([-5.0, 0.0, 0.0]), u_prev)
@@ -356,42 +359,60 @@ def test_force_direction_leaves_no_body_y_force_and_banks_a_turn() -> None:
     assert e[0] == pytest.approx(-math.atan(V * V / (g * r)), rel=1e-12)  # left wing down
 
 
-def test_compiled_wing_interpolation_equals_the_numpy_reference(cruise_map) -> None:
-    _, wmap = cruise_map
-    rng = np.random.default_rng(11)
-    for _ in range(50):  # inside, on and beyond the grid's edges
-        V, f, A = rng.uniform(-1, 9), rng.uniform(2.5, 9.5), rng.uniform(0, 65) * DEG
-        assert np.allclose(wmap.wing(V, f, A), wmap.wing_reference(V, f, A), rtol=1e-12,
-                           atol=1e-12)
-    # at a grid node the interpolant is the tabulated value
-    assert np.allclose(wmap.wing(wmap.airspeeds[3], wmap.frequencies[2], wmap.amplitudes[4]),
-                       wmap.wing_left[3, 2, 4], atol=1e-12)
-
-
 def test_envelope_is_reproducible_from_a_fresh_and_a_cached_map(cruise_map, tmp_path) -> None:
+    """The envelope's level-flight range with the body pitch free is the same from the cached
+    map and from one built again from nothing; every feasible trim is level on the map, in
+    the wind axes at its angle of attack."""
     from fwa_mj.plants.mujoco.analysis.envelope import TOLERANCE, flight_envelope
 
     sc, wmap = cruise_map  # built into its own fresh cache by the fixture
-    speeds = [0.0, 4.5, 5.0, 6.0]
+    speeds = [0.0, 4.0, 4.5, 5.0, 6.0, 7.5]
     cached = flight_envelope(sc, speeds)
-    fresh_sc = _scenario(tmp_path / "fresh")
-    fresh = flight_envelope(fresh_sc, speeds)  # builds the map again, from nothing
+    fresh = flight_envelope(_scenario(tmp_path / "fresh"), speeds)  # the map built again
     assert fresh.map_key == cached.map_key == wmap.key
     assert fresh.hover_feasible == cached.hover_feasible
-    assert fresh.min_level_speed_mps == cached.min_level_speed_mps
+    assert fresh.min_level_speed_mps == cached.min_level_speed_mps is not None
+    assert fresh.max_level_speed_mps == cached.max_level_speed_mps
     for a, b in zip(fresh.points, cached.points, strict=True):
-        assert a.feasible == b.feasible and np.array_equal(a.settings, b.settings)
-    # every feasible trim is level flight by the map, and by a held run of the plant
-    plant, act = _tunnel(sc)
-    demand = np.array([0.0, 0.0, WEIGHT_N, 0.0, 0.0, 0.0])
+        assert a.feasible == b.feasible and a.trim.alpha_rad == b.trim.alpha_rad
+        assert np.array_equal(a.trim.settings, b.trim.settings)
     for p in cached.points:
         if not p.feasible:
             continue
-        W = wmap.wrench(p.airspeed_mps, p.settings)
-        assert np.all(np.abs((demand - W)[[0, 2]]) <= TOLERANCE * WEIGHT_N)
-        held = _held_mean(plant, act, p.settings, p.airspeed_mps)
-        # the map is within 2 % of the held runs, the trim within 1 % of the map: 3 %
-        assert np.all(np.abs((demand - held)[[0, 2]]) <= 0.03 * WEIGHT_N), (p, held)
+        t = p.trim
+        W = wmap.wrench(p.airspeed_mps, t.settings, t.alpha_rad)
+        ca, sa = math.cos(t.alpha_rad), math.sin(t.alpha_rad)
+        along, lift = W[0] * ca - W[2] * sa, W[0] * sa + W[2] * ca
+        assert abs(along) <= TOLERANCE * WEIGHT_N and abs(lift - WEIGHT_N) <= TOLERANCE * WEIGHT_N
+        assert abs(W[4]) <= TOLERANCE * WEIGHT_N * 0.1
+
+
+def test_the_least_power_trim_holds_in_the_wind_tunnel(cruise_map) -> None:
+    """At the envelope's least-power airspeed, the aircraft held in the wind tunnel (a held
+    run of the plant, not the map) at the trim's angle of attack and settings makes lift =
+    weight and thrust = drag each within 2 % of the weight, and a pitching moment within 5 %
+    of what the elevator can change it by (half the map's M_y from one elevator bound to the
+    other there)."""
+    from fwa_mj.plants.mujoco.analysis.envelope import flight_envelope
+    from fwa_mj.plants.mujoco.analysis.tunnel import WindTunnel, airflow
+
+    sc, wmap = cruise_map
+    env = flight_envelope(sc, np.arange(4.0, 8.01, 0.5))
+    best = env.min_power_point
+    assert best is not None
+    V, t = best.airspeed_mps, best.trim
+    held = WindTunnel(sc).beat(t.settings, airflow(V, t.alpha_rad)).whole
+    ca, sa = math.cos(t.alpha_rad), math.sin(t.alpha_rad)
+    along, lift = held[0] * ca - held[2] * sa, held[0] * sa + held[2] * ca
+    assert abs(along) <= 0.02 * WEIGHT_N, (V, held)
+    assert abs(lift - WEIGHT_N) <= 0.02 * WEIGHT_N, (V, held)
+    lo, hi = wmap.bounds()
+    up, down = t.settings.copy(), t.settings.copy()
+    up[3], down[3] = hi[3], lo[3]
+    authority = 0.5 * abs(wmap.wrench(V, up, t.alpha_rad)[4]
+                          - wmap.wrench(V, down, t.alpha_rad)[4])
+    assert authority > 0.05  # the elevator does move the pitch
+    assert abs(held[4]) <= 0.05 * authority, (V, held, authority)
 
 
 def test_an_unstable_wind_tunnel_is_bad_input_not_a_traceback(tmp_path, capsys) -> None:

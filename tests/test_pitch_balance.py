@@ -102,7 +102,7 @@ def test_the_flapping_scenarios_moment_limits_are_the_allocators_authority(name:
     or airframe change that moves the authority fails here until the scenario follows. And the
     bisection found a real edge: 10 % more on some sign of each axis is no longer met."""
     from fwa_mj.config import HelixRef
-    from fwa_mj.plants.flapping.allocator import MOMENT_ARM_M, Allocator
+    from fwa_mj.plants.flapping.allocator import MOMENT_ARM_M, WeightedLeastSquares
     from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
     from fwa_mj.plants.mujoco.analysis.balance import moment_authority
     from fwa_mj.plants.mujoco.analysis.trim import reference_speed
@@ -117,7 +117,7 @@ def test_the_flapping_scenarios_moment_limits_are_the_allocators_authority(name:
     lo, hi = FlappingActuation(sc, None).bounds()
     auth = moment_authority(wmap, V, WEIGHT_N, lo, hi, bank_rad=bank)
     np.testing.assert_allclose(auth, sc.plant.limits.moment_Nm, atol=1e-9)
-    alloc = Allocator(wmap, lo, hi)
+    alloc = WeightedLeastSquares(wmap, lo, hi)
     u0 = cruise_trim(wmap, V, WEIGHT_N, lo, hi)
     for i, axis in enumerate((3, 4, 5)):
         missed = []

@@ -1,31 +1,28 @@
-"""The cycle-averaged wrench map of the flapping aircraft (docs/design.md §12): its tables,
-their interpolation, and saving and loading them.
+"""The cycle-averaged aerodynamic database of the flapping aircraft (docs/wrench_map.md): its
+tables, their compiled interpolation, the public queries, and saving and loading them.
 
-The map. With the body held, every aerodynamic element sees only its own motion and the air,
-so the map is a sum of parts, each tabulated on its own grid (body frame, moments about the
-centre of mass, N and N m):
+The map. With the body held in a steady airflow, every aerodynamic element sees only its own
+motion and the air, so the beat-mean wrench is a sum of parts, each tabulated on its own grid
+(body frame FLU, moments about the centre of mass, N and N m):
 
-    W(V, u) = w_L(V, f, A_L) + mirror(w_L(V, f, A_R)) + w_e(V, elevator) + w_r(V, rudder) + w_b(V)
+    W(V, alpha, beta, u) = w_L(V, alpha, beta, f, A_L) + mirror(w_L(V, alpha, -beta, f, A_R))
+                           + w_e(V, alpha, beta, elevator) + w_r(V, alpha, beta, rudder)
+                           + w_b(V, alpha, beta)
 
-w_L is the left wing's wrench, the right wing its mirror image (y -> -y: F_y, M_x, M_z change
-sign; the model is mirror-symmetric and the map's airflow is along body x), w_e / w_r the
-elevator's and rudder's, w_b the fuselage's. V is the forward airspeed, ``-v_air_B[0]``, clipped
-to the grid: the map knows no sideslip and no vertical airflow (a limitation: in a climb or a
-sideslip the real wrench differs from the map, and the difference is the controller's
-disturbance). Between grid points the wing table is interpolated by Catmull-Rom cubics in
-frequency and amplitude (the wrench grows about as (A f)^2, which a multilinear interpolant
-misses by several per cent of the weight on the default grid) and linearly in airspeed; the
-tail tables linearly.
+V is the airspeed, alpha the angle of attack and beta the sideslip of the body relative to
+the air (:meth:`WrenchMap.air_data`); u = (f Hz, A_L, A_R, elevator, rudder rad). w_L is the
+left wing (its table also carries the mean power of that wing's two servos, W, and the share
+of the beat its flap hinge spent at the drive's torque limit); the right wing is the left
+wing's mirror image at the opposite sideslip (y -> -y: F_y, M_x, M_z change sign; the model is
+mirror-symmetric); w_e, w_r the elevator and rudder, w_b the fuselage. The body rates add
+D(V, f, A) omega_B, their beat-mean derivatives measured in a rotary balance
+(:meth:`WrenchMap.derivatives`, ``d_omega``; A the mean of the two sides).
 
-Body rates. The map also carries D(V) = dW/d omega_B (:meth:`WrenchMap.rate_derivatives`), the
-whole aircraft's beat-mean wrench per body rate, measured in the wind tunnel as a rotary balance
-(the body held level, its free joint turning at +-RATE_STEP_RADPS about each axis,
-:mod:`fwa_mj.plants.mujoco.analysis.tunnel`) at the nominal drive settings. With
-``allocation.body_rates`` the allocator meets ``demand - D(V) omega_B`` with the settings and
-counts D omega_B as achievable; off by default, because cancelling the airframe's own rate
-damping destabilises the shipped flights (docs/design.md §12, "Body-rate derivatives").
-
-The map is built in the MuJoCo plant's virtual wind tunnel
+Every table is interpolated by tensor-product Catmull-Rom cubics (:mod:`.interp`): C1, so the
+derivatives that trim, inverse and allocator follow are continuous; clipped to the grid
+outside it. The queries are compiled kernels on the map's packed tables (one call each, no
+Python per evaluation); ``*_reference`` are the same sums in numpy, the kernels' test
+oracle. The map is built in the MuJoCo plant's virtual wind tunnel
 (:mod:`fwa_mj.plants.mujoco.analysis.tunnel`) and cached on disk (:mod:`.cache`).
 """
 
@@ -33,369 +30,440 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj._jit import jit
+from fwa_mj.plants.flapping.interp import (
+    interpolate,
+    interpolate_reference,
+    pack,
+    uniform_grid_problem,
+)
 
 Array = NDArray[np.float64]
 
-__all__ = ["WrenchMap", "MIRROR", "MAP_VERSION"]
+__all__ = ["WrenchMap", "MapGrids", "Derivatives", "MIRROR", "MAP_VERSION", "WING_CHANNELS",
+           "air_data"]
 
 #: format of the cached file; bump when the tables change meaning (3: servo power of the
 #: semi-implicit integrators booked as they apply it; 4: body-rate derivatives; 5: RK4's
-#: servo damping booked along the step's path, not at the mean rate)
-MAP_VERSION = 5
+#: servo damping booked along the step's path, not at the mean rate; 6: angle of attack and
+#: sideslip axes, cubic in every axis, rate derivatives over frequency and amplitude)
+MAP_VERSION = 6
 #: the mirror image y -> -y of a body wrench (F_y, M_x, M_z change sign)
 MIRROR = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
-_MIRROR_T = (1.0, -1.0, 1.0, -1.0, 1.0, -1.0)  # the same, as a constant the compiled code reads
-#: central-difference steps of the effectiveness matrix, per setting (Hz, rad x 4)
-_FD_STEP = np.array([0.02, math.radians(0.25), math.radians(0.25), math.radians(0.25),
-                     math.radians(0.25)])
+#: the wing table's channels: the wrench, then the wing's servo power and torque-limited share
+WING_CHANNELS = ("Fx_N", "Fy_N", "Fz_N", "Mx_Nm", "My_Nm", "Mz_Nm", "power_W",
+                 "torque_limited")
+_WING_C = len(WING_CHANNELS)
+#: the packed tables, in order (their index in the kernels)
+_T_WING, _T_ELEV, _T_RUD, _T_FUS, _T_RATES = 0, 1, 2, 3, 4
+#: mirror signs of the wing channels, as constants the compiled code reads
+_M8 = (1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0)
+#: columns of the compiled evaluation's Jacobian: the five settings, alpha, beta
+N_VARS = 7
 
 
-def _bracket(grid: Array, x: float) -> tuple[int, float]:
-    """(i, w): x clipped to the grid lies between grid[i] and grid[i + 1] at weight w."""
-    x = min(max(x, float(grid[0])), float(grid[-1]))
-    i = int(np.searchsorted(grid, x, side="right")) - 1
-    i = min(max(i, 0), grid.shape[0] - 2)
-    return i, (x - float(grid[i])) / (float(grid[i + 1]) - float(grid[i]))
-
-
-def _cubic(grid: Array, x: float) -> tuple[NDArray[np.int64], Array]:
-    """(idx (4,), w (4,)): Catmull-Rom weights of x (clipped to the uniform grid) on the four
-    nearest nodes; at an end the missing node is the linear extrapolation 2 p0 - p1, folded
-    into the weights, so a linear function is reproduced everywhere and a smooth one to
-    O(h^3) inside the grid."""
-    n = grid.shape[0]
-    i, t = _bracket(grid, x)
-    w = np.array([(-t + 2 * t * t - t ** 3) / 2, (2 - 5 * t * t + 3 * t ** 3) / 2,
-                  (t + 4 * t * t - 3 * t ** 3) / 2, (-t * t + t ** 3) / 2])
-    idx = np.array([i - 1, i, i + 1, i + 2])
-    if idx[0] < 0:  # ghost p_-1 = 2 p_0 - p_1
-        w[1] += 2 * w[0]
-        w[2] -= w[0]
-        w[0] = 0.0
-        idx[0] = 0
-    if idx[3] > n - 1:  # ghost p_n = 2 p_(n-1) - p_(n-2)
-        w[2] += 2 * w[3]
-        w[1] -= w[3]
-        w[3] = 0.0
-        idx[3] = n - 1
-    return idx, w
-
-
-def _cell(grid: Array, x: float) -> tuple[int, float]:
-    """:func:`_bracket` written out for numba: (i, w), x clipped to the grid lies between
-    grid[i] and grid[i + 1] at weight w."""
-    n = grid.shape[0]
-    x = min(max(x, grid[0]), grid[n - 1])
-    i = 0
-    while i < n - 2 and x >= grid[i + 1]:
-        i += 1
-    return i, (x - grid[i]) / (grid[i + 1] - grid[i])
-
-
-_cell_nb = jit(_cell)
-
-
-def _catmull_rom(grid: Array, x: float) -> tuple[tuple[int, int, int, int],
-                                                  tuple[float, float, float, float]]:
-    """:func:`_cubic` written out for numba, as scalars (no array per call: the allocator
-    interpolates the wing table some 30 times a period): the four node indices and weights."""
-    n = grid.shape[0]
-    i, t = _cell_nb(grid, x)
-    w0 = (-t + 2 * t * t - t ** 3) / 2
-    w1 = (2 - 5 * t * t + 3 * t ** 3) / 2
-    w2 = (t + 4 * t * t - 3 * t ** 3) / 2
-    w3 = (-t * t + t ** 3) / 2
-    i0, i3 = i - 1, i + 2
-    if i0 < 0:  # ghost p_-1 = 2 p_0 - p_1
-        w1 += 2 * w0
-        w2 -= w0
-        w0 = 0.0
-        i0 = 0
-    if i3 > n - 1:  # ghost p_n = 2 p_(n-1) - p_(n-2)
-        w2 += 2 * w3
-        w1 -= w3
-        w3 = 0.0
-        i3 = n - 1
-    return (i0, i, i + 1, i3), (w0, w1, w2, w3)
-
-
-_catmull_rom_nb = jit(_catmull_rom)
-
-
-def _interp_wing(Vg: Array, fg: Array, Ag: Array, table: Array, V: float, f: float, A: float,
-                 out: Array) -> None:
-    """out (6,) = the wing table at (V, f, A): linear in V, Catmull-Rom in f and A (as
-    :func:`_bracket` and :func:`_cubic`, written out for numba: this runs ~30 times a
-    period)."""
-    iv, wv = _cell_nb(Vg, V)
-    idx_f, w_f = _catmull_rom_nb(fg, f)
-    idx_a, w_a = _catmull_rom_nb(Ag, A)
-    for c in range(6):
-        out[c] = 0.0
-    for a in range(4):
-        for b in range(4):
-            wab = w_f[a] * w_a[b]
-            if wab == 0.0:
-                continue
-            jf, ka = idx_f[a], idx_a[b]
-            for c in range(6):
-                out[c] += wab * ((1 - wv) * table[iv, jf, ka, c] + wv * table[iv + 1, jf, ka, c])
-
-
-_interp_wing_nb = jit(_interp_wing)
-
-
-# ---- the map's wrench and its derivative written out for numba, for the compiled allocation
-# (:mod:`.allocator`, docs/design.md §12). Map tables are passed as a tuple-free argument list.
-
-
-def _surface_nb(Vg: Array, dg: Array, table: Array, V: float, delta: float, out: Array,
-                sign: float) -> None:
-    """out (6,) += sign * the surface table at (V, delta), bilinear (as WrenchMap._surface)."""
-    iv, wv = _cell_nb(Vg, V)
-    jd, wd = _cell_nb(dg, delta)
-    for c in range(6):
-        t0 = table[iv, jd, c] * (1 - wv) + table[iv + 1, jd, c] * wv
-        t1 = table[iv, jd + 1, c] * (1 - wv) + table[iv + 1, jd + 1, c] * wv
-        out[c] += sign * (t0 * (1 - wd) + t1 * wd)
-
-
-def _wrench_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: Array,
-                rud: Array, fus: Array, V: float, u: Array, out: Array, tmp: Array) -> None:
-    """out (6,) = W(V, u), the sum of parts of :meth:`WrenchMap.parts` (tmp (6,) scratch)."""
-    iv, wv = _cell_nb(Vg, V)
-    _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[1], out)
-    _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[2], tmp)
-    for c in range(6):
-        out[c] += _MIRROR_T[c] * tmp[c] + fus[iv, c] * (1 - wv) + fus[iv + 1, c] * wv
-    _surface_nb(Vg, dg, elev, V, u[3], out, 1.0)
-    _surface_nb(Vg, dg, rud, V, u[4], out, 1.0)
-
-
-def _wrench_sum(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: Array,
-                rud: Array, fus: Array, V: float, u: Array, out: Array, tmp: Array) -> None:
-    """out (6,) = W(V, u) summed part by part in the order of :meth:`WrenchMap.parts`
-    (wing_left, wing_right, elevator, rudder, fuselage), so that it equals the numpy sum of
-    the parts bit for bit (:func:`_wrench_map` associates the sum differently and is the
-    allocator's own: changing it would move every flapping flight's last digits); tmp (6,)
-    scratch. What the plant reports as delivered each period (:meth:`WrenchMap.wrench`)."""
-    _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[1], out)
-    _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], u[2], tmp)
-    for c in range(6):
-        out[c] = (0.0 + out[c]) + _MIRROR_T[c] * tmp[c]
-    for table, delta in ((elev, u[3]), (rud, u[4])):
-        for c in range(6):
-            tmp[c] = 0.0
-        _surface_nb(Vg, dg, table, V, delta, tmp, 1.0)
-        for c in range(6):
-            out[c] += tmp[c]
-    iv, wv = _cell_nb(Vg, V)
-    for c in range(6):
-        out[c] += fus[iv, c] * (1 - wv) + fus[iv + 1, c] * wv
-
-
-def _jacobian_map(Vg: Array, fg: Array, Ag: Array, dg: Array, wing: Array, elev: Array,
-                  rud: Array, V: float, u: Array, lower: Array, upper: Array, fd: Array,
-                  J: Array, t1: Array, t2: Array) -> None:
-    """J (6, 5) = dW/du as :meth:`WrenchMap.jacobian` (central differences, one-sided at a
-    bound, part by part); t1, t2 (6,) scratch."""
-    for i in range(6):
-        for j in range(5):
-            J[i, j] = 0.0
-    lo = np.empty(5)
-    hi = np.empty(5)
-    for j in range(5):
-        lo[j] = max(u[j] - fd[j], lower[j])
-        hi[j] = min(u[j] + fd[j], upper[j])
-    h0 = hi[0] - lo[0]
-    if h0 > 0:
-        for a_j in (1, 2):
-            _interp_wing_nb(Vg, fg, Ag, wing, V, hi[0], u[a_j], t1)
-            _interp_wing_nb(Vg, fg, Ag, wing, V, lo[0], u[a_j], t2)
-            for c in range(6):
-                m = 1.0 if a_j == 1 else _MIRROR_T[c]
-                J[c, 0] += m * (t1[c] - t2[c]) / h0
-    for a_j in (1, 2):
-        h = hi[a_j] - lo[a_j]
-        if h > 0:
-            _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], hi[a_j], t1)
-            _interp_wing_nb(Vg, fg, Ag, wing, V, u[0], lo[a_j], t2)
-            for c in range(6):
-                m = 1.0 if a_j == 1 else _MIRROR_T[c]
-                J[c, a_j] = m * (t1[c] - t2[c]) / h
-    for j in (3, 4):
-        h = hi[j] - lo[j]
-        if h > 0:
-            for c in range(6):
-                t1[c] = 0.0
-            _surface_nb(Vg, dg, elev if j == 3 else rud, V, hi[j], t1, 1.0)
-            _surface_nb(Vg, dg, elev if j == 3 else rud, V, lo[j], t1, -1.0)
-            for c in range(6):
-                J[c, j] = t1[c] / h
-
-
-_surface_nb = jit(_surface_nb)
-_wrench_map = jit(_wrench_map)
-_wrench_sum = jit(_wrench_sum)
-_jacobian_map = jit(_jacobian_map)
-
-
-def _map_kernel(name: str, fallback: Any, args: tuple[Any, ...]) -> Any:
-    """The ahead-of-time build of a per-period map kernel (fwa_mj/_aot.py: a flapping flight
-    then never starts numba's compiler), or numba's kernel: chosen once a process from the
-    first call's arguments, whose types are the same at every call (the map's tables are
-    C-ordered float64, :class:`WrenchMap`; the rest made by the caller)."""
-    from fwa_mj import _aot
-
-    return _aot.chosen(name, fallback, args)
+def air_data(v_air_B: Array) -> tuple[float, float, float]:
+    """(V m/s, alpha rad, beta rad) of the (3,) air velocity relative to the body, body frame
+    FLU. The body's velocity relative to the air is ``V (cos a cos b, sin b, -sin a cos b)``:
+    alpha > 0 nose up (air from below), beta > 0 the body moving to its left (air from the
+    left). Still air: (0, 0, 0)."""
+    vx, vy, vz = -float(v_air_B[0]), -float(v_air_B[1]), -float(v_air_B[2])
+    V = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if V == 0.0:
+        return 0.0, 0.0, 0.0
+    return V, math.atan2(-vz, vx), math.asin(max(-1.0, min(1.0, vy / V)))
 
 
 @dataclass(frozen=True)
-class WrenchMap:
-    """The cycle-averaged wrench map (module doc). Grids: airspeeds (nV,) m/s, frequencies
-    (nf,) Hz, amplitudes (nA,) rad, deflections (nd,) rad. Tables (body frame, about the com,
-    N and N m): wing_left (nV, nf, nA, 6), elevator (nV, nd, 6), rudder (nV, nd, 6), fuselage
-    (nV, 6); power (nV, nf, nA) W: mean mechanical power of one wing's servos (flap and
-    pitch) over the measured beat. key: the cache key it was built under; build_s: how long the
-    build took."""
+class MapGrids:
+    """The map's grids, each uniform: airspeeds (m/s), angles of attack and sideslips (rad),
+    frequencies (Hz), amplitudes (rad), tail deflections (rad); the rate derivatives' own
+    coarser frequencies and amplitudes. The frequency, amplitude and deflection grids span the
+    settings' bounds, the angle-of-attack and sideslip grids the air data the map knows."""
 
     airspeeds: Array
+    alphas: Array
+    sideslips: Array
     frequencies: Array
     amplitudes: Array
     deflections: Array
+    rate_frequencies: Array
+    rate_amplitudes: Array
+
+    def __post_init__(self) -> None:
+        for name in self.names():
+            g = np.ascontiguousarray(getattr(self, name), dtype=np.float64)
+            why = uniform_grid_problem(g)
+            if why is not None:
+                raise ValueError(f"map grid {name}: {why}")
+            object.__setattr__(self, name, g)
+        for name, why in (("sideslips", "the right wing is the left wing's mirror at the "
+                           "opposite sideslip"),
+                          ("deflections", "the rudder's mirror image is at the opposite "
+                           "deflection")):
+            s = getattr(self, name)
+            if not np.allclose(s, -s[::-1], atol=1e-12):
+                raise ValueError(f"map grid {name}: expected a grid symmetric about zero "
+                                 f"({why})")
+
+    @staticmethod
+    def names() -> tuple[str, ...]:
+        return ("airspeeds", "alphas", "sideslips", "frequencies", "amplitudes",
+                "deflections", "rate_frequencies", "rate_amplitudes")
+
+    def shape(self) -> tuple[int, ...]:
+        """(nV, nalpha, nbeta, nf, nA) of the wing table."""
+        return (self.airspeeds.size, self.alphas.size, self.sideslips.size,
+                self.frequencies.size, self.amplitudes.size)
+
+
+class Derivatives(NamedTuple):
+    """The map's derivatives at one point (body frame, about the com): d_u (6, 5) per
+    setting (N, N m per Hz and per rad); d_alpha, d_beta (6,) per rad; d_omega (6, 3) per
+    body rate p, q, r (N s/rad, N m s/rad)."""
+
+    d_u: Array
+    d_alpha: Array
+    d_beta: Array
+    d_omega: Array
+
+
+# ---- the compiled queries on the packed tables (module doc)
+
+
+def _evaluate(data: Array, li: Any, lf: Array, V: float, alpha: float, beta: float,
+              u: Array, want_grad: bool, out: Array, jac: Array) -> None:
+    """out (8,) = [W (6,), both wings' power W, the larger torque-limited share] at air data
+    (V, alpha, beta) and settings u (5,); with want_grad, jac (7, 7) = d[W, power] /
+    d[f, A_L, A_R, elevator, rudder, alpha, beta]."""
+    x = np.empty(5)
+    val = np.empty(_WING_C)
+    grad = np.zeros((5, _WING_C))
+    want = np.zeros(5, dtype=np.bool_)
+    if want_grad:
+        for a in range(1, 5):
+            want[a] = True
+    for r in range(7):
+        out[r] = 0.0
+        for c in range(N_VARS):
+            jac[r, c] = 0.0
+    out[7] = 0.0
+    same = beta == 0.0 and u[1] == u[2]  # symmetric flight: the right wing mirrors the left
+    for side in range(2):  # left wing at beta, right wing the mirror of the left at -beta
+        sgn = 1.0 if side == 0 else -1.0
+        x[0], x[1], x[2], x[3], x[4] = V, alpha, sgn * beta, u[0], u[1 + side]
+        if side == 0 or not same:
+            interpolate(data, li, lf, _T_WING, x, _WING_C, want, val, grad)
+        for c in range(7):
+            m = _M8[c] if side == 1 else 1.0
+            out[c] += m * val[c]
+            if want_grad:
+                jac[c, 0] += m * grad[3, c]
+                jac[c, 1 + side] += m * grad[4, c]
+                jac[c, 5] += m * grad[1, c]
+                jac[c, 6] += sgn * m * grad[2, c]
+        out[7] = max(out[7], val[7])
+    x[1], x[2] = alpha, beta
+    for table, s in ((_T_ELEV, 3), (_T_RUD, 4)):
+        x[3] = u[s]
+        interpolate(data, li, lf, table, x, 6, want, val, grad)
+        for c in range(6):
+            out[c] += val[c]
+            if want_grad:
+                jac[c, s] += grad[3, c]
+                jac[c, 5] += grad[1, c]
+                jac[c, 6] += grad[2, c]
+    interpolate(data, li, lf, _T_FUS, x, 6, want, val, grad)
+    for c in range(6):
+        out[c] += val[c]
+        if want_grad:
+            jac[c, 5] += grad[1, c]
+            jac[c, 6] += grad[2, c]
+
+
+evaluate = jit(_evaluate)
+
+
+def _rates(data: Array, li: Any, lf: Array, V: float, f: float, A: float, D: Array) -> None:
+    """D (6, 3) = dW/d omega_B at airspeed V, frequency f, amplitude A (the rotary balance's
+    table, cubic in all three)."""
+    x = np.empty(3)
+    x[0], x[1], x[2] = V, f, A
+    val = np.empty(18)
+    grad = np.zeros((3, 18))
+    interpolate(data, li, lf, _T_RATES, x, 18, np.zeros(3, dtype=np.bool_), val, grad)
+    for i in range(6):
+        for j in range(3):
+            D[i, j] = val[3 * i + j]
+
+
+rates_kernel = jit(_rates)
+
+
+@dataclass(frozen=True, eq=False)
+class WrenchMap:
+    """The cycle-averaged aerodynamic database (module doc).
+
+    grids: :class:`MapGrids`. Tables (body frame, about the com, N and N m):
+    wing_left (nV, nalpha, nbeta, nf, nA, 8) with :data:`WING_CHANNELS`; elevator, rudder
+    (nV, nalpha, nbeta, nd, 6); fuselage (nV, nalpha, nbeta, 6); rates (nV, nfr, nAr, 6, 3)
+    dW/d omega_B. mass_kg, gravity_mps2: the aircraft the map was built for (its weight is
+    what :meth:`trim` holds up). key: the cache key it was built under; build_s: how long the
+    build took, s."""
+
+    grids: MapGrids
     wing_left: Array
     elevator: Array
     rudder: Array
     fuselage: Array
-    power: Array
+    rates: Array
+    mass_kg: float
+    gravity_mps2: float
     key: str = ""
     build_s: float = 0.0
-    rates: Array | None = None
+    _packed: tuple[Array, Any, Array] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        # C-ordered float64 tables (the same numbers): what the compiled allocation's
-        # ahead-of-time build is declared for (fwa_mj/_aot.py, _map_kernel)
-        for name in ("airspeeds", "frequencies", "amplitudes", "deflections", "wing_left",
-                     "elevator", "rudder", "fuselage"):
-            object.__setattr__(self, name,
-                               np.ascontiguousarray(getattr(self, name), dtype=np.float64))
+        g = self.grids
+        shape = g.shape()
+        nV, na, nb = shape[:3]
+        nd = g.deflections.size
+        want = {"wing_left": (*shape, _WING_C), "elevator": (nV, na, nb, nd, 6),
+                "rudder": (nV, na, nb, nd, 6), "fuselage": (nV, na, nb, 6),
+                "rates": (nV, g.rate_frequencies.size, g.rate_amplitudes.size, 6, 3)}
+        for name, sh in want.items():
+            arr = np.ascontiguousarray(getattr(self, name), dtype=np.float64)
+            if arr.shape != sh:
+                raise ValueError(f"wrench map table {name}: expected shape {sh}, got "
+                                 f"{arr.shape}")
+            object.__setattr__(self, name, arr)
+        air = [g.airspeeds, g.alphas, g.sideslips]
+        data, layout = pack([
+            (self.wing_left, [*air, g.frequencies, g.amplitudes]),
+            (self.elevator, [*air, g.deflections]),
+            (self.rudder, [*air, g.deflections]),
+            (self.fuselage, air),
+            (self.rates.reshape(nV, g.rate_frequencies.size, g.rate_amplitudes.size, 18),
+             [g.airspeeds, g.rate_frequencies, g.rate_amplitudes])])
+        object.__setattr__(self, "_packed", (data, layout.ints, layout.floats))
 
-    def airspeed(self, v_air_B: Array) -> float:
-        """The map's airspeed of a body-frame air velocity: its forward component -v_x."""
-        return max(0.0, -float(v_air_B[0]))
+    # ---- what the map covers
 
-    def wing(self, V: float, f: float, A: float) -> Array:
-        """(6,) the left wing's mean wrench at airspeed V, frequency f, amplitude A."""
-        out = np.empty(6)
-        _interp_wing_nb(self.airspeeds, self.frequencies, self.amplitudes, self.wing_left,
-                        float(V), float(f), float(A), out)
-        return out
+    @property
+    def weight_N(self) -> float:
+        return self.mass_kg * self.gravity_mps2
 
-    def rate_derivatives(self, V: float) -> Array:
-        """(6, 3) dW/d omega_B at airspeed V (linear in V, as the fuselage table): the mean
-        wrench per body rate p, q, r of the whole aircraft at the nominal drive settings
-        (zeros for a map without them)."""
-        if self.rates is None:
-            return np.zeros((6, 3))
-        iv, wv = _bracket(self.airspeeds, V)
-        return np.asarray(self.rates[iv] * (1 - wv) + self.rates[iv + 1] * wv)
+    @property
+    def airspeeds(self) -> Array:
+        return self.grids.airspeeds
 
-    def rate_wrench(self, V: float, omega_B: Array) -> Array:
-        """(6,) the mean aerodynamic wrench of body rotation at the (3,) body rate omega_B,
-        rad/s (:meth:`rate_derivatives` times omega_B): what W(V, u) leaves out when the body
-        turns."""
-        return np.asarray(self.rate_derivatives(V) @ np.asarray(omega_B, dtype=float))
+    def bounds(self) -> tuple[Array, Array]:
+        """(5,) lower and upper bounds of the settings the map spans (f Hz, A_L, A_R,
+        elevator, rudder rad): its frequency, amplitude and deflection grids."""
+        g = self.grids
+        lo = np.array([g.frequencies[0], g.amplitudes[0], g.amplitudes[0], g.deflections[0],
+                       g.deflections[0]])
+        hi = np.array([g.frequencies[-1], g.amplitudes[-1], g.amplitudes[-1],
+                       g.deflections[-1], g.deflections[-1]])
+        return lo, hi
 
-    def wing_power(self, V: float, f: float, A: float) -> float:
-        """Mean servo power of one wing at (V, f, A), W (interpolated as :meth:`wing`)."""
-        iv, wv = _bracket(self.airspeeds, V)
-        jf, wf = _cubic(self.frequencies, f)
-        ka, wa = _cubic(self.amplitudes, A)
-        P = self.power[iv] * (1 - wv) + self.power[iv + 1] * wv
-        return float(wf @ P[np.ix_(jf, ka)] @ wa)
+    def alpha_range_rad(self) -> tuple[float, float]:
+        """(lowest, highest) angle of attack the map's grid spans, rad (the trim's bounds;
+        beyond it the map holds the edge's value)."""
+        return float(self.grids.alphas[0]), float(self.grids.alphas[-1])
 
-    def power_W(self, V: float, u: Array) -> float:
-        """Mean mechanical power of both wings' servos at settings u, W."""
-        return self.wing_power(V, u[0], u[1]) + self.wing_power(V, u[0], u[2])
+    def sideslip_range_rad(self) -> tuple[float, float]:
+        """(lowest, highest) sideslip the map's grid spans, rad (symmetric about zero)."""
+        return float(self.grids.sideslips[0]), float(self.grids.sideslips[-1])
 
-    def wing_reference(self, V: float, f: float, A: float) -> Array:
-        """:meth:`wing` in plain numpy (the compiled interpolation's reference)."""
-        iv, wv = _bracket(self.airspeeds, V)
-        jf, wf = _cubic(self.frequencies, f)
-        ka, wa = _cubic(self.amplitudes, A)
-        T = self.wing_left[iv] * (1 - wv) + self.wing_left[iv + 1] * wv   # (nf, nA, 6)
-        T = np.tensordot(wf, T[jf], axes=(0, 0))                          # (nA, 6)
-        return np.asarray(wa @ T[ka])
+    # ---- queries (compiled)
 
-    def _surface(self, table: Array, V: float, delta: float) -> Array:
-        iv, wv = _bracket(self.airspeeds, V)
-        jd, wd = _bracket(self.deflections, delta)
-        T = table[iv:iv + 2, jd:jd + 2]
-        T = T[0] * (1 - wv) + T[1] * wv
-        return np.asarray(T[0] * (1 - wd) + T[1] * wd)
+    air_data = staticmethod(air_data)
 
-    def parts(self, V: float, u: Array) -> dict[str, Array]:
-        """Each part's (6,) wrench at airspeed V and settings u (f, A_L, A_R, elevator,
-        rudder)."""
-        iv, wv = _bracket(self.airspeeds, V)
-        fus = self.fuselage[iv] * (1 - wv) + self.fuselage[iv + 1] * wv
-        return {"wing_left": self.wing(V, u[0], u[1]),
-                "wing_right": MIRROR * self.wing(V, u[0], u[2]),
-                "elevator": self._surface(self.elevator, V, u[3]),
-                "rudder": self._surface(self.rudder, V, u[4]), "fuselage": np.asarray(fus)}
+    def packed(self) -> tuple[Array, Any, Array]:
+        """(data, layout ints, layout floats): the packed tables the compiled kernels read
+        (:mod:`.interp`; table order wing, elevator, rudder, fuselage, rates)."""
+        return self._packed
 
-    def wrench(self, V: float, u: Array) -> Array:
-        """(6,) W(V, u): the whole aircraft's mean wrench (F_B N, M_B N m); compiled, equal
-        bit for bit to :meth:`wrench_reference` (the sum of :meth:`parts`)."""
-        out = np.empty(6)
-        args = (self.airspeeds, self.frequencies, self.amplitudes, self.deflections,
-                self.wing_left, self.elevator, self.rudder, self.fuselage, float(V),
-                np.ascontiguousarray(u, dtype=float), out, np.empty(6))
-        _map_kernel("mujoco_wrench_sum", _wrench_sum, args)(*args)
-        return out
+    def evaluate(self, V: float, u: Array, alpha: float = 0.0, beta: float = 0.0
+                 ) -> tuple[Array, float, float]:
+        """(wrench (6,), both wings' servo power W, the larger torque-limited share of the
+        beat) at air data (V, alpha, beta) and settings u (5,): one compiled call."""
+        out = np.empty(8)
+        jac = np.empty((7, N_VARS))
+        d, li, lf = self._packed
+        evaluate(d, li, lf, float(V), float(alpha), float(beta), _settings(u), False, out, jac)
+        return out[:6], float(out[6]), float(out[7])
 
-    def wrench_reference(self, V: float, u: Array) -> Array:
-        """:meth:`wrench` as the numpy sum of :meth:`parts` (its reference)."""
-        return np.asarray(sum(self.parts(V, u).values()))
+    def wrench(self, V: float, u: Array, alpha: float = 0.0, beta: float = 0.0) -> Array:
+        """(6,) the beat-mean wrench W: F_B N, M_B N m about the com, body frame, at air data
+        (V m/s, alpha, beta rad) and settings u (5,), the body not rotating (add
+        ``derivatives(...).d_omega @ omega_B`` for a turning body)."""
+        return self.evaluate(V, u, alpha, beta)[0]
 
-    def jacobian(self, V: float, u: Array, lower: Array, upper: Array) -> Array:
-        """(6, 5) dW/du by central differences of the interpolant (one-sided at a bound), part
-        by part: each setting moves only the parts it drives (module doc)."""
-        J = np.zeros((6, 5))
-        lo = np.maximum(u - _FD_STEP, lower)
-        hi = np.minimum(u + _FD_STEP, upper)
-        h = hi - lo
-        f, a_l, a_r = u[0], u[1], u[2]
-        if h[0] > 0:
-            J[:, 0] = (self.wing(V, hi[0], a_l) - self.wing(V, lo[0], a_l)
-                       + MIRROR * (self.wing(V, hi[0], a_r) - self.wing(V, lo[0], a_r))) / h[0]
-        if h[1] > 0:
-            J[:, 1] = (self.wing(V, f, hi[1]) - self.wing(V, f, lo[1])) / h[1]
-        if h[2] > 0:
-            J[:, 2] = MIRROR * (self.wing(V, f, hi[2]) - self.wing(V, f, lo[2])) / h[2]
-        for j, table in ((3, self.elevator), (4, self.rudder)):
-            if h[j] > 0:
-                J[:, j] = (self._surface(table, V, hi[j]) - self._surface(table, V, lo[j])) / h[j]
-        return J
+    def power_W(self, V: float, u: Array, alpha: float = 0.0, beta: float = 0.0) -> float:
+        """Mean mechanical power of both wings' servos (flap and feathering), W."""
+        return self.evaluate(V, u, alpha, beta)[1]
+
+    def derivatives(self, V: float, u: Array, alpha: float = 0.0, beta: float = 0.0
+                    ) -> Derivatives:
+        """The analytic derivatives of the interpolant at (V, alpha, beta, u) (one compiled
+        call) and the body-rate derivatives at (V, f, mean amplitude)."""
+        out = np.empty(8)
+        jac = np.empty((7, N_VARS))
+        d, li, lf = self._packed
+        uu = _settings(u)
+        evaluate(d, li, lf, float(V), float(alpha), float(beta), uu, True, out, jac)
+        D = np.empty((6, 3))
+        rates_kernel(d, li, lf, float(V), uu[0], 0.5 * (uu[1] + uu[2]), D)
+        return Derivatives(jac[:6, :5].copy(), jac[:6, 5].copy(), jac[:6, 6].copy(), D)
+
+    def power_derivatives(self, V: float, u: Array, alpha: float = 0.0, beta: float = 0.0
+                          ) -> Array:
+        """(7,) d power / d (f, A_L, A_R, elevator, rudder, alpha, beta), W per Hz and rad."""
+        out = np.empty(8)
+        jac = np.empty((7, N_VARS))
+        d, li, lf = self._packed
+        evaluate(d, li, lf, float(V), float(alpha), float(beta), _settings(u), True, out, jac)
+        return jac[6].copy()
+
+    def rate_derivatives(self, V: float, u: Array | None = None) -> Array:
+        """(6, 3) dW/d omega_B at airspeed V and the drive settings of u (default: the map's
+        middle frequency and amplitude)."""
+        g = self.grids
+        uu = _settings(u) if u is not None else np.array(
+            [float(np.mean(g.frequencies[[0, -1]])), float(np.mean(g.amplitudes[[0, -1]])),
+             float(np.mean(g.amplitudes[[0, -1]])), 0.0, 0.0])
+        D = np.empty((6, 3))
+        d, li, lf = self._packed
+        rates_kernel(d, li, lf, float(V), uu[0], 0.5 * (uu[1] + uu[2]), D)
+        return D
+
+    def rate_wrench(self, V: float, omega_B: Array, u: Array | None = None) -> Array:
+        """(6,) the beat-mean wrench of body rotation at the (3,) body rate omega_B rad/s
+        (:meth:`rate_derivatives` times omega_B): what :meth:`wrench` leaves out."""
+        return np.asarray(self.rate_derivatives(V, u) @ np.asarray(omega_B, dtype=float))
+
+    # ---- trim and inverse (compiled solvers, :mod:`.solve`)
+
+    def trim(self, V: float, *, gamma_rad: float = 0.0, load_factor: float = 1.0,
+             accel_mps2: float = 0.0, amplitude_rad: float | None = None,
+             weight_N: float | None = None) -> Any:
+        """The least-power steady symmetric flight at airspeed V with the body pitch free
+        (:func:`fwa_mj.plants.flapping.solve.trim`): flight path angle gamma_rad, load factor
+        (lift over the weight's share across the path; a coordinated level turn's 1/cos
+        bank, whose pitch rate is counted), along-path acceleration accel_mps2; amplitude_rad
+        fixes the amplitude (else it is chosen for least power). Returns a
+        :class:`fwa_mj.plants.flapping.solve.Trim`."""
+        from fwa_mj.plants.flapping.solve import trim
+
+        return trim(self, V, gamma_rad=gamma_rad, load_factor=load_factor,
+                    accel_mps2=accel_mps2, amplitude_rad=amplitude_rad, weight_N=weight_N)
+
+    def inverse(self, V: float, X_w: float, Z_w: float, M_y: float, *, amplitude_rad: float,
+                guess: Array | None = None) -> tuple[float, float, float]:
+        """(alpha rad, f Hz, elevator rad) giving the wind-axis force X_w along the flight
+        path (thrust minus drag, N), Z_w across it in the symmetry plane (lift, N) and the
+        body pitching moment M_y (N m, > 0 nose down) at airspeed V and the symmetric
+        amplitude amplitude_rad, no sideslip, no rotation; guess (3,) the start (e.g. last
+        period's answer). Bounded by the map's angle-of-attack range and the settings'
+        bounds: :meth:`solve_inverse` also says how close it came."""
+        s = self.solve_inverse(V, X_w, Z_w, M_y, amplitude_rad=amplitude_rad, guess=guess)
+        return s.alpha_rad, s.frequency_hz, s.elevator_rad
+
+    def solve_inverse(self, V: float, X_w: float, Z_w: float, M_y: float, *,
+                      amplitude_rad: float, guess: Array | None = None) -> Any:
+        """:meth:`inverse` with its residual: a
+        :class:`fwa_mj.plants.flapping.solve.InverseSolution`."""
+        from fwa_mj.plants.flapping.solve import inverse
+
+        return inverse(self, V, X_w, Z_w, M_y, amplitude_rad=amplitude_rad, guess=guess)
+
+    # ---- the numpy reference (the compiled queries' test oracle)
+
+    def parts_reference(self, V: float, u: Array, alpha: float = 0.0, beta: float = 0.0
+                        ) -> dict[str, tuple[Array, Array]]:
+        """Each part's (value (C,), gradient (k, C)) at (V, alpha, beta, u), in numpy
+        (:func:`fwa_mj.plants.flapping.interp.interpolate_reference`); the right wing already
+        mirrored: its gradient's rows are (V, alpha, beta, f, A_R) of the right wing."""
+        g = self.grids
+        u = _settings(u)
+        air = [g.airspeeds, g.alphas, g.sideslips]
+        wl = interpolate_reference(self.wing_left, [*air, g.frequencies, g.amplitudes],
+                                   [V, alpha, beta, u[0], u[1]])
+        wr_v, wr_g = interpolate_reference(self.wing_left, [*air, g.frequencies, g.amplitudes],
+                                           [V, alpha, -beta, u[0], u[2]])
+        m8 = np.asarray(_M8)
+        wr_g = wr_g * m8
+        wr_g[2] *= -1.0
+        return {"wing_left": wl, "wing_right": (m8 * wr_v, wr_g),
+                "elevator": interpolate_reference(self.elevator, [*air, g.deflections],
+                                                  [V, alpha, beta, u[3]]),
+                "rudder": interpolate_reference(self.rudder, [*air, g.deflections],
+                                                [V, alpha, beta, u[4]]),
+                "fuselage": interpolate_reference(self.fuselage, air, [V, alpha, beta])}
+
+    def wrench_reference(self, V: float, u: Array, alpha: float = 0.0, beta: float = 0.0
+                         ) -> Array:
+        """:meth:`wrench` in numpy: the sum of :meth:`parts_reference`."""
+        p = self.parts_reference(V, u, alpha, beta)
+        return np.asarray(sum(v[:6] for v, _ in p.values()))
+
+    def power_reference(self, V: float, u: Array, alpha: float = 0.0, beta: float = 0.0
+                        ) -> float:
+        """:meth:`power_W` in numpy."""
+        p = self.parts_reference(V, u, alpha, beta)
+        return float(p["wing_left"][0][6] + p["wing_right"][0][6])
+
+    def derivatives_reference(self, V: float, u: Array, alpha: float = 0.0,
+                              beta: float = 0.0) -> Derivatives:
+        """:meth:`derivatives` in numpy (the rate table interpolated by
+        :func:`interpolate_reference` as well)."""
+        p = self.parts_reference(V, u, alpha, beta)
+        d_u = np.zeros((6, 5))
+        d_alpha = np.zeros(6)
+        d_beta = np.zeros(6)
+        for name, (_, grad) in p.items():
+            d_alpha += grad[1, :6]
+            d_beta += grad[2, :6]
+            if name == "wing_left":
+                d_u[:, 0] += grad[3, :6]
+                d_u[:, 1] += grad[4, :6]
+            elif name == "wing_right":
+                d_u[:, 0] += grad[3, :6]
+                d_u[:, 2] += grad[4, :6]
+            elif name in ("elevator", "rudder"):
+                d_u[:, 3 if name == "elevator" else 4] += grad[3, :6]
+        g = self.grids
+        uu = _settings(u)
+        nV = g.airspeeds.size
+        rv, _ = interpolate_reference(
+            self.rates.reshape(nV, g.rate_frequencies.size, g.rate_amplitudes.size, 18),
+            [g.airspeeds, g.rate_frequencies, g.rate_amplitudes],
+            [V, uu[0], 0.5 * (uu[1] + uu[2])])
+        return Derivatives(d_u, d_alpha, d_beta, rv.reshape(6, 3))
+
+    # ---- files
 
     def save(self, path: Path) -> None:
+        """Write the map to `path` (.npz) atomically: a temporary file in the same folder,
+        then os.replace (parallel sweep workers never read half a file)."""
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")  # one per writer
-        np.savez(tmp, airspeeds=self.airspeeds, frequencies=self.frequencies,
-                 amplitudes=self.amplitudes, deflections=self.deflections,
+        g = self.grids
+        np.savez(tmp, **{f"grid_{n}": getattr(g, n) for n in MapGrids.names()},
                  wing_left=self.wing_left, elevator=self.elevator, rudder=self.rudder,
-                 fuselage=self.fuselage, power=self.power, key=np.array(self.key),
-                 rates=self.rates if self.rates is not None else np.zeros((0, 6, 3)),
+                 fuselage=self.fuselage, rates=self.rates, mass_kg=np.array(self.mass_kg),
+                 gravity_mps2=np.array(self.gravity_mps2), key=np.array(self.key),
                  build_s=np.array(self.build_s), version=np.array(MAP_VERSION))
-        os.replace(tmp, path)  # atomic: parallel sweep workers never read half a file
+        os.replace(tmp, path)
 
     @staticmethod
     def load(path: Path) -> WrenchMap | None:
@@ -404,9 +472,17 @@ class WrenchMap:
             with np.load(path) as z:
                 if int(z["version"]) != MAP_VERSION:
                     return None
-                return WrenchMap(z["airspeeds"], z["frequencies"], z["amplitudes"],
-                                 z["deflections"], z["wing_left"], z["elevator"], z["rudder"],
-                                 z["fuselage"], z["power"], str(z["key"]),
-                                 float(z["build_s"]), z["rates"] if z["rates"].size else None)
+                grids = MapGrids(*(z[f"grid_{n}"] for n in MapGrids.names()))
+                return WrenchMap(grids, z["wing_left"], z["elevator"], z["rudder"],
+                                 z["fuselage"], z["rates"], float(z["mass_kg"]),
+                                 float(z["gravity_mps2"]), str(z["key"]), float(z["build_s"]))
         except (OSError, KeyError, ValueError):
             return None
+
+
+def _settings(u: Any) -> Array:
+    """`u` as a contiguous (5,) float64 array (itself when it is one: no copy)."""
+    if type(u) is np.ndarray and u.dtype == np.float64 and u.shape == (5,) \
+            and u.flags.c_contiguous:
+        return u
+    return np.ascontiguousarray(u, dtype=np.float64).reshape(5)

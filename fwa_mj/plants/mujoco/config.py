@@ -92,10 +92,31 @@ class AllocationConfig:
 
     max_airspeed_mps: float = num(8.0, "largest airspeed of the map's grid", "m/s", lo=0,
                                   lo_open=True, hi=40)
-    airspeed_points: int = integer(9, "airspeeds in the map's grid (0 to max)", lo=2, hi=64)
+    airspeed_points: int = integer(5, "airspeeds in the map's grid (0 to max)", lo=2, hi=64)
+    alpha_range_deg: tuple[float, float] = vec((-15.0, 22.5), "angle-of-attack range of the "
+                                               "map's grid (min, max; the trim's bounds)",
+                                               "deg", size=2, lo=-60, hi=60, broadcast=False)
+    alpha_points: int = integer(6, "angles of attack in the map's grid", lo=2, hi=64)
+    sideslip_max_deg: float = num(20.0, "largest sideslip of the map's grid (it spans +-)",
+                                  "deg", lo=0, lo_open=True, hi=60)
+    sideslip_points: int = integer(5, "sideslips in the map's grid (odd: zero is a node; the "
+                                   "wind tunnel runs the half >= 0, the mirror gives the "
+                                   "rest)", lo=1, hi=63)
     frequency_points: int = integer(5, "frequencies in the map's grid", lo=2, hi=32)
     amplitude_points: int = integer(8, "amplitudes in the map's grid", lo=2, hi=32)
     deflection_points: int = integer(7, "tail deflections in the map's grid", lo=3, hi=64)
+    rate_frequency_points: int = integer(3, "frequencies of the body-rate derivatives' grid",
+                                         lo=1, hi=32)
+    rate_amplitude_points: int = integer(4, "amplitudes of the body-rate derivatives' grid",
+                                         lo=1, hi=32)
+    build_workers: int | None = integer(None, "worker processes of the map's build; null: "
+                                        "every CPU this process may use", lo=1, hi=256,
+                                        nullable=True)
+    regularisation_null: float = num(0.3, "weight of the allocator's pull toward the last "
+                                     "command along its near-null (frequency, amplitude) "
+                                     "direction, per unit of the normalised settings "
+                                     "(docs/wrench_map.md, \"The allocator\"); 0: off", lo=0,
+                                     hi=1e6)
     coefficients: str | None = text(None, "wing coefficient set the map is built with; null: the "
                                     "plant's own (another set: allocation model mismatch)",
                                     nullable=True)

@@ -536,10 +536,10 @@ class FlappingActuation:
             p = self._plant
             s = p.true_state()
             wmap = self.allocator.map
-            V = wmap.airspeed(p.air_velocity_B(float(p.data.time), s))
-            self._applied[:] = wmap.wrench(V, u)
+            V, alpha, beta = wmap.air_data(p.air_velocity_B(float(p.data.time), s))
+            self._applied[:] = wmap.wrench(V, u, alpha, beta)
             if self._body_rates:
-                self._applied += wmap.rate_wrench(V, s.omega_B)
+                self._applied += wmap.rate_wrench(V, s.omega_B, u)
 
     def applied(self) -> tuple[Array, Array]:
         """The map's beat-averaged wrench at the actuators' state at the end of the period,

@@ -133,55 +133,14 @@ def cruise_trim(wmap: WrenchMap, V: float, weight_N: float, lower: Array,
     return np.array([f, A, A, 0.0, 0.0])
 
 
-class _Tunnel:
-    """The wind-tunnel plant of the map
-    (:func:`fwa_mj.plants.mujoco.analysis.tunnel.build_wrench_map`), for held-body beats at any
-    settings and airflow."""
-
-    def __init__(self, sc: Scenario):
-        from fwa_mj.plants.mujoco.analysis.tunnel import _tunnel_scenario, _wing_masks
-        from fwa_mj.plants.mujoco.plant import MujocoPlant
-
-        self.plant = MujocoPlant(_tunnel_scenario(sc), wind_tunnel=True)
-        self.wings = np.logical_or(*(_wing_masks(self.plant.elements.names)[w]
-                                     for w in ("wing_left", "wing_right")))
-
-    def beat(self, u: Array, wind_W: Array) -> tuple[Array, Array]:
-        """(6,) whole aircraft and (6,) wings: beat-mean wrench (body = world, about the com)
-        over the second beat at settings u in the uniform wind wind_W (m/s)."""
-        from fwa_mj.plants.base import PlantState
-        from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
-        from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
-        from fwa_mj.plants.mujoco.analysis.tunnel import element_wrench
-
-        p = self.plant
-        act = p.actuation
-        assert isinstance(act, FlappingActuation)
-        dt = p.timestep_s
-        beat = 1.0 / float(u[0])
-        n = int(math.ceil(2.0 * beat / dt)) + 1
-        k0 = int(math.floor(beat / dt))
-        rec = np.zeros((n - k0, p.elements.count, 6))
-        p.reset(PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),
-                           np.zeros(3)))
-        act.set_settings(np.asarray(u, dtype=float), immediate=True)
-        p.hold_run(k0, wind_W=wind_W)
-        p.hold_run(n - k0, wind_W=wind_W, elements=rec)
-        t0, t1 = beat - k0 * dt, 2.0 * beat - k0 * dt
-        every = np.ones(p.elements.count, dtype=bool)
-        return (zoh_mean(element_wrench(rec, every), dt, t0, t1),
-                zoh_mean(element_wrench(rec, self.wings), dt, t0, t1))
-
-
 def held_beat_mean(sc: Scenario, u: Array, V: float, alpha_rad: float = 0.0
                    ) -> tuple[Array, Array]:
     """(whole aircraft, wings): each (6,) beat-mean wrench of `sc`'s aircraft held level in a
     headwind V at angle of attack alpha_rad (module doc), settings u (5,)."""
-    return _Tunnel(sc).beat(u, _airflow(V, alpha_rad))
+    from fwa_mj.plants.mujoco.analysis.tunnel import WindTunnel, airflow
 
-
-def _airflow(V: float, alpha_rad: float) -> Array:
-    return V * np.array([-math.cos(alpha_rad), 0.0, math.sin(alpha_rad)])
+    beat = WindTunnel(sc).beat(u, airflow(V, alpha_rad))
+    return beat.whole, beat.wings
 
 
 def pitch_balance(sc: Scenario, airspeed_mps: float | None = None) -> PitchBalance:
@@ -192,7 +151,7 @@ def pitch_balance(sc: Scenario, airspeed_mps: float | None = None) -> PitchBalan
     from fwa_mj.config import resolved_aircraft
     from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
     from fwa_mj.plants.mujoco.analysis.trim import reference_speed
-    from fwa_mj.plants.mujoco.analysis.tunnel import load_or_build
+    from fwa_mj.plants.mujoco.analysis.tunnel import WindTunnel, airflow, load_or_build
 
     mj = dataclasses.replace(sc.plant.mujoco, actuation="flapping")
     sc = dataclasses.replace(sc, plant=sc.plant.with_settings("mujoco", mujoco=mj))
@@ -200,11 +159,12 @@ def pitch_balance(sc: Scenario, airspeed_mps: float | None = None) -> PitchBalan
     ac = resolved_aircraft(sc)
     lo, hi = FlappingActuation(sc, None).bounds()
     u = cruise_trim(load_or_build(sc), V, ac.mass_kg * ac.gravity_mps2, lo, hi)
-    tunnel = _Tunnel(sc)
-    whole, wings = tunnel.beat(u, _airflow(V, 0.0))
-    up, _ = tunnel.beat(u, _airflow(V, ALPHA_STEP_RAD))
-    down, _ = tunnel.beat(u, _airflow(V, -ALPHA_STEP_RAD))
+    tunnel = WindTunnel(sc)
+    level = tunnel.beat(u, airflow(V, 0.0))
+    up = tunnel.beat(u, airflow(V, ALPHA_STEP_RAD)).whole
+    down = tunnel.beat(u, airflow(V, -ALPHA_STEP_RAD)).whole
     d = (up - down) / (2.0 * ALPHA_STEP_RAD)
+    whole, wings = level.whole, level.wings
     return PitchBalance(V, u, whole, float(wings[2]), float(whole[4] / wings[2]),
                         float(d[4]), float(d[2]))
 
@@ -215,10 +175,10 @@ def moment_authority(wmap: WrenchMap, V: float, weight_N: float, lower: Array, u
     (module doc), for a level turn at bank bank_rad (lift demand weight / cos(bank));
     bisection on each axis and sign, `iterations` halvings of [0, 0.5] N m, rounded down to
     1e-3 N m."""
-    from fwa_mj.plants.flapping.allocator import MOMENT_ARM_M, Allocator
+    from fwa_mj.plants.flapping.allocator import MOMENT_ARM_M, WeightedLeastSquares
     from fwa_mj.plants.mujoco.analysis.envelope import TOLERANCE
 
-    alloc = Allocator(wmap, lower, upper)
+    alloc = WeightedLeastSquares(wmap, lower, upper)
     u0 = cruise_trim(wmap, V, weight_N, lower, upper)
     base = np.array([0.0, 0.0, weight_N / math.cos(bank_rad), 0.0, 0.0, 0.0])
     air = np.array([-V, 0.0, 0.0])
