@@ -33,7 +33,7 @@ plant:
   kind: mujoco
   limits:
     force_N: [5.0, 5.0, 10.0]
-    moment_Nm: [0.172, 0.109, 0.088]   # roll, pitch, yaw: the allocator's authority
+    moment_Nm: [0.172, 0.108, 0.088]   # roll, pitch, yaw: the allocator's authority
   mujoco:
     actuation: flapping
     wind:
