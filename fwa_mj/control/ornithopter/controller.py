@@ -149,6 +149,7 @@ class OrnithopterTecs:
                            else np.asarray(initial, dtype=float).copy())
         self._u: Array = self._u0.copy()
         self._f_drive = float(self._u[0])
+        self._f_lag = self.ts / (self.ts + frequency_tau_s) if frequency_tau_s > 0 else 1.0
 
     def reset(self, measurement: Measurement) -> None:
         self._beat.reset()
@@ -188,19 +189,20 @@ class OrnithopterTecs:
         # one set of derivatives a period, at the present condition and the trim's settings
         derivs = self.aero.derivatives(max(air.V, 0.5), trim.settings(), air.alpha, air.beta)
         e_out = self.energy.update(air, float(p[2]), g_cmd, trim, derivs)
-        de = self.pitch.update(eul, omega, air, e_out, self.aero, derivs)
+        de = self.pitch.update(eul, omega, air, e_out, self.aero, derivs,
+                               frequency_hz=self._f_drive)
         delta, dr = self.lateral.update(eul, omega, air, g_cmd, e_out, derivs)
         A = e_out.amplitude_rad
         u = np.array([e_out.frequency_hz, A + delta, A - delta, de, dr])
         u = np.minimum(np.maximum(u, self.limits.lower), self.limits.upper)
         self._u = u
-        # the drive's frequency follows the command with its slew (a beat window estimate)
-        self._f_drive += (float(u[0]) - self._f_drive) * min(1.0, self.ts / 0.15)
+        # the drive's frequency as it follows its command (its first-order slew): the beat
+        # window's length and the pitch balance's frequency
+        self._f_drive += (float(u[0]) - self._f_drive) * self._f_lag
         euler_ref = np.array([g_cmd.bank_rad, -e_out.pitch_up_rad, float(eul[2])])
         telemetry = {"airspeed_mps": air.V, "alpha_rad": air.alpha, "beta_rad": air.beta,
                      "gamma_rad": air.gamma, "airspeed_cmd_mps": g_cmd.airspeed_mps,
                      "along_track_m": g_cmd.along_track_m, "cross_track_m": g_cmd.cross_track_m,
                      "beta_cmd_rad": self.lateral.beta_cmd,
                      "alpha_trim_rad": e_out.alpha_trim_rad}
-        return Command(np.zeros(3), np.zeros(3), euler_ref=euler_ref, telemetry=telemetry,
-                       actuators=u.copy())
+        return Command(euler_ref=euler_ref, telemetry=telemetry, actuators=u.copy())

@@ -70,6 +70,7 @@ class LateralControl:
         self.beta_cmd = 0.0
         self._rate_fb = 0.0
         self._rate_applied = 0.0
+        self._delta_applied = 0.0
         self._i_bank = 0.0
         self._i_beta = 0.0
         if self._eso is not None:
@@ -113,11 +114,19 @@ class LateralControl:
         e_beta = beta - self.beta_cmd
         N_fb = cfg.sideslip_gain * (e_beta + cfg.sideslip_integral_radps * self._i_beta) \
             + cfg.yaw_rate_gain * (r_c - r)
-        delta, rud = (float(x) for x in Minv @ (ff + np.array([L_fb, N_fb])))
+        want = ff + np.array([L_fb, N_fb])
+        delta = float((Minv @ want)[0])
         dmax = min(math.radians(cfg.max_difference_deg), A - self.a_lo, self.a_hi - A)
         dmax = max(dmax, 0.0)
-        free_d, free_r = abs(delta) < dmax, self.r_lo < rud < self.r_hi
+        free_d = abs(delta) < dmax
         delta = max(-dmax, min(dmax, delta))
+        # the amplitudes answer with their lag, the rudder at once: the rudder meets the yaw
+        # of the amplitude difference the wings fly now (a first-order model of the drive),
+        # not of the one just commanded, which would kick the yaw at every bank change
+        self._delta_applied += (delta - self._delta_applied) * self._lag
+        rud = (float(want[1]) - float(M[1, 0]) * self._delta_applied) / float(M[1, 1]) \
+            if abs(float(M[1, 1])) > _MIN_DET else 0.0
+        free_r = self.r_lo < rud < self.r_hi
         rud = max(self.r_lo, min(self.r_hi, rud))
         if free_d and free_r:  # integrate only while neither actuator is at a bound
             lim = _I_LIMIT

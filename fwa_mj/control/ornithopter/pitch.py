@@ -65,10 +65,14 @@ class PitchControl:
             self._eso.started = False
 
     def update(self, euler: Array, omega: Array, air: Any, e_out: Any, aero: Any,
-               derivs: Any) -> float:
+               derivs: Any, frequency_hz: float | None = None) -> float:
+        """The elevator, rad. frequency_hz: the drive's frequency as it is now (it follows its
+        command with a lag, and the balance is of the moment the drive makes now, not of the
+        one it will make); None: the commanded one."""
         c, ts = self.cfg, self.ts
         A = e_out.amplitude_rad
-        u = np.array([e_out.frequency_hz, A, A, e_out.elevator_trim_rad, 0.0])
+        f = e_out.frequency_hz if frequency_hz is None else frequency_hz
+        u = np.array([f, A, A, e_out.elevator_trim_rad, 0.0])
         de_ff, dM = elevator_for_balance(aero, max(float(air.V), 0.5), u, float(air.alpha),
                                          float(air.beta), float(derivs.d_u[4, 3]))
         theta_cmd = -e_out.pitch_up_rad
