@@ -112,7 +112,7 @@ def test_a_height_step_is_shaped_without_overshoot_within_the_bounds():
     g.reset(np.zeros(3))
     z_prev, rates = 0.0, []
     for _ in range(2000):
-        z, zd = g._height(5.0, 0.0)
+        z, zd = g._height(5.0, 0.0, 1.0)
         # the discrete TD with its rate bound may cross by a few micrometres, never more
         assert z <= 5.0 + 1e-4
         rates.append((z - z_prev) / TS)
@@ -126,9 +126,39 @@ def test_a_climbing_reference_is_shaped_without_lag():
     g = PathGuidance(GuidanceConfig(), g=G, ts=TS)
     g.reset(np.zeros(3))
     for k in range(1500):
-        z, zd = g._height(0.25 * k * TS, 0.25)
+        z, zd = g._height(0.25 * k * TS, 0.25, 1.0)
     assert zd == pytest.approx(0.25, abs=1e-9)
     assert z == pytest.approx(0.25 * 1499 * TS, abs=1e-9)
+
+
+def test_the_climb_limit_bounds_the_shaped_climb_not_the_sink():
+    g = PathGuidance(GuidanceConfig(max_climb_mps=1.0), g=G, ts=TS)
+    g.reset(np.zeros(3))
+    up = [g._height(5.0, 0.0, 0.4)[1] for _ in range(3000)]
+    assert max(up) == pytest.approx(0.4, abs=1e-9)
+    down = [g._height(-10.0, 0.0, 0.4)[1] for _ in range(3000)]
+    assert min(down) == pytest.approx(-1.0, abs=1e-9)
+
+
+class _ClimbAero:
+    """A database whose trim frequency grows linearly with the path angle: f = 6 + 10 gamma."""
+
+    class _T:
+        def __init__(self, f):
+            self.feasible, self.settings = True, np.array([f, 0.5, 0.5, 0.0, 0.0])
+
+    def trim(self, V, gamma_rad=0.0, amplitude_rad=None, **kw):
+        return self._T(6.0 + 10.0 * gamma_rad)
+
+
+def test_the_climb_limit_is_the_steepest_trim_within_the_frequency_headroom():
+    from fwa_mj.control.ornithopter.config import EnergyConfig, LadrcOptionConfig, PitchConfig
+    from fwa_mj.control.ornithopter.energy import EnergyControl
+
+    e = EnergyControl(EnergyConfig(climb_headroom=0.75, amplitude_deg=30.0), PitchConfig(),
+                      LadrcOptionConfig(), _ClimbAero(), _Limits(), mass_kg=0.5, g=G, ts=TS)
+    # f_cap = 3 + 0.75 * 6 = 7.5 Hz -> gamma = 0.15 rad; bisection to 0.35 / 2^8
+    assert e.climb_limit(5.0) == pytest.approx(5.0 * math.sin(0.15), abs=5.0 * 0.35 / 256)
 
 
 def test_first_order_observer_finds_a_constant_disturbance():

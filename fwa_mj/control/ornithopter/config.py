@@ -56,6 +56,9 @@ class EnergyConfig:
                                         "rad/s", lo=0, hi=20)
     integrator_limit: float = num(0.3, "bound of each energy integrator (rad of flight-path "
                                   "angle equivalent)", lo=0, hi=2)
+    climb_headroom: float = num(0.85, "share of the frequency range a steady climb may use "
+                                "(the guidance climbs no steeper than the database's trim "
+                                "allows within it; the rest regulates)", lo=0.1, hi=1)
     amplitude_deg: float | None = num(None, "symmetric stroke amplitude flown; null: the "
                                       "least-power trim's at the commanded airspeed",
                                       "deg", lo=0, lo_open=True, hi=80, nullable=True)

@@ -184,7 +184,8 @@ class OrnithopterTecs:
         p, v, v_rel, eul, omega, _ = self._readings(measurement)
         air = air_data(v_rel, eul)
         wind_W = v - v_rel
-        g_cmd = self.guidance.update(t, p, v, eul, air, wind_W, reference)
+        g_cmd = self.guidance.update(t, p, v, eul, air, wind_W, reference,
+                                     climb_limit_mps=self.energy.climb_limit(air.V))
         trim = self.energy.trim(g_cmd, self._u)
         # one set of derivatives a period, at the present condition and the trim's settings
         derivs = self.aero.derivatives(max(air.V, 0.5), trim.settings(), air.alpha, air.beta)

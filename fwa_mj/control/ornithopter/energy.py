@@ -49,6 +49,9 @@ _MAX_ACCEL_MPS2 = 1.5
 _SCHEDULE_STEP_MPS = 0.1
 #: the smallest thrust-per-hertz the frequency law divides by, N/Hz
 _MIN_DXDF = 0.05
+#: the steepest flight path angle the climb search tries, rad, and its bisection steps
+_CLIMB_SEARCH_RAD = 0.35
+_CLIMB_SEARCH_STEPS = 8
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,7 @@ class EnergyControl:
         self.m, self.g, self.ts = float(mass_kg), float(g), float(ts)
         self.W = self.m * self.g
         self._schedule: dict[int, float] = {}
+        self._climb: dict[int, float] = {}
         self._eso = FirstOrderEso(ladrc.energy_w0_radps, ts) if ladrc.enabled else None
         # the drive's frequency follows its command with this lag: the observer is fed the
         # correction the drive has applied, not the one commanded (the article's LESO rule)
@@ -123,6 +127,37 @@ class EnergyControl:
             A = float(trim.settings[1])
             self._schedule[key] = A
         return A
+
+    def climb_limit(self, V: float) -> float:
+        """The steepest steady climb rate at airspeed V whose trim (at the amplitude flown)
+        keeps the frequency within ``climb_headroom`` of its range, m/s: the rest of the range
+        is the energy loop's to regulate with (cached on a 0.1 m/s grid; 0 when no climb
+        is left)."""
+        key = int(round(V / _SCHEDULE_STEP_MPS))
+        rate = self._climb.get(key)
+        if rate is None:
+            rate = self._search_climb(max(key * _SCHEDULE_STEP_MPS, 0.5))
+            self._climb[key] = rate
+        return rate
+
+    def _search_climb(self, V: float) -> float:
+        lo_f, hi_f = float(self.limits.lower[0]), float(self.limits.upper[0])
+        f_cap = lo_f + self.cfg.climb_headroom * (hi_f - lo_f)
+        A = self.amplitude(V)
+
+        def holds(gamma: float) -> bool:
+            t = self.aero.trim(V, gamma_rad=gamma, amplitude_rad=A)
+            return bool(t.feasible) and float(t.settings[0]) <= f_cap
+
+        if not holds(0.0):
+            return 0.0
+        g_lo, g_hi = 0.0, _CLIMB_SEARCH_RAD
+        if holds(g_hi):
+            return V * math.sin(g_hi)
+        for _ in range(_CLIMB_SEARCH_STEPS):  # bisection on the flight path angle
+            mid = 0.5 * (g_lo + g_hi)
+            g_lo, g_hi = (mid, g_hi) if holds(mid) else (g_lo, mid)
+        return V * math.sin(g_lo)
 
     def _vdot(self, V: float) -> float:
         if self._V_prev is None:

@@ -74,24 +74,30 @@ class PathGuidance:
         self._zdot_td = 0.0
         self._started = False
 
-    def _height(self, z_ref: float, zdot_ref: float) -> tuple[float, float]:
-        """Shaped height and climb rate (TD with the climb-rate bound on its own state)."""
+    def _height(self, z_ref: float, zdot_ref: float, vmax: float) -> tuple[float, float]:
+        """Shaped height and climb rate (TD with the climb-rate bounds on its own state: vmax
+        up, max_climb_mps down)."""
         c = self.cfg
         if not self._started:
             self._started = True
             self._zdot_td = zdot_ref
-        ts, vmax = self.ts, c.max_climb_mps
+        ts = self.ts
         z, zd = self._z_td, self._zdot_td
         acc = fhan(z - z_ref, zd - zdot_ref, c.max_vertical_accel_mps2, ts)
         self._z_td = z + ts * zd
-        self._zdot_td = max(-vmax, min(vmax, zd + ts * acc))
+        self._zdot_td = max(-c.max_climb_mps, min(vmax, zd + ts * acc))
         # the TD tracks the reference's own rate too (its x2 is the rate error), so a ramp is
         # followed without the lag a position-only TD has; the state at this period's time
         return z, zd
 
     def update(self, t: float, p: Array, v: Array, euler: Array, air: Any, wind_W: Array,
-               ref: Reference) -> GuidanceCommand:
+               ref: Reference, climb_limit_mps: float | None = None) -> GuidanceCommand:
+        """The commands of this period; climb_limit_mps: the steepest climb the aircraft can
+        hold now (the energy loop's, from the database), which bounds the climb commanded
+        with max_climb_mps."""
         c = self.cfg
+        up = c.max_climb_mps if climb_limit_mps is None else \
+            max(0.0, min(c.max_climb_mps, climb_limit_mps))
         vr, ar = ref.v_W, ref.a_W
         sp = math.hypot(float(vr[0]), float(vr[1]))
         if sp > _STILL_MPS:
@@ -109,9 +115,9 @@ class PathGuidance:
         bank_max = math.radians(c.max_bank_deg)
         bank = max(-bank_max, min(bank_max, -math.atan2(a_lat, self.g)))
         # height
-        z_td, zdot_td = self._height(float(ref.p_W[2]), float(vr[2]))
+        z_td, zdot_td = self._height(float(ref.p_W[2]), float(vr[2]), up)
         climb = zdot_td + (z_td - float(p[2])) / c.altitude_s
-        climb = max(-c.max_climb_mps, min(c.max_climb_mps, climb))
+        climb = max(-c.max_climb_mps, min(up, climb))
         # along track -> airspeed
         v_air_ref = np.asarray(vr, dtype=float) - wind_W
         V_ref = math.sqrt(float(v_air_ref @ v_air_ref))
