@@ -160,3 +160,12 @@ def test_a_flapping_flights_metrics_carry_them(tmp_path: Any) -> None:
     at = ((flown <= LOWER + 1e-3 * (UPPER - LOWER) / 2)
           | (flown >= UPPER - 1e-3 * (UPPER - LOWER) / 2)).any(axis=1)
     assert m["control"]["saturation_fraction"] == pytest.approx(float(np.mean(at)), abs=1e-12)
+
+
+def test_the_declared_flight_metrics_are_exactly_what_flight_writes() -> None:
+    from fwa_mj.plants.mujoco.metrics import FLIGHT_METRICS
+
+    written = set(flight(_run(v_ref=np.array([5.0, 0.0, 0.0]), error=np.zeros(3)), ALL))
+    declared = {key.removeprefix("actuation.") for key, _, _ in FLIGHT_METRICS}
+    assert written == declared
+    assert all(doc and key.startswith("actuation.") for key, _, doc in FLIGHT_METRICS)

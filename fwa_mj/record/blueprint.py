@@ -10,6 +10,7 @@ legends, not in their titles.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -135,6 +136,27 @@ def _overview_controls(res: RunResult) -> rrb.EyeControls3D | None:
                              eye_up=[0.0, 0.0, 1.0])
 
 
+def _actuator_tabs(res: RunResult, ts: Callable[..., rrb.TimeSeriesView]) -> list[rrb.Grid]:
+    """The Actuators tab when the plant keeps an actuator history (the MuJoCo plant, either
+    mode, docs/design.md §12), and the Air tab in flapping mode."""
+    act = res.extra.get("actuators")
+    if act is None:
+        return []
+    views = [ts(f"plots/actuators/{name}", f"{name} ({'deg' if unit == 'rad' else unit})",
+                corner=rrb.Corner2D.RightTop)
+             for name, unit in zip(act["names"], act["units"], strict=True)]
+    views += [ts("plots/residual/force", "residual force (N)"),
+              ts("plots/residual/moment", "residual moment (N m)"),
+              ts("plots/wing_power", "wing power, beat mean (W)")]
+    tabs = [rrb.Grid(*views, grid_columns=4, name="Actuators")]
+    if res.scenario.plant.mujoco.actuation == "flapping":
+        tabs.append(rrb.Grid(ts("plots/air/airspeed", "airspeed (m/s)"),
+                             ts("plots/air/angle_of_attack", "angle of attack (deg)"),
+                             ts("plots/air/sideslip", "sideslip (deg)"),
+                             grid_columns=3, name="Air"))
+    return tabs
+
+
 def build_blueprint(res: RunResult, active_tab: str = "Position") -> rrb.Blueprint:
     """The default layout: on top the whole flight, a close-up that follows the aircraft and
     the metrics / scenario documents; below, the time series in tabs (`active_tab` first
@@ -185,20 +207,7 @@ def build_blueprint(res: RunResult, active_tab: str = "Position") -> rrb.Bluepri
             ts("plots/imu/gyro", "IMU gyro (rad/s), one reading per period"),
             ts("plots/imu/accel", "IMU accelerometer (m/s²), one reading per period"),
             grid_columns=3, name="Estimation"))
-    act = res.extra.get("actuators")
-    if act is not None:  # the MuJoCo plant's actuators, either mode (docs/design.md §12)
-        views = [ts(f"plots/actuators/{name}", f"{name} ({'deg' if unit == 'rad' else unit})",
-                    corner=rrb.Corner2D.RightTop)
-                 for name, unit in zip(act["names"], act["units"], strict=True)]
-        views += [ts("plots/residual/force", "residual force (N)"),
-                  ts("plots/residual/moment", "residual moment (N m)"),
-                  ts("plots/wing_power", "wing power, beat mean (W)")]
-        tabs.append(rrb.Grid(*views, grid_columns=4, name="Actuators"))
-        if sc.plant.kind == "mujoco" and sc.plant.mujoco.actuation == "flapping":
-            tabs.append(rrb.Grid(ts("plots/air/airspeed", "airspeed (m/s)"),
-                                 ts("plots/air/angle_of_attack", "angle of attack (deg)"),
-                                 ts("plots/air/sideslip", "sideslip (deg)"),
-                                 grid_columns=3, name="Air"))
+    tabs += _actuator_tabs(res, ts)
     names = [str(t.name) for t in tabs]
     overview = rrb.Spatial3DView(
         origin="world", contents=["$origin/**", f"-{CHASE_CAMERA}/**"],

@@ -21,7 +21,7 @@ Array = NDArray[np.float64]
 
 __all__ = ["wingbeat", "tracking_error_amplitudes", "actuation", "bank", "flight",
            "control_saturation", "air_data", "ACTUATORS", "WRENCH_AXES", "DRIVE_HINGES",
-           "BANK_LATE_S"]
+           "BANK_LATE_S", "FLIGHT_METRICS"]
 
 
 def tracking_error_amplitudes(res: RunResult, ok: NDArray[np.bool_],
@@ -199,6 +199,29 @@ def bank(res: RunResult, win: NDArray[np.bool_]) -> dict[str, float | None]:
 #: the last part of the flight whose mean bank is reported besides the window's (s): a turn's
 #: settled bank, past the roll-in
 BANK_LATE_S = 5.0
+
+#: (key, unit, doc) of every metrics.json key :func:`flight` adds to ``actuation`` (a key
+#: covers the keys below it), for the metrics reference; tests/test_flight_metrics.py checks
+#: that they are exactly what flight() writes
+FLIGHT_METRICS: tuple[tuple[str, str, str], ...] = (
+    ("actuation.commands_clipped", "", "per actuator, the periods of the whole run whose "
+     "command from an actuator-output controller was beyond a bound and clipped to it; null "
+     "for a wrench output"),
+    ("actuation.along_track_error_mean_m", "m", "mean of p - p_ref along the reference's "
+     "velocity (< 0: behind)"),
+    ("actuation.along_track_rmse_m", "m", "its RMS"),
+    ("actuation.cross_track_error_mean_m", "m", "mean of p - p_ref across the reference's "
+     "velocity, horizontal (> 0: left of the track)"),
+    ("actuation.cross_track_rmse_m", "m", "its RMS"),
+    ("actuation.air", "m/s, deg", "true air data over the window (body velocity relative to "
+     "the wind, body frame): airspeed mean, min, max; angle of attack and sideslip mean and "
+     "RMS (instantaneous, the wingbeat included)"),
+    ("actuation.bank_mean_last_5s_deg", "deg", "mean roll over the flight's last 5 s within "
+     "the window: a turn's settled bank"),
+    ("actuation.wing_energy_J", "J", "the wings' mechanical work over the window"),
+    ("actuation.path_length_m", "m", "distance flown over the window"),
+    ("actuation.energy_per_metre_J_per_m", "J/m", "wing_energy_J / path_length_m"),
+)
 
 
 def control_saturation(res: RunResult) -> dict[str, float | None] | None:
