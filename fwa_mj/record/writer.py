@@ -417,9 +417,8 @@ class Writer:
         if act is None or self.res.n == 0:
             return
         t = np.array([self.res.t[0], self.res.t[-1]])
-        asked: Array | None = np.asarray(self.res.actuator_cmd, float)
-        if asked is None or asked.ndim != 2 or asked.shape[1] != len(act["names"]):
-            asked = None
+        own = np.asarray(self.res.actuator_cmd, float)  # (n, 0) for a wrench output
+        asked = own if own.ndim == 2 and own.shape[1] == len(act["names"]) else None
         for i, name in enumerate(act["names"]):
             scale = 180.0 / np.pi if act["units"][i] == "rad" else 1.0
             self.series(f"plots/actuators/{name}",
