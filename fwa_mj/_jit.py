@@ -34,7 +34,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 _PACKAGE = Path(__file__).resolve().parent
 #: the modules whose kernels may call (and so compile in) each other's
-KERNEL_MODULES = ("_jit.py", "plants/flapping/wrench_map.py",
+KERNEL_MODULES = ("_jit.py", "plants/flapping/interp.py", "plants/flapping/wrench_map.py",
+                  "plants/flapping/qp.py", "plants/flapping/solve.py",
                   "plants/flapping/allocator.py", "plants/reduced/plant.py",
                   "plants/mujoco/aero.py",
                   "plants/mujoco/actuation/servos.py", "plants/mujoco/actuation/wrench.py",
