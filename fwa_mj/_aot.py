@@ -37,6 +37,8 @@ from typing import Any
 import numpy as np
 
 from fwa_mj import _jit
+from fwa_mj.cache_trust import record_artefact, trusted_folder, verify_artefact
+from fwa_mj.outputs import atomic_write_text
 
 __all__ = ["EXPORTS", "MODULE", "NO_AOT_ENV", "accepts", "aot_dir", "build", "kernel",
            "module"]
@@ -117,8 +119,10 @@ _modules: dict[str, Any] = {}
 
 
 def aot_dir() -> Path:
-    """Where this kernel source's modules are built (beside its numba cache)."""
-    return _jit.cache_root() / _jit.kernel_sources_digest()[:20] / "aot"
+    """Where this kernel source's modules are built (beside its numba cache): a trusted folder
+    (fwa_mj/cache_trust.py), created private."""
+    return trusted_folder(_jit.cache_root() / _jit.kernel_sources_digest()[:20] / "aot",
+                          what="ahead-of-time kernel folder", setting=f"${_jit.CACHE_DIR_ENV}")
 
 
 def _so_path(name: str = MODULE) -> Path:
@@ -141,7 +145,6 @@ def build(name: str = MODULE) -> Path:
         warnings.simplefilter("ignore")  # numba.pycc announces its pending deprecation
         from numba.pycc import CC
     dest = aot_dir()
-    dest.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=dest))
     try:
         cc = CC(name)
@@ -156,6 +159,7 @@ def build(name: str = MODULE) -> Path:
             cc.compile()
         built = tmp / _so_path(name).name
         os.replace(built, _so_path(name))
+        record_artefact(_so_path(name))  # what module() checks before importing it
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return _so_path(name)
@@ -185,17 +189,19 @@ def module(name: str = MODULE) -> Any | None:
     _modules[name] = None
     if not _jit.HAVE_NUMBA or os.environ.get(NO_AOT_ENV) or not _jit.CONTENT_CACHE:
         return None
-    path = _so_path(name)
+    try:
+        path = _so_path(name)
+    except OSError:  # the cache folder cannot be made: numba's JIT
+        return None
     failed = _failed_path(name)
-    if not path.exists():
-        if failed.exists():
+    if not verify_artefact(path):  # missing, or not the module this rig built: never imported
+        if failed.exists() and not path.exists():
             return None
         try:
             build(name)
         except Exception as exc:  # no compiler, no setuptools, a read-only cache: numba's JIT
             try:
-                failed.parent.mkdir(parents=True, exist_ok=True)
-                failed.write_text(f"{type(exc).__name__}: {exc}\n")
+                atomic_write_text(failed, f"{type(exc).__name__}: {exc}\n")
             except OSError:
                 pass
             return None

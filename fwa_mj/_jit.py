@@ -15,7 +15,10 @@ in a subfolder named by the SHA-256 of the source of every module that defines k
 (:func:`kernel_sources_digest`). Any clone with the same source shares the compiled code; any
 edit of any kernel module compiles afresh (never a stale kernel); numba still keys each entry
 on the CPU and its own version. ``NUMBA_CACHE_DIR`` set by the user takes precedence (numba's
-own rule), and an unwritable folder falls back to numba's default.
+own rule), and an unwritable folder falls back to numba's default. numba unpickles the
+cache's index files and links its machine code, so a cache folder (this one, or a
+``NUMBA_CACHE_DIR`` of the user's) that someone else owns or may write is refused, as is a
+file in it that is not the user's and private (fwa_mj/cache_trust.py, README "Security").
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
+
+from fwa_mj.cache_trust import trusted_folder
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -98,7 +103,11 @@ def cache_is_warm(plant_kind: str) -> bool:
 
 
 def _install_locator() -> bool:
-    """Put :class:`ContentCacheLocator` first in numba's list (False: numba's default rules)."""
+    """Put :class:`ContentCacheLocator` first in numba's list (False: numba's default rules).
+    A ``NUMBA_CACHE_DIR`` of the user's must be a trusted folder too (fwa_mj/cache_trust.py)."""
+    if HAVE_NUMBA and os.environ.get("NUMBA_CACHE_DIR"):
+        trusted_folder(os.environ["NUMBA_CACHE_DIR"], what="numba cache folder",
+                       setting="$NUMBA_CACHE_DIR", create=False, entries=False)
     if not HAVE_NUMBA or os.environ.get("NUMBA_CACHE_DIR"):
         return False
     try:
@@ -135,7 +144,9 @@ def _install_locator() -> bool:
             except (ValueError, OSError):
                 return None  # not one of ours: numba's own locators
             self = cls(py_func, py_file)
-            try:
+            try:  # a folder others may write is refused, never read (fwa_mj/cache_trust.py)
+                trusted_folder(self._cache_path, what="kernel cache folder",
+                               setting=f"${CACHE_DIR_ENV}", entries=True)
                 self.ensure_cache_path()
             except OSError:
                 return None  # unwritable: numba's own locators (__pycache__)

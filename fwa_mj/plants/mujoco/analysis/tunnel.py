@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fwa_mj.cache_trust import record_artefact, verify_artefact
 from fwa_mj.plants.flapping.allocator import Allocator
 from fwa_mj.plants.flapping.cache import cache_dir
 from fwa_mj.plants.flapping.wrench_map import MAP_VERSION, WrenchMap
@@ -218,7 +219,7 @@ def load_or_build(sc: Scenario, *, use_cache: bool = True) -> WrenchMap:
     """The map of `sc` from the cache (keyed by :func:`map_key`), else built and cached."""
     key = map_key(sc)
     path = cache_dir(sc.plant.mujoco.allocation.cache_dir) / f"{key[:32]}.npz"
-    if use_cache:
+    if use_cache and verify_artefact(path):  # a map damaged since it was saved is rebuilt
         cached = WrenchMap.load(path)
         if cached is not None and cached.key == key:
             return cached
@@ -229,6 +230,7 @@ def load_or_build(sc: Scenario, *, use_cache: bool = True) -> WrenchMap:
         raise _unstable_tunnel(sc, bad)
     try:
         wmap.save(path)
+        record_artefact(path)
     except OSError:
         pass  # a read-only cache folder costs a rebuild next time, never the run
     return wmap
