@@ -14,7 +14,7 @@ Not a controller's :class:`fwa_mj.control.base.Command`: a command here is a wor
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Subcommand", "BUILTIN_COMMANDS", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED",
            "EXIT_INTERRUPTED", "command_name_problem", "set_value", "yaml_value", "overrides",
-           "scenario_from_args"]
+           "scenario_from_args", "refuse_unused"]
 
 #: how every command ends (README "When a run fails"): completed, bad input, diverged,
 #: interrupted
@@ -130,6 +130,19 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
     for key, text in getattr(args, "set", None) or ():
         ov[key] = yaml_value(key, text, "--set")
     return ov
+
+
+def refuse_unused(pairs: Sequence[tuple[str, bool, str]]) -> None:
+    """Options that would be accepted and ignored are bad input (docs/design.md, "Hostile
+    input"): each (option, given without what it needs, what it needs) that holds raises
+    ConfigError naming the option."""
+    from fwa_mj.schema import ConfigError, Issue
+
+    for option, unused, needs in pairs:
+        if unused:
+            raise ConfigError(option, [Issue("", (
+                f"works only with {needs}; without it the option would be accepted and "
+                f"ignored"))])
 
 
 def scenario_from_args(args: argparse.Namespace, *,

@@ -36,7 +36,7 @@ from fwa_mj.outputs import (
     run_stem,
 )
 from fwa_mj.registry import CONTROLLERS, PLANTS
-from fwa_mj.scenario import load_scenario
+from fwa_mj.scenario import load_scenario, unflown_defaults
 from fwa_mj.schema import ConfigError, Issue
 from fwa_mj.sim import ExitStatus
 
@@ -100,7 +100,11 @@ def plan_compare(scenario_path: Path, controllers: Sequence[str], plants: Sequen
     plant, controller and seed. All loader problems of all combinations are reported at once.
     """
     base_ov = dict(overrides or {})
-    load_scenario(scenario_path, base_ov)  # the file's own problems once, not per combination
+    # the components this compare flies: a flat key of one of them (controller.entry of
+    # custom) belongs to the file, and is set back to its default in the others' runs
+    flown = {"plant": list(plants), "controller": list(controllers)}
+    # the file's own problems once, not per combination
+    load_scenario(scenario_path, base_ov, also_flown=flown)
     plan: list[CompareRun] = []
     problems: list[Issue] = []
     source = str(scenario_path)
@@ -109,7 +113,9 @@ def plan_compare(scenario_path: Path, controllers: Sequence[str], plants: Sequen
         for controller in controllers:
             for seed in seed_list:
                 ov: dict[str, Any] = {**base_ov, "plant.kind": plant, **plant_ov,
-                                      "controller.kind": controller}
+                                      "controller.kind": controller,
+                                      **unflown_defaults({"plant": plant,
+                                                          "controller": controller}, flown)}
                 if seed is not None:
                     ov["seed"] = seed
                 try:

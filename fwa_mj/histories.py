@@ -30,9 +30,15 @@ MAX_CHANNEL_SIZE = 64
 class TelemetryLog:
     """One array of n rows per telemetry channel."""
 
-    def __init__(self, declared: Sequence[Telemetry], n: int):
+    def __init__(self, declared: Sequence[Telemetry], n: int, *,
+                 known: Mapping[str, tuple[str, Telemetry]] | None = None):
+        """declared: the flying controller's channels (allocated now). known: channels other
+        components declare, by name (:func:`fwa_mj.registry.declared_telemetry`): the rig
+        reads them by name, so one sent by this controller takes that shape and type."""
         self.n = n
         self.arrays: dict[str, NDArray[Any]] = {c.name: c.allocate(n) for c in declared}
+        self._known = {name: owner for name, owner in (known or {}).items()
+                       if name not in self.arrays}
         #: name: (array, dtype kind, row shape) of the channels a value went into as it was
         #: (the common case, once per period and channel: no call and no look-ups)
         self._plain: dict[str, tuple[NDArray[Any], str, tuple[int, ...]]] = {}
@@ -79,6 +85,14 @@ class TelemetryLog:
                 raise TypeError(f"telemetry {name!r}: expected numbers, got "
                                 f"{type(v).__name__} of {value.dtype}")
             arr = arrays.get(name)
+            where = "as in earlier periods"
+            owner = self._known.get(name)
+            if owner is not None:
+                where = (f"as the controller {owner[0]!r} declares it (the rig reads this "
+                         f"channel by its name)")
+            if arr is None and owner is not None:
+                arr = owner[1].allocate(self.n)
+                arrays[name] = arr
             if arr is None:
                 if len(arrays) >= MAX_CHANNELS or value.size > MAX_CHANNEL_SIZE:
                     raise ValueError(f"telemetry {name!r}: at most {MAX_CHANNELS} channels of "
@@ -87,8 +101,8 @@ class TelemetryLog:
                 arr = np.full((self.n, *value.shape), np.nan)
                 arrays[name] = arr
             if value.shape != arr.shape[1:]:
-                raise ValueError(f"telemetry {name!r}: expected shape {arr.shape[1:]} as in "
-                                 f"earlier periods, got {value.shape}")
+                raise ValueError(f"telemetry {name!r}: expected shape {arr.shape[1:]} {where}, "
+                                 f"got {value.shape}")
             if arr.dtype.kind in "biu" and value.dtype.kind == "f":
                 if not np.all(np.isfinite(value)) or np.any(value != np.round(value)):
                     raise ValueError(f"telemetry {name!r}: expected whole numbers "

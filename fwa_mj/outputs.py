@@ -20,7 +20,12 @@ and then moved into place in one step:
   the lock on every exit path, a SIGKILL included (then the empty file stays, harmless).
 
 Names that become file names are checked by :func:`name_problem` at load, and every path is
-confirmed inside its folder by :func:`inside` before anything is written.
+confirmed inside its folder by :func:`inside` before anything is written. No lock file, stage
+or result is opened through a link (``O_NOFOLLOW``; ``O_EXCL`` for a fresh one); a result's
+place holding anything but a regular file of the user's (a folder, a link, another user's
+file) is refused even with ``--force`` (:func:`not_ours`); and only stages this user's fwa-mj
+made (a real folder of the user's under a stage's exact name) are removed or recovered
+(:func:`own_folder`), so no command deletes what it did not write.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ import re
 import secrets
 import shutil
 import signal
+import stat
 import sys
 import tempfile
 import threading
@@ -46,7 +52,8 @@ __all__ = ["OutputError", "atomic_write_bytes", "atomic_write_text", "atomic_wri
            "check_output_dir", "check_targets", "run_stem", "name_problem", "inside",
            "DirLock", "RunFolder", "FileSet", "latest_folder", "point_latest", "write_error",
            "signals_held", "clean_stale_stages", "recover_sets", "drop_inherited_locks",
-           "SAFE_NAME_CHARS", "MAX_NAME_CHARS", "LATEST", "LOCK_NAME"]
+           "SAFE_NAME_CHARS", "MAX_NAME_CHARS", "LATEST", "LOCK_NAME", "not_ours",
+           "own_folder"]
 
 #: names that become file names: this alphabet, no leading dot, at most this many characters
 SAFE_NAME_CHARS = "A-Za-z0-9._-"
@@ -168,15 +175,41 @@ def check_output_dir(out: Path, create: bool) -> Path:
     return out
 
 
+def not_ours(path: Path) -> str | None:
+    """Why the existing `path` is not a file fwa-mj may replace (a folder, a link, a device,
+    another user's file), or None for a regular file of the user's (what the rig writes)."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    if stat.S_ISLNK(st.st_mode):
+        return "a symbolic link"
+    if stat.S_ISDIR(st.st_mode):
+        return "a folder"
+    if not stat.S_ISREG(st.st_mode):
+        return "not a regular file"
+    if hasattr(os, "geteuid") and st.st_uid != os.geteuid():
+        return "another user's file"
+    return None
+
+
 def check_targets(targets: Iterable[Path], force: bool, inputs: Iterable[Path] = ()) -> None:
-    """Refuse to overwrite existing results without force, or any input file ever."""
+    """Refuse to overwrite existing results without force, or any input file ever; with
+    force, refuse anything but a regular file of the user's where a result goes (a folder or
+    a link named like a result is not the rig's to delete or follow)."""
     targets = list(targets)
     resolved_inputs = {Path(p).resolve() for p in inputs}
     for t in targets:
         if Path(t).resolve() in resolved_inputs:
             raise OutputError(f"{t}: output path is the scenario file itself; choose another "
                               f"--out")
-    existing = [str(t) for t in targets if Path(t).exists()]
+    for t in targets:
+        why = not_ours(Path(t))
+        if why is not None:
+            raise OutputError(f"{t}: {why} where fwa-mj would write a result; it replaces only "
+                              f"regular files of yours (results it wrote), so move it away or "
+                              f"choose another --out")
+    existing = [str(t) for t in targets if os.path.lexists(t)]
     if existing and not force:
         raise OutputError("results exist already (use --force to overwrite): "
                           + ", ".join(existing))
@@ -213,11 +246,20 @@ def signals_held() -> Iterator[None]:
 _LOCK_FDS: dict[int, tuple[int, int]] = {}
 
 
-def _try_flock(path: Path, *, create: bool) -> int | None:
-    """An fd holding an exclusive flock on `path`, or None when another process holds it."""
-    flags = os.O_RDWR | (os.O_CREAT if create else 0)
+#: a lock, stage or result path is opened without following a link planted there
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+
+
+def _try_flock(path: Path, *, create: bool, fresh: bool = False) -> int | None:
+    """An fd holding an exclusive flock on `path`, or None when another process holds it.
+    The path is never followed through a link (ELOOP, an OSError) and must be a regular file
+    (OSError otherwise); `fresh`: it must not exist yet (O_EXCL)."""
+    flags = os.O_RDWR | os.O_NONBLOCK | _NOFOLLOW | (os.O_CREAT if create else 0) | (
+        os.O_EXCL if fresh else 0)
     fd = os.open(path, flags, _FILE_MODE)
     try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(errno.EINVAL, "not a regular file", str(path))
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
@@ -249,6 +291,34 @@ def drop_inherited_locks() -> None:
     _LOCK_FDS.clear()
 
 
+def _holder(path: Path) -> str:
+    """The pid written in a held lock file (read without following a link or blocking on a
+    FIFO), or '?'."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | _NOFOLLOW)
+    except OSError:
+        return "?"
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return "?"
+        text = os.read(fd, 32).decode("ascii", "replace").strip()
+    except OSError:
+        return "?"
+    finally:
+        os.close(fd)
+    return text if text.isdigit() else "?"
+
+
+def _unlink_if_same(path: Path, fd: int) -> None:
+    """Unlink `path` only when it is still the file open as `fd` (never what another put
+    there)."""
+    try:
+        if os.path.samestat(os.fstat(fd), os.lstat(path)):
+            os.unlink(path)
+    except FileNotFoundError:
+        pass
+
+
 class DirLock:
     """An exclusive lock on an output folder (``DIR/.fwa-mj.lock``, fcntl.flock) for the
     whole time a command writes there; a second writer gets OutputError naming the holder."""
@@ -263,12 +333,11 @@ class DirLock:
             try:
                 fd = _try_flock(self.path, create=True)
             except OSError as exc:
-                raise OutputError(f"{self.path}: cannot create the lock file: {exc}") from exc
+                why = "it is a symbolic link" if exc.errno == errno.ELOOP else str(exc)
+                raise OutputError(f"{self.path}: cannot use the lock file ({why}); fwa-mj "
+                                  f"never writes through a link, remove it") from exc
             if fd is None:
-                try:
-                    holder = self.path.read_text(encoding="utf-8").strip() or "?"
-                except OSError:
-                    holder = "?"
+                holder = _holder(self.path)
                 raise OutputError(f"{self.folder}: another fwa-mj (pid {holder}) is writing "
                                   f"into this folder; wait for it to finish or choose another "
                                   f"--out")
@@ -291,10 +360,10 @@ class DirLock:
         return self
 
     def release(self) -> None:
-        """Unlink the lock file, then drop the lock (so nothing is left in the folder)."""
+        """Unlink the lock file (when it is still the one locked), then drop the lock (so
+        nothing is left in the folder)."""
         if self._fd is not None:
-            with contextlib.suppress(FileNotFoundError):
-                self.path.unlink()
+            _unlink_if_same(self.path, self._fd)
             os.close(self._fd)  # closing the fd drops the flock
             self._fd = None
 
@@ -312,12 +381,21 @@ def _utc_stamp() -> str:
     return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
 
 
+def own_folder(path: Path) -> bool:
+    """A real folder (not a link to one) of the user's: the only kind of stage fwa-mj makes,
+    and so the only kind it removes or recovers."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return False
+    return stat.S_ISDIR(st.st_mode) and (not hasattr(os, "geteuid")
+                                         or st.st_uid == os.geteuid())
+
+
 def _remove(path: Path) -> None:
-    if path.is_dir() and not path.is_symlink():
+    """Remove a stage fwa-mj made (a folder of the user's); anything else is left alone."""
+    if own_folder(path):
         shutil.rmtree(path, ignore_errors=True)
-    else:
-        with contextlib.suppress(FileNotFoundError):
-            path.unlink()
 
 
 def _older_than(path: Path, seconds: float) -> bool:
@@ -327,32 +405,39 @@ def _older_than(path: Path, seconds: float) -> bool:
         return False
 
 
+#: a run folder's stage as RunFolder names it: .stage-<label>-<UTC>-<token>
+_RUN_STAGE_NAME = re.compile(rf"{re.escape(_RUN_STAGE)}[{SAFE_NAME_CHARS}]+-\d{{8}}T\d{{6}}Z-"
+                             rf"[0-9a-f]{{6}}")
+
+
 def clean_stale_stages(root: Path) -> list[Path]:
     """Remove the ``.stage-*`` folders under `root` whose owner is gone (its lock is free);
-    returns them. A live run's stage is never touched: its owner holds the lock."""
+    returns them. A live run's stage is never touched: its owner holds the lock. Only what a
+    RunFolder makes is removed: a real folder of the user's under a stage's name, and its
+    regular lock file (a link or another user's entry there is left alone)."""
     removed: list[Path] = []
     try:
         entries = sorted(root.iterdir())
     except OSError:
         return removed
     for entry in entries:
-        if not entry.name.startswith(_RUN_STAGE) or entry.name.endswith(".lock"):
+        if not _RUN_STAGE_NAME.fullmatch(entry.name) or not own_folder(entry):
             continue
         lock = entry.with_name(entry.name + ".lock")
         if not _older_than(entry, _STALE_GRACE_S):
             continue
         fd = None
-        if lock.exists():
+        if os.path.lexists(lock):
             try:
                 fd = _try_flock(lock, create=False)
             except OSError:
-                continue
+                continue  # a link or something else planted as its lock: not ours to judge
             if fd is None:
                 continue  # a run in progress
         try:
             _remove(entry)
-            with contextlib.suppress(FileNotFoundError):
-                lock.unlink()
+            if fd is not None:
+                _unlink_if_same(lock, fd)
         finally:
             if fd is not None:
                 os.close(fd)
@@ -360,7 +445,8 @@ def clean_stale_stages(root: Path) -> list[Path]:
         _note(f"removed {entry}: the staging folder of a run that was killed before it "
               f"finished")
     for lock in root.glob(f"{_RUN_STAGE}*.lock"):  # a lock whose stage was renamed or removed
-        if lock.with_name(lock.name[:-len(".lock")]).exists() or \
+        if not _RUN_STAGE_NAME.fullmatch(lock.name[:-len(".lock")]) or \
+                os.path.lexists(lock.with_name(lock.name[:-len(".lock")])) or \
                 not _older_than(lock, _STALE_GRACE_S):
             continue
         try:
@@ -368,8 +454,7 @@ def clean_stale_stages(root: Path) -> list[Path]:
         except OSError:
             continue
         if fd is not None:
-            with contextlib.suppress(FileNotFoundError):
-                lock.unlink()
+            _unlink_if_same(lock, fd)
             os.close(fd)
     return removed
 
@@ -423,7 +508,7 @@ class RunFolder:
         stage = self.root / f"{_RUN_STAGE}{self.name}"
         self._lock_path = stage.with_name(stage.name + ".lock")
         try:
-            fd = _try_flock(self._lock_path, create=True)
+            fd = _try_flock(self._lock_path, create=True, fresh=True)
             if fd is None:  # pragma: no cover - a fresh random name someone else holds
                 raise OutputError(f"{self._lock_path}: taken by another run; try again")
         except OSError as exc:
@@ -480,8 +565,7 @@ class RunFolder:
 
     def _unlock(self) -> None:
         if self._fd is not None:
-            with contextlib.suppress(FileNotFoundError):
-                self._lock_path.unlink()
+            _unlink_if_same(self._lock_path, self._fd)
             os.close(self._fd)
             self._fd = None
 
@@ -493,7 +577,14 @@ def _finish_commit(out: Path, stage: Path, names: Sequence[str],
                    written: Sequence[str]) -> None:
     """Move the old set aside (reverse order: metrics first), the new one in (metrics last),
     then delete the stage and the old set. `names`: the set's files; `written`: those the new
-    set has. Idempotent, so it also finishes a commit a kill cut short."""
+    set has. Idempotent, so it also finishes a commit a kill cut short. Only regular files of
+    the user's are moved aside or replaced: anything else in a result's place (a folder, a
+    link) stops the commit (OutputError) before a file moves."""
+    for name in names:
+        why = not_ours(out / name)
+        if why is not None:
+            raise OutputError(f"{out / name}: {why} where fwa-mj would write a result; it "
+                              f"replaces only regular files of yours, so move it away")
     old = stage / ".old"
     old.mkdir(exist_ok=True)
     for name in reversed(names):
@@ -517,16 +608,33 @@ def _fsync_dir(folder: Path) -> None:
             os.close(fd)
 
 
+#: a --out set's stage as tempfile.mkdtemp names it
+_SET_STAGE_NAME = re.compile(rf"{re.escape(_SET_STAGE)}[A-Za-z0-9_]+")
+_MARKER_BYTES = 1 << 20
+
+
+def _read_small(path: Path, limit: int = _MARKER_BYTES) -> str:
+    """The text of a small regular file, read without following a link or blocking on a FIFO
+    (OSError otherwise, ValueError when it is larger than `limit`)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | _NOFOLLOW)
+    with os.fdopen(fd, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(errno.EINVAL, "not a regular file", str(path))
+        data = fh.read(limit + 1)
+    if len(data) > limit:
+        raise ValueError(f"{path}: larger than {limit} bytes")
+    return data.decode("utf-8")
+
+
 def recover_sets(out: Path) -> list[Path]:
     """Stages a killed fwa-mj left in `out` (the caller holds out's DirLock): a commit that
     had begun is finished (the new set replaces the old), any other stage is removed."""
     done: list[Path] = []
     for stage in sorted(Path(out).glob(f"{_SET_STAGE}*")):
-        if not stage.is_dir():
-            continue
-        marker = stage / _COMMITTING
+        if not _SET_STAGE_NAME.fullmatch(stage.name) or not own_folder(stage):
+            continue  # not a stage this user's fwa-mj made (a planted link, another's folder)
         try:
-            plan = json.loads(marker.read_text(encoding="utf-8")) if marker.exists() else None
+            plan = json.loads(_read_small(stage / _COMMITTING))
         except (OSError, ValueError):
             plan = None
         names = plan.get("names") if isinstance(plan, dict) else None

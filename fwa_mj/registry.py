@@ -46,7 +46,8 @@ if TYPE_CHECKING:  # the registry is imported by config.py: no runtime import of
 __all__ = ["Telemetry", "PlantBuild", "PlantComponent", "ControllerComponent", "Registry",
            "PLANTS", "CONTROLLERS", "register_plant", "register_controller", "plant_component",
            "controller_component", "plants", "controllers", "EstimatorComponent", "ESTIMATORS",
-           "register_estimator", "estimator_component", "estimators", "commands"]
+           "register_estimator", "estimator_component", "estimators", "commands",
+           "declared_telemetry"]
 
 Window = NDArray[np.bool_]
 #: metrics(result, window) -> entries merged into metrics.json (window: rows after
@@ -334,6 +335,17 @@ def controller_component(sc: Scenario) -> ControllerComponent:
 def estimator_component(sc: Scenario) -> EstimatorComponent:
     """The component of the scenario's estimator."""
     return ESTIMATORS.get(sc.estimator.kind)
+
+
+def declared_telemetry() -> dict[str, tuple[str, Telemetry]]:
+    """Every telemetry channel a registered controller declares, by name: (controller,
+    channel). The rig reads these channels by name (metrics, recording, report), so a
+    controller sending one must send it in its declared shape and type, whoever it is."""
+    out: dict[str, tuple[str, Telemetry]] = {}
+    for comp in CONTROLLERS:
+        for channel in comp.telemetry:
+            out.setdefault(channel.name, (comp.name, channel))
+    return out
 
 
 def plants() -> tuple[str, ...]:

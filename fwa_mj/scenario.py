@@ -15,7 +15,7 @@ import hashlib
 import json
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,8 @@ from fwa_mj.schema import ConfigError, Issue, build
 
 __all__ = ["load_scenario", "scenario_from_dict", "scenario_to_dict", "ConfigError",
            "MAX_FILE_BYTES", "resolve_model_path", "find_scenario", "get_dotted",
-           "split_dotted", "HEADLINE", "json_issues", "MAX_DEPTH", "parse_yaml_text"]
+           "split_dotted", "HEADLINE", "json_issues", "MAX_DEPTH", "parse_yaml_text",
+           "unflown_defaults", "component_slots"]
 
 MAX_FILE_BYTES = 1_000_000
 HEADLINE = "paper_spiral_disturbed"
@@ -285,10 +286,91 @@ def json_issues(node: Any, path: str = "") -> list[Issue]:
                         f"{type(node).__name__}")]
 
 
+#: which components a command flies besides a scenario's own, by slot ("plant",
+#: "controller", "estimator"): their flat keys are not the scenario's to refuse
+Flown = Mapping[str, "Sequence[str]"]
+
+
+def _slots() -> list[tuple[str, Any]]:
+    """(slot name, registry) of the scenario's component sections (plant, controller,
+    estimator)."""
+    out = []
+    for f in dataclasses.fields(Scenario):
+        spec = f.metadata.get("spec")
+        cls = spec.cls if spec is not None else None
+        if isinstance(cls, type) and issubclass(cls, ComponentSlot):
+            inline = next(g for g in dataclasses.fields(cls)  # type: ignore[arg-type]
+                          if g.name == "components")
+            out.append((f.name, inline.metadata["spec"].registry))
+    return out
+
+
+def component_slots() -> tuple[str, ...]:
+    """The scenario's component sections: ("plant", "controller", "estimator")."""
+    return tuple(slot for slot, _ in _slots())
+
+
+def _flat_keys(component: Any) -> dict[str, Any]:
+    """A component's own keys that are values, not nested sections, with their defaults (a
+    nested section such as plant.mujoco may sit in a file flown by another plant)."""
+    out = {}
+    for f in dataclasses.fields(component.settings):
+        spec = f.metadata.get("spec")
+        if spec is None or spec.kind == "section":
+            continue
+        if f.default is not dataclasses.MISSING:
+            out[f.name] = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            out[f.name] = f.default_factory()
+    return out
+
+
+def _foreign_keys(raw: Mapping[str, Any], sc: Scenario, also: Flown) -> list[Issue]:
+    """A flat key of a component the scenario does not fly, set to something but its
+    default, is accepted and ignored: an error naming the component that owns it (unless the
+    command flies that component too, `also`). docs/design.md, "Hostile input"."""
+    issues: list[Issue] = []
+    for slot, registry in _slots():
+        section = raw.get(slot)
+        if not isinstance(section, Mapping):
+            continue
+        chosen = getattr(sc, slot).kind
+        for comp in registry:
+            if comp.name == chosen or comp.name in also.get(slot, ()):
+                continue
+            settings = getattr(sc, slot).components.get(comp.name)
+            for key, default in _flat_keys(comp).items():
+                if key in section and getattr(settings, key, default) != default:
+                    issues.append(Issue(f"{slot}.{key}", (
+                        f"a key of the {slot} {comp.name!r}, which this scenario does not fly "
+                        f"({slot}.kind is {chosen!r}): it would be accepted and ignored; fly "
+                        f"it ({slot}.kind: {comp.name}) or remove the key")))
+    return issues
+
+
+def unflown_defaults(kinds: Mapping[str, str], flown: Flown) -> dict[str, Any]:
+    """Dotted overrides setting back to their defaults the flat keys of the components in
+    `flown` that a scenario of `kinds` ({slot: kind}) does not fly: what compare and a sweep
+    give each combination, so that a key meant for one of the components they fly is neither
+    an error nor a silent passenger (in the manifest) of the others' runs."""
+    out: dict[str, Any] = {}
+    for slot, registry in _slots():
+        for name in flown.get(slot, ()):
+            if name != kinds.get(slot) and name in registry:
+                for key, default in _flat_keys(registry.get(name)).items():
+                    out[f"{slot}.{key}"] = copy.deepcopy(default)
+    return out
+
+
 def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",
                        overrides: Mapping[str, Any] | None = None,
-                       scenario_dir: Path | None = None) -> Scenario:
-    """Validate a parsed mapping (plus dotted-key overrides) into a Scenario."""
+                       scenario_dir: Path | None = None, *,
+                       also_flown: Flown | None = None) -> Scenario:
+    """Validate a parsed mapping (plus dotted-key overrides) into a Scenario.
+
+    also_flown: components ({slot: names}) the command flies the same file with (compare's
+    controllers, a sweep's grid of kinds), whose flat keys the file may hold; any other
+    component's flat key set to a value is an error naming that component."""
     raw = copy.deepcopy(dict(data))
     if "name" not in raw and source not in ("<scenario>",):
         raw["name"] = Path(source).stem
@@ -303,7 +385,8 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>",
                                               "scenario has a value there"))
     sc, issues = build(Scenario, raw)
     if sc is not None:
-        issues = json_issues(scenario_to_dict(sc))
+        issues = _foreign_keys(raw, sc, also_flown or {})
+        issues += json_issues(scenario_to_dict(sc))
         issues += _component_checks(sc, scenario_dir)
         sc = _resolve(sc, scenario_dir)
     issues = override_issues + issues
@@ -325,15 +408,18 @@ def find_scenario(name_or_path: str | Path | None) -> Path:
     return shipped if shipped.exists() else p
 
 
-def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
+def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None, *,
+                  also_flown: Flown | None = None) -> Scenario:
     """Load and validate a scenario file, or a shipped scenario by name (as the CLI takes
     it); raises ConfigError listing every problem.
 
     overrides: dotted keys set before validation, e.g. ``{"plant.kind": "mujoco", "seed": 3}``.
+    also_flown: see :func:`scenario_from_dict`.
     """
     p = find_scenario(path)
     data = read_yaml(p)
-    return scenario_from_dict(data, str(p), overrides, scenario_dir=p.resolve().parent)
+    return scenario_from_dict(data, str(p), overrides, scenario_dir=p.resolve().parent,
+                              also_flown=also_flown)
 
 
 def scenario_to_dict(sc: Scenario) -> dict[str, Any]:

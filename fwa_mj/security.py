@@ -16,11 +16,11 @@ install it, so it needs no flag.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Collection, Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from fwa_mj.config import Scenario
@@ -30,7 +30,8 @@ from fwa_mj.schema import ConfigError, Issue
 __all__ = ["CodeRef", "scenario_code", "require_code_allowed", "inspect_code", "ALLOW_FLAG",
            "NO_LIMITS_FLAG", "NO_LIMITS_ENV", "history_bytes", "default_memory_limit",
            "check_memory", "check_count", "check_workers", "study_scenarios", "MAX_SEEDS",
-           "MAX_SWEEP_SAMPLES"]
+           "MAX_SWEEP_SAMPLES", "code_policy", "enforce_code_policy", "CODE_POLICY_ENV",
+           "CODE_NAMED_ENV"]
 
 ALLOW_FLAG = "--allow-code"
 NO_LIMITS_FLAG = "--no-limits"
@@ -70,14 +71,17 @@ def scenario_code(sc: Scenario) -> list[CodeRef]:
 
 
 def require_code_allowed(scenarios: Iterable[Scenario], source: str, *,
-                         allow_code: bool) -> None:
+                         allow_code: bool, named: Collection[str] = ()) -> None:
     """Raise ConfigError (bad input, exit 2) naming the code when any of `scenarios` names
-    Python code and `allow_code` is false. `source`: the file named in the message."""
+    Python code and `allow_code` is false, unless the command line itself named exactly that
+    code (`named`: its --entry). `source`: the file named in the message."""
     if allow_code:
         return
     issues: list[Issue] = []
     for sc in scenarios:
         for ref in scenario_code(sc):
+            if ref.code in named:
+                continue
             issue = Issue(ref.key, (
                 f"names Python code {ref.code!r}, which fwa-mj would import and run with your "
                 f"rights; a scenario file from someone else is like a script from them. Read "
@@ -87,6 +91,42 @@ def require_code_allowed(scenarios: Iterable[Scenario], source: str, *,
                 issues.append(issue)
     if issues:
         raise ConfigError(source, issues)
+
+
+#: the command line's word on code, for its own process and every process it starts (forked
+#: or spawned workers inherit the environment): "refuse" without --allow-code, "allow" with
+#: it; unset outside the command line, where a program's scenarios are its author's own
+CODE_POLICY_ENV = "FWA_MJ_CODE_POLICY"
+#: under "refuse", the code the command line itself named (its --entry), one per line
+CODE_NAMED_ENV = "FWA_MJ_CODE_NAMED"
+
+
+@contextlib.contextmanager
+def code_policy(*, allow: bool, named: Sequence[str] = ()) -> Iterator[None]:
+    """The command line's consent to code for what runs inside (:func:`enforce_code_policy`):
+    set in the environment, restored after."""
+    saved = {k: os.environ.get(k) for k in (CODE_POLICY_ENV, CODE_NAMED_ENV)}
+    os.environ[CODE_POLICY_ENV] = "allow" if allow else "refuse"
+    os.environ[CODE_NAMED_ENV] = "\n".join(named)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def enforce_code_policy(sc: Scenario, source: str) -> None:
+    """Where a component is about to be built (and its code imported): ConfigError when the
+    command line refuses the code `sc` names. Every flight of every command passes here,
+    whatever path resolved its scenario (a sweep's sample, a compare variant, a manifest),
+    so the rule holds for the scenario as it flies, not for the values that made it."""
+    if os.environ.get(CODE_POLICY_ENV) != "refuse":
+        return
+    named = [c for c in os.environ.get(CODE_NAMED_ENV, "").split("\n") if c]
+    require_code_allowed([sc], source, allow_code=False, named=named)
 
 
 def history_bytes(sc: Scenario) -> int:
@@ -142,24 +182,38 @@ def check_workers(workers: int | None) -> None:
             f"pass {NO_LIMITS_FLAG} to start more"))])
 
 
+def _is_number(x: Any) -> bool:
+    return (isinstance(x, (int, float)) and not isinstance(x, bool)) or (
+        isinstance(x, (list, tuple)) and all(_is_number(v) for v in x))
+
+
 def study_scenarios(study: Any) -> list[Scenario]:
-    """The scenarios a sweep (:class:`fwa_mj.sweep.Study`) can fly, as far as their code and
-    size go: the base, and the base with each grid value (a grid may switch the controller or
-    its entry; random draws are numbers). A value that makes an invalid scenario is skipped:
-    that sample lands as invalid without flying."""
-    from fwa_mj.scenario import scenario_from_dict
+    """The flights of a sweep (:class:`fwa_mj.sweep.Study`) as far as their code and size go:
+    the base, and one sample of every combination of the grid's values that are not numbers,
+    resolved as it flies (every grid value together, the random draws, the fixed overrides
+    and --set; a switch of the kind with another kind's key, say). Numbers (random draws,
+    numeric grid values) name no code. A sample that is invalid is skipped: it lands as
+    invalid without flying. Each sample is checked again as it flies
+    (:func:`enforce_code_policy`)."""
+    import itertools
+
+    from fwa_mj.sweep.study import sample_scenario
 
     out = [study.base]
-    scenario_dir = Path(study.scenario_path).resolve().parent
-    for prm in study.params:
-        if prm.kind != "grid" or prm.apply != "set":  # scaled values are numbers
+    samples = study.config.samples
+    grids = [p for p in study.params if p.kind == "grid"]
+    seen: set[str] = set()
+    for cell, index in enumerate(itertools.product(*(range(n) for n in study.grid_sizes))):
+        words = [p.spec.values[j] for p, j in zip(grids, index, strict=True)
+                 if not _is_number(p.spec.values[j])]
+        key = repr(words)
+        if key in seen:
             continue
-        for value in prm.spec.values:
-            try:
-                out.append(scenario_from_dict(study.base_dict, str(study.path),
-                                              {prm.key: value}, scenario_dir=scenario_dir))
-            except ConfigError:
-                continue
+        seen.add(key)
+        try:
+            out.append(sample_scenario(study, cell * samples))
+        except ConfigError:
+            continue
     return out
 
 

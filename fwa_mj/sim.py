@@ -42,6 +42,7 @@ from fwa_mj.references import make_reference
 from fwa_mj.registry import (
     PlantBuild,
     controller_component,
+    declared_telemetry,
     estimator_component,
     plant_component,
 )
@@ -371,7 +372,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             "meas_p", "meas_v", "meas_euler", "meas_omega", "F_cmd", "M_cmd", "F_applied",
             "M_applied", "U_W", "v_next")}
     H["q_WB"] = np.full((n_max, 4), np.nan)
-    tel = TelemetryLog(component.telemetry, n_max)
+    tel = TelemetryLog(component.telemetry, n_max, known=declared_telemetry())
 
     status, reason = ExitStatus.COMPLETED, ""
     filled = 0  # rows of the histories written so far

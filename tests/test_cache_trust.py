@@ -1,4 +1,4 @@
-"""Cache trust (issue #18 class 2; fwa_mj/cache_trust.py, README "Security"): a cache folder
+"""Cache trust (issue #25 class 2; fwa_mj/cache_trust.py, README "Security"): a cache folder
 someone else owns or may write is refused with how to fix it, and an artefact that is not the
 one the rig wrote is rebuilt, never loaded. Each folder below is made the bad way for real."""
 

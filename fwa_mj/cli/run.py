@@ -24,7 +24,7 @@ from fwa_mj.cli.common import (
     signalled,
     wrote,
 )
-from fwa_mj.commands import Subcommand, overrides
+from fwa_mj.commands import Subcommand, overrides, refuse_unused
 
 
 def add_arguments(r: argparse.ArgumentParser) -> None:
@@ -69,7 +69,14 @@ def _fly(args: argparse.Namespace, helper: Any) -> int:
     from fwa_mj.manifest import scenario_from_manifest
     from fwa_mj.outputs import RunFolder, run_stem
     from fwa_mj.scenario import find_scenario, load_scenario, scenario_from_dict, scenario_to_dict
+    from fwa_mj.schema import ConfigError, Issue
 
+    if args.from_manifest and args.scenario:  # two sources for one run: which would fly?
+        raise ConfigError(str(args.scenario), [Issue("", (
+            f"a scenario and --from-manifest {args.from_manifest} name two runs; give one "
+            f"(the manifest's scenario would fly and this file be ignored)"))])
+    refuse_unused([("--ignore-hashes", args.ignore_hashes and not args.from_manifest,
+                    "--from-manifest")])
     scenario_path: Path | None
     if args.from_manifest:
         sc = scenario_from_manifest(Path(args.from_manifest), verify=not args.ignore_hashes)

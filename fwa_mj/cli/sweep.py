@@ -23,7 +23,7 @@ from fwa_mj.cli.common import (
     whole,
     wrote,
 )
-from fwa_mj.commands import EXIT_INTERRUPTED, EXIT_OK, Subcommand, overrides
+from fwa_mj.commands import EXIT_INTERRUPTED, EXIT_OK, Subcommand, overrides, refuse_unused
 from fwa_mj.outputs import OutputError
 
 
@@ -40,6 +40,10 @@ def run(args: argparse.Namespace) -> int:
     from fwa_mj.sweep import ProgressBar, fly_sample, load_sweep, run_sweep, summary_markdown
     from fwa_mj.sweep.execute import new_sweep_folder, newest_sweep_folder
 
+    refuse_unused([("--no-record", args.no_record and args.sample is None, "--sample K"),
+                   ("--workers", args.workers is not None and (args.sample is not None
+                                                              or args.scheduler is not None),
+                    "the local processes of a whole sweep (not --sample, not --scheduler)")])
     study = load_sweep(Path(args.sweep), overrides=overrides(args), samples=args.samples)
     if not args.no_limits:
         check_workers(args.workers)

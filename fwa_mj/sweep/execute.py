@@ -39,6 +39,8 @@ from fwa_mj.outputs import (
     check_targets,
     drop_inherited_locks,
     inside,
+    not_ours,
+    own_folder,
     run_stem,
     write_error,
 )
@@ -205,11 +207,12 @@ def new_sweep_folder(root: Path, name: str) -> Path:
 
 def newest_sweep_folder(root: Path, name: str) -> Path | None:
     """The most recently started folder of sweep `name` under `root` (what --resume without
-    --out continues), or None."""
+    --out continues), or None. Only a real folder of the user's counts: a link planted under
+    a sweep folder's name would have the sweep write wherever it points."""
     prefix = _SWEEP_FOLDER.format(name=name)
     try:
-        found = [p for p in Path(root).iterdir() if p.is_dir() and p.name.startswith(prefix)
-                 and _STAMP.fullmatch(p.name[len(prefix):])]
+        found = [p for p in Path(root).iterdir() if p.name.startswith(prefix)
+                 and _STAMP.fullmatch(p.name[len(prefix):]) and own_folder(p)]
     except OSError:
         return None
     def started(p: Path) -> tuple[str, str]:
@@ -244,6 +247,10 @@ def _read_journal(study: Study, path: Path, *, repair: bool = False) -> tuple[
     Any other damaged line (bad JSON, a checksum that does not match, a sample index out of
     range or repeated) raises JournalDamaged naming the line numbers, unless `repair`: then
     the damaged rows are dropped and their samples fly again."""
+    why = not_ours(path)
+    if why is not None:
+        raise OutputError(f"{path}: {why}, not the journal fwa-mj wrote; move it away, or use "
+                          f"--force to start over")
     text = path.read_text(encoding="utf-8", errors="replace")
     lines = text.splitlines()
     try:
@@ -299,7 +306,9 @@ class _Journal:
         self.path = path
         try:
             atomic_write_text(path, "".join(line + "\n" for line in lines))
-            self._fh: TextIO = open(path, "a", encoding="utf-8")  # noqa: SIM115 - long-lived
+            # appended to through the file just written, never through a link put there since
+            fd = os.open(path, os.O_WRONLY | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0))
+            self._fh: TextIO = open(fd, "a", encoding="utf-8")  # noqa: SIM115 - long-lived
         except OSError as exc:
             raise write_error(path, exc) from exc
 

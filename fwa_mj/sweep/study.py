@@ -26,12 +26,14 @@ from fwa_mj.config import ControllerConfig, PlantConfig, Scenario
 from fwa_mj.outputs import MAX_NAME_CHARS, name_problem
 from fwa_mj.registry import CONTROLLERS, PLANTS
 from fwa_mj.scenario import (
+    component_slots,
     find_scenario,
     get_dotted,
     read_yaml,
     scenario_from_dict,
     scenario_to_dict,
     split_dotted,
+    unflown_defaults,
 )
 from fwa_mj.schema import (
     ConfigError,
@@ -242,6 +244,10 @@ class Study:
     grid_sizes: tuple[int, ...]
     total: int
     definition_sha256: str
+    #: the components the samples fly, by slot (the base's, and every value of a grid over a
+    #: kind): a flat key of one of them is set back to its default in the samples that fly
+    #: another (fwa_mj.scenario.unflown_defaults)
+    flown: Mapping[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
 
 
 def _grid_values(raw: Any, path: str, issues: list[Issue]) -> tuple[Any, ...] | None:
@@ -466,7 +472,6 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
             f"name, got {cfg.scenario!r}, which does not exist"))])
     scenario_dir = scenario_path.resolve().parent
     base_raw = read_yaml(scenario_path)
-    base0 = scenario_from_dict(base_raw, str(scenario_path), scenario_dir=scenario_dir)
     fixed: dict[str, Any] = {}
     if cfg.plant is not None:
         fixed["plant.kind"] = cfg.plant
@@ -476,9 +481,23 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
         fixed["duration_s"] = cfg.duration_s
     fixed.update(cfg.overrides)
     fixed.update(overrides or {})
+    # the components the samples fly: a grid over a kind flies each value, the base its own
+    flown: dict[str, list[str]] = {slot: [] for slot in component_slots()}
+    for p in params_cfg:
+        slot, _, rest = str(p.key).partition(".")
+        if isinstance(p, GridParam) and rest == "kind" and slot in flown:
+            flown[slot] += [v for v in p.values or () if isinstance(v, str)]
+    for dotted, value in fixed.items():
+        slot, _, rest = dotted.partition(".")
+        if rest == "kind" and slot in flown and isinstance(value, str):
+            flown[slot].append(value)
+    base0 = scenario_from_dict(base_raw, str(scenario_path), scenario_dir=scenario_dir,
+                               also_flown=flown)
+    for slot in flown:
+        flown[slot] = list(dict.fromkeys([getattr(base0, slot).kind, *flown[slot]]))
     try:
         base = scenario_from_dict(scenario_to_dict(base0), str(scenario_path), fixed,
-                                  scenario_dir=scenario_dir)
+                                  scenario_dir=scenario_dir, also_flown=flown)
     except ConfigError as exc:
         where = {"plant.kind": "plant", "controller.kind": "controller",
                  "duration_s": "duration_s"}
@@ -490,7 +509,8 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
 
     def probe(key: str, value: Any) -> list[Issue]:
         try:
-            scenario_from_dict(base_dict, "<probe>", {key: value}, scenario_dir=scenario_dir)
+            scenario_from_dict(base_dict, "<probe>", {key: value}, scenario_dir=scenario_dir,
+                               also_flown=flown)
         except ConfigError as exc:
             return exc.issues
         return []
@@ -515,7 +535,8 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
         raise ConfigError(str(path), issues)
     return Study(path=path, name=name, config=cfg, scenario_path=scenario_path, base=base,
                  base_dict=base_dict, params=tuple(params), grid_sizes=grid_sizes, total=total,
-                 definition_sha256=_definition_hash(base_dict, params, cfg, name))
+                 definition_sha256=_definition_hash(base_dict, params, cfg, name),
+                 flown={slot: tuple(names) for slot, names in flown.items()})
 
 
 # -------------------------------------------------------------------------------- sampling
@@ -626,10 +647,16 @@ def sample_overrides(study: Study, index: int) -> tuple[int, dict[str, Any], dic
 
 
 def sample_scenario(study: Study, index: int) -> Scenario:
-    """Sample `index`'s scenario; ConfigError when its parameters make an invalid scenario."""
+    """Sample `index`'s scenario, as it flies; ConfigError when its parameters make an invalid
+    scenario. The flat keys of the study's other components are set back to their defaults
+    (:attr:`Study.flown`)."""
     _, _, ov = sample_overrides(study, index)
+    kinds = {slot: str(ov.get(f"{slot}.kind", getattr(study.base, slot).kind))
+             for slot in study.flown}
+    ov.update(unflown_defaults(kinds, study.flown))
     return scenario_from_dict(study.base_dict, f"{study.path} sample {index}", ov,
-                              scenario_dir=study.scenario_path.resolve().parent)
+                              scenario_dir=study.scenario_path.resolve().parent,
+                              also_flown=study.flown)
 
 
 # ------------------------------------------------------------------------------ JSON Schema

@@ -10,25 +10,49 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fwa_mj.commands import EXIT_BAD_INPUT, EXIT_OK, Subcommand, scenario_from_args
+from fwa_mj.commands import (
+    EXIT_BAD_INPUT,
+    EXIT_OK,
+    Subcommand,
+    refuse_unused,
+    scenario_from_args,
+)
 
 __all__ = ["TRIM"]
 
 
-def _speeds(text: str) -> list[float]:
+def _airspeed(text: str, *, hover: bool = True) -> float:
+    """One airspeed, m/s: finite, 0 (hover, when `hover`; else > 0) to MAX_AIRSPEED_MPS."""
+    from fwa_mj.plants.mujoco.config import MAX_AIRSPEED_MPS
+
+    low = ">= 0" if hover else "> 0"
     try:
-        speeds = [float(v) for v in text.split(",") if v.strip()]
+        v = float(text)
     except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and (v >= 0 if hover else v > 0) and v <= MAX_AIRSPEED_MPS):
+        raise argparse.ArgumentTypeError(f"expected an airspeed in m/s {low} and <= "
+                                         f"{MAX_AIRSPEED_MPS:g}, got {text!r}")
+    return v
+
+
+def _speed(text: str) -> float:
+    """--speed: a level-flight airspeed (> 0; hover is always reported)."""
+    return _airspeed(text, hover=False)
+
+
+def _speeds(text: str) -> list[float]:
+    """--sweep: comma-separated airspeeds, each as :func:`_airspeed`."""
+    parts = [v for v in text.split(",") if v.strip()]
+    if not parts:
         raise argparse.ArgumentTypeError(f"expected comma-separated speeds in m/s, got "
-                                         f"{text!r}") from None
-    if not speeds or not all(math.isfinite(v) and v >= 0 for v in speeds):
-        raise argparse.ArgumentTypeError(f"expected finite speeds >= 0 m/s, got {text!r}")
-    return speeds
+                                         f"{text!r}")
+    return [_airspeed(v) for v in parts]
 
 
 def _trim_arguments(tr: argparse.ArgumentParser) -> None:
     tr.add_argument("scenario", nargs="?", help="scenario file, or the name of a shipped one")
-    tr.add_argument("--speed", type=float, metavar="V",
+    tr.add_argument("--speed", type=_speed, metavar="V",
                     help="level-flight airspeed, m/s (default: the reference's mean speed)")
     tr.add_argument("--sweep", type=_speeds, metavar="V1,V2,...",
                     help="also report these airspeeds, m/s (with --envelope: only these)")
@@ -42,6 +66,9 @@ def _trim_arguments(tr: argparse.ArgumentParser) -> None:
 def _trim(args: argparse.Namespace) -> int:
     from fwa_mj.plants.mujoco.analysis.trim import trim_report
 
+    refuse_unused([("--out", args.out is not None and not args.envelope, "--envelope"),
+                   ("--speed", args.speed is not None and args.envelope,
+                    "the hover and level-flight report (--envelope flies --sweep's speeds)")])
     sc = scenario_from_args(args, fixed={"plant.kind": "mujoco"})
     if args.envelope:
         return _trim_envelope(sc, args)

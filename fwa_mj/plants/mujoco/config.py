@@ -84,6 +84,11 @@ class TailConfig:
                             "60 deg)", "deg/s", lo=0, lo_open=True, hi=5000)
 
 
+#: the fastest airspeed the plant's tools take (the wrench map's grid, trim's --speed): a
+#: flapping aircraft of this size flies well below it
+MAX_AIRSPEED_MPS = 40.0
+
+
 @dataclass(frozen=True)
 class AllocationConfig:
     """The control allocator of ``actuation: flapping`` (docs/design.md §12,
@@ -91,7 +96,7 @@ class AllocationConfig:
     tunnel."""
 
     max_airspeed_mps: float = num(8.0, "largest airspeed of the map's grid", "m/s", lo=0,
-                                  lo_open=True, hi=40)
+                                  lo_open=True, hi=MAX_AIRSPEED_MPS)
     airspeed_points: int = integer(9, "airspeeds in the map's grid (0 to max)", lo=2, hi=64)
     frequency_points: int = integer(5, "frequencies in the map's grid", lo=2, hi=32)
     amplitude_points: int = integer(8, "amplitudes in the map's grid", lo=2, hi=32)
