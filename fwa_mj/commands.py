@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Subcommand", "BUILTIN_COMMANDS", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED",
            "EXIT_INTERRUPTED", "command_name_problem", "set_value", "yaml_value", "overrides",
-           "scenario_from_args", "refuse_unused"]
+           "scenario_from_args", "refuse_unused", "entry_value"]
 
 #: how every command ends (README "When a run fails"): completed, bad input, diverged,
 #: interrupted
@@ -99,6 +99,15 @@ def yaml_value(key: str, text: str, flag: str) -> Any:
         raise ConfigError(flag, [Issue(key, f"not a YAML value: {exc}")]) from exc
 
 
+def entry_value(entry: str) -> str:
+    """--entry as the scenario holds it: a file relative to here (not to the scenario) made
+    absolute, a module path as given."""
+    module, colon, cls = entry.rpartition(":")
+    if colon and module.endswith(".py"):
+        return f"{Path(module).resolve()}:{cls}"
+    return entry
+
+
 def overrides(args: argparse.Namespace) -> dict[str, Any]:
     """The dotted-key overrides of the command line: --plant, --controller, --seed,
     --entry, --params, then every --set in order (a later one wins). A command without one
@@ -114,10 +123,7 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
         ov["seed"] = args.seed
     entry = getattr(args, "entry", None)
     if entry:
-        module, colon, cls = entry.rpartition(":")
-        if colon and module.endswith(".py"):  # a file: relative to here, not to the scenario
-            entry = f"{Path(module).resolve()}:{cls}"
-        ov["controller.entry"] = entry
+        ov["controller.entry"] = entry_value(entry)
         ov.setdefault("controller.kind", "custom")
     params = getattr(args, "params", None)
     if params is not None:

@@ -47,6 +47,7 @@ from fwa_mj.registry import (
     plant_component,
 )
 from fwa_mj.rotations import euler_to_quat, quat_to_euler
+from fwa_mj.security import enforce_code_policy
 from fwa_mj.sensors import MeasurementChain, SensorSuite
 
 Array = NDArray[np.float64]
@@ -121,7 +122,9 @@ def controller_context(sc: Scenario) -> ControllerContext:
 
 
 def make_controller(sc: Scenario) -> Controller:
-    """The scenario's controller, built by its registered component."""
+    """The scenario's controller, built by its registered component. Code the command line
+    did not consent to is refused here, whatever resolved the scenario (fwa_mj/security.py)."""
+    enforce_code_policy(sc, sc.name)
     return controller_component(sc).build(sc, controller_context(sc))
 
 
@@ -132,6 +135,7 @@ def make_estimator(sc: Scenario) -> Estimator:
 
 def make_plant(sc: Scenario, disturbance: Disturbance | None = None) -> Plant:
     """The scenario's plant, built by its registered component for the resolved aircraft."""
+    enforce_code_policy(sc, sc.name)
     if disturbance is None:
         disturbance = Disturbance(sc.disturbance)
     dist = None if disturbance.is_zero else disturbance

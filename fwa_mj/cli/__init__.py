@@ -20,6 +20,7 @@ from typing import Any
 
 from fwa_mj import __version__, interrupts
 from fwa_mj.cli import compare, report, run, schema, sweep, validate, view
+from fwa_mj.cli.common import code_consent
 from fwa_mj.commands import EXIT_BAD_INPUT, EXIT_INTERRUPTED, Subcommand
 from fwa_mj.outputs import OutputError
 from fwa_mj.schema import ConfigError
@@ -76,7 +77,12 @@ def _main(argv: Sequence[str] | None) -> int:
             from fwa_mj.security import NO_LIMITS_ENV
 
             os.environ[NO_LIMITS_ENV] = "1"
-        return int(args.func(args))
+        from fwa_mj.security import code_policy
+
+        allow, named = code_consent(args)
+        # every flight the command starts, here or in a worker, checks its own scenario
+        with code_policy(allow=allow, named=named):
+            return int(args.func(args))
     except (ConfigError, OutputError) as exc:
         print(f"fwa-mj: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

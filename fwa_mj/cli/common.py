@@ -31,8 +31,8 @@ from fwa_mj.commands import (
 
 __all__ = ["StopFlag", "PROGRESS_ENV", "notice_cold_kernels", "show_progress", "Progress",
            "process_age_s", "whole", "nonnegative", "positive", "names", "wrote", "out_lock",
-           "signalled", "guard", "exit_code", "set_option", "custom_options", "output_options",
-           "security_options"]
+           "signalled", "guard", "code_consent", "exit_code", "set_option", "custom_options",
+           "output_options", "security_options"]
 
 # ------------------------------------------------------------------ signals and progress
 
@@ -196,15 +196,27 @@ def output_options(p: argparse.ArgumentParser, *, force: bool, record_help: str)
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
 
 
+def code_consent(args: argparse.Namespace) -> tuple[bool, list[str]]:
+    """The command line's consent to code (docs/design.md, "Hostile input"): --allow-code for
+    any, else only the class it names itself (--entry, resolved as the scenario holds it);
+    every other code a resolved flight names (a sweep's grid, a --set, a manifest) is
+    refused."""
+    from fwa_mj.commands import entry_value
+
+    if getattr(args, "allow_code", False):
+        return True, []
+    entry = getattr(args, "entry", None)
+    return False, [entry_value(entry)] if entry else []
+
+
 def guard(args: argparse.Namespace, scenarios: Sequence[Any], source: str, *,
           at_once: int = 1) -> None:
     """Before anything flies (README "Security"): code named by a scenario needs
     --allow-code; the runs' histories must fit the memory limit unless --no-limits."""
     from fwa_mj.security import check_memory, default_memory_limit, require_code_allowed
 
-    # a class named on the command line itself (--entry) is the user's own choice of code
-    consent = bool(args.allow_code or getattr(args, "entry", None))
-    require_code_allowed(scenarios, source, allow_code=consent)
+    allow, named = code_consent(args)
+    require_code_allowed(scenarios, source, allow_code=allow, named=named)
     check_memory(scenarios, source, at_once=at_once,
                  limit_bytes=None if args.no_limits else default_memory_limit())
 

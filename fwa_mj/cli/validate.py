@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"{path}: ok (sweep {study.name}: {study.total} samples of "
                       f"{study.scenario_path}, {len(study.params)} parameters, plant "
                       f"{study.base.plant.kind}, controller {study.base.controller.kind})")
+                bad += _sweep_code(args, study)
                 continue
             sc = load_scenario(path, overrides(args))
         except ConfigError as exc:
@@ -52,6 +53,22 @@ def run(args: argparse.Namespace) -> int:
               f"{sc.duration_s:g} s, plant {sc.plant.kind}, controller {sc.controller.kind})")
         bad += _validate_code(args, path, sc)
     return EXIT_BAD_INPUT if bad else EXIT_OK
+
+
+def _sweep_code(args: argparse.Namespace, study: Any) -> int:
+    """Say which code the sweep's samples would run, as they resolve (a grid of kinds with a
+    grid of entries, --set, the sweep's overrides); with --allow-code import and check each.
+    Returns 1 when a check fails."""
+    from fwa_mj.security import scenario_code, study_scenarios
+
+    seen: set[tuple[str, ...]] = set()
+    bad = 0
+    for sc in study_scenarios(study):
+        codes = tuple(ref.code for ref in scenario_code(sc))
+        if codes and codes not in seen:
+            seen.add(codes)
+            bad |= _validate_code(args, study.path, sc)
+    return bad
 
 
 def _validate_code(args: argparse.Namespace, path: Path, sc: Any) -> int:
