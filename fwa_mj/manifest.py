@@ -4,7 +4,9 @@ Provenance (docs/design.md, "Hostile input"): ``file_sha256`` hashes the scenari
 every file the run read (:func:`flown_files`), ``flown_file_sha256`` the latter alone; ``fwa-mj
 run --from-manifest`` checks the manifest's version, its resolved scenario against
 ``scenario_sha256`` and those files against their hashes before flying, and refuses a mismatch
-unless ``--ignore-hashes``.
+unless ``--ignore-hashes``. The hashes are unkeyed: they detect accidents, not attacks (whoever
+edits a manifest can recompute them), so a manifest's code and size are checked as any
+scenario's are.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from fwa_mj.scenario import (
 from fwa_mj.schema import ConfigError, Issue
 
 __all__ = ["build_manifest", "scenario_from_manifest", "verify_manifest", "flown_files",
-           "MANIFEST_VERSION", "IGNORE_FLAG"]
+           "MANIFEST_VERSION", "IGNORE_FLAG", "refly_scenario"]
 
 MANIFEST_VERSION = 1
 _DEPENDENCIES = ("numpy", "mujoco", "osqp", "rerun-sdk", "PyYAML", "numba", "scipy")
@@ -182,6 +184,21 @@ def scenario_from_manifest(path: Path, *, verify: bool = False) -> Scenario:
 
 
 IGNORE_FLAG = "--ignore-hashes"
+
+
+def refly_scenario(path: Path, *, allow_code: bool, verify: bool = True,
+                   limits: bool = True) -> Scenario:
+    """The scenario of manifest `path` for a command that flies it again (report, an export):
+    the same checks ``run --from-manifest`` makes, so that no path forgets one. The version,
+    scenario hash and files' hashes unless not `verify` (--ignore-hashes); Python code only
+    with `allow_code`; the histories within the memory limit unless not `limits`
+    (--no-limits). ConfigError (exit 2) names each problem, before anything flies."""
+    from fwa_mj.security import check_memory, default_memory_limit, require_code_allowed
+
+    sc = scenario_from_manifest(path, verify=verify)
+    require_code_allowed([sc], str(path), allow_code=allow_code)
+    check_memory([sc], str(path), limit_bytes=default_memory_limit() if limits else None)
+    return sc
 
 
 def verify_manifest(data: Mapping[str, Any], sc: Scenario) -> list[Issue]:

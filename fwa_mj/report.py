@@ -146,19 +146,19 @@ def _dig(m: Mapping[str, Any] | None, keys: Sequence[str]) -> Any:
     return m
 
 
-def refly(manifest: Path, stored: Mapping[str, Any] | None, *,
-          allow_code: bool = False) -> tuple[RunResult, list[str]]:
-    """The run of `manifest` flown again, and what differs from its stored metrics; a
-    manifest naming Python code is refused (ConfigError) unless `allow_code`.
+def refly(manifest: Path, stored: Mapping[str, Any] | None, *, allow_code: bool = False,
+          verify: bool = True, limits: bool = True) -> tuple[RunResult, list[str]]:
+    """The run of `manifest` flown again, and what differs from its stored metrics. The
+    manifest is checked as ``run --from-manifest`` checks it (:func:`fwa_mj.manifest.
+    refly_scenario`: its hashes unless not `verify`, code only with `allow_code`, the memory
+    limit unless not `limits`), ConfigError otherwise.
 
     An interrupted run is flown to the period it was interrupted at."""
-    from fwa_mj.manifest import scenario_from_manifest
+    from fwa_mj.manifest import refly_scenario
     from fwa_mj.metrics import compute_metrics
-    from fwa_mj.security import require_code_allowed
     from fwa_mj.sim import simulate
 
-    sc = scenario_from_manifest(manifest)
-    require_code_allowed([sc], str(manifest), allow_code=allow_code)
+    sc = refly_scenario(manifest, allow_code=allow_code, verify=verify, limits=limits)
     stop = None
     if stored is not None and stored.get("status") == "interrupted" and \
             isinstance(stored.get("t_end_s"), (int, float)):
@@ -306,13 +306,15 @@ def _metrics_text(metrics: Mapping[str, Any]) -> str:
     return summary_table(dict(metrics))
 
 
-def run_report(path: Path, *, allow_code: bool = False) -> ReportFiles:
-    """Report one run from its metrics or manifest file (see the module docstring)."""
+def run_report(path: Path, *, allow_code: bool = False, verify: bool = True,
+               limits: bool = True) -> ReportFiles:
+    """Report one run from its metrics or manifest file (see the module docstring); the
+    re-flight is checked as :func:`refly` says."""
     from fwa_mj.metrics import compute_metrics
 
     manifest, metrics_path, stem = _run_paths(path)
     stored = _read_json(metrics_path) if metrics_path is not None else None
-    res, notes = refly(manifest, stored, allow_code=allow_code)
+    res, notes = refly(manifest, stored, allow_code=allow_code, verify=verify, limits=limits)
     metrics = stored if stored is not None and not notes else compute_metrics(res)
     png = path.with_name(stem + "report.png")
     md = path.with_name(stem + "report.md")
@@ -472,13 +474,16 @@ def sweep_report(path: Path) -> ReportFiles:
     return ReportFiles("sweep", path, png, md)
 
 
-def write_report(path: Path, *, allow_code: bool = False) -> ReportFiles:
-    """The report of whatever `path` names (see :func:`find_input`). allow_code: a run whose
-    manifest names Python code (a custom controller) is re-flown only when true (README
-    "Security"); ConfigError otherwise."""
+def write_report(path: Path, *, allow_code: bool = False, verify: bool = True,
+                 limits: bool = True) -> ReportFiles:
+    """The report of whatever `path` names (see :func:`find_input`). A run is re-flown from
+    its manifest with run --from-manifest's checks (README "Security"; :func:`refly`):
+    allow_code, a manifest naming Python code; not verify, one whose hashes no longer match
+    (--ignore-hashes); not limits, one beyond the memory limit (--no-limits); ConfigError
+    otherwise."""
     kind, file = find_input(Path(path))
     if kind == "compare":
         return compare_report(file)
     if kind == "sweep":
         return sweep_report(file)
-    return run_report(file, allow_code=allow_code)
+    return run_report(file, allow_code=allow_code, verify=verify, limits=limits)

@@ -14,7 +14,8 @@ def run(args: argparse.Namespace) -> int:
     from fwa_mj.report import ReportError, write_report
 
     try:
-        files = write_report(Path(args.path), allow_code=args.allow_code)
+        files = write_report(Path(args.path), allow_code=args.allow_code,
+                             verify=not args.ignore_hashes, limits=not args.no_limits)
     except ReportError as exc:
         print(f"fwa-mj: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -32,6 +33,12 @@ def add_arguments(rp: argparse.ArgumentParser) -> None:
     rp.add_argument("--quiet", action="store_true", help="print nothing on success")
     rp.add_argument("--allow-code", action="store_true",
                     help="re-fly a run whose manifest names Python code (a custom controller)")
+    rp.add_argument("--ignore-hashes", action="store_true",
+                    help="re-fly a run whose manifest no longer matches its recorded hashes "
+                    "(as run --from-manifest --ignore-hashes)")
+    rp.add_argument("--no-limits", action="store_true",
+                    help="re-fly a run beyond the history memory limit (half the RAM, at most "
+                    "8 GB)")
 
 
 COMMAND = Subcommand(
