@@ -20,19 +20,29 @@ from __future__ import annotations
 
 import signal
 import sys
+import time
 from types import FrameType, TracebackType
 from typing import Any
 
-__all__ = ["install", "on_signal", "note", "received", "take", "installed"]
+__all__ = ["install", "on_signal", "note", "received", "received_at", "take", "installed"]
 
 _received = False
+_received_at: float | None = None  # time.monotonic() of the first since the last take()
 _installed = False
 
 
 def note() -> None:
     """Record that SIGINT or SIGTERM arrived (for handlers that do not raise)."""
-    global _received
+    global _received, _received_at
     _received = True
+    if _received_at is None:
+        _received_at = time.monotonic()
+
+
+def received_at() -> float | None:
+    """time.monotonic() when the first signal since the last take() arrived, or None: what
+    bounds the time a command may still take to end (docs/design.md, "Outputs")."""
+    return _received_at
 
 
 def received() -> bool:
@@ -42,8 +52,8 @@ def received() -> bool:
 
 def take() -> bool:
     """Whether a signal arrived, and forget it (the command has answered it)."""
-    global _received
-    was, _received = _received, False
+    global _received, _received_at
+    was, _received, _received_at = _received, False, None
     return was
 
 

@@ -29,12 +29,14 @@ never imported a second time in the child; such a run is written by the parent.
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import os
 import pickle
 import signal
 import sys
 import threading
+import time
 from collections.abc import Mapping
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -48,6 +50,9 @@ if TYPE_CHECKING:
 __all__ = ["RecordingHelper", "start", "can_fork"]
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
+#: how long the recording may still take once SIGINT or SIGTERM arrived: a command ends
+#: within 5 s of a signal (docs/design.md, "Outputs"), its set complete or not written
+SIGNAL_GRACE_S = 3.0
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
@@ -173,7 +178,9 @@ class RecordingHelper:
             else:
                 try:
                     self._requests.send_bytes(blob)
-                    reply = self._replies.recv()
+                    reply = self._reply(Path(path))
+                except TimeoutError:
+                    raise
                 except (EOFError, OSError) as exc:  # the child died
                     reply = ("unusable", f"the helper process ended: {exc!r}")
         except BaseException:  # a second Ctrl-C while it writes: the caller discards the file
@@ -187,6 +194,21 @@ class RecordingHelper:
         from fwa_mj.record.writer import write_recording
 
         return write_recording(res, metrics, path, **kwargs)
+
+    def _reply(self, path: Path) -> tuple[str, Any]:
+        """The child's reply; TimeoutError (an OSError naming `path`) when SIGINT or SIGTERM
+        arrived more than SIGNAL_GRACE_S ago and the child has not answered yet (a full or
+        stalled disk holds its file sink for the sink's own timeouts, a minute)."""
+        from fwa_mj import interrupts
+
+        while not self._replies.poll(0.1):
+            since = interrupts.received_at()
+            if since is not None and time.monotonic() - since > SIGNAL_GRACE_S:
+                raise TimeoutError(errno.ETIMEDOUT, (
+                    f"the recording was not written within {SIGNAL_GRACE_S:g} s of the "
+                    f"interrupt (a full or stalled disk?)"), str(path))
+        reply: tuple[str, Any] = self._replies.recv()
+        return reply
 
     def end(self, kill: bool = True) -> None:
         """Stop the child (idempotent): closing the pipe ends an idle child; `kill` does not

@@ -80,6 +80,7 @@ def _trim(args: argparse.Namespace) -> int:
 def _trim_envelope(sc: Any, args: argparse.Namespace) -> int:
     """`fwa-mj trim --envelope`: the flapping aircraft's level-flight envelope (table, JSON,
     PNG; docs/design.md §12)."""
+    from fwa_mj.outputs import write_error
     from fwa_mj.plants.mujoco.analysis.envelope import flight_envelope
 
     env = flight_envelope(sc, args.sweep)
@@ -88,7 +89,11 @@ def _trim_envelope(sc: Any, args: argparse.Namespace) -> int:
     if args.out and not out.is_dir():
         print(f"fwa-mj trim: --out {args.out}: no such folder", file=sys.stderr)
         return EXIT_BAD_INPUT
-    for path in env.write(out):
+    try:
+        written = env.write(out)  # each file whole or not at all (fwa_mj/outputs.py)
+    except OSError as exc:
+        raise write_error(Path(exc.filename or out), exc) from exc
+    for path in written:
         print(f"  wrote {path}")
     return EXIT_OK
 

@@ -22,6 +22,7 @@ beat-average.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from dataclasses import dataclass
@@ -31,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fwa_mj.outputs import atomic_write_bytes, atomic_write_text
 from fwa_mj.plants.flapping.allocator import MOMENT_ARM_M, Allocator
 from fwa_mj.plants.flapping.settings import SETTINGS
 from fwa_mj.plants.flapping.wrench_map import MIRROR, WrenchMap
@@ -128,7 +130,7 @@ class Envelope:
         """<scenario>.envelope.json and, when matplotlib is installed, .envelope.png."""
         folder.mkdir(parents=True, exist_ok=True)
         js = folder / f"{self.scenario}.envelope.json"
-        js.write_text(json.dumps(self.as_dict(), indent=2) + "\n")
+        atomic_write_text(js, json.dumps(self.as_dict(), indent=2) + "\n")  # whole or not
         out = [js]
         try:
             import matplotlib
@@ -160,8 +162,10 @@ class Envelope:
                     a.axvline(v, color="g", alpha=0.15)
         png = folder / f"{self.scenario}.envelope.png"
         fig.tight_layout()
-        fig.savefig(png, dpi=100)
+        buf = io.BytesIO()  # drawn in memory, then written whole (fwa_mj/outputs.py)
+        fig.savefig(buf, format="png", dpi=100)
         plt.close(fig)
+        atomic_write_bytes(png, buf.getvalue())
         return out + [png]
 
 
