@@ -9,6 +9,7 @@ import argparse
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fwa_mj.cli import build_parser, main
@@ -105,3 +106,30 @@ def test_telemetry_in_its_declared_shape_is_kept(tmp_path: Path) -> None:
     assert res.status is ExitStatus.COMPLETED
     assert res.telemetry["eso_z"].shape == (res.n, 3, 3) and res.telemetry["eso_z"][0, 2, 2] == 3
     assert res.telemetry["mine"].shape == (res.n, 2)  # a channel nobody reads: its own shape
+
+
+def _declared_channels() -> list[tuple[str, tuple[int, ...], str]]:
+    from fwa_mj.registry import declared_telemetry
+
+    return sorted((name, ch.shape, ch.dtype) for name, (_, ch) in declared_telemetry().items())
+
+
+@pytest.mark.parametrize(("channel", "shape", "dtype"), _declared_channels())
+def test_any_declared_channel_sent_alone_in_its_shape_is_recorded_and_measured(
+        tmp_path: Path, capsys, channel: str, shape: tuple[int, ...], dtype: str) -> None:
+    # what reads a channel by name must not assume the channels its declaring controller
+    # sends beside it (the recording read mpc_iterations whenever mpc_solve_s was there: a
+    # KeyError after the flight, a traceback, exit 1 and nothing written)
+    value = {"float": 1e-4, "int": 1, "bool": True}[dtype]
+    (tmp_path / "ctl.py").write_text(_TELEMETRY)
+    f = tmp_path / "s.yaml"
+    f.write_text(YAML + "controller: {kind: custom, entry: 'ctl.py:C', params: {telemetry: "
+                 + json.dumps({channel: np.full(shape, value).tolist()}) + "}}\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    code = main(["run", str(f), "--out", str(out), "--quiet", "--allow-code"])
+    err = capsys.readouterr().err
+    assert code == 0 and "Traceback" not in err, err
+    assert sorted(p.name for p in out.iterdir()) == [
+        "t-reduced-custom.manifest.json", "t-reduced-custom.metrics.json",
+        "t-reduced-custom.rrd"]

@@ -398,11 +398,15 @@ class Writer:
             has = np.isfinite(solve_s)
             self.series("plots/mpc/solve_time_us", solve_s * 1e6, ["solve time (µs)"],
                         [_BLUE], aggregation=_MAX)
-            iters = res.telemetry["mpc_iterations"]
-            self.series("plots/mpc/iterations", np.where(has, iters, np.nan),
-                        ["iterations"], [_GREEN], aggregation=_MAX)
-            self.series("plots/mpc/fallbacks", np.cumsum(res.telemetry["mpc_fallback"]),
-                        ["fallbacks so far"], [_RED], aggregation=_MAX)
+            # each channel on its own: a controller of the user's may send one of them alone
+            iters = res.telemetry.get("mpc_iterations")
+            if iters is not None:
+                self.series("plots/mpc/iterations", np.where(has, iters, np.nan),
+                            ["iterations"], [_GREEN], aggregation=_MAX)
+            fallbacks = res.telemetry.get("mpc_fallback")
+            if fallbacks is not None:
+                self.series("plots/mpc/fallbacks", np.cumsum(fallbacks),
+                            ["fallbacks so far"], [_RED], aggregation=_MAX)
 
         self.estimation()
         self.actuators()
