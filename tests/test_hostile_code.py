@@ -1,6 +1,6 @@
 """Code runs only with --allow-code (issue #25 class 1; docs/design.md, "Hostile input"), for
 the flights a command resolves, not for each value alone: sweeps (grid x random x base x the
-sweep's overrides x --set), compare variants, --set chains and manifests.
+sweep's overrides x --set), compare variants, --set chains, and the manifests each writes.
 
 The oracle is differential. Each generated case runs twice, in fresh folders: with
 --allow-code, the payload's marker file shows whether a resolved flight imported it; without,
@@ -12,6 +12,7 @@ command line names itself (--entry), and only that class."""
 
 from __future__ import annotations
 
+import json
 import random
 from pathlib import Path
 
@@ -124,6 +125,14 @@ def test_code_runs_only_with_allow_code_on_every_resolved_flight(tmp_path: Path,
         assert code == 2 and "payload.py:C" in err and "--allow-code" in err, case
     elif code_with == 0:
         assert ran == ran_with, case  # the flag changes nothing else
+    for manifest in sorted((folder / "with").glob("*.manifest.json")) if code_with == 0 else ():
+        # every manifest a flagged command wrote flies again unflagged only without the payload
+        code, ran, err = _fly(["run", "--from-manifest", str(manifest), "--no-record"], folder,
+                              f"again-{manifest.name}", capsys)
+        named = "payload.py:C" in json.dumps(json.loads(manifest.read_text())[
+            "scenario_resolved"]["controller"])
+        assert "payload" not in ran, (case, manifest.name)
+        assert code == (2 if named or "mine" in ran_with else 0), (case, manifest.name, err)
 
 
 def test_the_campaigns_sweep_runs_its_payload_only_with_the_flag(tmp_path: Path,
