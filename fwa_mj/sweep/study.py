@@ -422,17 +422,26 @@ def _resolve_base_path(scenario: str, sweep_path: Path) -> Path | None:
     return shipped if shipped.is_file() else None
 
 
-def load_sweep(path: str | Path, *, plant: str | None = None,
-               duration_s: float | None = None,
-               overrides: Mapping[str, Any] | None = None,
-               samples: int | None = None) -> Study:
-    """Read and validate a sweep file; raises ConfigError listing every problem at once.
+def _flown_kinds(params_cfg: Sequence[Any], fixed: Mapping[str, Any]) -> dict[str, list[str]]:
+    """The components a sweep's samples fly, by slot, besides the base's own: every value of
+    a grid over a kind, and a kind the sweep or the command line fixes."""
+    flown: dict[str, list[str]] = {slot: [] for slot in component_slots()}
+    for p in params_cfg:
+        slot, _, rest = str(p.key).partition(".")
+        if isinstance(p, GridParam) and rest == "kind" and slot in flown:
+            flown[slot] += [v for v in p.values or () if isinstance(v, str)]
+    for dotted, value in fixed.items():
+        slot, _, rest = dotted.partition(".")
+        if rest == "kind" and slot in flown and isinstance(value, str):
+            flown[slot].append(value)
+    return flown
 
-    plant / duration_s: override the file's (the benchmark flies one study on both plants).
-    overrides: dotted keys of the base scenario set after the file's own `overrides`
-    (the command line's --set). samples: replaces the file's `samples` (--samples).
-    """
-    path = Path(path)
+
+def _read_config(path: Path, plant: str | None, duration_s: float | None,
+                 samples: int | None) -> tuple[SweepConfig, list[Any]]:
+    """The sweep file's validated SweepConfig (with load_sweep's plant, duration_s and samples
+    applied) and its parameters, grid values read by :func:`_grid_values`; ConfigError
+    listing every problem."""
     data = read_yaml(path)
     raw = dict(data)
     issues: list[Issue] = []
@@ -460,6 +469,37 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
                                   duration_s=duration_s or cfg.duration_s)
     if samples is not None:
         cfg = dataclasses.replace(cfg, samples=samples)
+    return cfg, params_cfg
+
+
+def _fixed_overrides(cfg: SweepConfig, overrides: Mapping[str, Any] | None) -> dict[str, Any]:
+    """What every sample sets on the base scenario: the sweep's plant, controller, duration
+    and overrides, then the command line's --set."""
+    fixed: dict[str, Any] = {}
+    if cfg.plant is not None:
+        fixed["plant.kind"] = cfg.plant
+    if cfg.controller is not None:
+        fixed["controller.kind"] = cfg.controller
+    if cfg.duration_s is not None:
+        fixed["duration_s"] = cfg.duration_s
+    fixed.update(cfg.overrides)
+    fixed.update(overrides or {})
+    return fixed
+
+
+def load_sweep(path: str | Path, *, plant: str | None = None,
+               duration_s: float | None = None,
+               overrides: Mapping[str, Any] | None = None,
+               samples: int | None = None) -> Study:
+    """Read and validate a sweep file; raises ConfigError listing every problem at once.
+
+    plant / duration_s: override the file's (the benchmark flies one study on both plants).
+    overrides: dotted keys of the base scenario set after the file's own `overrides`
+    (the command line's --set). samples: replaces the file's `samples` (--samples).
+    """
+    path = Path(path)
+    cfg, params_cfg = _read_config(path, plant, duration_s, samples)
+    issues: list[Issue] = []
     name = cfg.name or path.stem
     problem = name_problem(name, MAX_NAME_CHARS - len(SAMPLE_SUFFIX_MAX))
     if problem is not None:
@@ -472,25 +512,8 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
             f"name, got {cfg.scenario!r}, which does not exist"))])
     scenario_dir = scenario_path.resolve().parent
     base_raw = read_yaml(scenario_path)
-    fixed: dict[str, Any] = {}
-    if cfg.plant is not None:
-        fixed["plant.kind"] = cfg.plant
-    if cfg.controller is not None:
-        fixed["controller.kind"] = cfg.controller
-    if cfg.duration_s is not None:
-        fixed["duration_s"] = cfg.duration_s
-    fixed.update(cfg.overrides)
-    fixed.update(overrides or {})
-    # the components the samples fly: a grid over a kind flies each value, the base its own
-    flown: dict[str, list[str]] = {slot: [] for slot in component_slots()}
-    for p in params_cfg:
-        slot, _, rest = str(p.key).partition(".")
-        if isinstance(p, GridParam) and rest == "kind" and slot in flown:
-            flown[slot] += [v for v in p.values or () if isinstance(v, str)]
-    for dotted, value in fixed.items():
-        slot, _, rest = dotted.partition(".")
-        if rest == "kind" and slot in flown and isinstance(value, str):
-            flown[slot].append(value)
+    fixed = _fixed_overrides(cfg, overrides)
+    flown = _flown_kinds(params_cfg, fixed)
     base0 = scenario_from_dict(base_raw, str(scenario_path), scenario_dir=scenario_dir,
                                also_flown=flown)
     for slot in flown:
