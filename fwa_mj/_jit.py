@@ -34,7 +34,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 _PACKAGE = Path(__file__).resolve().parent
 #: the modules whose kernels may call (and so compile in) each other's
-KERNEL_MODULES = ("_jit.py", "plants/flapping/interp.py", "plants/flapping/wrench_map.py",
+KERNEL_MODULES = ("_jit.py", "plants/flapping/interp.py", "plants/flapping/evaluate.py",
+                  "plants/flapping/wrench_map.py",
                   "plants/flapping/qp.py", "plants/flapping/solve.py",
                   "plants/flapping/allocator.py", "plants/reduced/plant.py",
                   "plants/mujoco/aero.py",
@@ -79,10 +80,14 @@ def cache_root() -> Path:
 def cache_dir(name: str) -> Path:
     """The folder `name` under :func:`cache_root` for compiled code the rig will run (numba's
     kernels, the MuJoCo plugin's library): the one place such a folder is chosen, made
-    private to the user (mode 0700) when it is created."""
-    path = cache_root() / name
-    path.mkdir(mode=0o700, parents=True, exist_ok=True)
-    return path
+    private to the user (mode 0700) when it is created. numba unpickles its cache's index
+    files and links their machine code, and the plugin's library is loaded into the process,
+    so a folder (or a file in it) that someone else owns or may write is refused with
+    :class:`fwa_mj.cache_trust.UntrustedCache`, which says how to fix it (README, "Security")."""
+    from fwa_mj.cache_trust import trusted_folder
+
+    return trusted_folder(cache_root() / name, what="kernel cache folder",
+                          setting=f"${CACHE_DIR_ENV}", entries=True)
 
 
 #: the ``NUMBA_CACHE_DIR`` this module set, which child processes inherit with it: a child
@@ -95,7 +100,14 @@ def _point_numba_at_digest_folder() -> bool:
     """Set ``NUMBA_CACHE_DIR`` to this source's folder before numba is imported; False when
     the user set it, numba is already imported, or the folder cannot be made."""
     own = os.environ.get("NUMBA_CACHE_DIR")
-    if (own and own != os.environ.get(RIG_SET_ENV)) or "numba" in sys.modules:
+    if own and own != os.environ.get(RIG_SET_ENV):
+        # the user's folder is numba's to use, and as much code as ours: trusted or refused
+        from fwa_mj.cache_trust import trusted_folder
+
+        trusted_folder(own, what="numba cache folder", setting="$NUMBA_CACHE_DIR",
+                       create=False, entries=False)
+        return False
+    if "numba" in sys.modules:
         return False
     try:
         folder = cache_dir(f"numba-{kernel_sources_digest()[:20]}")

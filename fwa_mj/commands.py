@@ -13,7 +13,7 @@ Not a controller's :class:`fwa_mj.control.base.Command`: a command here is a wor
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Subcommand", "BUILTIN_COMMANDS", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED",
            "EXIT_INTERRUPTED", "command_name_problem", "set_value", "yaml_value", "overrides",
-           "scenario_from_args"]
+           "scenario_from_args", "refuse_unused", "entry_value"]
 
 #: how every command ends (README "When a run fails"): completed, bad input, diverged,
 #: interrupted
@@ -85,6 +85,15 @@ def yaml_value(key: str, text: str, flag: str) -> Any:
         raise ConfigError(flag, [Issue(key, f"not a YAML value: {exc}")]) from exc
 
 
+def entry_value(entry: str) -> str:
+    """--entry as the scenario holds it: a file relative to here (not to the scenario) made
+    absolute, a module path as given."""
+    module, colon, cls = entry.rpartition(":")
+    if colon and module.endswith(".py"):
+        return f"{Path(module).resolve()}:{cls}"
+    return entry
+
+
 def overrides(args: argparse.Namespace) -> dict[str, Any]:
     """The dotted-key overrides of the command line: --plant, --controller, --seed,
     --entry, --params, then every --set in order (a later one wins). A command without one
@@ -100,10 +109,7 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
         ov["seed"] = args.seed
     entry = getattr(args, "entry", None)
     if entry:
-        module, colon, cls = entry.rpartition(":")
-        if colon and module.endswith(".py"):  # a file: relative to here, not to the scenario
-            entry = f"{Path(module).resolve()}:{cls}"
-        ov["controller.entry"] = entry
+        ov["controller.entry"] = entry_value(entry)
         ov.setdefault("controller.kind", "custom")
     params = getattr(args, "params", None)
     if params is not None:
@@ -116,6 +122,19 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
     for key, text in getattr(args, "set", None) or ():
         ov[key] = yaml_value(key, text, "--set")
     return ov
+
+
+def refuse_unused(pairs: Sequence[tuple[str, bool, str]]) -> None:
+    """Options that would be accepted and ignored are bad input (docs/design.md, "Hostile
+    input"): each (option, given without what it needs, what it needs) that holds raises
+    ConfigError naming the option."""
+    from fwa_mj.schema import ConfigError, Issue
+
+    for option, unused, needs in pairs:
+        if unused:
+            raise ConfigError(option, [Issue("", (
+                f"works only with {needs}; without it the option would be accepted and "
+                f"ignored"))])
 
 
 def scenario_from_args(args: argparse.Namespace, *,

@@ -45,10 +45,12 @@ from fwa_mj.references import make_reference
 from fwa_mj.registry import (
     PlantBuild,
     controller_component,
+    declared_telemetry,
     estimator_component,
     plant_component,
 )
 from fwa_mj.rotations import euler_to_quat, quat_to_euler
+from fwa_mj.security import enforce_code_policy
 from fwa_mj.sensors import MeasurementChain, SensorSuite
 
 Array = NDArray[np.float64]
@@ -153,7 +155,9 @@ def controller_context(sc: Scenario) -> ControllerContext:
 
 
 def make_controller(sc: Scenario) -> Controller:
-    """The scenario's controller, built by its registered component."""
+    """The scenario's controller, built by its registered component. Code the command line
+    did not consent to is refused here, whatever resolved the scenario (fwa_mj/security.py)."""
+    enforce_code_policy(sc, sc.name)
     return controller_component(sc).build(sc, controller_context(sc))
 
 
@@ -164,6 +168,7 @@ def make_estimator(sc: Scenario) -> Estimator:
 
 def make_plant(sc: Scenario, disturbance: Disturbance | None = None) -> Plant:
     """The scenario's plant, built by its registered component for the resolved aircraft."""
+    enforce_code_policy(sc, sc.name)
     if disturbance is None:
         disturbance = Disturbance(sc.disturbance)
     dist = None if disturbance.is_zero else disturbance
@@ -456,7 +461,7 @@ def simulate(sc: Scenario, progress: Callable[[float, float], None] | None = Non
             "M_applied", "U_W", "v_next", "meas_v_air_B")}
     H["q_WB"] = np.full((n_max, 4), np.nan)
     H["actuator_cmd"] = np.full((n_max, len(actuators) if actuators is not None else 0), np.nan)
-    tel = TelemetryLog(component.telemetry, n_max)
+    tel = TelemetryLog(component.telemetry, n_max, known=declared_telemetry())
 
     status, reason = ExitStatus.COMPLETED, ""
     filled = 0  # rows of the histories written so far

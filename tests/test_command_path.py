@@ -354,12 +354,15 @@ def test_a_custom_controller_of_this_file_flies_flapping_cruise_by_its_actuators
     _the_recording_shows_the_asked_commands_and_the_air_data(res, metrics, asked, tmp_path)
     # the delivered wrench is the map's at the actuators' state at each period's end, at the
     # airspeed there (the next period's air data: truth, no noise in this scenario)
+    from fwa_mj.plants.flapping.wrench_map import air_data
+
     wmap = ctx.aero_database
     for k in (100, 250, res.n - 2):  # (the last period's end is in no row)
-        V = wmap.airspeed(res.extra["meas_v_air_B"][k + 1])
+        V, alpha, beta = air_data(res.extra["meas_v_air_B"][k + 1])
         np.testing.assert_allclose(
             np.concatenate([res.F_applied[k], res.M_applied[k]]),
-            wmap.wrench(V, res.extra["allocation"]["settings"][k]), rtol=0, atol=1e-9)
+            wmap.wrench(V, res.extra["allocation"]["settings"][k], alpha, beta), rtol=0,
+            atol=1e-9)
 
 
 def _the_recording_shows_the_asked_commands_and_the_air_data(

@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"{path}: ok (sweep {study.name}: {study.total} samples of "
                       f"{study.scenario_path}, {len(study.params)} parameters, plant "
                       f"{study.base.plant.kind}, controller {study.base.controller.kind})")
+                bad += _sweep_code(args, study)
                 continue
             sc = load_scenario(path, overrides(args))
         except ConfigError as exc:
@@ -54,10 +55,26 @@ def run(args: argparse.Namespace) -> int:
     return EXIT_BAD_INPUT if bad else EXIT_OK
 
 
+def _sweep_code(args: argparse.Namespace, study: Any) -> int:
+    """Say which code the sweep's samples would run, as they resolve (a grid of kinds with a
+    grid of entries, --set, the sweep's overrides); with --allow-code import and check each.
+    Returns 1 when a check fails."""
+    from fwa_mj.security import scenario_code, study_scenarios
+
+    seen: set[tuple[str, ...]] = set()
+    bad = 0
+    for sc in study_scenarios(study):
+        codes = tuple(ref.code for ref in scenario_code(sc))
+        if codes and codes not in seen:
+            seen.add(codes)
+            bad |= _validate_code(args, study.path, sc)
+    return bad
+
+
 def _validate_code(args: argparse.Namespace, path: Path, sc: Any) -> int:
     """Say which code a file would run; with --allow-code import it (without flying) and
     check the class. Returns 1 when that check fails."""
-    from fwa_mj.security import ALLOW_FLAG, inspect_code, scenario_code
+    from fwa_mj.security import ALLOW_FLAG, scenario_code
 
     refs = scenario_code(sc)
     for ref in refs:
@@ -72,6 +89,26 @@ def _validate_code(args: argparse.Namespace, path: Path, sc: Any) -> int:
     if not issues:
         print("  imported: the class exists and implements the controller protocol")
     return 1 if issues else 0
+
+
+def inspect_code(sc: Any) -> list[Any]:
+    """Import the scenario's controller code without flying and build it once (as a run
+    would): problems are returned as issues, never raised. Only call with the user's
+    permission: importing runs the code."""
+    from fwa_mj.schema import Issue
+    from fwa_mj.security import scenario_code
+    from fwa_mj.sim import make_controller
+
+    if not scenario_code(sc):
+        return []
+    try:
+        make_controller(sc)
+    except ValueError as exc:  # load_custom_controller's messages name the entry
+        return [Issue("controller", str(exc))]
+    except Exception as exc:  # the user's code raised something else while being built
+        return [Issue("controller", f"building the controller raised "
+                                    f"{type(exc).__name__}: {exc}")]
+    return []
 
 
 def add_arguments(v: argparse.ArgumentParser) -> None:

@@ -26,12 +26,14 @@ from fwa_mj.config import ControllerConfig, PlantConfig, Scenario
 from fwa_mj.outputs import MAX_NAME_CHARS, name_problem
 from fwa_mj.registry import CONTROLLERS, PLANTS
 from fwa_mj.scenario import (
+    component_slots,
     find_scenario,
     get_dotted,
     read_yaml,
     scenario_from_dict,
     scenario_to_dict,
     split_dotted,
+    unflown_defaults,
 )
 from fwa_mj.schema import (
     ConfigError,
@@ -242,6 +244,10 @@ class Study:
     grid_sizes: tuple[int, ...]
     total: int
     definition_sha256: str
+    #: the components the samples fly, by slot (the base's, and every value of a grid over a
+    #: kind): a flat key of one of them is set back to its default in the samples that fly
+    #: another (fwa_mj.scenario.unflown_defaults)
+    flown: Mapping[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
 
 
 def _grid_values(raw: Any, path: str, issues: list[Issue]) -> tuple[Any, ...] | None:
@@ -416,17 +422,26 @@ def _resolve_base_path(scenario: str, sweep_path: Path) -> Path | None:
     return shipped if shipped.is_file() else None
 
 
-def load_sweep(path: str | Path, *, plant: str | None = None,
-               duration_s: float | None = None,
-               overrides: Mapping[str, Any] | None = None,
-               samples: int | None = None) -> Study:
-    """Read and validate a sweep file; raises ConfigError listing every problem at once.
+def _flown_kinds(params_cfg: Sequence[Any], fixed: Mapping[str, Any]) -> dict[str, list[str]]:
+    """The components a sweep's samples fly, by slot, besides the base's own: every value of
+    a grid over a kind, and a kind the sweep or the command line fixes."""
+    flown: dict[str, list[str]] = {slot: [] for slot in component_slots()}
+    for p in params_cfg:
+        slot, _, rest = str(p.key).partition(".")
+        if isinstance(p, GridParam) and rest == "kind" and slot in flown:
+            flown[slot] += [v for v in p.values or () if isinstance(v, str)]
+    for dotted, value in fixed.items():
+        slot, _, rest = dotted.partition(".")
+        if rest == "kind" and slot in flown and isinstance(value, str):
+            flown[slot].append(value)
+    return flown
 
-    plant / duration_s: override the file's (the benchmark flies one study on both plants).
-    overrides: dotted keys of the base scenario set after the file's own `overrides`
-    (the command line's --set). samples: replaces the file's `samples` (--samples).
-    """
-    path = Path(path)
+
+def _read_config(path: Path, plant: str | None, duration_s: float | None,
+                 samples: int | None) -> tuple[SweepConfig, list[Any]]:
+    """The sweep file's validated SweepConfig (with load_sweep's plant, duration_s and samples
+    applied) and its parameters, grid values read by :func:`_grid_values`; ConfigError
+    listing every problem."""
     data = read_yaml(path)
     raw = dict(data)
     issues: list[Issue] = []
@@ -454,6 +469,37 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
                                   duration_s=duration_s or cfg.duration_s)
     if samples is not None:
         cfg = dataclasses.replace(cfg, samples=samples)
+    return cfg, params_cfg
+
+
+def _fixed_overrides(cfg: SweepConfig, overrides: Mapping[str, Any] | None) -> dict[str, Any]:
+    """What every sample sets on the base scenario: the sweep's plant, controller, duration
+    and overrides, then the command line's --set."""
+    fixed: dict[str, Any] = {}
+    if cfg.plant is not None:
+        fixed["plant.kind"] = cfg.plant
+    if cfg.controller is not None:
+        fixed["controller.kind"] = cfg.controller
+    if cfg.duration_s is not None:
+        fixed["duration_s"] = cfg.duration_s
+    fixed.update(cfg.overrides)
+    fixed.update(overrides or {})
+    return fixed
+
+
+def load_sweep(path: str | Path, *, plant: str | None = None,
+               duration_s: float | None = None,
+               overrides: Mapping[str, Any] | None = None,
+               samples: int | None = None) -> Study:
+    """Read and validate a sweep file; raises ConfigError listing every problem at once.
+
+    plant / duration_s: override the file's (the benchmark flies one study on both plants).
+    overrides: dotted keys of the base scenario set after the file's own `overrides`
+    (the command line's --set). samples: replaces the file's `samples` (--samples).
+    """
+    path = Path(path)
+    cfg, params_cfg = _read_config(path, plant, duration_s, samples)
+    issues: list[Issue] = []
     name = cfg.name or path.stem
     problem = name_problem(name, MAX_NAME_CHARS - len(SAMPLE_SUFFIX_MAX))
     if problem is not None:
@@ -466,19 +512,15 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
             f"name, got {cfg.scenario!r}, which does not exist"))])
     scenario_dir = scenario_path.resolve().parent
     base_raw = read_yaml(scenario_path)
-    base0 = scenario_from_dict(base_raw, str(scenario_path), scenario_dir=scenario_dir)
-    fixed: dict[str, Any] = {}
-    if cfg.plant is not None:
-        fixed["plant.kind"] = cfg.plant
-    if cfg.controller is not None:
-        fixed["controller.kind"] = cfg.controller
-    if cfg.duration_s is not None:
-        fixed["duration_s"] = cfg.duration_s
-    fixed.update(cfg.overrides)
-    fixed.update(overrides or {})
+    fixed = _fixed_overrides(cfg, overrides)
+    flown = _flown_kinds(params_cfg, fixed)
+    base0 = scenario_from_dict(base_raw, str(scenario_path), scenario_dir=scenario_dir,
+                               also_flown=flown)
+    for slot in flown:
+        flown[slot] = list(dict.fromkeys([getattr(base0, slot).kind, *flown[slot]]))
     try:
         base = scenario_from_dict(scenario_to_dict(base0), str(scenario_path), fixed,
-                                  scenario_dir=scenario_dir)
+                                  scenario_dir=scenario_dir, also_flown=flown)
     except ConfigError as exc:
         where = {"plant.kind": "plant", "controller.kind": "controller",
                  "duration_s": "duration_s"}
@@ -490,7 +532,8 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
 
     def probe(key: str, value: Any) -> list[Issue]:
         try:
-            scenario_from_dict(base_dict, "<probe>", {key: value}, scenario_dir=scenario_dir)
+            scenario_from_dict(base_dict, "<probe>", {key: value}, scenario_dir=scenario_dir,
+                               also_flown=flown)
         except ConfigError as exc:
             return exc.issues
         return []
@@ -515,7 +558,8 @@ def load_sweep(path: str | Path, *, plant: str | None = None,
         raise ConfigError(str(path), issues)
     return Study(path=path, name=name, config=cfg, scenario_path=scenario_path, base=base,
                  base_dict=base_dict, params=tuple(params), grid_sizes=grid_sizes, total=total,
-                 definition_sha256=_definition_hash(base_dict, params, cfg, name))
+                 definition_sha256=_definition_hash(base_dict, params, cfg, name),
+                 flown={slot: tuple(names) for slot, names in flown.items()})
 
 
 # -------------------------------------------------------------------------------- sampling
@@ -626,10 +670,16 @@ def sample_overrides(study: Study, index: int) -> tuple[int, dict[str, Any], dic
 
 
 def sample_scenario(study: Study, index: int) -> Scenario:
-    """Sample `index`'s scenario; ConfigError when its parameters make an invalid scenario."""
+    """Sample `index`'s scenario, as it flies; ConfigError when its parameters make an invalid
+    scenario. The flat keys of the study's other components are set back to their defaults
+    (:attr:`Study.flown`)."""
     _, _, ov = sample_overrides(study, index)
+    kinds = {slot: str(ov.get(f"{slot}.kind", getattr(study.base, slot).kind))
+             for slot in study.flown}
+    ov.update(unflown_defaults(kinds, study.flown))
     return scenario_from_dict(study.base_dict, f"{study.path} sample {index}", ov,
-                              scenario_dir=study.scenario_path.resolve().parent)
+                              scenario_dir=study.scenario_path.resolve().parent,
+                              also_flown=study.flown)
 
 
 # ------------------------------------------------------------------------------ JSON Schema

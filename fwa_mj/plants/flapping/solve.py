@@ -28,8 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj._jit import jit
+from fwa_mj.plants.flapping.evaluate import N_VARS, evaluate, rates_kernel
 from fwa_mj.plants.flapping.qp import box_qp
-from fwa_mj.plants.flapping.wrench_map import N_VARS, evaluate, rates_kernel
 
 if TYPE_CHECKING:
     from fwa_mj.plants.flapping.wrench_map import WrenchMap
