@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 from fwa_mj.config import Scenario
+from fwa_mj.histories_table import HISTORIES_SUFFIX
 from fwa_mj.manifest import build_manifest
 from fwa_mj.metrics import compute_metrics
 from fwa_mj.outputs import FileSet, atomic_write_json, run_stem, write_error
@@ -66,32 +67,39 @@ class RunFiles:
     metrics: Path
     manifest: Path
     recording: Path | None
+    histories: Path | None = None
 
     def all(self) -> list[Path]:
-        return [p for p in (self.metrics, self.manifest, self.recording) if p is not None]
+        return [p for p in (self.metrics, self.manifest, self.recording, self.histories)
+                if p is not None]
 
 
-def set_names(stem: str) -> list[str]:
+def set_names(stem: str, histories: bool = True) -> list[str]:
     """Every file of a run's set, in the order a commit moves them in (the metrics last: a
-    metrics file present means the whole set is)."""
-    return [f"{stem}.rrd", f"{stem}.manifest.json", f"{stem}.metrics.json"]
+    metrics file present means the whole set is); `histories`: with the time histories'
+    Parquet file (:mod:`fwa_mj.histories_table`)."""
+    return [f"{stem}.rrd", *([f"{stem}.{HISTORIES_SUFFIX}"] if histories else []),
+            f"{stem}.manifest.json", f"{stem}.metrics.json"]
 
 
 def _stem(sc: Scenario, stem: str | None) -> str:
     return stem or run_stem(sc.name, sc.plant.kind, sc.controller.kind)
 
 
-def run_files(sc: Scenario, out: Path, record: bool, stem: str | None = None) -> RunFiles:
+def run_files(sc: Scenario, out: Path, record: bool, stem: str | None = None,
+              histories: bool = True) -> RunFiles:
     """The files of a run of `sc` in `out`; `stem` replaces <scenario>-<plant>-<controller>."""
-    rrd, manifest, metrics = set_names(_stem(sc, stem))
-    return RunFiles(out / metrics, out / manifest, out / rrd if record else None)
+    base = _stem(sc, stem)
+    return RunFiles(out / f"{base}.metrics.json", out / f"{base}.manifest.json",
+                    out / f"{base}.rrd" if record else None,
+                    out / f"{base}.{HISTORIES_SUFFIX}" if histories else None)
 
 
 def out_set(sc: Scenario, out: Path, *, force: bool, inputs: list[Path],
-            stem: str | None = None) -> FileSet:
+            stem: str | None = None, histories: bool = True) -> FileSet:
     """The staged set of a run of `sc` in an explicit --out folder (whose lock the caller
     holds); refused when results exist and not `force`."""
-    return FileSet(out, set_names(_stem(sc, stem)), force=force, inputs=inputs)
+    return FileSet(out, set_names(_stem(sc, stem), histories), force=force, inputs=inputs)
 
 
 def write_set(dest: Destination, writers: Sequence[tuple[str, Callable[[Path], object]]]) -> None:
@@ -115,7 +123,8 @@ def fly_and_write(sc: Scenario, dest: Destination | Path, *, scenario_path: Path
                   stop: Callable[[], bool] | None = None,
                   stem: str | None = None,
                   force: bool = False,
-                  helper: RecordingHelper | None = None
+                  helper: RecordingHelper | None = None,
+                  histories: bool = True
                   ) -> tuple[RunResult, dict[str, Any], RunFiles]:
     """Fly `sc` and write its set into `dest`, committed once every file is complete.
 
@@ -129,15 +138,20 @@ def fly_and_write(sc: Scenario, dest: Destination | Path, *, scenario_path: Path
     `helper`: a recording helper the caller forked earlier (`fwa-mj run` forks it before
     reading the scenario, so that its imports overlap the start-up too); taken over: it
     writes the recording (with `record`) and is ended here either way. None: one is forked
-    here, right before the flight.
+    here, right before the flight. `histories`: also write the time histories as
+    ``<stem>.histories.parquet`` (:mod:`fwa_mj.histories_table`).
     """
-    rrd, manifest_name, metrics_name = set_names(_stem(sc, stem))
+    base = _stem(sc, stem)
+    rrd, manifest_name, metrics_name = f"{base}.rrd", f"{base}.manifest.json", \
+        f"{base}.metrics.json"
+    histories_name = f"{base}.{HISTORIES_SUFFIX}" if histories else None
     if helper is not None and not record:
         helper.end()
         helper = None
     if isinstance(dest, Path):
         try:
-            dest = out_set(sc, dest, force=force, inputs=inputs, stem=stem)
+            dest = out_set(sc, dest, force=force, inputs=inputs, stem=stem,
+                           histories=histories)
         except BaseException:
             if helper is not None:
                 helper.end()
@@ -151,6 +165,8 @@ def fly_and_write(sc: Scenario, dest: Destination | Path, *, scenario_path: Path
                               [Issue("controller", str(exc))]) from exc
         build_s = time.perf_counter() - built_at  # inside realtime_factor (README "Speed")
         manifest = build_manifest(sc, scenario_path)
+        manifest["outputs"] = {"metrics": metrics_name, "recording": rrd if record else None,
+                               "histories": histories_name}
         write_recording: Callable[[RunResult, dict[str, Any], Path], object] | None = None
         if record:
             # the recording stack (rerun, pyarrow: ~0.7 s) is imported by a forked helper
@@ -176,6 +192,10 @@ def fly_and_write(sc: Scenario, dest: Destination | Path, *, scenario_path: Path
             (manifest_name, lambda p: atomic_write_json(p, manifest))]
         if write_recording is not None:
             writers.append((rrd, lambda p: write_recording(res, metrics, p)))
+        if histories_name is not None:
+            from fwa_mj.histories_table import write_histories
+
+            writers.append((histories_name, lambda p: write_histories(res, p)))
         writers.append((metrics_name, lambda p: atomic_write_json(p, metrics)))
         write_set(dest, writers)
     except BaseException:
@@ -185,5 +205,6 @@ def fly_and_write(sc: Scenario, dest: Destination | Path, *, scenario_path: Path
         if helper is not None:
             helper.end()
     files = RunFiles(dest.target(metrics_name), dest.target(manifest_name),
-                     dest.target(rrd) if record else None)
+                     dest.target(rrd) if record else None,
+                     dest.target(histories_name) if histories_name is not None else None)
     return res, metrics, files

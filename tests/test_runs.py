@@ -32,7 +32,8 @@ SCEN = ROOT / "scenarios"
 STEP = str(SCEN / "paper_altitude_step.yaml")
 STEM = "paper_altitude_step-reduced-ladrc_mpc"
 SHORT = ["--set", "duration_s=1", "--set", "evaluation_start_s=0"]
-SET = [f"{STEM}.rrd", f"{STEM}.manifest.json", f"{STEM}.metrics.json"]
+SET = [f"{STEM}.rrd", f"{STEM}.histories.parquet", f"{STEM}.manifest.json",
+       f"{STEM}.metrics.json"]
 
 
 def _cli(*args: str, cwd: Path) -> subprocess.Popen[str]:
@@ -48,7 +49,7 @@ def _visible(runs: Path) -> list[Path]:
 def _complete(folder: Path, record: bool = True) -> bool:
     names = {p.name for p in folder.iterdir()}
     want = set(SET if record else SET[1:])
-    return names == want and json.loads((folder / SET[2]).read_text())["status"] in (
+    return names == want and json.loads((folder / SET[3]).read_text())["status"] in (
         "completed", "interrupted")
 
 
@@ -111,7 +112,7 @@ def _seeds(out: Path) -> dict[str, object]:
     for name in SET:
         p = out / name
         if p.exists():
-            found[name] = p.read_bytes() if name.endswith(".rrd") else \
+            found[name] = p.read_bytes() if name.endswith((".rrd", ".parquet")) else \
                 json.loads(p.read_text())["seed"]
     return found
 
@@ -133,11 +134,11 @@ def test_a_force_rerun_killed_mid_commit_leaves_old_or_new_set_never_a_mix(tmp_p
     # the commit moves the old metrics aside first and the new metrics in last: a metrics
     # file present means the whole set is there, all of one run
     if f"{STEM}.metrics.json" in now:
-        assert now == old or (len(now) == 3 and set(now.values()) - {old[SET[0]]} and
-                              now[SET[1]] == now[SET[2]] == 2), now
+        assert now == old or (len(now) == len(SET) and set(now.values()) - {old[SET[0]]} and
+                              now[SET[2]] == now[SET[3]] == 2), now
     recover_sets(out)  # what the next fwa-mj writing into `out` does first
     new = _seeds(out)
-    assert len(new) == 3 and new[SET[1]] == new[SET[2]] == 2 and new[SET[0]] != old[SET[0]]
+    assert len(new) == len(SET) and new[SET[2]] == new[SET[3]] == 2 and new[SET[0]] != old[SET[0]]
     left = sorted(p.name for p in out.iterdir())  # the killed process's empty lock file stays
     assert left in (sorted(SET), sorted([*SET, ".fwa-mj.lock"]))
 
@@ -155,7 +156,7 @@ def test_a_failed_commit_restores_the_old_set(tmp_path, monkeypatch, capsys):
 
     def replace(a: object, b: object) -> None:
         calls[0] += 1
-        if calls[0] == 4:  # old set aside, the new recording in: then the disk fails
+        if calls[0] == 6:  # old set aside (4), the new recording in: then the disk fails
             raise OSError(errno.EIO, "Input/output error")
         real_replace(a, b)  # type: ignore[arg-type]
 
@@ -514,7 +515,7 @@ def test_a_stage_without_a_commit_marker_is_removed_and_the_old_set_kept(tmp_pat
     old = _seeds(out)
     stage = out / ".fwa-mj-stage-killed"  # a run killed while it wrote its set
     stage.mkdir()
-    (stage / SET[2]).write_text('{"seed": 99}')
+    (stage / SET[3]).write_text('{"seed": 99}')
     assert main([*common, "--seed", "5"]) == 2  # results exist: refused, after the clean-up
     err = capsys.readouterr().err
     assert f"removed {stage}" in err and "--force" in err

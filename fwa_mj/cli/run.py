@@ -37,6 +37,8 @@ def add_arguments(r: argparse.ArgumentParser) -> None:
     custom_options(r)
     set_option(r)
     output_options(r, force=True, record_help="skip the Rerun recording")
+    r.add_argument("--no-histories", action="store_true",
+                   help="skip the time histories' Parquet file (<stem>.histories.parquet)")
     r.add_argument("--from-manifest", metavar="FILE",
                    help="fly the resolved scenario of a run's manifest again (its version, "
                    "scenario hash and file hashes checked first)")
@@ -91,7 +93,8 @@ def _fly(args: argparse.Namespace, helper: Any) -> int:
         dest = _run_destination(args, label, sc, inputs)
         res, metrics, files = fly_and_write(sc, dest, scenario_path=scenario_path,
                                             inputs=inputs, record=not args.no_record,
-                                            progress=progress, stop=stop, helper=helper)
+                                            progress=progress, stop=stop, helper=helper,
+                                            histories=not args.no_histories)
     progress.done()
     if not args.quiet:
         from fwa_mj.summary import summary_table
@@ -110,13 +113,15 @@ def _run_destination(args: argparse.Namespace, label: str, sc: Any, inputs: list
 
     if args.out is None:
         return RunFolder(Path("runs"), label)
-    return out_set(sc, Path(args.out), force=args.force, inputs=inputs, stem=stem)
+    return out_set(sc, Path(args.out), force=args.force, inputs=inputs, stem=stem,
+                   histories=not args.no_histories)
 
 
 COMMAND = Subcommand(
     name="run", help="fly one scenario and write its metrics (and recording)",
     description="Fly one scenario. Writes <scenario>-<plant>-<controller>.metrics.json, "
-    ".manifest.json and .rrd into a new folder runs/<scenario>-<plant>-<controller>-<UTC "
+    ".manifest.json, .rrd and .histories.parquet (every time history, a column each) into "
+    "a new folder runs/<scenario>-<plant>-<controller>-<UTC "
     "time>-<token>/ (runs/latest points at the newest), or into --out DIR. With no SCENARIO it "
     "flies the headline scenario paper_spiral_disturbed.",
     add_arguments=add_arguments, run=run)

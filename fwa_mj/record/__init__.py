@@ -39,6 +39,8 @@ Entity paths (timeline ``sim_time``, a duration from the start of the run):
                                    actuation mode (angles in deg), and .../range its bounds
     plots/residual/{force,moment}  demanded minus achievable body wrench, N, N m
     plots/wing_power               [left, right] wing servo power, mean over a nominal beat, W
+    plots/telemetry/<name>         each telemetry channel of the controller that no other plot
+                                   draws (a custom controller's own signals), a line per element
     scenario                       TextDocument: the resolved scenario as YAML (static)
     metrics                        TextDocument: a summary and metrics.json (static)
 

@@ -21,7 +21,8 @@ from fwa_mj.sim import RunResult
 
 Array = NDArray[np.float64]
 
-__all__ = ["TIMELINE", "CHASE_CAMERA", "MARKER", "OVERVIEW_AZIMUTH_RAD",
+__all__ = ["telemetry_plotted", "MAX_PLOTTED_TELEMETRY_SIZE", "TIMELINE", "CHASE_CAMERA",
+           "MARKER", "OVERVIEW_AZIMUTH_RAD",
            "OVERVIEW_ELEVATION_RAD", "OVERVIEW_EYE_DISTANCE", "AXES", "ANGLES", "ARROWS",
            "Arrow", "arrows_drawn", "arrow_vectors", "overview_eye", "close_up_title",
            "build_blueprint"]
@@ -135,10 +136,25 @@ def _overview_controls(res: RunResult) -> rrb.EyeControls3D | None:
                              eye_up=[0.0, 0.0, 1.0])
 
 
+#: telemetry channels the LESO and MPC tabs draw already
+_DRAWN_TELEMETRY = frozenset({"eso_z", "mpc_solve_s", "mpc_iterations", "mpc_fallback"})
+#: a telemetry channel of more numbers per period than this is left to the data file
+MAX_PLOTTED_TELEMETRY_SIZE = 16
+
+
+def telemetry_plotted(res: RunResult) -> list[str]:
+    """The controller's telemetry channels the Telemetry tab draws, as plots/telemetry/<name>:
+    every channel the other tabs do not, a custom controller's included, of at most
+    MAX_PLOTTED_TELEMETRY_SIZE numbers a period (all are in the histories' Parquet file)."""
+    return [name for name, a in res.telemetry.items()
+            if name not in _DRAWN_TELEMETRY
+            and 1 <= math.prod(a.shape[1:]) <= MAX_PLOTTED_TELEMETRY_SIZE]
+
+
 def build_blueprint(res: RunResult, active_tab: str = "Position") -> rrb.Blueprint:
     """The default layout: on top the whole flight, a close-up that follows the aircraft and
     the metrics / scenario documents; below, the time series in tabs (`active_tab` first
-    shown: Position, Attitude, Force & moment, LESO, MPC, Estimation, Actuators)."""
+    shown: Position, Attitude, Force & moment, LESO, MPC, Estimation, Actuators, Telemetry)."""
 
     def ts(origin: str, name: str, legend: bool = True,
            y_range: tuple[float, float] | None = None,
@@ -194,6 +210,10 @@ def build_blueprint(res: RunResult, active_tab: str = "Position") -> rrb.Bluepri
                   ts("plots/residual/moment", "residual moment (N m)"),
                   ts("plots/wing_power", "wing power, beat mean (W)")]
         tabs.append(rrb.Grid(*views, grid_columns=4, name="Actuators"))
+    channels = telemetry_plotted(res)
+    if channels:  # the controller's own signals, a custom controller's included
+        tabs.append(rrb.Grid(*(ts(f"plots/telemetry/{name}", name) for name in channels),
+                             grid_columns=min(4, len(channels)), name="Telemetry"))
     names = [str(t.name) for t in tabs]
     overview = rrb.Spatial3DView(
         origin="world", contents=["$origin/**", f"-{CHASE_CAMERA}/**"],

@@ -36,6 +36,7 @@ from fwa_mj.record.blueprint import (
     arrow_vectors,
     arrows_drawn,
     build_blueprint,
+    telemetry_plotted,
 )
 from fwa_mj.record.geometry import (
     AircraftModel,
@@ -406,6 +407,17 @@ class Writer:
 
         self.estimation()
         self.actuators()
+        self.telemetry()
+
+    def telemetry(self) -> None:
+        """The controller's telemetry channels the other tabs do not draw (a custom
+        controller's own signals included), one plot each, a line per element."""
+        for name in telemetry_plotted(self.res):
+            a = np.asarray(self.res.telemetry[name], float).reshape(self.res.n, -1)
+            k = a.shape[1]
+            labels = [name] if k == 1 else [f"{name}[{i}]" for i in range(k)]
+            colors = [_AXIS_COLORS[i % len(_AXIS_COLORS)] for i in range(k)]
+            self.series(f"plots/telemetry/{name}", a, labels, colors)
 
     def actuators(self) -> None:
         """Each actuator's command against what it achieved, with its range (the actuation
