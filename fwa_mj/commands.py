@@ -33,7 +33,8 @@ __all__ = ["Subcommand", "BUILTIN_COMMANDS", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 #: the command line's own commands (fwa_mj/cli/): no component may declare one of these names
-BUILTIN_COMMANDS = ("run", "validate", "compare", "sweep", "view", "report", "schema")
+BUILTIN_COMMANDS = ("run", "validate", "compare", "sweep", "view", "report", "export", "list",
+                    "schema")
 
 _NAME = re.compile(r"[a-z][a-z0-9]*(-[a-z0-9]+)*")
 

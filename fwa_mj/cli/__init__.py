@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from fwa_mj import __version__, interrupts
-from fwa_mj.cli import compare, report, run, schema, sweep, validate, view
+from fwa_mj.cli import compare, export, listing, report, run, schema, sweep, validate, view
 from fwa_mj.commands import EXIT_BAD_INPUT, EXIT_INTERRUPTED, Subcommand
 from fwa_mj.outputs import OutputError
 from fwa_mj.schema import ConfigError
@@ -29,7 +29,7 @@ __all__ = ["main", "build_parser", "BUILTINS"]
 #: the command line's own commands, in the order `fwa-mj --help` lists them
 BUILTINS: tuple[Subcommand, ...] = (run.COMMAND, validate.COMMAND, compare.COMMAND,
                                     sweep.COMMAND, view.COMMAND, report.COMMAND,
-                                    schema.COMMAND)
+                                    export.COMMAND, listing.COMMAND, schema.COMMAND)
 
 
 def build_parser() -> argparse.ArgumentParser:
