@@ -19,19 +19,64 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj.config import StepRef
-from fwa_mj.registry import controller_component, estimator_component, plant_component
+from fwa_mj.registry import (
+    MetricDoc,
+    controller_component,
+    estimator_component,
+    plant_component,
+)
 from fwa_mj.rotations import wrap_angle
 from fwa_mj.sim import RunResult
 
 Array = NDArray[np.float64]
 
 __all__ = ["compute_metrics", "step_metrics", "saturation_axes", "SATURATION_TOL",
-           "METRICS_VERSION", "COMPONENT_KEYS", "finite", "tone", "AXES"]
+           "METRICS_VERSION", "COMPONENT_KEYS", "finite", "tone", "AXES", "METRICS_DOC"]
 
 METRICS_VERSION = 1
 AXES = ("x", "y", "z")
 #: metrics that components fill in (null in a run whose components have none)
 COMPONENT_KEYS = ("eso", "wingbeat", "mpc", "actuation")
+
+
+#: every key :func:`compute_metrics` writes itself (the components document theirs in their
+#: registration: fwa_mj/registry.py MetricDoc); docs/reference/metrics.md is made of these
+METRICS_DOC: tuple[MetricDoc, ...] = (
+    MetricDoc("metrics_version", "", "version of this file's layout (bumped when a key "
+              "changes meaning)"),
+    MetricDoc("scenario", "", "the scenario's name"),
+    MetricDoc("plant", "", "plant.kind that flew"),
+    MetricDoc("controller", "", "controller.kind that flew"),
+    MetricDoc("seed", "", "the run's seed"),
+    MetricDoc("status", "", "completed, diverged, interrupted or invalid"),
+    MetricDoc("reason", "", "why a run that did not complete ended ('' when it completed)"),
+    MetricDoc("t_end_s", "s", "simulated time when the run ended"),
+    MetricDoc("duration_s", "s", "the scenario's duration"),
+    MetricDoc("evaluation_start_s", "s", "start of the metrics window: every '(window)' "
+              "metric is over the periods from here to the end"),
+    MetricDoc("position_rmse_m", "m", "RMS of the position error p_W - p_ref per axis {x, y, "
+              "z} and of its norm (window)"),
+    MetricDoc("position_max_error_m", "m", "largest |error| per axis and of the norm "
+              "(window)"),
+    MetricDoc("position_rmse_whole_run_m", "m", "position_rmse_m over the whole run, the "
+              "start-up transient included"),
+    MetricDoc("position_max_error_whole_run_m", "m", "position_max_error_m over the whole run"),
+    MetricDoc("attitude_rmse_rad", "rad", "RMS of the wrapped difference between the attitude "
+              "and the controller's attitude reference {roll, pitch, yaw} (window; null when "
+              "the controller gives none)"),
+    MetricDoc("control.force_rms_N", "N", "RMS of |F_B| commanded"),
+    MetricDoc("control.torque_rms_Nm", "N m", "RMS of |M_B| commanded"),
+    MetricDoc("control.saturation_fraction", "", "share of periods with any force or moment "
+              "axis at its plant.limits bound"),
+    MetricDoc("step", "", "for a step reference: the stepped axis, overshoot_pct (%), "
+              "rise_time_s (10-90 %, s) and settling_time_s (2 % band, s)"),
+    MetricDoc("expectation", "", "when the scenario has an expect: section: met (bool) and the "
+              "misses (text), checked against these metrics"),
+    MetricDoc("wall_s", "s", "wall time of simulate(): building the plant, controller and "
+              "estimator, the kernels' first calls, the flight (README, 'Speed')"),
+    MetricDoc("sim_s", "s", "simulated seconds (t_end_s)"),
+    MetricDoc("realtime_factor", "", "sim_s / wall_s"),
+)
 
 
 def finite(x: float | np.floating[Any] | None) -> float | None:

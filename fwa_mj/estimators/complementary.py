@@ -12,7 +12,7 @@ import numpy as np
 from fwa_mj.control.base import Measurement
 from fwa_mj.estimators.base import EstimatorBase
 from fwa_mj.estimators.common import attitude_step, make_attitude_filter, needs_imu
-from fwa_mj.estimators.metrics import metrics
+from fwa_mj.estimators.metrics import ESTIMATION_DOC, metrics
 from fwa_mj.estimators.settings import ComplementarySettings
 from fwa_mj.registry import EstimatorComponent, register_estimator
 from fwa_mj.rotations import euler_to_quat, quat_to_rotmat
@@ -57,4 +57,5 @@ def build(sc: Scenario, ctx: ControllerContext) -> ComplementaryEstimator:
 register_estimator(EstimatorComponent(
     name="complementary", doc="Mahony attitude from gyro + accelerometer; position and "
     "velocity from the measurement chain", settings=ComplementarySettings, build=build,
-    checks=needs_imu, metrics=metrics))
+    checks=needs_imu, metrics=metrics,
+    metrics_doc=ESTIMATION_DOC))

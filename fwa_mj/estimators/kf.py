@@ -40,7 +40,7 @@ from fwa_mj.estimators._kernels import (
 )
 from fwa_mj.estimators.base import EstimatorBase
 from fwa_mj.estimators.common import attitude_step, make_attitude_filter, needs_position
-from fwa_mj.estimators.metrics import metrics
+from fwa_mj.estimators.metrics import ESTIMATION_DOC, metrics
 from fwa_mj.estimators.settings import KfConfig, KfSettings
 from fwa_mj.registry import EstimatorComponent, register_estimator
 from fwa_mj.rotations import euler_to_quat, quat_to_rotmat
@@ -251,4 +251,5 @@ def build(sc: Scenario, ctx: ControllerContext) -> KalmanEstimator:
 register_estimator(EstimatorComponent(
     name="kf", doc="Mahony attitude plus a linear Kalman filter for position, velocity and "
     "accelerometer bias with delayed position fixes", settings=KfSettings, build=build,
-    checks=needs_position, metrics=metrics))
+    checks=needs_position, metrics=metrics,
+    metrics_doc=ESTIMATION_DOC))

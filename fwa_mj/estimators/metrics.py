@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj.metrics import finite
+from fwa_mj.registry import MetricDoc
 from fwa_mj.rotations import wrap_angle
 
 Array = NDArray[np.float64]
@@ -39,6 +40,23 @@ def nis_summary(whitened: Array) -> dict[str, Any]:
     return {"fixes": int(m), "dof": int(dof), "mean_nis": finite(np.mean(nis)),
             "band_95": [dof - half, dof + half],
             "lag1_autocorrelation": finite(r1), "lag1_band_95": 2.0 / math.sqrt(m)}
+
+
+#: the keys metrics() writes (docs/reference/metrics.md; docs/design.md §13)
+ESTIMATION_DOC = (
+    MetricDoc("estimation", "", "how far what the controller flew on was from the truth "
+              "(window; estimators other than truth)"),
+    MetricDoc("estimation.position_rmse_m", "m", "RMS of |estimate - true position|"),
+    MetricDoc("estimation.velocity_rmse_mps", "m/s", "RMS of |estimate - true velocity|"),
+    MetricDoc("estimation.attitude_rmse_rad", "rad", "RMS attitude error {roll, pitch, yaw}"),
+    MetricDoc("estimation.attitude_mean_error_rad", "rad", "mean attitude error (a bias)"),
+    MetricDoc("estimation.body_rate_rmse_radps", "rad/s", "RMS of |estimate - true body "
+              "rates|"),
+    MetricDoc("estimation.nis", "", "per position source {mocap, gnss, barometer}: fixes, "
+              "dof, mean_nis (dof when consistent) with its band_95, lag1_autocorrelation "
+              "(0 when white) with its lag1_band_95 (kf)"),
+    MetricDoc("estimation.fixes_dropped", "", "position fixes the KF dropped (kf)"),
+)
 
 
 def metrics(res: Any, window: NDArray[np.bool_]) -> dict[str, Any]:

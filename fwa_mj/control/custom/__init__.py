@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from fwa_mj.control.ladrc_mpc.metrics import eso_metrics
+from fwa_mj.control.ladrc_mpc.metrics import ESO_DOC, eso_metrics
 from fwa_mj.registry import ControllerComponent, register_controller
 from fwa_mj.schema import Issue, mapping, text
 
@@ -167,5 +167,5 @@ def input_files(sc: Scenario) -> list[Path]:
 register_controller(ControllerComponent(
     name="custom", doc="your own controller class, named by controller.entry",
     settings=CustomSettings, build=build, checks=checks, resolve=resolve,
-    metrics=lambda res, win: {"eso": eso_metrics(res, win)},
+    metrics=lambda res, win: {"eso": eso_metrics(res, win)}, metrics_doc=ESO_DOC,
     code=lambda sc: sc.controller.entry, input_files=input_files, compare_by_default=False))

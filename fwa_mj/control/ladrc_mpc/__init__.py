@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from fwa_mj.control.ladrc_mpc.config import LadrcConfig, LadrcMpcSettings, MpcConfig
-from fwa_mj.control.ladrc_mpc.metrics import metrics
+from fwa_mj.control.ladrc_mpc.metrics import ESO_DOC, MPC_DOC, metrics
 from fwa_mj.registry import ControllerComponent, Telemetry, register_controller
 from fwa_mj.schema import Issue
 
@@ -70,4 +70,5 @@ def checks(sc: Scenario, scenario_dir: Path | None) -> list[Issue]:
 register_controller(ControllerComponent(
     name="ladrc_mpc", doc="the article's LADRC position loop over an MPC attitude loop",
     settings=LadrcMpcSettings, build=build, telemetry=TELEMETRY, checks=checks,
-    metrics=metrics, input_gain=lambda sc: sc.controller.ladrc.b0))
+    metrics=metrics, metrics_doc=ESO_DOC + MPC_DOC,
+    input_gain=lambda sc: sc.controller.ladrc.b0))

@@ -9,11 +9,31 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fwa_mj.metrics import AXES, finite
+from fwa_mj.registry import MetricDoc
 
 if TYPE_CHECKING:
     from fwa_mj.sim import RunResult
 
 __all__ = ["eso_metrics", "mpc_metrics", "metrics"]
+
+
+#: the keys eso_metrics writes (a controller with telemetry eso_z has them)
+ESO_DOC = (
+    MetricDoc("eso", "", "null without LESO states (telemetry eso_z); else how well the "
+              "LESO's z3 follows the true total disturbance f = a - b0 U_applied (window)"),
+    MetricDoc("eso.z3_rmse_mps2", "m/s^2", "RMS of z3 - f per channel {x, y, z}"),
+    MetricDoc("eso.disturbance_rms_mps2", "m/s^2", "RMS of f per channel, for scale"),
+)
+#: the keys mpc_metrics writes
+MPC_DOC = (
+    MetricDoc("mpc", "", "null for a controller without an MPC; else its QP solves over the "
+              "whole run"),
+    MetricDoc("mpc.solves", "", "QPs solved"),
+    MetricDoc("mpc.median_solve_us", "us", "median wall time of a solve"),
+    MetricDoc("mpc.p99_solve_us", "us", "99th percentile of the solve time"),
+    MetricDoc("mpc.max_iter", "", "most solver iterations any solve took"),
+    MetricDoc("mpc.fallbacks", "", "periods that fell back on the last plan or held"),
+)
 
 
 def eso_metrics(res: RunResult, win: NDArray[np.bool_]) -> dict[str, Any] | None:

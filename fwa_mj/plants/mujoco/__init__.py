@@ -26,7 +26,7 @@ from fwa_mj.plants.mujoco.config import (
 )
 from fwa_mj.plants.mujoco.model.check import check_files, check_names, model_files
 from fwa_mj.plants.mujoco.model.files import model_file
-from fwa_mj.registry import PlantBuild, PlantComponent, register_plant
+from fwa_mj.registry import MetricDoc, PlantBuild, PlantComponent, register_plant
 from fwa_mj.schema import Issue
 
 if TYPE_CHECKING:
@@ -145,6 +145,53 @@ def _input_files(sc: Scenario) -> list[Path]:
     return model_files(path) if path.is_file() else [path]
 
 
+#: the keys _metrics writes (docs/reference/metrics.md; docs/design.md §9 and §12)
+METRICS_DOC = (
+    MetricDoc("wingbeat", "", "null on the reduced plant and when the window is too short; "
+              "else the tracking error's amplitude at the flapping frequency (window)"),
+    MetricDoc("wingbeat.frequency_hz", "Hz", "aircraft.flap_frequency_hz, where the "
+              "amplitudes are taken"),
+    MetricDoc("wingbeat.position_amplitude_m", "m", "amplitude at f of p_W - p_ref per axis"),
+    MetricDoc("wingbeat.attitude_amplitude_rad", "rad", "amplitude at f of the attitude "
+              "error {roll, pitch, yaw}"),
+    MetricDoc("wingbeat.disturbance_amplitude_mps2", "m/s^2", "amplitude at f of the true "
+              "total disturbance per channel (with a LESO)"),
+    MetricDoc("wingbeat.eso_gain_at_wingbeat", "", "|LESO z3| / |true disturbance| at f per "
+              "channel: how much of the beat the observer follows (with a LESO)"),
+    MetricDoc("actuation", "", "null on the reduced plant; the MuJoCo plant's actuators in "
+              "either mode (docs/design.md §12), per period over the window"),
+    MetricDoc("actuation.mode", "", "plant.mujoco.actuation: wrench or flapping"),
+    MetricDoc("actuation.saturation_fraction", "", "per actuator, the share of periods its "
+              "command sat at a bound (null: the mode has no such actuator)"),
+    MetricDoc("actuation.saturation_max_fraction", "", "the largest of those"),
+    MetricDoc("actuation.saturation_max_actuator", "", "the actuator it belongs to"),
+    MetricDoc("actuation.rate_limit_fraction", "", "per actuator, the share of time it moved "
+              "at its rate limit (the tail servos; null for those without one)"),
+    MetricDoc("actuation.rate_limit_max_fraction", "", "the largest of those"),
+    MetricDoc("actuation.rate_limit_max_actuator", "", "the actuator it belongs to"),
+    MetricDoc("actuation.torque_limit_fraction", "", "per flap hinge {flap_left, flap_right}, "
+              "the share of physics steps its servo torque was at the drive's limit"),
+    MetricDoc("actuation.torque_limit_max_fraction", "", "the largest of those"),
+    MetricDoc("actuation.torque_limit_max_actuator", "", "the hinge it belongs to"),
+    MetricDoc("actuation.residual_rms", "N, N m", "RMS per axis {Fx .. Mz} of the demanded "
+              "body wrench minus what the actuators can give"),
+    MetricDoc("actuation.residual_force_rms_N", "N", "norm of the force residual's RMS"),
+    MetricDoc("actuation.residual_moment_rms_Nm", "N m", "norm of the moment residual's RMS"),
+    MetricDoc("actuation.mean_power_W", "W", "mean mechanical power of each wing's servos "
+              "{wing_left, wing_right} (joint torque x joint rate)"),
+    MetricDoc("actuation.tail_deflection_rms_deg", "deg", "RMS deflection of {elevator, "
+              "rudder} (flapping mode; null otherwise)"),
+    MetricDoc("actuation.bank_mean_deg", "deg", "mean roll"),
+    MetricDoc("actuation.bank_rms_deg", "deg", "RMS roll"),
+    MetricDoc("actuation.coordinated_bank_deg", "deg", "atan(V^2 / (g r)) when the reference "
+              "is a circle (null otherwise): the bank of a coordinated turn"),
+    MetricDoc("actuation.airspeed_mean_mps", "m/s", "mean of the allocator's airspeed "
+              "(flapping mode)"),
+    MetricDoc("actuation.frequency_mean_hz", "Hz", "mean flap frequency achieved (flapping "
+              "mode)"),
+)
+
+
 def _metrics(res: Any, window: Any) -> dict[str, Any]:
     from fwa_mj.plants.mujoco.metrics import actuation, wingbeat
 
@@ -158,6 +205,7 @@ def _warm_up() -> None:
 register_plant(PlantComponent(
     name="mujoco", doc="the MJCF ornithopter: flapping wings, blade-element aerodynamics",
     settings=MujocoSettings, build=build, checks=checks, resolve=resolve,
-    input_files=_input_files, metrics=_metrics, warm_up=_warm_up, commands=(TRIM,),
+    input_files=_input_files, metrics=_metrics, metrics_doc=METRICS_DOC, warm_up=_warm_up,
+    commands=(TRIM,),
     variants={"wrench": {"plant.mujoco.actuation": "wrench"},
               "flapping": {"plant.mujoco.actuation": "flapping"}}))
