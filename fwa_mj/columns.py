@@ -116,6 +116,8 @@ METRICS: Mapping[str, Column] = {c.name: c for c in (
     # the MuJoCo plant's actuators, in either actuation mode (null on the reduced plant)
     Column("actuator_saturation_max_fraction", ("actuation", "saturation_max_fraction"), "%",
            "worst at bound", digits=3, scale=100.0),
+    Column("actuator_saturation_max_actuator", ("actuation", "saturation_max_actuator"), "",
+           "actuator most at a bound"),
     Column("actuator_rate_limit_max_fraction", ("actuation", "rate_limit_max_fraction"), "%",
            "worst rate-limited", digits=3, scale=100.0),
     Column("actuator_torque_limit_max_fraction", ("actuation", "torque_limit_max_fraction"),

@@ -467,3 +467,59 @@ def test_every_problem_of_a_sweep_file_at_once(tmp_path: Path, capsys) -> None:
                   "parameters[2].key: expected a key of the base scenario"):
         assert f"{f}: {where}" in err, err
     assert "did you mean 'plant.mass_scale'" in err
+
+
+# ----------------------------------------------------------- summary: refly, order, columns
+
+
+def test_worst_failures_print_the_end_time_they_are_sorted_by(tmp_path: Path) -> None:
+    text = SWEEP.format(name="heavy", samples=12, duration=2.0).replace(
+        "low: 0.8, high: 1.25", "low: 2.0, high: 5.0").replace(
+        "overrides: {evaluation_start_s: 0.5}",
+        "overrides: {evaluation_start_s: 0.5, divergence.max_position_error_m: 2.0}")
+    outcome = run_sweep(load_sweep(_setup(tmp_path, text)), _out(tmp_path, "o"), workers=1)
+    s = outcome.summary
+    assert s is not None
+    worst = [w for w in s["worst_failures"] if w["status"] == "diverged"]
+    assert len(worst) >= 2
+    ends = [w["t_end_s"] for w in worst]
+    assert ends == sorted(ends)  # the earliest end first
+    from fwa_mj.sweep.summary import summary_markdown
+
+    md = summary_markdown(s)
+    assert "the earliest end" in md
+    for w in worst:
+        assert f"sample {w['sample']}: diverged, ended at t = {w['t_end_s']:.4g} s" in md
+
+
+def test_a_sweep_of_custom_code_reflies_with_allow_code(tmp_path: Path, capsys) -> None:
+    (tmp_path / "base.yaml").write_text(
+        (SCEN / "custom_controller.yaml").read_text().replace(
+            "../examples/simple_pd.py", str(REPO / "examples" / "simple_pd.py")))
+    f = tmp_path / "study.yaml"
+    f.write_text("name: code\nscenario: base.yaml\nduration_s: 1.0\n"
+                 "overrides: {evaluation_start_s: 0.5}\nsamples: 2\nseed: 3\nparameters:\n"
+                 "  - {kind: uniform, key: plant.mass_scale, low: 0.9, high: 1.1}\n")
+    out = _out(tmp_path, "o")
+    assert main(["sweep", str(f), "--out", str(out), "--workers", "1", "--quiet",
+                 "--allow-code"]) == 0
+    s = json.loads((out / "code.summary.json").read_text())
+    command = s["worst_completed"][0]["command"]
+    assert command.endswith(" --allow-code")
+    argv = command.split()[1:] + ["--no-record", "--quiet"]  # the refly, as printed
+    assert main(argv) == 0
+
+
+def test_the_sweep_csv_carries_the_actuation_columns(tmp_path: Path) -> None:
+    text = ("name: wings\nscenario: base.yaml\nplant: mujoco\nduration_s: 0.6\n"
+            "overrides: {evaluation_start_s: 0.3}\nsamples: 2\nseed: 3\nparameters:\n"
+            "  - {kind: uniform, key: plant.mass_scale, low: 0.9, high: 1.1}\n")
+    out = _out(tmp_path, "o")
+    assert run_sweep(load_sweep(_setup(tmp_path, text)), out, workers=1).complete
+    rows = list(csv.DictReader((out / "wings.csv").read_text().splitlines()))
+    for r in rows:
+        assert r["status"] == "completed"
+        assert 0.0 <= float(r["actuator_saturation_max_fraction"]) <= 1.0
+        assert r["actuator_saturation_max_actuator"].startswith(("force_", "moment_"))
+        assert float(r["wing_power_left_W"]) > 0.0 and float(r["residual_force_rms_N"]) >= 0
+        assert r["elevator_rms_deg"] == ""  # wrench mode: no tail servos

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from fwa_mj.columns import METRICS, TERMINAL_WIDTH, Column, format_value
-from fwa_mj.sweep.study import Study, is_number
+from fwa_mj.sweep.study import Study, is_number, sample_scenario
 
 __all__ = ["METRIC_COLUMNS", "STATUSES", "SUMMARY_VERSION", "sample_row", "csv_text",
            "failure_dependence", "summarize", "summary_markdown"]
@@ -32,7 +32,12 @@ METRIC_COLUMNS: tuple[Column, ...] = (
     *(METRICS[name] for name in (
         "position_rmse_x_m", "position_rmse_y_m", "position_rmse_z_m", "position_max_error_m",
         "attitude_rmse_roll_rad", "attitude_rmse_pitch_rad", "attitude_rmse_yaw_rad",
-        "force_rms_N", "torque_rms_Nm", "saturation_fraction", "mpc_fallbacks")))
+        "force_rms_N", "torque_rms_Nm", "saturation_fraction", "mpc_fallbacks",
+        # the MuJoCo plant's actuators in either actuation mode (empty on the reduced plant)
+        "actuator_saturation_max_fraction", "actuator_saturation_max_actuator",
+        "actuator_rate_limit_max_fraction", "actuator_torque_limit_max_fraction",
+        "residual_force_rms_N", "residual_moment_rms_Nm", "wing_power_left_W",
+        "wing_power_right_W", "elevator_rms_deg", "rudder_rms_deg", "bank_mean_deg")))
 
 
 def sample_row(study: Study, index: int, seed: int, values: Mapping[str, Any], status: str,
@@ -184,10 +189,13 @@ def summarize(study: Study, rows: Sequence[Mapping[str, Any]], timing: Mapping[s
     refly = f"{command} --sample"
 
     def case(r: Mapping[str, Any]) -> dict[str, Any]:
+        flags = "".join(f" {f}" for f in refly_flags(study, int(r["sample"])))
         return {"sample": r["sample"], "status": r["status"], "reason": r["reason"],
                 "position_rmse_m": r["position_rmse_m"], "t_end_s": r["t_end_s"],
-                "params": r["params"], "command": f"{refly} {r['sample']}"}
+                "params": r["params"], "command": f"{refly} {r['sample']}{flags}"}
 
+    # failures: the worst kind first (an error, then invalid, diverged, then completed but
+    # above the RMSE threshold), within a kind the earliest end (t_end_s) first
     order = {s: i for i, s in enumerate(("error", "invalid", "diverged", "completed"))}
     failures = sorted((r for r in rows if not r["success"]),
                       key=lambda r: (order[r["status"]], r["t_end_s"] or 0.0, r["sample"]))
@@ -224,6 +232,18 @@ def summarize(study: Study, rows: Sequence[Mapping[str, Any]], timing: Mapping[s
         "files": dict(files),
         "base_manifest": build_manifest(study.base, study.scenario_path),
     }
+
+
+def refly_flags(study: Study, index: int) -> list[str]:
+    """The flags `fwa-mj sweep --sample index` needs to fly that sample alone: --allow-code
+    when its scenario names Python code (README "Security")."""
+    from fwa_mj.security import ALLOW_FLAG, scenario_code
+
+    try:
+        sc = sample_scenario(study, index)
+    except Exception:  # noqa: BLE001 - an invalid sample: its base scenario says what it runs
+        sc = study.base
+    return [ALLOW_FLAG] if scenario_code(sc) or scenario_code(study.base) else []
 
 
 def _params_text(params: Mapping[str, Any]) -> str:
@@ -277,7 +297,8 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
                   "|---|---|"]
         lines += [f"| {e['name']} | {e['spearman']:+.3f} |" for e in rd]
         lines.append("")
-    for title, key in (("Worst failures", "worst_failures"),
+    for title, key in (("Worst failures (the worst status first, then the earliest end)",
+                        "worst_failures"),
                        ("Highest RMSE among completed samples", "worst_completed")):
         cases = s[key]
         if not cases:
@@ -285,8 +306,9 @@ def summary_markdown(s: Mapping[str, Any]) -> str:
         lines += [f"### {title}", ""]
         for w in cases:  # a list, not a table: parameters and commands are long
             rmse = _RMSE.format(w["position_rmse_m"], unit=False)
-            lines += _wrap(f"- sample {w['sample']}: {w['status']}, RMSE {rmse} m"
-                           + (f"; {w['reason']}" if w["reason"] else ""))
+            ended = format_value(w["t_end_s"], " s")
+            lines += _wrap(f"- sample {w['sample']}: {w['status']}, ended at t = {ended}, "
+                           f"RMSE {rmse} m" + (f"; {w['reason']}" if w["reason"] else ""))
             lines += _wrap(f"parameters: {_params_text(w['params'])}", indent="  ")
             lines += [f"  refly: `{w['command']}`"]
         lines.append("")
