@@ -18,7 +18,7 @@ from fwa_mj.registry import Telemetry
 Array = NDArray[np.float64]
 
 __all__ = ["TelemetryLog", "true_disturbance", "quat_to_rotmats", "MAX_CHANNELS",
-           "MAX_CHANNEL_SIZE"]
+           "MAX_CHANNEL_SIZE", "beat_mean"]
 
 
 #: at most this many telemetry channels, each at most this many numbers per period, are
@@ -135,3 +135,22 @@ def true_disturbance(q_WB: Array, v_W: Array, v_next: Array, F_applied: Array, *
     a_mean = (v_next - v_W) / ts
     out: Array = a_mean - b0 * U_app
     return out
+
+
+def beat_mean(x: Array, n: int) -> Array:
+    """(m, k) or (m,) the mean of each column over the last n rows (fewer at the start): with
+    n the periods of one wingbeat, the beat-averaged signal a slow loop sees (it lags by
+    (n - 1) / 2 periods). NaN rows stay NaN and are not averaged in."""
+    if x.ndim == 1:
+        return beat_mean(x[:, None], n)[:, 0]
+    ok = np.isfinite(x)
+    c = np.cumsum(np.where(ok, x, 0.0), axis=0)
+    k = np.cumsum(ok, axis=0)
+    c = np.vstack([np.zeros((1, x.shape[1])), c])
+    k = np.vstack([np.zeros((1, x.shape[1])), k])
+    lo = np.maximum(np.arange(1, x.shape[0] + 1) - n, 0)
+    hi = np.arange(1, x.shape[0] + 1)
+    cnt = k[hi] - k[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = (c[hi] - c[lo]) / cnt
+    return np.where(ok, out, np.nan)

@@ -30,7 +30,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from fwa_mj.histories import beat_mean
 from fwa_mj.outputs import atomic_write_bytes, atomic_write_text
+from fwa_mj.rotations import yaw_reference_unwrapped
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -212,20 +214,80 @@ def _window_ylim(ax: Any, y: np.ndarray, win: np.ndarray, margin: float = 0.15) 
     ax.set_ylim(lo - pad, hi + pad)
 
 
+def beat_periods(res: RunResult) -> int:
+    """Control periods in one wingbeat when the plant really flaps (the MuJoCo plant, whose
+    traces then carry the beat: docs/design.md §9), at the mean achieved flap frequency in
+    flapping mode or the aircraft's nominal one; 0 on the reduced plant (nothing to average)
+    or when a beat is shorter than two periods."""
+    if "body_poses" not in res.extra:
+        return 0
+    f = res.scenario.aircraft.flap_frequency_hz
+    act = res.extra.get("actuators")
+    if act is not None and "frequency" in act["names"]:
+        achieved = np.asarray(act["achieved"], float)[:, list(act["names"]).index("frequency")]
+        if np.isfinite(achieved).any():
+            f = float(np.nanmean(achieved))
+    n = int(round(1.0 / (f * res.scenario.control_period_s))) if f > 0 else 0
+    return n if n >= 2 else 0
+
+
+def _traces(a: Any, t: np.ndarray, y: np.ndarray, beat: int, label: str, **style: Any) -> None:
+    """y against t; with a wingbeat (beat > 0 periods), the raw trace thin and faint and its
+    beat mean over it, centred (shifted back by half a beat: the trailing mean lags by that),
+    so that the beat's band does not hide the slow motion."""
+    if not beat:
+        a.plot(t, y, label=label, **style)
+        return
+    color = style.pop("color", None)
+    lw = style.pop("lw", 1.0)
+    raw = a.plot(t, y, lw=0.4, alpha=0.35, color=color, **style)
+    shift = 0.5 * (beat - 1) * (t[1] - t[0]) if t.size > 1 else 0.0
+    a.plot(t - shift, beat_mean(np.asarray(y, float), beat), lw=lw * 1.4,
+           color=raw[0].get_color(), label=f"{label} (beat mean)", **style)
+
+
 def run_figure(res: RunResult, metrics: Mapping[str, Any]) -> Figure:
     """The one-page figure of a run: path (top and side views) vs reference, position error,
-    attitude vs reference, force and moment commands with their limits and saturation, and
-    the LESO's z3 against the true total disturbance (or the true disturbance alone)."""
-    from fwa_mj.metrics import saturation_axes
-
+    attitude vs reference (yaw unwrapped, its reference on the same branch), force and moment
+    commands with their limits and saturation, the LESO's z3 against the true total
+    disturbance (or the true disturbance alone), and on the MuJoCo plant a row of its
+    actuators, each commanded and achieved within its bounds. On the MuJoCo plant every trace
+    the wingbeat modulates is drawn raw and faint with its beat mean over it."""
     plt = _pyplot()
     sc = res.scenario
-    t = res.t
-    fig, ax = plt.subplots(4, 2, figsize=(12, 14), constrained_layout=True)
+    act = res.extra.get("actuators")
+    beat = beat_periods(res)
+    rows = 5 if act is not None else 4
+    fig = plt.figure(figsize=(12, 3.5 * rows), constrained_layout=True)
+    grid = fig.add_gridspec(rows, 6)
+    ax = np.array([[fig.add_subplot(grid[r, 0:3]), fig.add_subplot(grid[r, 3:6])]
+                   for r in range(4)])
     title = (f"{sc.name}: plant {sc.plant.kind}, controller {sc.controller.kind}, seed "
              f"{sc.seed} - {res.status.value}" + (f" ({res.reason})" if res.reason else ""))
+    if beat:
+        title += f"\nwingbeat traces faint, their mean over one beat ({beat} periods) bold"
     fig.suptitle(title, fontsize=12)
-    for a, (i, j, name) in zip(ax[0], ((0, 1, "top view"), (0, 2, "side view")), strict=True):
+    _path_panels(ax[0], res)
+    _error_panel(ax[1, 0], res, beat)
+    _attitude_panel(ax[1, 1], res, beat)
+    _command_panels(ax[2], res, beat)
+    _disturbance_panel(ax[3, 0], res, beat)
+    for a in ax[1:, :].flat:
+        a.set_xlabel("t (s)")
+        a.grid(alpha=0.3)
+    ax[3, 1].axis("off")
+    text = "\n".join(textwrap.fill(line, 78, subsequent_indent=" " * 28)
+                     for line in _metrics_text(metrics).splitlines())
+    ax[3, 1].text(0.0, 1.0, text, va="top", family="monospace", fontsize=7.5,
+                  transform=ax[3, 1].transAxes)
+    if act is not None:
+        _actuator_row(fig, grid, res, act, metrics)
+    return fig
+
+
+def _path_panels(ax: Any, res: RunResult) -> None:
+    """The path against the reference, from above and from the side."""
+    for a, (i, j, name) in zip(ax, ((0, 1, "top view"), (0, 2, "side view")), strict=True):
         a.plot(res.p_ref[:, i], res.p_ref[:, j], color="0.5", ls="--", lw=1.5, marker="+",
                markevery=[-1] if res.n else [], ms=12, label="reference (+ at the end)")
         a.plot(res.p_W[:, i], res.p_W[:, j], color="C0", lw=1.0, label="flown")
@@ -237,67 +299,111 @@ def run_figure(res: RunResult, metrics: Mapping[str, Any]) -> Figure:
         a.set_title(f"path, {name}")
         a.set_aspect("equal", adjustable="datalim")
         a.legend(fontsize=8)
+
+
+def _error_panel(a: Any, res: RunResult, beat: int) -> None:
+    """The position error per axis and its norm, scaled to the metrics window."""
+    sc, t = res.scenario, res.t
     err = res.p_W - res.p_ref
-    win = t >= sc.evaluation_start_s
-    a = ax[1, 0]
     for i, name in enumerate(AXES):
-        a.plot(t, err[:, i] * 1e3, lw=0.8, label=f"e{name}")
-    a.plot(t, np.linalg.norm(err, axis=1) * 1e3, color="k", lw=1.0, label="|e|")
+        _traces(a, t, err[:, i] * 1e3, beat, f"e{name}", lw=0.8, color=f"C{i}")
+    _traces(a, t, np.linalg.norm(err, axis=1) * 1e3, beat, "|e|", color="k", lw=1.0)
     a.axvline(sc.evaluation_start_s, color="0.6", ls=":", label="metrics window")
     a.set_ylabel("position error (mm)")
-    _window_ylim(a, err * 1e3, win)
+    _window_ylim(a, np.c_[err, np.linalg.norm(err, axis=1)] * 1e3, t >= sc.evaluation_start_s)
     a.set_title("position error (flown - reference), scaled to the metrics window")
-    a.legend(fontsize=8, ncol=5)
-    a = ax[1, 1]
+    a.legend(fontsize=7, ncol=3)
+
+
+def _attitude_panel(a: Any, res: RunResult, beat: int) -> None:
+    """Roll and pitch (left scale) and the unwrapped yaw (right scale) against the
+    controller's attitude reference, the yaw reference on the flown yaw's branch."""
+    t = res.t
     yaw_ax = a.twinx()  # yaw follows the heading round a helix: its own scale
+    ref = res.euler_ref.copy()
+    ref[:, 2] = yaw_reference_unwrapped(res.euler[:, 2], ref[:, 2])
     for i, name in enumerate(("roll", "pitch", "yaw")):
         on = yaw_ax if i == 2 else a
-        on.plot(t, np.degrees(res.euler[:, i]), color=f"C{i}", lw=0.9, label=name)
-        if np.isfinite(res.euler_ref[:, i]).any():
-            on.plot(t, np.degrees(res.euler_ref[:, i]), color=f"C{i}", ls="--", lw=0.9,
+        _traces(on, t, np.degrees(res.euler[:, i]), beat, name, color=f"C{i}", lw=0.9)
+        if np.isfinite(ref[:, i]).any():
+            on.plot(t, np.degrees(ref[:, i]), color=f"C{i}", ls="--", lw=0.9,
                     label=f"{name} ref")
     a.set_ylabel("roll, pitch (deg)")
-    yaw_ax.set_ylabel("yaw (deg, right)", color="C2")
+    yaw_ax.set_ylabel("yaw (deg, unwrapped; right)", color="C2")
     a.set_title("attitude vs the controller's reference (dashed)")
     handles = a.get_legend_handles_labels()
     more = yaw_ax.get_legend_handles_labels()
-    a.legend(handles[0] + more[0], handles[1] + more[1], fontsize=8, ncol=3)
+    a.legend(handles[0] + more[0], handles[1] + more[1], fontsize=7, ncol=3)
+
+
+def _command_panels(ax: Any, res: RunResult, beat: int) -> None:
+    """The commanded force and moment with their limits, the periods with an axis at its
+    limit shaded."""
+    from fwa_mj.metrics import saturation_axes
+
+    t = res.t
     F_sat, M_sat = saturation_axes(res)
-    lim = sc.plant.limits
+    lim = res.scenario.plant.limits
     for a, cmd, limits, sat, unit, what in (
-            (ax[2, 0], res.F_cmd, lim.force_N, F_sat, "N", "force F_B"),
-            (ax[2, 1], res.M_cmd, lim.moment_Nm, M_sat, "N m", "moment M_B")):
+            (ax[0], res.F_cmd, lim.force_N, F_sat, "N", "force F_B"),
+            (ax[1], res.M_cmd, lim.moment_Nm, M_sat, "N m", "moment M_B")):
         _shade(a, t, np.asarray(sat.any(axis=1)), "an axis at its limit")
         for i, name in enumerate(AXES):
-            a.plot(t, cmd[:, i], color=f"C{i}", lw=0.8, label=f"{name}")
+            _traces(a, t, cmd[:, i], beat, f"{name}", color=f"C{i}", lw=0.8)
             a.axhline(limits[i], color=f"C{i}", ls=":", lw=0.8)
             a.axhline(-limits[i], color=f"C{i}", ls=":", lw=0.8)
         frac = float(np.mean(sat.any(axis=1))) if res.n else 0.0
         a.set_ylabel(f"command ({unit})")
         a.set_title(f"commanded {what} (limits dotted)\nan axis at its limit on "
                     f"{100 * frac:.1f} % of the periods (shaded)", fontsize=10)
-        a.legend(fontsize=8, ncol=4)
-    a = ax[3, 0]
+        a.legend(fontsize=7, ncol=4)
+
+
+def _disturbance_panel(a: Any, res: RunResult, beat: int) -> None:
+    """The LESO's z3 against the true total disturbance (the true one alone without a
+    LESO), scaled to the metrics window."""
+    t = res.t
     eso_z = res.telemetry.get("eso_z")
     for i, name in enumerate(AXES):
-        a.plot(t, res.disturbance_true[:, i], color=f"C{i}", lw=0.8, alpha=0.6,
-               label=f"true {name}")
+        _traces(a, t, res.disturbance_true[:, i], beat, f"true {name}", color=f"C{i}",
+                lw=0.8)
         if eso_z is not None:
-            a.plot(t, eso_z[:, i, 2], color=f"C{i}", ls="--", lw=1.0, label=f"z3 {name}")
+            _traces(a, t, eso_z[:, i, 2], beat, f"z3 {name}", color=f"C{i}", ls="--", lw=1.0)
     a.set_ylabel("total disturbance (m/s^2)")
-    _window_ylim(a, res.disturbance_true, win)
+    _window_ylim(a, res.disturbance_true, t >= res.scenario.evaluation_start_s)
     a.set_title("LESO z3 (dashed) vs the true total disturbance" if eso_z is not None
                 else "true total disturbance (no LESO in this controller)")
-    a.legend(fontsize=8, ncol=3)
-    for a in ax[1:, :].flat:
+    a.legend(fontsize=7, ncol=3)
+
+
+def _actuator_row(fig: Figure, grid: Any, res: RunResult, act: Mapping[str, Any],
+                  metrics: Mapping[str, Any]) -> None:
+    """The MuJoCo plant's actuators (either actuation mode), one panel each: what was
+    commanded and what the actuator achieved, within its bounds (angles in degrees), titled
+    with the share of periods its command sat at a bound (metrics.json's
+    actuation.saturation_fraction)."""
+    names = list(act["names"])
+    shares = ((metrics.get("actuation") or {}).get("saturation_fraction") or {})
+    row = grid[4, :].subgridspec(1, len(names))
+    for i, name in enumerate(names):
+        a = fig.add_subplot(row[0, i])
+        deg = act["units"][i] == "rad"
+        scale = 180.0 / math.pi if deg else 1.0
+        unit = "deg" if deg else act["units"][i]
+        a.plot(res.t, np.asarray(act["command"], float)[:, i] * scale, color="0.55", lw=0.8,
+               label="commanded")
+        a.plot(res.t, np.asarray(act["achieved"], float)[:, i] * scale, color="C0", lw=1.0,
+               label="achieved")
+        for bound in (act["lower"][i], act["upper"][i]):
+            a.axhline(float(bound) * scale, color="C3", ls="--", lw=0.9)
+        share = shares.get(name)
+        a.set_title(f"{name} ({unit})" + (f"\nat a bound {100 * share:.0f} % of periods"
+                                          if share is not None else ""), fontsize=9)
         a.set_xlabel("t (s)")
         a.grid(alpha=0.3)
-    ax[3, 1].axis("off")
-    text = "\n".join(textwrap.fill(line, 78, subsequent_indent=" " * 28)
-                     for line in _metrics_text(metrics).splitlines())
-    ax[3, 1].text(0.0, 1.0, text, va="top", family="monospace", fontsize=7.5,
-                  transform=ax[3, 1].transAxes)
-    return fig
+        a.tick_params(labelsize=7)
+        if i == 0:
+            a.legend(fontsize=7, title="bounds dashed", title_fontsize=7)
 
 
 def _metrics_text(metrics: Mapping[str, Any]) -> str:

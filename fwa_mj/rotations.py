@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 
 __all__ = [
+    "yaw_reference_unwrapped",
     "euler_to_quat",
     "quat_to_euler",
     "quat_to_rotmat",
@@ -147,3 +148,25 @@ def wrap_angle(a: Array) -> Array:
 def unwrap_near(angle: float, near: float) -> float:
     """`angle` shifted by a multiple of 2 pi to lie within pi of `near`."""
     return angle + 2.0 * math.pi * round((near - angle) / (2.0 * math.pi))
+
+
+def yaw_reference_unwrapped(yaw: NDArray[np.float64], yaw_ref: NDArray[np.float64]
+                            ) -> NDArray[np.float64]:
+    """The yaw reference on the branch the flown yaw is drawn on: the flown yaw is unwrapped
+    (continuous through +-180 deg), a controller's yaw reference need not be, and a wrapped
+    reference beside an unwrapped yaw draws a 360 deg sawtooth where the two agree. The finite
+    samples are unwrapped in time and shifted by whole turns so that the first lies within half
+    a turn of the flown yaw there; NaN stays NaN. Only the drawing: metrics compare wrapped
+    differences (fwa_mj/metrics.py)."""
+    yaw = np.asarray(yaw, dtype=float)
+    out = np.array(yaw_ref, dtype=float)
+    ok = np.isfinite(out)
+    if not ok.any():
+        return out
+    idx = np.flatnonzero(ok)
+    unwrapped = np.unwrap(out[idx])
+    j = idx[0]
+    if math.isfinite(yaw[j]):
+        unwrapped += 2.0 * math.pi * round((yaw[j] - unwrapped[0]) / (2.0 * math.pi))
+    out[idx] = unwrapped
+    return out

@@ -18,7 +18,7 @@ from fwa_mj import record
 from fwa_mj.columns import METRICS, TERMINAL_WIDTH, wrap_rows
 from fwa_mj.metrics import compute_metrics
 from fwa_mj.record import blueprint, writer
-from fwa_mj.record.writer import yaw_reference_unwrapped
+from fwa_mj.rotations import yaw_reference_unwrapped
 from fwa_mj.scenario import scenario_from_dict
 from fwa_mj.sim import ExitStatus, RunResult, simulate
 from fwa_mj.summary import summary_table

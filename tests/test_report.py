@@ -7,6 +7,7 @@ equal the stored metrics (a doctored metrics file is caught and said in the repo
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import textwrap
 from pathlib import Path
@@ -52,7 +53,7 @@ def test_report_of_a_mujoco_run_is_a_real_figure(tmp_path: Path,
     assert png.stat().st_size > 50_000
     img = _image(png)
     h, w, _ = img.shape
-    assert (h, w) == (1400, 1200)
+    assert (h, w) == (1750, 1200)  # five rows: the actuators below (docs/guides/recordings.md)
     non_white = np.mean(np.any(img < 0.95, axis=2))
     assert 0.05 < non_white < 0.9, non_white  # drawn on, not blank, not a solid fill
     colours = {tuple(c) for c in (img.reshape(-1, 3) * 31).round().astype(int)}
@@ -161,3 +162,116 @@ def test_an_interrupted_run_is_re_flown_to_where_it_stopped(tmp_path: Path) -> N
     report = run_report(files.metrics)
     assert report.notes == ()  # the re-flown 37 periods equal the stored metrics
     assert "interrupted" in report.markdown.read_text()
+
+
+# ------------------------------------------------------------- flapping flight in a run's figure
+
+
+@pytest.fixture(scope="module")
+def flapping_run() -> Any:
+    from fwa_mj.scenario import load_scenario
+    from fwa_mj.sim import simulate
+
+    root = Path(__file__).resolve().parent.parent
+    return simulate(load_scenario(root / "scenarios" / "flapping_cruise.yaml",
+                                  {"duration_s": 2.5, "evaluation_start_s": 0.5}))
+
+
+def _lines(fig: Any) -> dict[str, Any]:
+    return {line.get_label(): line for a in fig.axes for line in a.get_lines()}
+
+
+def test_beat_mean_is_the_trailing_mean_of_the_finite_samples() -> None:
+    from fwa_mj.histories import beat_mean
+
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(40, 3))
+    x[[5, 6, 20], 1] = np.nan
+    n = 7
+    want = np.full_like(x, np.nan)
+    for k in range(x.shape[0]):  # the definition, a loop: the last n rows, NaN left out
+        for j in range(x.shape[1]):
+            if np.isfinite(x[k, j]):
+                w = x[max(0, k - n + 1): k + 1, j]
+                want[k, j] = w[np.isfinite(w)].mean()
+    np.testing.assert_allclose(beat_mean(x, n), want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(beat_mean(x[:, 0], n), want[:, 0], rtol=0, atol=1e-12)
+    # a sine of exactly one beat's period averages to zero once a whole beat is in
+    s = np.sin(2 * np.pi * np.arange(100) / 20)
+    assert np.max(np.abs(beat_mean(s, 20)[19:])) < 1e-12
+
+
+def test_the_beat_is_one_wingbeat_on_the_mujoco_plant_and_none_on_the_reduced() -> None:
+    from fwa_mj.report import beat_periods
+    from fwa_mj.scenario import load_scenario
+    from fwa_mj.sim import simulate
+
+    root = Path(__file__).resolve().parent.parent
+    reduced = simulate(load_scenario(root / "scenarios" / "paper_spiral.yaml",
+                                     {"duration_s": 0.5, "evaluation_start_s": 0.2}))
+    assert beat_periods(reduced) == 0
+    wrench = simulate(load_scenario(root / "scenarios" / "mujoco_hover.yaml",
+                                    {"duration_s": 0.5, "evaluation_start_s": 0.2}))
+    assert beat_periods(wrench) == round(1 / (5.5 * 0.01))  # 18 periods at 5.5 Hz
+
+
+def test_a_flapping_run_has_its_actuators_with_their_bounds(flapping_run: Any) -> None:
+    from fwa_mj.metrics import compute_metrics
+    from fwa_mj.report import run_figure
+
+    m = compute_metrics(flapping_run)
+    fig = run_figure(flapping_run, m)
+    act = flapping_run.extra["actuators"]
+    titles = [a.get_title() for a in fig.axes]
+    for i, name in enumerate(act["names"]):
+        ax = next(a for a in fig.axes if a.get_title().startswith(f"{name} ("))
+        scale = 180 / np.pi if act["units"][i] == "rad" else 1.0
+        flat = sorted(float(line.get_ydata()[0]) for line in ax.get_lines()
+                      if len(set(line.get_ydata())) == 1)
+        assert flat == pytest.approx(sorted([act["lower"][i] * scale, act["upper"][i] * scale]))
+        share = m["actuation"]["saturation_fraction"][name]
+        assert f"at a bound {100 * share:.0f} % of periods" in ax.get_title()
+        achieved = next(line for line in ax.get_lines() if line.get_label() == "achieved")
+        np.testing.assert_allclose(achieved.get_ydata(), act["achieved"][:, i] * scale)
+    assert len(titles) >= 8 + len(act["names"])
+    plt.close(fig)
+
+
+def test_wingbeat_traces_carry_their_beat_mean(flapping_run: Any) -> None:
+    from fwa_mj.histories import beat_mean
+    from fwa_mj.metrics import compute_metrics
+    from fwa_mj.report import beat_periods, run_figure
+
+    fig = run_figure(flapping_run, compute_metrics(flapping_run))
+    beat = beat_periods(flapping_run)
+    f_mean = np.nanmean(flapping_run.extra["actuators"]["achieved"][:, 0])
+    assert beat == round(1 / (f_mean * 0.01))
+    line = _lines(fig)["true z (beat mean)"]
+    z = flapping_run.disturbance_true[:, 2]
+    np.testing.assert_allclose(line.get_ydata(), beat_mean(z, beat))
+    # centred: drawn half a beat earlier than the trailing mean's own time
+    np.testing.assert_allclose(line.get_xdata(), flapping_run.t - 0.5 * (beat - 1) * 0.01)
+    # the mean over a beat takes the wingbeat out: far smaller period-to-period changes
+    assert np.nanstd(np.diff(line.get_ydata())) < 0.2 * np.nanstd(np.diff(z))
+    plt.close(fig)
+
+
+def test_the_yaw_reference_is_drawn_on_the_flown_yaws_branch() -> None:
+    from fwa_mj.metrics import compute_metrics
+    from fwa_mj.report import run_figure
+    from fwa_mj.rotations import wrap_angle
+    from fwa_mj.scenario import load_scenario
+    from fwa_mj.sim import simulate
+
+    root = Path(__file__).resolve().parent.parent
+    res = simulate(load_scenario(root / "scenarios" / "paper_spiral.yaml", {"duration_s": 9.0}))
+    # a controller may give its yaw reference wrapped to +-180 deg (the LADRC-MPC's is not)
+    ref = res.euler_ref.copy()
+    ref[:, 2] = wrap_angle(ref[:, 2])
+    assert np.nanmax(np.abs(np.diff(ref[:, 2]))) > np.pi
+    res = dataclasses.replace(res, euler_ref=ref)
+    fig = run_figure(res, compute_metrics(res))
+    drawn = np.radians(_lines(fig)["yaw ref"].get_ydata())
+    assert np.nanmax(np.abs(np.diff(drawn))) < 0.1
+    assert np.nanmax(np.abs(drawn - res.euler[:, 2])[res.t > 2.0]) < 0.1
+    plt.close(fig)

@@ -24,6 +24,7 @@ import yaml
 from numpy.typing import NDArray
 
 from fwa_mj.config import Scenario
+from fwa_mj.histories import beat_mean
 from fwa_mj.metrics import saturation_axes
 from fwa_mj.outputs import OutputError
 from fwa_mj.plants.mujoco.model.files import model_file
@@ -45,7 +46,7 @@ from fwa_mj.record.geometry import (
     load_actuated_model,
     load_aircraft_model,
 )
-from fwa_mj.rotations import quat_wxyz_to_xyzw
+from fwa_mj.rotations import quat_wxyz_to_xyzw, yaw_reference_unwrapped
 from fwa_mj.scenario import scenario_hash, scenario_to_dict
 from fwa_mj.sim import RunResult
 
@@ -120,7 +121,6 @@ def _model_path(sc: Scenario) -> Path:
     return model_file(sc.plant.mujoco.model)
 
 
-
 def _drawn_model(res: RunResult, model_path: Path | None) -> AircraftModel:
     """The aircraft drawn: the MJCF's; when the plant posed the tail surfaces apart
     (``surface_poses``), the model as the actuation mode built it, with those surfaces as
@@ -133,22 +133,6 @@ def _drawn_model(res: RunResult, model_path: Path | None) -> AircraftModel:
         except ValueError:
             pass  # drawn as the file is, the surfaces fixed on the tail
     return load_aircraft_model(path, sc.aircraft)
-
-
-def _running_mean(x: Array, n: int) -> Array:
-    """(m, k) the mean of each column over the last n rows (fewer at the start); NaN rows
-    stay NaN and are not averaged in."""
-    ok = np.isfinite(x)
-    c = np.cumsum(np.where(ok, x, 0.0), axis=0)
-    k = np.cumsum(ok, axis=0)
-    c = np.vstack([np.zeros((1, x.shape[1])), c])
-    k = np.vstack([np.zeros((1, x.shape[1])), k])
-    lo = np.maximum(np.arange(1, x.shape[0] + 1) - n, 0)
-    hi = np.arange(1, x.shape[0] + 1)
-    cnt = k[hi] - k[lo]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = (c[hi] - c[lo]) / cnt
-    return np.where(ok, out, np.nan)
 
 
 def _filled(poses: Mapping[str, Any]) -> dict[str, Array]:
@@ -194,27 +178,6 @@ def _pose_rows(t: Array, rate_hz: float, ts: float) -> NDArray[np.int64]:
 def _rgba8(rgba: Sequence[float] | Array) -> list[int]:
     return [int(round(255 * float(np.clip(c, 0.0, 1.0)))) for c in rgba]
 
-
-
-def yaw_reference_unwrapped(yaw: Any, yaw_ref: Any) -> Any:
-    """The yaw reference on the branch the flown yaw is drawn on: the flown yaw is unwrapped
-    (continuous through +-180 deg), a controller's yaw reference need not be, and a wrapped
-    reference beside an unwrapped yaw draws a 360 deg sawtooth where the two agree. The finite
-    samples are unwrapped in time and shifted by whole turns so that the first lies within half
-    a turn of the flown yaw there; NaN stays NaN. Only the drawing: metrics compare wrapped
-    differences (fwa_mj/metrics.py)."""
-    yaw = np.asarray(yaw, dtype=float)
-    out = np.array(yaw_ref, dtype=float)
-    ok = np.isfinite(out)
-    if not ok.any():
-        return out
-    idx = np.flatnonzero(ok)
-    unwrapped = np.unwrap(out[idx])
-    j = idx[0]
-    if math.isfinite(yaw[j]):
-        unwrapped += 2.0 * math.pi * round((yaw[j] - unwrapped[0]) / (2.0 * math.pi))
-    out[idx] = unwrapped
-    return out
 
 class Writer:
     """Holds the stream and the run; one method per group of entities."""
@@ -446,7 +409,7 @@ class Writer:
                     _AXIS_COLORS)
         beat = max(1, int(round(1.0 / (self.sc.aircraft.flap_frequency_hz
                                        * self.sc.control_period_s))))
-        self.series("plots/wing_power", _running_mean(np.asarray(act["wing_power_W"], float),
+        self.series("plots/wing_power", beat_mean(np.asarray(act["wing_power_W"], float),
                                                       beat),
                     ["left wing", "right wing"], [_RED, _GREEN])
 
