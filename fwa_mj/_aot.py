@@ -48,6 +48,9 @@ MODULE = "fwa_mj_kernels_aot"
 #: reduced plant's never needs MuJoCo
 MUJOCO_MODULE = "fwa_mj_mujoco_aot"
 NO_AOT_ENV = "FWA_MJ_NO_AOT"
+#: how long :func:`build` took per module, measured on the shared two-core machine under the
+#: other engineers' load (docs/performance.md, "Start-up"): the time a first run says it waits
+BUILD_S = {MODULE: 23.0, MUJOCO_MODULE: 33.0}
 
 # argument types: C-contiguous float64 vectors and matrices, an F-ordered matrix, scalars
 _C1, _C2, _F2 = "f8[::1]", "f8[:,::1]", "f8[::1,:]"
@@ -191,7 +194,11 @@ def module(name: str = MODULE) -> Any | None:
         if failed.exists():
             return None
         try:
-            build(name)
+            from fwa_mj.waits import Wait
+
+            with Wait(f"building the C module {name} (once per version)", 0, "",
+                      expected_s=BUILD_S.get(name)):
+                build(name)
         except Exception as exc:  # no compiler, no setuptools, a read-only cache: numba's JIT
             try:
                 failed.parent.mkdir(parents=True, exist_ok=True)

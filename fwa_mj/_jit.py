@@ -6,7 +6,7 @@ Set FWA_MJ_NO_NUMBA=1 to force the plain-Python path (the tests compare the two)
 
 The on-disk cache (docs/performance.md, "Start-up"). Numba's own cache sits in
 ``__pycache__`` beside each file and is keyed by that file's modification time, so a fresh
-clone (new mtimes) compiles every kernel again (some 10-20 s), and a kernel that inlines a
+clone (new mtimes) compiles every kernel again (some 20-50 s), and a kernel that inlines a
 kernel of another file (the MuJoCo plant's period loop inlines the aerodynamics) goes stale
 silently when only that other file is edited. :class:`ContentCacheLocator` replaces both rules
 for the kernels of this package: the cache lives in a user cache folder
@@ -87,7 +87,7 @@ HAVE_NUMBA = _njit is not None
 def cache_is_warm(plant_kind: str) -> bool:
     """False when this version's kernels for the plant `plant_kind` are not yet compiled on
     this machine (the cache holds a folder per :func:`kernel_sources_digest` and kernel
-    module): the first flight then compiles them, some 10-20 s (docs/performance.md,
+    module): the first flight then compiles them, some 20-50 s (docs/performance.md,
     "Start-up"). True for a plant without kernels, without numba, or with numba's own cache
     (``NUMBA_CACHE_DIR``), where the rig cannot tell."""
     prefix = f"plants/{plant_kind}/"

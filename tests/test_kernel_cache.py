@@ -80,7 +80,7 @@ def test_a_new_modification_time_loads_the_cache_instead_of_compiling(tmp_path: 
 
 def test_a_cold_cache_is_announced_once_per_plant(tmp_path: Path, monkeypatch, capsys) -> None:
     """Before a plant's kernels are compiled for this version the first flight compiles them
-    (10-20 s), so run, compare and sweep say so on stderr first (fwa_mj.cli.common
+    (20-50 s on two busy cores), so run, compare and sweep say so on stderr first (fwa_mj.cli.common
     .notice_cold_kernels); once the plant's cache folder exists they say nothing; a plant
     without kernels, and --quiet, never."""
     from types import SimpleNamespace

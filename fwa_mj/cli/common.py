@@ -29,7 +29,8 @@ from fwa_mj.commands import (
     set_value,
 )
 
-__all__ = ["StopFlag", "PROGRESS_ENV", "notice_cold_kernels", "show_progress", "Progress",
+__all__ = ["StopFlag", "PROGRESS_ENV", "notice_cold_kernels", "explain_waits", "show_progress",
+           "Progress",
            "process_age_s", "whole", "nonnegative", "positive", "names", "wrote", "out_lock",
            "signalled", "guard", "exit_code", "set_option", "custom_options", "output_options",
            "security_options"]
@@ -76,7 +77,8 @@ PROGRESS_ENV = "FWA_MJ_PROGRESS"
 def notice_cold_kernels(args: argparse.Namespace, plant_kinds: Sequence[str]) -> None:
     """Say on stderr (unless --quiet) that the first flight will compile the kernels, when
     this version has not compiled them for one of these plants on this machine yet: the
-    first run would otherwise sit silent for 10-20 s."""
+    first run would otherwise sit silent (docs/performance.md, "Start-up": measured about
+    20 s for the reduced plant, 50 s for the MuJoCo plant, on two busy cores)."""
     from fwa_mj._jit import cache_is_warm
 
     if getattr(args, "quiet", False):
@@ -84,8 +86,43 @@ def notice_cold_kernels(args: argparse.Namespace, plant_kinds: Sequence[str]) ->
     cold = sorted({k for k in plant_kinds if not cache_is_warm(k)})
     if cold:
         print(f"fwa-mj: compiling the rig's kernels for the {' and '.join(cold)} plant on this "
-              "machine, once per fwa-mj version (about 10-20 s; later runs load them)",
+              "machine, once per fwa-mj version (measured on two busy cores: about 20 s for "
+              "the reduced plant, 50 s for the MuJoCo plant; later runs load them)",
               file=sys.stderr, flush=True)
+
+
+#: how waits are said (explain_waits): the latest command's choice, one listener a process
+_waits_said: dict[str, Any] = {"on": False, "live": False, "shown": set()}
+
+
+def _say_wait(status: Any) -> None:
+    from fwa_mj.columns import TERMINAL_WIDTH
+
+    said = _waits_said
+    if not said["on"]:
+        return
+    if said["live"]:
+        end = "\n" if status.finished else ""
+        sys.stderr.write("\r" + status.line()[:TERMINAL_WIDTH - 1].ljust(TERMINAL_WIDTH - 1)
+                         + end)
+    elif status.finished or status.what not in said["shown"]:
+        said["shown"].add(status.what)
+        print(f"fwa-mj: {status.line()}", file=sys.stderr)
+    sys.stderr.flush()
+
+
+def explain_waits(args: argparse.Namespace) -> None:
+    """Say on stderr (unless --quiet) each wait before a flight (fwa_mj/waits.py: the wrench
+    map's build, the first compile of the kernels and of their ahead-of-time module): what
+    it is when it starts and how long it took when it ends, and on a terminal (or with
+    FWA_MJ_PROGRESS=1) a line in between with how far it has come and the time left."""
+    from fwa_mj import waits
+
+    _waits_said.update(on=not getattr(args, "quiet", False), live=show_progress(args),
+                       shown=set())
+    if _waits_said["on"]:
+        waits.watch_compiles()
+    waits.add_listener(_say_wait)
 
 
 def show_progress(args: argparse.Namespace) -> bool:
@@ -97,13 +134,20 @@ class Progress:
     or when forced by FWA_MJ_PROGRESS=1; silent otherwise so logs stay clean)."""
 
     def __init__(self, label: str, enabled: bool):
+        from fwa_mj import waits
+
         self.label, self.enabled = label, enabled
         self.t0 = time.perf_counter()
+        self.waited0 = waits.waited_s()
 
     def __call__(self, t: float, total: float) -> None:
+        from fwa_mj import waits
+
+        waits.settle()  # the flight flies: a first compile before it is over
         if not self.enabled:
             return
-        wall = time.perf_counter() - self.t0
+        # the flight's own time: the waits before it (the map, the compile) left out
+        wall = time.perf_counter() - self.t0 - (waits.waited_s() - self.waited0)
         left = wall / t * (total - t) if t > 0 else 0.0
         pct = 100.0 * t / total
         sys.stderr.write(f"\r{self.label}: {t:6.1f}/{total:.1f} s simulated ({pct:5.1f} %), "

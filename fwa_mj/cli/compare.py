@@ -10,6 +10,7 @@ from pathlib import Path
 from fwa_mj.cli.common import (
     Progress,
     StopFlag,
+    explain_waits,
     guard,
     names,
     notice_cold_kernels,
@@ -39,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
                         overrides=ov)
     guard(args, [planned.scenario for planned in plan], str(path))
     notice_cold_kernels(args, [planned.scenario.plant.kind for planned in plan])
+    explain_waits(args)
     tty = show_progress(args)
     with StopFlag() as stop:
         result = run_compare(path, Path(args.out) if args.out is not None else None,

@@ -12,6 +12,7 @@ from fwa_mj.cli.common import (
     StopFlag,
     custom_options,
     exit_code,
+    explain_waits,
     guard,
     nonnegative,
     notice_cold_kernels,
@@ -86,6 +87,7 @@ def _fly(args: argparse.Namespace, helper: Any) -> int:
         inputs = [scenario_path]
     guard(args, [sc], str(inputs[0]))
     notice_cold_kernels(args, [sc.plant.kind])
+    explain_waits(args)
     progress = Progress(f"{sc.name} ({sc.plant.kind}, {sc.controller.kind})",
                         enabled=show_progress(args))
     label = run_stem(sc.name, sc.plant.kind, sc.controller.kind)

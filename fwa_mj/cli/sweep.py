@@ -11,6 +11,7 @@ from fwa_mj.cli.common import (
     Progress,
     StopFlag,
     exit_code,
+    explain_waits,
     guard,
     nonnegative,
     notice_cold_kernels,
@@ -50,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
     if args.sample is not None:
         if args.resume or args.scheduler:
             raise OutputError("--sample flies one sample alone: drop --resume and --scheduler")
+        explain_waits(args)
         progress = Progress(f"{study.name} sample {args.sample}",
                             enabled=show_progress(args))
         with StopFlag() as stop:

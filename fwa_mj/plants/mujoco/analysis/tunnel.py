@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from fwa_mj.plants.flapping.allocator import Allocator
 from fwa_mj.plants.flapping.cache import cache_dir
 from fwa_mj.plants.flapping.wrench_map import MAP_VERSION, WrenchMap
+from fwa_mj.waits import Wait
 
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario
@@ -117,6 +118,24 @@ def _unstable_tunnel(sc: Scenario, tables: list[str]) -> Exception:
         f"(docs/timestep_study.md)"))])
 
 
+#: the steps the tail and fuselage are held at each deflection before their wrench is read
+_TAIL_STEPS = 4
+
+
+def _beat_steps(f: float, dt: float) -> tuple[int, int]:
+    """(n, k0) of a held beat at f: the steps of two beats and the first beat's (settling)."""
+    beat = 1.0 / f
+    return int(math.ceil(2.0 * beat / dt)) + 1, int(math.floor(beat / dt))
+
+
+def _tunnel_steps(Vg: Array, fg: Array, Ag: Array, dg: Array, dt: float, f0: float) -> int:
+    """The physics steps the wind tunnel takes (the wing table, the tail's, the rotary
+    balance at f0): the map build's unit of progress, each costing about the same, so that
+    the time left at the rate so far is an honest estimate."""
+    wings = sum(_beat_steps(float(f), dt)[0] for f in fg) * Vg.size * Ag.size
+    return int(wings + Vg.size * dg.size * _TAIL_STEPS + Vg.size * 6 * _beat_steps(f0, dt)[0])
+
+
 def build_wrench_map(sc: Scenario) -> WrenchMap:
     """Build the map of `sc` in the virtual wind tunnel (no cache; see :func:`load_or_build`).
 
@@ -124,11 +143,9 @@ def build_wrench_map(sc: Scenario) -> WrenchMap:
     the body held level at the origin in a headwind V; the left wing's wrench is averaged
     (zero-order hold, as MuJoCo receives it) over the second beat (the first settles the
     servos). Tail and fuselage have no wingbeat: their wrench is read after a few steps at each
-    deflection.
+    deflection. A :class:`fwa_mj.waits.Wait` counted in the tunnel's physics steps.
     """
-    from fwa_mj.plants.base import PlantState
     from fwa_mj.plants.mujoco.actuation.flapping import FlappingActuation
-    from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
     t0 = time.perf_counter()
@@ -137,19 +154,35 @@ def build_wrench_map(sc: Scenario) -> WrenchMap:
     act = plant.actuation
     assert isinstance(act, FlappingActuation)
     Vg, fg, Ag, dg = _grids(t)
+    dt = plant.timestep_s
+    u0 = act.nominal()
+    what = "building the flapping wrench map (once per aircraft)"
+    with Wait(what, _tunnel_steps(Vg, fg, Ag, dg, dt, float(u0[0])), "tunnel steps") as w:
+        tables = _wing_table(plant, act, Vg, fg, Ag, w, sc)
+        tail = _tail_table(plant, act, Vg, dg, u0, w)
+        rates = _rate_derivatives(plant, act, Vg, u0, w)
+    return WrenchMap(Vg, fg, Ag, dg, tables[0], *tail, tables[1], map_key(sc),
+                     time.perf_counter() - t0, rates)
+
+
+def _wing_table(plant: Any, act: Any, Vg: Array, fg: Array, Ag: Array, w: Wait,
+                sc: Scenario) -> tuple[Array, Array]:
+    """(wing wrench, wing power) tables: both wings flapping at each setting in a headwind,
+    the left wing's wrench and the drive's power averaged over the second beat."""
+    from fwa_mj.plants.base import PlantState
+    from fwa_mj.plants.mujoco.analysis.trim import zoh_mean
+
     masks = _wing_masks(plant.elements.names)
     ne = plant.elements.count
     dt = plant.timestep_s
     rest = PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
-    u0 = act.nominal()
     wing = np.zeros((Vg.size, fg.size, Ag.size, 6))
     power = np.zeros((Vg.size, fg.size, Ag.size))
     for i, V in enumerate(Vg):
         wind = np.array([-V, 0.0, 0.0])
         for j, f in enumerate(fg):
             beat = 1.0 / f
-            n = int(math.ceil(2.0 * beat / dt)) + 1
-            k0 = int(math.floor(beat / dt))  # the settling steps
+            n, k0 = _beat_steps(float(f), dt)  # k0: the settling steps
             rec = np.zeros((n - k0, ne, 6))
             for k, A in enumerate(Ag):
                 plant.reset(rest)
@@ -162,25 +195,35 @@ def build_wrench_map(sc: Scenario) -> WrenchMap:
                 power[i, j, k] = float(act.work()[[0, 2]].sum()) / ((n - k0) * dt)
                 if not (np.all(np.isfinite(wing[i, j, k])) and math.isfinite(power[i, j, k])):
                     raise _unstable_tunnel(sc, ["wing_left", "power"])  # stop at the first
+                w.advance(n)
+    return wing, power
+
+
+def _tail_table(plant: Any, act: Any, Vg: Array, dg: Array, u0: Array, w: Wait
+                ) -> tuple[Array, Array, Array]:
+    """(elevator, rudder, fuselage) wrench tables: no wingbeat, read after a few held steps
+    at each deflection and airspeed."""
+    from fwa_mj.plants.base import PlantState
+
+    masks = _wing_masks(plant.elements.names)
+    rest = PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
     elev = np.zeros((Vg.size, dg.size, 6))
     rud = np.zeros((Vg.size, dg.size, 6))
     fus = np.zeros((Vg.size, 6))
-    steps = 4
-    rec = np.zeros((steps, ne, 6))
+    rec = np.zeros((_TAIL_STEPS, plant.elements.count, 6))
     for i, V in enumerate(Vg):
         for j, d in enumerate(dg):
             plant.reset(rest)
             act.set_settings(np.array([u0[0], u0[1], u0[2], d, d]), immediate=True)
-            plant.hold_run(steps, wind_W=np.array([-V, 0.0, 0.0]), elements=rec)
+            plant.hold_run(_TAIL_STEPS, wind_W=np.array([-V, 0.0, 0.0]), elements=rec)
             elev[i, j] = element_wrench(rec, masks["elevator"])[-1]
             rud[i, j] = element_wrench(rec, masks["rudder"])[-1]
             fus[i] = element_wrench(rec, masks["fuselage"])[-1]
-    rates = _rate_derivatives(plant, act, Vg, u0)
-    return WrenchMap(Vg, fg, Ag, dg, wing, elev, rud, fus, power, map_key(sc),
-                     time.perf_counter() - t0, rates)
+            w.advance(_TAIL_STEPS)
+    return elev, rud, fus
 
 
-def _rate_derivatives(plant: Any, act: Any, Vg: Array, u0: Array) -> Array:
+def _rate_derivatives(plant: Any, act: Any, Vg: Array, u0: Array, w: Wait) -> Array:
     """(nV, 6, 3) dW/d omega_B per airspeed: the whole aircraft's beat-mean aerodynamic wrench
     with the body held level in the headwind V and turning at +-RATE_STEP_RADPS about each
     body axis (a rotary balance, :meth:`MujocoPlant.hold_run` with ``omega_B``), by central
@@ -193,8 +236,7 @@ def _rate_derivatives(plant: Any, act: Any, Vg: Array, u0: Array) -> Array:
     every = np.ones(ne, dtype=bool)
     rest = PlantState(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
     beat = 1.0 / float(u0[0])
-    n = int(math.ceil(2.0 * beat / dt)) + 1
-    k0 = int(math.floor(beat / dt))
+    n, k0 = _beat_steps(float(u0[0]), dt)
     rec = np.zeros((n - k0, ne, 6))
     rates = np.zeros((Vg.size, 6, 3))
     for i, V in enumerate(Vg):
@@ -210,6 +252,7 @@ def _rate_derivatives(plant: Any, act: Any, Vg: Array, u0: Array) -> Array:
                 plant.hold_run(n - k0, wind_W=wind, elements=rec, omega_B=omega)
                 means.append(zoh_mean(element_wrench(rec, every), dt, beat - k0 * dt,
                                       2.0 * beat - k0 * dt))
+                w.advance(n)
             rates[i, :, axis] = (means[0] - means[1]) / (2.0 * RATE_STEP_RADPS)
     return rates
 

@@ -1,0 +1,286 @@
+"""Waits before a flight can fly: the flapping mode's wrench map built in its virtual wind
+tunnel, and the kernels compiled the first time this version runs on a machine
+(docs/performance.md, "Start-up"). Each says what it is and how far it has come to whoever
+listens (the command line draws a line on stderr); the wall time spent in them is kept, so
+that a flight's time-left estimate counts only the flight's own periods.
+
+A wait counts its work in units that cost about the same each (the map: physics steps of the
+wind tunnel; the compile: kernels), so the time left, the time per unit so far times the units
+left, is an honest estimate."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+__all__ = ["WaitStatus", "Wait", "CompileWatch", "listening", "add_listener", "waited_s",
+           "watch_compiles", "settle"]
+
+#: a running wait tells its listeners at most this often (its start and end always)
+TELL_EVERY_S = 0.25
+
+
+@dataclass(frozen=True)
+class WaitStatus:
+    """Where a wait stands: `done` of `total` units of work (`unit`) in `elapsed_s`."""
+
+    what: str
+    done: float
+    total: float
+    unit: str
+    elapsed_s: float
+    finished: bool = False
+    #: a wait with no units to count (total 0): how long it took when measured
+    expected_s: float | None = None
+
+    def left_s(self) -> float | None:
+        """The time left at the rate so far (None before the first unit is done); for a
+        wait without units, the measured duration less the time so far."""
+        if self.finished:
+            return 0.0
+        if self.total <= 0:
+            return None if self.expected_s is None \
+                else max(self.expected_s - self.elapsed_s, 0.0)
+        if self.done <= 0:
+            return None
+        return self.elapsed_s / self.done * max(self.total - self.done, 0.0)
+
+    def line(self) -> str:
+        """One line for a terminal: what, how far, how long so far and the time left."""
+        if self.finished:
+            return f"{self.what}: done in {self.elapsed_s:.1f} s"
+        if self.total <= 0:
+            took = f" (about {self.expected_s:.0f} s on two busy cores)" \
+                if self.expected_s is not None else ""
+            return f"{self.what}: {self.elapsed_s:.1f} s{took}"
+        pct = 100.0 * self.done / self.total
+        left = self.left_s()
+        eta = f", {left:.0f} s left" if left is not None else ""
+        return (f"{self.what}: {pct:.0f} % of {self.total:.0f} {self.unit}, "
+                f"{self.elapsed_s:.0f} s{eta}")
+
+
+Listener = Callable[[WaitStatus], None]
+_listeners: list[Listener] = []
+_depth = 0  # waits running inside each other (the map's tunnel compiles kernels) count once
+_waited = 0.0
+
+
+@contextmanager
+def listening(listener: Listener) -> Iterator[None]:
+    """Call `listener` with each wait's status (its start, about every
+    :data:`TELL_EVERY_S` while it runs, and its end) inside this block."""
+    _listeners.append(listener)
+    try:
+        yield
+    finally:
+        _listeners.remove(listener)
+
+
+def _tell_all(status: WaitStatus) -> None:
+    for listener in list(_listeners):
+        listener(status)
+
+
+def add_listener(listener: Listener) -> None:
+    """Call `listener` with each wait's status from now on in this process (the command
+    line's line on stderr)."""
+    if listener not in _listeners:
+        _listeners.append(listener)
+
+
+def waited_s() -> float:
+    """Wall time spent in waits so far in this process (outermost waits only)."""
+    return _waited + sum(w.elapsed() for w in _running if w.outermost)
+
+
+_running: list[Wait] = []
+
+
+class Wait:
+    """A wait of `total` units of work: ``with Wait(what, total, unit) as w: ... w.advance()``."""
+
+    def __init__(self, what: str, total: float, unit: str, expected_s: float | None = None):
+        self.what, self.total, self.unit = what, float(total), unit
+        self.expected_s = expected_s
+        self.done = 0.0
+        self.outermost = False
+        self._t0 = self._told = 0.0
+        self._end: float | None = None
+
+    def elapsed(self) -> float:
+        end = self._end if self._end is not None else time.perf_counter()
+        return end - self._t0
+
+    def status(self, finished: bool = False) -> WaitStatus:
+        return WaitStatus(self.what, self.done, self.total, self.unit, self.elapsed(),
+                          finished, self.expected_s)
+
+    def _tell(self, finished: bool = False) -> None:
+        self._told = time.perf_counter()
+        _tell_all(self.status(finished))
+
+    def advance(self, units: float = 1.0) -> None:
+        self.done += units
+        if time.perf_counter() - self._told >= TELL_EVERY_S:
+            self._tell()
+
+    def begin(self, tell: bool = True) -> None:
+        """Start the clock and say so (:meth:`__enter__` does; a wait that counts its own
+        time, :class:`CompileWatch`, calls this alone)."""
+        self._t0 = time.perf_counter()
+        if tell:
+            self._tell()
+        if self.total <= 0:  # nothing to count (one call into a compiler): the clock ticks
+            threading.Thread(target=self._tick, daemon=True).start()
+
+    def _tick(self) -> None:
+        while self._end is None:
+            time.sleep(2 * TELL_EVERY_S)
+            if self._end is None:
+                self._tell()
+
+    def __enter__(self) -> Wait:
+        global _depth
+        self.outermost = _depth == 0
+        _depth += 1
+        _running.append(self)
+        self.begin()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        global _depth, _waited
+        self._end = time.perf_counter()
+        _depth -= 1
+        _running.remove(self)
+        if self.outermost:
+            _waited += self.elapsed()
+        if exc[0] is None:  # a wait that raised says nothing more: the error follows
+            self._tell(finished=True)
+
+
+# ------------------------------------------------------------------ the first compile
+
+
+def _kernels(modules: tuple[str, ...]) -> list[object]:
+    """The numba dispatchers (a ``py_func`` and ``signatures``, numba's documented
+    dispatcher attributes) defined in the kernel modules imported so far."""
+    import sys
+
+    out = []
+    for name in modules:
+        mod = sys.modules.get(name)
+        for v in vars(mod).values() if mod is not None else ():
+            if hasattr(v, "py_func") and hasattr(v, "signatures") \
+                    and getattr(v.py_func, "__module__", None) == name:
+                out.append(v)
+    return out
+
+
+class CompileWatch:
+    """The first compile of the rig's kernels as a wait, from numba's documented event API
+    (``numba.core.event``, the ``"numba:compile"`` event, fired only when a kernel is really
+    compiled, never on a cache load). Its unit is a kernel; its total is every kernel of the
+    kernel modules imported so far (fwa_mj/_jit.py, ``KERNEL_MODULES``), an upper bound (some
+    are never called by this flight), so its time left is an upper bound too. Its time is the
+    wall time of the outermost compiles (the flight's Python between them left out), and
+    counts as waited; inside another wait (the wrench map's tunnel, the ahead-of-time build,
+    both of which compile kernels) it is that wait's time and that wait's line stands.
+    :meth:`settle` (the flight's first progress) ends it."""
+
+    WHAT = "compiling the rig's kernels (once per version)"
+    UNIT = "kernels at most"
+
+    def __init__(self, modules: tuple[str, ...]):
+        self.modules = modules
+        self.compiled: set[int] = set()
+        self.spent_s = 0.0
+        self.total = 0
+        self._depth = 0
+        self._t0 = self._told = 0.0
+
+    def _ours(self, dispatcher: object) -> bool:
+        return getattr(getattr(dispatcher, "py_func", None), "__module__", None) in self.modules
+
+    def status(self, finished: bool = False) -> WaitStatus:
+        running = time.perf_counter() - self._t0 if self._depth and _depth == 0 else 0.0
+        done = len(self.compiled)
+        return WaitStatus(self.WHAT, done, done if finished else self.total, self.UNIT,
+                          self.spent_s + running, finished)
+
+    def on_start(self, dispatcher: object) -> None:
+        if not self._ours(dispatcher):
+            return
+        if self._depth == 0:
+            self._t0 = time.perf_counter()
+        self._depth += 1
+        if not self.compiled and self._depth == 1:
+            self.total = len(_kernels(self.modules))
+            if _depth == 0:
+                self._tell()
+
+    def on_end(self, dispatcher: object) -> None:
+        global _waited
+        if not self._ours(dispatcher) or self._depth == 0:
+            return
+        self._depth -= 1
+        if self._depth == 0 and _depth == 0:  # inside another wait (the map's): its time
+            spent = time.perf_counter() - self._t0
+            self.spent_s += spent
+            _waited += spent
+        self.compiled.add(id(dispatcher))
+        self.total = max(len(_kernels(self.modules)), len(self.compiled))
+        if _depth == 0 and time.perf_counter() - self._told >= TELL_EVERY_S:
+            self._tell()
+
+    def _tell(self, finished: bool = False) -> None:
+        self._told = time.perf_counter()
+        _tell_all(self.status(finished))
+
+    def settle(self) -> None:
+        """The flight has started: a compile under way is over (said once); a later one
+        (another plant's kernels) is a new wait."""
+        if self.compiled and self._depth == 0:
+            if self.spent_s > 0:  # not all inside other waits, which said their time
+                self._tell(finished=True)
+            self.compiled.clear()
+            self.spent_s = 0.0
+
+
+def watch_compiles() -> CompileWatch | None:
+    """The process's :class:`CompileWatch`, installed on numba's event API at the first call
+    (None without numba)."""
+    global _watch
+    if _watch is not None:
+        return _watch
+    from fwa_mj import _jit
+
+    if not _jit.HAVE_NUMBA:
+        return None
+    from numba.core import event
+
+    modules = tuple("fwa_mj." + rel[:-3].replace("/", ".") for rel in _jit.KERNEL_MODULES)
+    watch = CompileWatch(modules)
+
+    class _Listener(event.Listener):  # type: ignore[misc]
+        def on_start(self, ev: event.Event) -> None:
+            watch.on_start(ev.data["dispatcher"])
+
+        def on_end(self, ev: event.Event) -> None:
+            watch.on_end(ev.data["dispatcher"])
+
+    event.register("numba:compile", _Listener())
+    _watch = watch
+    return watch
+
+
+_watch: CompileWatch | None = None
+
+
+def settle() -> None:
+    """Called at a flight's first progress: ends a compile wait under way."""
+    if _watch is not None:
+        _watch.settle()
