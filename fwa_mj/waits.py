@@ -1,12 +1,14 @@
 """Waits before a flight can fly: the flapping mode's wrench map built in its virtual wind
-tunnel, and the kernels compiled the first time this version runs on a machine
-(docs/performance.md, "Start-up"). Each says what it is and how far it has come to whoever
-listens (the command line draws a line on stderr); the wall time spent in them is kept, so
-that a flight's time-left estimate counts only the flight's own periods.
+tunnel, and the kernels and their C module compiled the first time this version runs on a
+machine (docs/performance.md, "The waits before a first flight, each said"). Each says what it
+is and how far it has come to whoever listens (the command line draws a line on stderr); the
+wall time spent in them is kept, so that a flight's time-left estimate counts only the
+flight's own periods.
 
 A wait counts its work in units that cost about the same each (the map: physics steps of the
 wind tunnel; the compile: kernels), so the time left, the time per unit so far times the units
-left, is an honest estimate."""
+left, is an honest estimate; a wait with nothing to count (the C module: one call into the
+compiler) runs against its measured duration."""
 
 from __future__ import annotations
 
@@ -128,12 +130,10 @@ class Wait:
         if time.perf_counter() - self._told >= TELL_EVERY_S:
             self._tell()
 
-    def begin(self, tell: bool = True) -> None:
-        """Start the clock and say so (:meth:`__enter__` does; a wait that counts its own
-        time, :class:`CompileWatch`, calls this alone)."""
+    def _begin(self) -> None:
+        """Start the clock and say so."""
         self._t0 = time.perf_counter()
-        if tell:
-            self._tell()
+        self._tell()
         if self.total <= 0:  # nothing to count (one call into a compiler): the clock ticks
             threading.Thread(target=self._tick, daemon=True).start()
 
@@ -148,7 +148,7 @@ class Wait:
         self.outermost = _depth == 0
         _depth += 1
         _running.append(self)
-        self.begin()
+        self._begin()
         return self
 
     def __exit__(self, *exc: object) -> None:
