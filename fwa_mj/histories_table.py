@@ -87,7 +87,8 @@ def _flatten(name: str, a: NDArray[Any], unit: str, out: dict[str, tuple[NDArray
         for i, ax in enumerate(axes):
             out[f"{name}.{ax}"] = (np.ascontiguousarray(a[:, i]), unit)
         return
-    rows = a.reshape(a.shape[0], -1)  # C order: element j of a row is np.ndindex's j-th index
+    # C order: element j of a row is np.ndindex's j-th index (the width given: n may be 0)
+    rows = a.reshape(a.shape[0], int(np.prod(a.shape[1:], dtype=np.int64)))
     for j, (_, suffix) in enumerate(_index_names(a.shape[1:])):
         out[name + suffix] = (np.ascontiguousarray(rows[:, j]), unit)
 

@@ -85,7 +85,8 @@ def test_a_scenario_naming_code_is_refused_without_allow_code_and_nothing_runs(
     assert main(["run", str(f), "--out", str(out), "--quiet", "--no-record",
                  "--allow-code"]) == 0
     assert (tmp_path / "imported.marker").exists()
-    assert _files(out) == ["t-reduced-custom.manifest.json", "t-reduced-custom.metrics.json"]
+    assert _files(out) == ["t-reduced-custom.histories.parquet", "t-reduced-custom.manifest.json",
+                           "t-reduced-custom.metrics.json"]  # the histories: every run's set
 
 
 def test_a_manifest_naming_code_is_refused_without_allow_code(tmp_path: Path, capsys) -> None:
@@ -113,7 +114,8 @@ def test_a_report_refuses_to_refly_a_manifest_naming_code_without_allow_code(
     err = capsys.readouterr().err
     assert "manifest.json: controller.entry" in err and "--allow-code" in err
     assert not (tmp_path / "imported.marker").exists()
-    assert _files(out) == ["t-reduced-custom.manifest.json", "t-reduced-custom.metrics.json"]
+    assert _files(out) == ["t-reduced-custom.histories.parquet", "t-reduced-custom.manifest.json",
+                           "t-reduced-custom.metrics.json"]  # the histories: every run's set
 
 
 def test_compare_and_sweep_refuse_code_without_allow_code(tmp_path: Path, capsys) -> None:
@@ -233,7 +235,8 @@ def test_any_controller_output_ends_the_run_as_invalid_keeping_what_flew(
     assert m["status"] == "invalid" and words in m["reason"], m["reason"]
     assert "t = 0.500 s" in m["reason"] and m["t_end_s"] == pytest.approx(0.5)
     assert words in err
-    expected = {"t-reduced-custom.manifest.json", "t-reduced-custom.metrics.json"}
+    expected = {"t-reduced-custom.histories.parquet", "t-reduced-custom.manifest.json",
+                "t-reduced-custom.metrics.json"}
     if not record:
         expected.add("t-reduced-custom.rrd")
         assert (out / "t-reduced-custom.rrd").stat().st_size > 0
@@ -254,8 +257,8 @@ def test_a_controller_that_fails_before_the_first_period_keeps_an_empty_complete
     assert "boom at reset" in capsys.readouterr().err
     m = json.loads((out / "t-reduced-custom.metrics.json").read_text())
     assert m["status"] == "invalid" and m["t_end_s"] == 0
-    assert _files(out) == ["t-reduced-custom.manifest.json", "t-reduced-custom.metrics.json",
-                           "t-reduced-custom.rrd"]
+    assert _files(out) == ["t-reduced-custom.histories.parquet", "t-reduced-custom.manifest.json",
+                           "t-reduced-custom.metrics.json", "t-reduced-custom.rrd"]
 
 
 @pytest.mark.parametrize("where", ["import", "constructor"])
@@ -714,8 +717,8 @@ def test_a_run_stopped_in_its_first_period_keeps_a_complete_set(tmp_path: Path, 
     out = _out(tmp_path)
     assert main(["run", str(f), "--out", str(out), "--quiet"]) == 3
     stem = f"t-{plant}-ladrc_mpc"
-    assert _files(out) == sorted(f"{stem}.{x}" for x in ("manifest.json", "metrics.json",
-                                                          "rrd"))
+    assert _files(out) == sorted(f"{stem}.{x}" for x in ("histories.parquet", "manifest.json",
+                                                          "metrics.json", "rrd"))
     assert json.loads((out / f"{stem}.metrics.json").read_text())["status"] == "diverged"
     res = simulate(load_scenario(f))
     assert res.extra["wind_W"].shape == (res.n, 3)
