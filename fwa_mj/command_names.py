@@ -12,7 +12,8 @@ import re
 __all__ = ["BUILTIN_COMMANDS", "command_name_problem"]
 
 #: the command line's own commands (fwa_mj/cli/): no component may declare one of these names
-BUILTIN_COMMANDS = ("run", "validate", "compare", "sweep", "view", "report", "schema")
+BUILTIN_COMMANDS = ("run", "validate", "compare", "sweep", "view", "report", "export", "list",
+                    "schema")
 
 _NAME = re.compile(r"[a-z][a-z0-9]*(-[a-z0-9]+)*")
 

@@ -99,7 +99,7 @@ def test_an_edited_manifest_with_a_recomputed_hash_passes_as_the_docs_say(flown:
                  "--no-record"]) == 0
     flew = json.loads((again / f"{STEM}.manifest.json").read_text())
     assert flew["scenario_resolved"]["reference"]["target_m"] == [0.0, 0.0, 2.0]
-    for doc in ("README.md", "docs/design.md", "docs/security.md"):
+    for doc in ("README.md", "docs/design.md", "docs/guides/security.md"):
         text = " ".join((ROOT / doc).read_text().split())
         assert re.search(r"detect accidents\b[^.]{0,40}?, not attacks", text), doc
         assert not re.search(r"tamper-?(proof|evident)|authentic(ated|ity) (of|check)", text,

@@ -43,6 +43,8 @@ Entity paths (timeline ``sim_time``, a duration from the start of the run):
     plots/wing_power               [left, right] wing servo power, mean over a nominal beat, W
     plots/air/{airspeed,angle_of_attack,sideslip}  [instantaneous, mean over a nominal beat]
                                    of the true air data, m/s and deg (flapping mode)
+    plots/telemetry/<name>         each telemetry channel of the controller that no other plot
+                                   draws (a custom controller's own signals), a line per element
     scenario                       TextDocument: the resolved scenario as YAML (static)
     metrics                        TextDocument: a summary and metrics.json (static)
 

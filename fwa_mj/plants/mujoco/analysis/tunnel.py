@@ -47,6 +47,7 @@ from fwa_mj.cache_trust import record_artefact, verify_artefact
 from fwa_mj.plants.flapping.allocator import Allocator, WeightedLeastSquares
 from fwa_mj.plants.flapping.cache import cache_dir
 from fwa_mj.plants.flapping.wrench_map import MAP_VERSION, MIRROR, MapGrids, WrenchMap
+from fwa_mj.waits import Wait
 
 if TYPE_CHECKING:
     from fwa_mj.config import Scenario
@@ -55,17 +56,13 @@ if TYPE_CHECKING:
 Array = NDArray[np.float64]
 
 __all__ = ["build_wrench_map", "load_or_build", "allocator_for", "map_key", "map_grids",
-           "element_wrench", "WindTunnel", "Beat", "airflow", "RATE_STEP_RADPS",
-           "PROGRESS_ENV"]
+           "element_wrench", "WindTunnel", "Beat", "airflow", "RATE_STEP_RADPS"]
 
 #: the body rate of the rotary balance the rate derivatives are measured with (+- about
 #: each body axis), rad/s: about the rates of the shipped turn (yaw 0.5 rad/s)
 RATE_STEP_RADPS = 0.5
 #: steps a tail deflection is held before its wrench is read (no wingbeat: steady)
 TAIL_STEPS = 4
-#: set to 1 to get the map build's progress line on stderr when it is not a terminal (the
-#: flight's own, fwa_mj/cli/common.py, reads the same variable)
-PROGRESS_ENV = "FWA_MJ_PROGRESS"
 _MIRROR8 = np.concatenate([MIRROR, [1.0, 1.0]])
 
 
@@ -381,51 +378,12 @@ def _chunks(tasks: list[_Task], n_chunks: int) -> list[list[_Task]]:
     return out
 
 
-class _BuildProgress:
-    """The build's line on stderr: what it is, the share done and the time left, measured
-    from the work done so far (physics steps; on a terminal, or with FWA_MJ_PROGRESS=1)."""
-
-    def __init__(self, label: str, total_steps: int, enabled: bool):
-        self.label, self.total, self.enabled = label, total_steps, enabled
-        self.t0 = time.perf_counter()
-        self.shown = -math.inf
-        self.done = 0
-        if enabled:
-            sys.stderr.write(f"\r{self.label}: starting ")
-            sys.stderr.flush()
-
-    def __call__(self, steps: int) -> None:
-        self.done += steps
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if now - self.shown < 0.25:  # a few lines a second, not one per task
-            return
-        self.shown = now
-        wall = now - self.t0
-        frac = self.done / self.total
-        left = f"{wall / frac * (1.0 - frac):5.1f} s left" if frac > 0.02 else "estimating"
-        sys.stderr.write(f"\r{self.label}: {100 * frac:5.1f} %, {left} ")
-        sys.stderr.flush()
-
-    def finish(self) -> None:
-        if self.enabled:
-            wall = time.perf_counter() - self.t0
-            sys.stderr.write(f"\r{self.label}: done in {wall:.1f} s" + " " * 16 + "\n")
-            sys.stderr.flush()
-
-
-def progress_wanted() -> bool:
-    """Whether a progress line goes to stderr: on a terminal, or forced (PROGRESS_ENV)."""
-    return sys.stderr.isatty() or os.environ.get(PROGRESS_ENV) == "1"
-
-
 def build_wrench_map(sc: Scenario, *, workers: int | None = None,
-                     progress: bool | None = None, grids: MapGrids | None = None
-                     ) -> WrenchMap:
+                     grids: MapGrids | None = None) -> WrenchMap:
     """Build the map of `sc` in the virtual wind tunnel (no cache; see :func:`load_or_build`),
-    in `workers` processes (default :func:`build_workers`; 1: in this process). progress: a
-    line on stderr with the time left (default :func:`progress_wanted`). A signal
+    in `workers` processes (default :func:`build_workers`; 1: in this process), a
+    :class:`fwa_mj.waits.Wait` counted in the tunnel's physics steps (the command line says
+    what it is and, on a terminal, the time left). A signal
     (Ctrl-C, SIGTERM) ends the build and its workers within a fraction of a second
     (KeyboardInterrupt). grids: other grids than the scenario's (its key then says nothing
     of them: such a map is never cached by :func:`load_or_build`)."""
@@ -439,10 +397,19 @@ def build_wrench_map(sc: Scenario, *, workers: int | None = None,
     tasks = _tasks(grids, tunnel.plant.timestep_s, tunnel.act.nominal())
     beats = sum(1 for x in tasks if x.kind == "wing") + 6 * sum(1 for x in tasks
                                                                 if x.kind == "rate")
-    label = (f"fwa-mj: building the wrench map ({beats} held beats, {n_workers} "
-             f"process{'es' if n_workers > 1 else ''})")
-    bar = _BuildProgress(label, sum(x.steps for x in tasks),
-                         progress_wanted() if progress is None else progress)
+    what = (f"building the flapping wrench map (once per aircraft; {beats} held beats, "
+            f"{n_workers} process{'es' if n_workers > 1 else ''})")
+    with Wait(what, sum(x.steps for x in tasks), "tunnel steps") as bar:
+        results = _fly_tasks(sc, tunnel, tasks, grids, n_workers, bar)
+    wmap = _assemble(grids, tasks, results, resolved_aircraft(t), map_key(sc),
+                     time.perf_counter() - t0)
+    return wmap
+
+
+def _fly_tasks(sc: Scenario, tunnel: WindTunnel, tasks: list[_Task], grids: MapGrids,
+               n_workers: int, bar: Wait) -> dict[int, Array]:
+    """Each task's table rows, flown here or in `n_workers` processes; `bar` advanced by each
+    task's physics steps."""
     results: dict[int, Array] = {}
     index = {id(x): i for i, x in enumerate(tasks)}
     if n_workers == 1:
@@ -450,7 +417,7 @@ def build_wrench_map(sc: Scenario, *, workers: int | None = None,
             if interrupts.received():
                 raise KeyboardInterrupt
             results[i] = _run_task(tunnel, x, grids.deflections)
-            bar(x.steps)
+            bar.advance(x.steps)
     else:
         chunks = _chunks(tasks, 24 * n_workers)
         method = _start_method()
@@ -472,7 +439,7 @@ def build_wrench_map(sc: Scenario, *, workers: int | None = None,
                         continue
                 for x, r in zip(chunks[c], rows, strict=True):
                     results[index[id(x)]] = r
-                bar(sum(x.steps for x in chunks[c]))
+                bar.advance(sum(x.steps for x in chunks[c]))
         except BaseException:
             pool.terminate()
             raise
@@ -480,10 +447,7 @@ def build_wrench_map(sc: Scenario, *, workers: int | None = None,
             _WORKER.pop("tunnel", None)
         pool.close()
         pool.join()
-    bar.finish()
-    wmap = _assemble(grids, tasks, results, resolved_aircraft(t), map_key(sc),
-                     time.perf_counter() - t0)
-    return wmap
+    return results
 
 
 def _assemble(grids: MapGrids, tasks: list[_Task], results: dict[int, Array], aircraft: Any,
