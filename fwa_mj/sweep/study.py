@@ -419,15 +419,18 @@ def _resolve_base_path(scenario: str, sweep_path: Path) -> Path | None:
 def load_sweep(path: str | Path, *, plant: str | None = None,
                duration_s: float | None = None,
                overrides: Mapping[str, Any] | None = None,
-               samples: int | None = None) -> Study:
+               samples: int | None = None, data: Mapping[str, Any] | None = None) -> Study:
     """Read and validate a sweep file; raises ConfigError listing every problem at once.
 
     plant / duration_s: override the file's (the benchmark flies one study on both plants).
     overrides: dotted keys of the base scenario set after the file's own `overrides`
     (the command line's --set). samples: replaces the file's `samples` (--samples).
+    data: the file's contents already read (a sweep written in code, as the Gymnasium
+    environments' randomisation is, fwa_mj.envs.task); `path` then only names it in messages,
+    anchors a relative `scenario:` and gives the default name.
     """
     path = Path(path)
-    data = read_yaml(path)
+    data = read_yaml(path) if data is None else data
     raw = dict(data)
     issues: list[Issue] = []
     grid_values: dict[int, tuple[Any, ...] | None] = {}
