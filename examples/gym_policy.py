@@ -1,16 +1,18 @@
 """Train a policy on the Gymnasium environment, then validate it with `fwa-mj run`.
 
 Nothing heavy: the "training" is behaviour cloning by least squares. The rig's cascaded PID is
-flown through ``fwa_mj/Scenario-v0`` on the article's helix for a few short episodes (one
+flown through ``fwa_mj/Scenario-v1`` on the article's helix for a few short episodes (one
 seed of the sensor noise each; attitude and rate noise excite the attitude loop, which a
 clean helix never moves; the PID holds a constant attitude, since a body-frame force that
-follows a turning heading is not linear in the observation), the (observation, action) pairs
+follows a turning heading is not linear in the reading), the (reading, action) pairs
 where the PID is off its limits are kept, and a linear policy
 
-    a = clip(W f(obs), -1, 1),   f = [p_ref - p, v_ref - v, euler, omega_B, 1]   (13,)
+    a = clip(W f(reading), -1, 1),   f = [p_ref - p, v_ref - v, euler, omega_B, 1]   (13,)
 
 is fitted to them (W is 6 x 13; a is the environment's normalised body wrench, see
-``fwa_mj.envs.flight``). The fitted policy is then flown like any user's controller: the
+``fwa_mj.envs.flight``; the regressors are read from the reading the environment's info
+carries, the controller's own Measurement, so the policy flies as a controller unchanged).
+The fitted policy is then flown like any user's controller: the
 class :class:`PolicyController` below implements the controller protocol, and the script
 writes a scenario naming it,
 
@@ -49,15 +51,9 @@ N_FEATURES, N_ACTIONS = 13, 6
 DEMO_NOISE = {"position_m": 0.002, "attitude_rad": 0.01, "body_rate_radps": 0.05}
 
 
-def features(obs: Array) -> Array:
-    """(13,) regressors of an environment observation (layout: fwa_mj.envs.flight)."""
-    return np.concatenate([obs[12:15] - obs[0:3], obs[15:18] - obs[3:6], obs[6:9],
-                           obs[9:12], [1.0]])
-
-
-def observation(meas: Measurement, ref: Reference) -> Array:
-    """The environment's (19,) observation rebuilt from what a controller gets."""
-    return np.concatenate([meas.p_W, meas.v_W, meas.euler, meas.omega_B, ref.p_W, ref.v_W,
+def features(meas: Measurement, ref: Reference) -> Array:
+    """(13,) regressors of what a controller gets (NaN where a reading is missing)."""
+    return np.concatenate([ref.p_W - meas.p_W, ref.v_W - meas.v_W, meas.euler, meas.omega_B,
                            [1.0]])
 
 
@@ -80,9 +76,9 @@ class PolicyController:
         self._held = np.zeros(N_ACTIONS)
 
     def update(self, t: float, measurement: Measurement, reference: Reference) -> Command:
-        obs = observation(measurement, reference)
-        if np.all(np.isfinite(obs)):  # a missing reading: hold the last action
-            self._held = np.clip(self.W @ features(obs), -1.0, 1.0)
+        x = features(measurement, reference)
+        if np.all(np.isfinite(x)):  # a missing reading: hold the last action
+            self._held = np.clip(self.W @ x, -1.0, 1.0)
         u = self._held * self.scale
         return Command(F_B=u[:3], M_B=u[3:])
 
@@ -105,22 +101,22 @@ def demonstrations(scenario: str, episodes: int, duration_s: float) -> tuple[Arr
                  "noise.position_sigma_m": DEMO_NOISE["position_m"],
                  "noise.attitude_sigma_rad": DEMO_NOISE["attitude_rad"],
                  "noise.body_rate_sigma_radps": DEMO_NOISE["body_rate_radps"]}
-    env = gym.make("fwa_mj/Scenario-v0", scenario=scenario, plant="reduced",
+    env = gym.make("fwa_mj/Scenario-v1", scenario=scenario, plant="reduced",
                    overrides=overrides)
     X, A = [], []
     for seed in range(episodes):
-        obs, info = env.reset(seed=seed)
+        _, info = env.reset(seed=seed)
         pid = make_controller(env.unwrapped.scenario)
         pid.reset(Measurement(**info["measurement"]))
         done = False
         while not done:
-            cmd = pid.update(info["t"], Measurement(**info["measurement"]),
-                             Reference(**info["reference"]))
+            meas, ref = Measurement(**info["measurement"]), Reference(**info["reference"])
+            cmd = pid.update(info["t"], meas, ref)
             a = np.clip(env.unwrapped.action_of(cmd.F_B, cmd.M_B), -1.0, 1.0)
             if np.all(np.abs(a) < 1.0 - SATURATION_TOL):
-                X.append(features(obs))
+                X.append(features(meas, ref))
                 A.append(a)
-            obs, _, term, trunc, info = env.step(a)
+            _, _, term, trunc, info = env.step(a)
             done = term or trunc
     return np.array(X), np.array(A)
 

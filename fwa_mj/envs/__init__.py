@@ -2,20 +2,30 @@
 same closed loop ``fwa-mj run`` flies, then fly it with ``fwa-mj run`` as a controller.
 
 Importing this package registers the ids (``import fwa_mj.envs``, or
-``gymnasium.make("fwa_mj.envs:fwa_mj/Hover-v0")``, which imports it first)::
+``gymnasium.make("fwa_mj.envs:fwa_mj/Hover-v1")``, which imports it first)::
 
-    fwa_mj/Hover-v0          scenarios/mujoco_hover.yaml: hold (0, 0, 1) m, 10 s
-    fwa_mj/AltitudeStep-v0   scenarios/paper_altitude_step.yaml: climb 5 m, 10 s
-    fwa_mj/Spiral-v0         scenarios/paper_spiral_disturbed.yaml: the article's helix with
+    fwa_mj/Hover-v1          scenarios/sweeps/hover_randomised.yaml: hold (0, 0, 1) m for
+                             10 s from a random start, mass, wind and sensor noise, on the
+                             scenario's plant (the flapping MuJoCo ornithopter)
+    fwa_mj/HoverReduced-v1   the same episodes on the reduced plant (fast training)
+    fwa_mj/AltitudeStep-v1   scenarios/paper_altitude_step.yaml: climb 5 m, 10 s
+    fwa_mj/Spiral-v1         scenarios/paper_spiral_disturbed.yaml: the article's helix with
                              its Eq. 29 disturbance, 30 s
-    fwa_mj/Scenario-v0       any scenario: scenario="name or file.yaml" (required)
+    fwa_mj/Scenario-v1       any scenario: scenario="name or file.yaml" (and/or
+                             randomisation="sweep name or file.yaml")
 
-Every id takes ``plant="reduced" | "mujoco"`` (default ``"reduced"``; any registered plant),
-``overrides={"dotted.key": value}`` and the reward weights; spaces, reward and termination are
-documented in :mod:`fwa_mj.envs.flight`. Importing :mod:`fwa_mj` never imports Gymnasium.
+Every id takes ``plant=`` (any registered plant; default the scenario's), ``overrides=``,
+``randomisation=`` and ``reward=``; the conventions (observation, action, reward,
+termination, randomisation) are :mod:`fwa_mj.envs.task`'s, documented in docs/rl.md.
+The -v0 ids (a negative reward, unbounded float64
+observations, no randomisation, the reduced plant whatever the scenario said) are gone: v1
+changes what a policy learns, so the version changed. Importing :mod:`fwa_mj` never imports
+Gymnasium.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 try:
     import gymnasium
@@ -23,21 +33,32 @@ except ImportError as exc:  # pragma: no cover - exercised without the extra onl
     raise ImportError("fwa_mj.envs needs Gymnasium: pip install -e \".[gym]\" "
                       "(or pip install 'gymnasium>=1.0')") from exc
 
-from fwa_mj.envs.flight import OBS_SIZE, FlightEnv, observation_vector
+from fwa_mj.envs.flight import FlightEnv, observation_vector
+from fwa_mj.envs.task import (
+    OBS_SIZE,
+    OBSERVATION_LAYOUT,
+    BoxAction,
+    QuadraticReward,
+    Randomisation,
+    TrackingReward,
+)
 
-__all__ = ["FlightEnv", "OBS_SIZE", "observation_vector", "ENV_IDS", "ENV_SCENARIOS"]
+__all__ = ["FlightEnv", "OBS_SIZE", "OBSERVATION_LAYOUT", "BoxAction",
+           "QuadraticReward", "Randomisation", "TrackingReward", "observation_vector",
+           "TASKS", "ENV_IDS"]
 
-#: the registered ids and the shipped scenario each flies (None: given as scenario=)
-ENV_SCENARIOS: dict[str, str | None] = {
-    "fwa_mj/Hover-v0": "mujoco_hover",
-    "fwa_mj/AltitudeStep-v0": "paper_altitude_step",
-    "fwa_mj/Spiral-v0": "paper_spiral_disturbed",
-    "fwa_mj/Scenario-v0": None,
+#: the registered ids and their default arguments (Scenario-v1 needs scenario= or
+#: randomisation=); every one flies its scenario's own plant unless it names one
+TASKS: dict[str, dict[str, Any]] = {
+    "fwa_mj/Hover-v1": {"randomisation": "hover_randomised"},
+    "fwa_mj/HoverReduced-v1": {"randomisation": "hover_randomised", "plant": "reduced"},
+    "fwa_mj/AltitudeStep-v1": {"scenario": "paper_altitude_step"},
+    "fwa_mj/Spiral-v1": {"scenario": "paper_spiral_disturbed"},
+    "fwa_mj/Scenario-v1": {},
 }
-ENV_IDS = tuple(ENV_SCENARIOS)
+ENV_IDS = tuple(TASKS)
 
-for _id, _scenario in ENV_SCENARIOS.items():
+for _id, _kwargs in TASKS.items():
     if _id not in gymnasium.registry:
         gymnasium.register(id=_id, entry_point="fwa_mj.envs.flight:FlightEnv",
-                           kwargs={} if _scenario is None else {"scenario": _scenario},
-                           disable_env_checker=False)
+                           kwargs=dict(_kwargs), disable_env_checker=False)
