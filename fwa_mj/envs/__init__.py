@@ -17,7 +17,9 @@ Importing this package registers the ids (``import fwa_mj.envs``, or
 Every id takes ``plant=`` (any registered plant; default the scenario's), ``overrides=``,
 ``randomisation=`` and ``reward=``; the conventions (observation, action, reward,
 termination, randomisation) are :mod:`fwa_mj.envs.task`'s, documented in docs/rl.md.
-The -v0 ids (a negative reward, unbounded float64
+``gymnasium.make_vec(id, num_envs=64)`` gives :class:`FlightVectorEnv` (the batched reduced
+plant in numpy) for the ids that fly the reduced plant (VECTOR_IDS); Hover-v1 vectorises with
+Gymnasium's own Sync/Async vector envs. The -v0 ids (a negative reward, unbounded float64
 observations, no randomisation, the reduced plant whatever the scenario said) are gone: v1
 changes what a policy learns, so the version changed. Importing :mod:`fwa_mj` never imports
 Gymnasium.
@@ -42,10 +44,11 @@ from fwa_mj.envs.task import (
     Randomisation,
     TrackingReward,
 )
+from fwa_mj.envs.vector import FlightVectorEnv
 
-__all__ = ["FlightEnv", "OBS_SIZE", "OBSERVATION_LAYOUT", "BoxAction",
+__all__ = ["FlightEnv", "FlightVectorEnv", "OBS_SIZE", "OBSERVATION_LAYOUT", "BoxAction",
            "QuadraticReward", "Randomisation", "TrackingReward", "observation_vector",
-           "TASKS", "ENV_IDS"]
+           "TASKS", "ENV_IDS", "VECTOR_IDS"]
 
 #: the registered ids and their default arguments (Scenario-v1 needs scenario= or
 #: randomisation=); every one flies its scenario's own plant unless it names one
@@ -57,8 +60,13 @@ TASKS: dict[str, dict[str, Any]] = {
     "fwa_mj/Scenario-v1": {},
 }
 ENV_IDS = tuple(TASKS)
+#: the ids whose default plant is the reduced one: gymnasium.make_vec gives FlightVectorEnv
+VECTOR_IDS = ("fwa_mj/HoverReduced-v1", "fwa_mj/AltitudeStep-v1", "fwa_mj/Spiral-v1",
+              "fwa_mj/Scenario-v1")
 
 for _id, _kwargs in TASKS.items():
     if _id not in gymnasium.registry:
         gymnasium.register(id=_id, entry_point="fwa_mj.envs.flight:FlightEnv",
+                           vector_entry_point=("fwa_mj.envs.vector:FlightVectorEnv"
+                                               if _id in VECTOR_IDS else None),
                            kwargs=dict(_kwargs), disable_env_checker=False)
