@@ -134,6 +134,18 @@ class FlightEnv(gym.Env[Obs, NDArray[np.float32]]):
 
     metadata: dict[str, Any] = {"render_modes": []}
 
+    # ------------------------------------------------------------------ extension points
+    # An environment with other actions (actuator-level ones, docs/rl.md "Adding an
+    # environment") overrides these two; everything else is shared.
+
+    def action_map(self, sc: Scenario) -> BoxAction:
+        """The episode's actions: the body wrench normalised by its actuator limits."""
+        return wrench_action(sc.plant.limits)
+
+    def command(self, u: Array) -> Command:
+        """The rig's Command of actuator values u (the action map's physical units)."""
+        return Command(F_B=u[:3], M_B=u[3:])
+
     def __init__(self, scenario: str | Path | None = None, *,
                  randomisation: RandomisationSpec | None = None, plant: str | None = None,
                  overrides: Mapping[str, Any] | None = None, reward: Reward | None = None):
@@ -142,10 +154,10 @@ class FlightEnv(gym.Env[Obs, NDArray[np.float32]]):
         self.randomisation = rnd
         self.reward_fn: Reward = reward if reward is not None else TrackingReward()
         self._high = observation_high(sc)
-        self.action_space = wrench_action(sc.plant.limits).space()
+        self._actions: BoxAction = self.action_map(sc)
+        self.action_space = self._actions.space()
         self.observation_space = observation_space(self._high)
         self.episode_scenario: Scenario = sc
-        self._actions: BoxAction = wrench_action(sc.plant.limits)
         self._loop: ClosedLoop | None = None
         self._obs: Observation | None = None
         self._seed = sc.seed
@@ -157,12 +169,14 @@ class FlightEnv(gym.Env[Obs, NDArray[np.float32]]):
     # ------------------------------------------------------------------ the action's units
 
     def wrench(self, action: Array) -> tuple[Array, Array]:
-        """(F_B (3,) N, M_B (3,) N m) of a normalised action (clipped to [-1, 1])."""
+        """(F_B (3,) N, M_B (3,) N m) of a normalised action (clipped to [-1, 1]), with the
+        episode's limits."""
         u = self._actions.physical(np.asarray(action, dtype=np.float64).reshape(6))
         return u[:3], u[3:]
 
     def action_of(self, F_B: Array, M_B: Array) -> Array:
-        """The normalised action of a wrench demand (not clipped)."""
+        """The normalised action of a wrench demand (not clipped), with the episode's
+        limits."""
         return self._actions.normalised(np.concatenate([np.asarray(F_B, float),
                                                         np.asarray(M_B, float)]))
 
@@ -187,7 +201,7 @@ class FlightEnv(gym.Env[Obs, NDArray[np.float32]]):
             sc = dataclasses.replace(self.scenario, seed=self._seed)
         self._first_reset = False
         self.episode_scenario = sc
-        self._actions = wrench_action(sc.plant.limits)
+        self._actions = self.action_map(sc)
         self._loop = ClosedLoop(sc)
         self._obs = self._loop.observe(0)
         self._done = False
@@ -202,7 +216,7 @@ class FlightEnv(gym.Env[Obs, NDArray[np.float32]]):
         u = self._actions.physical(a)
         if not np.all(np.isfinite(a)):  # an infinity would be clipped: the rig's check fires
             u = np.full(u.shape, np.nan)
-        cmd = Command(F_B=u[:3], M_B=u[3:])
+        cmd = self.command(u)
         why = loop.verdict(obs, cmd)
         state, ref = obs.state, obs.reference
         vec: Obs | None = None

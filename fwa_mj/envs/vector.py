@@ -44,6 +44,7 @@ from fwa_mj import divergence
 from fwa_mj.config import Scenario
 from fwa_mj.envs.flight import RandomisationSpec, task_scenario
 from fwa_mj.envs.task import (
+    BoxAction,
     Reward,
     TrackingReward,
     observation_high,
@@ -105,7 +106,28 @@ class FlightVectorEnv(VectorEnv):  # type: ignore[misc]
 
     The task's arguments are :class:`fwa_mj.envs.flight.FlightEnv`'s (scenario,
     randomisation, plant, overrides, reward); the plant must be the reduced one.
+
+    Extension points (docs/rl.md "Adding an environment"): :meth:`make_plant`,
+    :meth:`action_map`, :meth:`fly` and :meth:`unsupported`; a batched plant answers
+    ``configure(i, scenario, state)``, ``state(i)``, the (n, 3) / (n, 4) views ``p_W``,
+    ``v_W``, ``q_WB``, ``omega_B`` and ``finite`` (n,) after a step.
     """
+
+    def make_plant(self, sc: Scenario, n: int) -> BatchedReducedPlant:
+        """The batched plant of n copies of `sc`'s plant."""
+        return BatchedReducedPlant(n, sc.control_period_s, sc.plant.reduced.substeps)
+
+    def action_map(self, sc: Scenario) -> BoxAction:
+        """An episode's actions (as FlightEnv's): the normalised body wrench."""
+        return wrench_action(sc.plant.limits)
+
+    def fly(self, u: Array, active: NDArray[np.bool_]) -> None:
+        """One control period of the copies in `active` with actuator values u (n, m)."""
+        self.plant.step(self._k, u[:, :3], u[:, 3:], active=active)
+
+    def unsupported(self, sc: Scenario) -> list[tuple[str, str]]:
+        """What this batched loop cannot fly in `sc`, by key."""
+        return unsupported(sc)
 
     def __init__(self, num_envs: int = 64, *, scenario: str | Path | None = None,
                  randomisation: RandomisationSpec | None = None, plant: str | None = None,
@@ -114,7 +136,7 @@ class FlightVectorEnv(VectorEnv):  # type: ignore[misc]
         if num_envs < 1:
             raise ValueError(f"num_envs: expected a whole number >= 1, got {num_envs}")
         sc, rnd = task_scenario(scenario, randomisation, plant, overrides)
-        bad = unsupported(sc)
+        bad = self.unsupported(sc)
         if bad:
             raise ValueError(f"{sc.name}: the batched environment cannot fly this scenario: "
                              + "; ".join(f"{k}: {why}" for k, why in bad)
@@ -128,16 +150,17 @@ class FlightVectorEnv(VectorEnv):  # type: ignore[misc]
         self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
         self._high = observation_high(sc)
         self.single_observation_space = observation_space(self._high)
-        self.single_action_space = wrench_action(sc.plant.limits).space()
+        self.single_action_space = self.action_map(sc).space()
+        m = self.action_map(sc).size
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
         self.control_period_s = sc.control_period_s
-        self.plant = BatchedReducedPlant(n, sc.control_period_s, sc.plant.reduced.substeps)
+        self.plant = self.make_plant(sc, n)
         self._k = np.zeros(n, dtype=np.int64)
         self._n_periods = np.ones(n, dtype=np.int64)
         self._table = np.zeros((n, 1, _COLUMNS))
-        self._mid = np.zeros((n, 6))
-        self._half = np.ones((n, 6))
+        self._mid = np.zeros((n, m))
+        self._half = np.ones((n, m))
         self._pos_bound = np.zeros(n)
         self._max_tilt = np.zeros(n)
         self._max_rate = np.zeros(n)
@@ -162,7 +185,7 @@ class FlightVectorEnv(VectorEnv):  # type: ignore[misc]
         else:
             index = -1
             sc = dataclasses.replace(self.scenario, seed=int(rng.integers(_SEED_SPAN)))
-        bad = unsupported(sc)
+        bad = self.unsupported(sc)
         if bad:
             raise ValueError(f"{sc.name}: the batched environment cannot fly this sample: "
                              + "; ".join(f"{k}: {why}" for k, why in bad))
@@ -177,7 +200,7 @@ class FlightVectorEnv(VectorEnv):  # type: ignore[misc]
         tab = self._table[i]
         tab[:n_per + 1, _REF] = _reference_table(sc.reference, n_per + 1, ts)
         tab[:n_per + 1, _NOISE] = np.concatenate(MeasurementChain(sc, n_per + 1).noise, axis=1)
-        act = wrench_action(sc.plant.limits)
+        act = self.action_map(sc)
         lo, hi = np.asarray(act.low), np.asarray(act.high)
         self._mid[i], self._half[i] = (lo + hi) / 2, (hi - lo) / 2
         div = sc.divergence
@@ -265,7 +288,7 @@ class FlightVectorEnv(VectorEnv):  # type: ignore[misc]
         if not self._started:
             raise RuntimeError("step() called before reset()")
         n, mode = self.num_envs, self.autoreset_mode
-        a = np.asarray(actions, dtype=np.float64).reshape(n, 6)
+        a = np.asarray(actions, dtype=np.float64).reshape(n, self._mid.shape[1])
         restarting = self._autoreset.copy() if mode == AutoresetMode.NEXT_STEP else \
             np.zeros(n, dtype=bool)
         if mode == AutoresetMode.DISABLED and self._autoreset.any():
@@ -277,7 +300,7 @@ class FlightVectorEnv(VectorEnv):  # type: ignore[misc]
         frozen = live & (bad_a | started_diverged)  # the rig's verdict stops them unflown
         fly = live & ~frozen
         u = self._mid + np.clip(a, -1.0, 1.0) * self._half
-        self.plant.step(self._k, u[:, :3], u[:, 3:], active=fly)
+        self.fly(u, fly)
         self._k += fly
         finite = self.plant.finite
         checked = np.flatnonzero(fly & finite)
