@@ -324,3 +324,21 @@ def test_importing_fwa_mj_does_not_import_gymnasium() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr
+
+
+def test_docs_observation_table_is_the_code_layout() -> None:
+    """docs/rl.md's observation table lists OBSERVATION_LAYOUT's blocks, in order, with
+    their index ranges and units."""
+    from pathlib import Path
+
+    from fwa_mj.envs.task import OBSERVATION_LAYOUT
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "rl.md").read_text()
+    rows = [line.split("|")[1:4] for line in doc.splitlines()
+            if line.startswith("| ") and "`: " in line and line.split("|")[1].strip()[0].isdigit()]
+    start = 0
+    assert len(rows) == len(OBSERVATION_LAYOUT)
+    for (idx, what, unit), (name, size, u, _) in zip(rows, OBSERVATION_LAYOUT, strict=True):
+        span = f"{start}-{start + size - 1}" if size > 1 else f"{start}"
+        assert (idx.strip(), what.strip().split("`")[1], unit.strip()) == (span, name, u)
+        start += size

@@ -4,6 +4,7 @@
     python tools/bench_vector_env.py                   # 64 envs, the hover task
     python tools/bench_vector_env.py --envs 1,16,64 --steps 3000 --repeats 3
     python tools/bench_vector_env.py --json out.json
+    python tools/bench_vector_env.py --write-docs      # the table in docs/rl.md
 
 Steps per second in total (env steps of all sub-environments per wall-clock second) of
 ``FlightVectorEnv`` on the reduced plant flying the task's randomised episodes
@@ -37,6 +38,9 @@ from typing import Any
 import numpy as np
 
 TARGET_STEPS_PER_S = 10_000.0
+ROOT = Path(__file__).resolve().parent.parent
+DOC = ROOT / "docs" / "rl.md"
+BEGIN, END = "<!-- BEGIN bench_vector_env results -->", "<!-- END bench_vector_env results -->"
 
 
 def cpu_model() -> str:
@@ -108,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--policies", default="hold,crash", help="hold,crash")
     ap.add_argument("--task", default="hover_randomised", help="the randomisation sweep")
     ap.add_argument("--json", help="write the figures to this file")
+    ap.add_argument("--write-docs", action="store_true",
+                    help="replace the table between the markers in docs/rl.md")
     args = ap.parse_args(argv)
     machine = {"cpu": cpu_model(), "cores": os.cpu_count(), "python": sys.version.split()[0],
                "numpy": np.__version__, "load_before": os.getloadavg()}
@@ -142,7 +148,32 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps({"machine": machine, "rows": rows,
                                                "best": best}, indent=2) + "\n")
+    if args.write_docs:
+        write_docs(rows, machine, args)
     return 0
+
+
+def write_docs(rows: list[dict[str, Any]], machine: dict[str, Any],
+               args: argparse.Namespace) -> None:
+    lines = ["| policy | envs | steps/s (wall) | steps per CPU second | episodes ended |",
+             "|---|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['policy']} | {r['num_envs']} | {r['steps_per_s']:,.0f} | "
+                     f"{r['steps_per_cpu_s']:,.0f} | {r['episodes_ended_per_run']:.0f} of "
+                     f"{args.steps * r['num_envs']:,} steps |")
+    lb, la = machine["load_before"], machine["load_after"]
+    lines.append(f"\n{machine['cpu']}, {machine['cores']} cores, Python {machine['python']}, "
+                 f"numpy {machine['numpy']}; medians of {args.repeats} runs of {args.steps:,} "
+                 f"batched steps; load average {lb[0]:.1f} before and {la[0]:.1f} after (a "
+                 f"shared machine slows the wall figure, less the CPU one). Regenerate: "
+                 f"`python tools/bench_vector_env.py --envs {args.envs} --write-docs`.")
+    doc = DOC.read_text()
+    if BEGIN not in doc or END not in doc:
+        raise SystemExit(f"{DOC}: the markers {BEGIN} ... {END} are missing")
+    head, rest = doc.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    DOC.write_text(head + BEGIN + "\n" + "\n".join(lines) + "\n" + END + tail)
+    print(f"wrote {DOC}")
 
 
 if __name__ == "__main__":

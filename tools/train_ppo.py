@@ -3,7 +3,7 @@
 it on the task's held-out episodes against the constant hover action and the rig's PID.
 
     pip install -e ".[rl]"                      # stable-baselines3 and a CPU build of torch
-    python tools/train_ppo.py                   # about 10 minutes on two cores
+    python tools/train_ppo.py                   # about 6 CPU minutes (docs/rl.md)
     python tools/train_ppo.py --write-docs      # ... and regenerate docs/rl.md's results
     python tools/train_ppo.py --smoke           # a few hundred steps, no evaluation table
 
@@ -15,14 +15,14 @@ and rewards normalised by SB3's VecNormalize. The episodes are --train-duration 
 evaluation flies the task's own 10 s.
 
 Evaluation: the sweep's held-out samples 0..N-1 (N = --episodes, 20 by default), each flown
-through ``FlightEnv`` (the rig's own closed loop, fwa_mj.sim.ClosedLoop, on the reduced
-plant; --plants reduced,mujoco adds the scenario's own flapping MuJoCo plant) by three
+through ``FlightEnv`` (the rig's own closed loop, fwa_mj.sim.ClosedLoop) on the reduced plant
+it trained on and on the scenario's own flapping MuJoCo plant (--plants) by three
 policies: the trained one (deterministic), the constant hover action of the nominal aircraft
 (a[2] = m g / F_z limit, the rest 0) and the rig's cascaded PID (controller.kind: pid, flown
 on the environment's readings as any controller is). Per policy: mean return, mean position
 RMSE (|p - p_ref| over every period the episode flew) and how many episodes reached the end.
 The same episodes are sweep samples, so ``fwa-mj sweep scenarios/sweeps/hover_randomised.yaml
---plant reduced --set controller.kind=pid`` reflies the PID row's flights.
+--set plant.kind=reduced --set controller.kind=pid`` reflies the PID row's flights.
 
 --write-docs replaces the table between the markers in docs/rl.md and writes
 docs/rl_results.json, with the training's wall time, its CPU time, the CPU it ran on and the
@@ -231,7 +231,7 @@ def write_docs(text: str, payload: dict[str, Any]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--steps", type=int, default=1_500_000, help="PPO timesteps (1.5M)")
+    ap.add_argument("--steps", type=int, default=2_000_000, help="PPO timesteps (2M)")
     ap.add_argument("--envs", type=int, default=32, help="sub-environments (32)")
     ap.add_argument("--n-steps", type=int, default=128, help="rollout length per env (128)")
     ap.add_argument("--batch-size", type=int, default=1024, help="minibatch size (1024)")
@@ -246,8 +246,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-duration", type=float, default=None,
                     help="seconds per evaluation episode (default: the task's 10)")
     ap.add_argument("--episodes", type=int, default=20, help="held-out episodes (20)")
-    ap.add_argument("--plants", default="reduced", help="evaluation plants (reduced; "
-                    "reduced,mujoco adds the scenario's own)")
+    ap.add_argument("--plants", default="reduced,mujoco",
+                    help="evaluation plants (reduced,mujoco: the training plant and the "
+                    "scenario's own flapping one)")
     ap.add_argument("--out", default="runs/ppo_hover", help="where the model is saved")
     ap.add_argument("--write-docs", action="store_true",
                     help="regenerate docs/rl.md's results table and docs/rl_results.json")

@@ -3,7 +3,8 @@
 # (position, velocity, attitude, body rates), with a random mass and inertia, a steady wind and
 # sensor noise. Episode i of the environments is sample i of this sweep; the 20 samples below
 # are the evaluation episodes (training draws the indices after them), so
-#   fwa-mj sweep scenarios/sweeps/hover_randomised.yaml --plant reduced --set controller.kind=pid
+#   fwa-mj sweep scenarios/sweeps/hover_randomised.yaml --set plant.kind=reduced \
+#       --set controller.kind=pid
 # flies the rig's PID on exactly the episodes tools/train_ppo.py evaluates its policy on.
 name: hover_randomised
 description: "Hover at (0, 0, 1) m from a random start, mass, inertia, wind and sensor noise"
