@@ -308,11 +308,11 @@ class Randomisation:
         if isinstance(spec, (str, Path)):
             path = find_sweep(spec)
             data: dict[str, Any] = dict(read_yaml(path))
-        elif isinstance(spec, Mapping):
-            path, data = Path("<randomisation>"), dict(spec)
-        else:
-            path, data = Path("<randomisation>"), {"parameters": [dict(p) for p in spec]}
-        data.setdefault("name", "randomisation")
+        else:  # written in code: no file stem to name the episodes after
+            path = Path("<randomisation>")
+            data = (dict(spec) if isinstance(spec, Mapping)
+                    else {"parameters": [dict(p) for p in spec]})
+            data.setdefault("name", "randomisation")
         if scenario is not None:
             data["scenario"] = str(find_scenario(scenario).resolve())
         elif "scenario" not in data:
