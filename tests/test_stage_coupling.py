@@ -1,4 +1,4 @@
-"""The wrench mode's inputs evaluated at every RK4 stage (fwa_mj/plants/mujoco/stages.py,
+"""The wrench mode's inputs evaluated at every RK4 stage (fwa_mj/plants/mujoco/stepping/stages.py,
 docs/design.md §9, "Stage coupling"): what it changes, where it acts and what it leaves alone."""
 
 from __future__ import annotations
@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from fwa_mj import load_scenario, simulate
-from fwa_mj.plants.mujoco import stages
 from fwa_mj.plants.mujoco.config import (
     STEP_HELD_S,
     STEP_STAGE_COUPLED_S,
@@ -16,6 +15,7 @@ from fwa_mj.plants.mujoco.config import (
     physics_step,
 )
 from fwa_mj.plants.mujoco.plant import MujocoPlant
+from fwa_mj.plants.mujoco.stepping import stages
 from fwa_mj.schema import ConfigError
 from fwa_mj.sim import initial_state
 
@@ -130,7 +130,7 @@ def _drive_targets_at(plant: MujocoPlant, frac: float) -> np.ndarray:
     """The flap drive's wing-servo targets a fraction `frac` of the way through the step just
     begun, from the step's starting drive state, written out from docs/design.md §12: f and
     the amplitudes on their exact first-order paths, the phase by the trapezoid of f."""
-    from fwa_mj.plants.mujoco import actuation as A
+    from fwa_mj.plants.mujoco.actuation import servos as A
 
     fd = plant.actuation._fd  # type: ignore[attr-defined]
     dt = plant.timestep_s
@@ -162,7 +162,7 @@ def test_the_flap_drives_last_stage_targets_are_the_steps_end() -> None:
     """In the flapping mode, with the frequency and amplitudes moving (a new command), the
     servo targets left in ctrl after a period are the drive's at the end of its last step
     (RK4's fourth stage); the step's end state itself is what the drive advanced to."""
-    from fwa_mj.plants.mujoco.actuation import _D_AL, _D_F
+    from fwa_mj.plants.mujoco.actuation.servos import _D_AL, _D_F
 
     sc = load_scenario("flapping_cruise", {"plant.mujoco.coupling": "stage"})
     plant = MujocoPlant(sc, wind_tunnel=True)

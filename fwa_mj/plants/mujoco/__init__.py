@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fwa_mj.paths import data_root
+from fwa_mj.plants.mujoco.commands import TRIM
 from fwa_mj.plants.mujoco.config import (
     DEFAULT_MODEL,
     AeroConfig,
@@ -23,8 +24,8 @@ from fwa_mj.plants.mujoco.config import (
     WindConfig,
     physics_step,
 )
-from fwa_mj.plants.mujoco.files import model_file
-from fwa_mj.plants.mujoco.model_check import check_files, check_names, model_files
+from fwa_mj.plants.mujoco.model.check import check_files, check_names, model_files
+from fwa_mj.plants.mujoco.model.files import model_file
 from fwa_mj.registry import PlantBuild, PlantComponent, register_plant
 from fwa_mj.schema import Issue
 
@@ -121,7 +122,7 @@ def _check_inertia(sc: Scenario) -> list[Issue]:
 
 def _check_model(path: Path, aero: AeroConfig, *, imu: bool = False) -> list[Issue]:
     """Compile the MJCF once at load, so a broken model is bad input, not a crash mid-run; a
-    model that lacks the rig's names is refused with them listed (model_check; the IMU's
+    model that lacks the rig's names is refused with them listed (model/check.py; the IMU's
     site and sensors only when `imu` is on)."""
     import mujoco
 
@@ -157,6 +158,6 @@ def _warm_up() -> None:
 register_plant(PlantComponent(
     name="mujoco", doc="the MJCF ornithopter: flapping wings, blade-element aerodynamics",
     settings=MujocoSettings, build=build, checks=checks, resolve=resolve,
-    input_files=_input_files, metrics=_metrics, warm_up=_warm_up,
+    input_files=_input_files, metrics=_metrics, warm_up=_warm_up, commands=(TRIM,),
     variants={"wrench": {"plant.mujoco.actuation": "wrench"},
               "flapping": {"plant.mujoco.actuation": "flapping"}}))
