@@ -438,11 +438,12 @@ def _flown_kinds(params_cfg: Sequence[Any], fixed: Mapping[str, Any]) -> dict[st
 
 
 def _read_config(path: Path, plant: str | None, duration_s: float | None,
-                 samples: int | None) -> tuple[SweepConfig, list[Any]]:
+                 samples: int | None, data: Mapping[str, Any] | None = None
+                 ) -> tuple[SweepConfig, list[Any]]:
     """The sweep file's validated SweepConfig (with load_sweep's plant, duration_s and samples
     applied) and its parameters, grid values read by :func:`_grid_values`; ConfigError
-    listing every problem."""
-    data = read_yaml(path)
+    listing every problem. data: the file's contents already read (None: read `path`)."""
+    data = read_yaml(path) if data is None else data
     raw = dict(data)
     issues: list[Issue] = []
     grid_values: dict[int, tuple[Any, ...] | None] = {}
@@ -490,15 +491,18 @@ def _fixed_overrides(cfg: SweepConfig, overrides: Mapping[str, Any] | None) -> d
 def load_sweep(path: str | Path, *, plant: str | None = None,
                duration_s: float | None = None,
                overrides: Mapping[str, Any] | None = None,
-               samples: int | None = None) -> Study:
+               samples: int | None = None, data: Mapping[str, Any] | None = None) -> Study:
     """Read and validate a sweep file; raises ConfigError listing every problem at once.
 
     plant / duration_s: override the file's (the benchmark flies one study on both plants).
     overrides: dotted keys of the base scenario set after the file's own `overrides`
     (the command line's --set). samples: replaces the file's `samples` (--samples).
+    data: the file's contents already read (a sweep written in code, as the Gymnasium
+    environments' randomisation is, fwa_mj.envs.task); `path` then only names it in messages,
+    anchors a relative `scenario:` and gives the default name.
     """
     path = Path(path)
-    cfg, params_cfg = _read_config(path, plant, duration_s, samples)
+    cfg, params_cfg = _read_config(path, plant, duration_s, samples, data)
     issues: list[Issue] = []
     name = cfg.name or path.stem
     problem = name_problem(name, MAX_NAME_CHARS - len(SAMPLE_SUFFIX_MAX))
