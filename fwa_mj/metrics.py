@@ -31,7 +31,7 @@ __all__ = ["compute_metrics", "step_metrics", "saturation_axes", "SATURATION_TOL
 METRICS_VERSION = 1
 AXES = ("x", "y", "z")
 #: metrics that components fill in (null in a run whose components have none)
-COMPONENT_KEYS = ("eso", "wingbeat", "mpc", "actuation")
+COMPONENT_KEYS = ("eso", "wingbeat", "mpc", "actuation", "reference_feasibility")
 
 
 def finite(x: float | np.floating[Any] | None) -> float | None:

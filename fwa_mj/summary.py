@@ -51,6 +51,10 @@ def summary_table(m: dict[str, Any], end_to_end_s: float | None = None) -> str:
                             f"fallbacks {col('mpc_fallbacks')}"))
     if m.get("actuation"):
         rows += _actuation_rows(m, col)
+    if m.get("reference_feasibility"):
+        rf = m["reference_feasibility"]
+        rows.append(("reference vs envelope", "within it" if rf["feasible"] else
+                     "NOT flyable: " + "; ".join(rf["notes"])))
     if m.get("expectation"):
         ex = m["expectation"]
         rows.append(("expectation", "met" if ex["met"] else "NOT met: " + "; ".join(ex["misses"])))

@@ -103,7 +103,8 @@ class _SquareWave:
 
     def __init__(self, nominal: np.ndarray, half_s: float, ts: float):
         self.u0, self.half, self.ts, self.k = nominal, half_s, ts, 0
-        self.map = SimpleNamespace(airspeed=lambda v: 0.0, wrench=lambda V, u: np.zeros(6))
+        self.map = SimpleNamespace(air_data=lambda v: (0.0, 0.0, 0.0),
+                                   wrench=lambda V, u, alpha=0.0, beta=0.0: np.zeros(6))
 
     def allocate(self, demand: np.ndarray, v_air_B: np.ndarray, u_prev: np.ndarray) -> _Out:
         sign = 1.0 if int(round(self.k * self.ts / self.half, 9)) % 2 == 0 else -1.0
@@ -237,7 +238,8 @@ class _FixedSettings:
 
     def __init__(self, u: np.ndarray):
         self.u = np.asarray(u, float)
-        self.map = SimpleNamespace(airspeed=lambda v: 0.0, wrench=lambda V, u: np.zeros(6))
+        self.map = SimpleNamespace(air_data=lambda v: (0.0, 0.0, 0.0),
+                                   wrench=lambda V, u, alpha=0.0, beta=0.0: np.zeros(6))
 
     def allocate(self, demand: np.ndarray, v_air_B: np.ndarray, u_prev: np.ndarray) -> _Out:
         return _Out(self.u.copy(), np.zeros(6), np.asarray(demand, float).copy(), 0.0)

@@ -146,9 +146,11 @@ def _input_files(sc: Scenario) -> list[Path]:
 
 
 def _metrics(res: Any, window: Any) -> dict[str, Any]:
+    from fwa_mj.plants.mujoco.analysis.feasibility import reference_feasibility
     from fwa_mj.plants.mujoco.metrics import actuation, wingbeat
 
-    return {"wingbeat": wingbeat(res, window), "actuation": actuation(res, window)}
+    return {"wingbeat": wingbeat(res, window), "actuation": actuation(res, window),
+            "reference_feasibility": reference_feasibility(res.scenario)}
 
 
 def _warm_up() -> None:

@@ -33,9 +33,11 @@ def _trim_arguments(tr: argparse.ArgumentParser) -> None:
     tr.add_argument("--sweep", type=_speeds, metavar="V1,V2,...",
                     help="also report these airspeeds, m/s (with --envelope: only these)")
     tr.add_argument("--envelope", action="store_true",
-                    help="the flapping aircraft's level-flight envelope over airspeed: least-"
-                    "power trim, feasibility, actuator margins, hover verdict; writes "
-                    "<scenario>.envelope.json and .png into --out (default runs/)")
+                    help="the flapping aircraft's level-flight envelope over airspeed, body "
+                    "pitch free: least-power trim, feasibility, actuator margins, climb rate "
+                    "left, tightest turn, hover verdict; writes <scenario>.envelope.json and "
+                    "the power curve .envelope.png into --out (default runs/; "
+                    "docs/aero_database.md)")
     tr.add_argument("--out", help="output folder for --envelope (must exist; default runs/)")
 
 
@@ -52,7 +54,7 @@ def _trim(args: argparse.Namespace) -> int:
 
 def _trim_envelope(sc: Any, args: argparse.Namespace) -> int:
     """`fwa-mj trim --envelope`: the flapping aircraft's level-flight envelope (table, JSON,
-    PNG; docs/design.md §12)."""
+    PNG; docs/aero_database.md)."""
     from fwa_mj.plants.mujoco.analysis.envelope import flight_envelope
 
     env = flight_envelope(sc, args.sweep)

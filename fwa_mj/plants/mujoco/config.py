@@ -99,7 +99,7 @@ class AllocationConfig:
     alpha_points: int = integer(6, "angles of attack in the map's grid", lo=2, hi=64)
     sideslip_max_deg: float = num(20.0, "largest sideslip of the map's grid (it spans +-)",
                                   "deg", lo=0, lo_open=True, hi=60)
-    sideslip_points: int = integer(5, "sideslips in the map's grid (odd: zero is a node; the "
+    sideslip_points: int = integer(3, "sideslips in the map's grid (odd: zero is a node; the "
                                    "wind tunnel runs the half >= 0, the mirror gives the "
                                    "rest)", lo=1, hi=63)
     frequency_points: int = integer(5, "frequencies in the map's grid", lo=2, hi=32)
@@ -107,7 +107,7 @@ class AllocationConfig:
     deflection_points: int = integer(7, "tail deflections in the map's grid", lo=3, hi=64)
     rate_frequency_points: int = integer(3, "frequencies of the body-rate derivatives' grid",
                                          lo=1, hi=32)
-    rate_amplitude_points: int = integer(4, "amplitudes of the body-rate derivatives' grid",
+    rate_amplitude_points: int = integer(3, "amplitudes of the body-rate derivatives' grid",
                                          lo=1, hi=32)
     build_workers: int | None = integer(None, "worker processes of the map's build; null: "
                                         "every CPU this process may use", lo=1, hi=256,

@@ -53,8 +53,9 @@ if TYPE_CHECKING:
 
 Array = NDArray[np.float64]
 
-__all__ = ["EnvelopePoint", "Envelope", "flight_envelope", "level_point", "climb_rate",
-           "tightest_turn", "TOLERANCE", "TURN_SIDESLIP_MAX_DEG"]
+__all__ = ["EnvelopePoint", "Envelope", "flight_envelope", "level_point", "level_range",
+           "climb_rate", "tightest_turn", "TOLERANCE", "TURN_SIDESLIP_MAX_DEG",
+           "EDGE_RESOLUTION_MPS"]
 
 #: the sideslip into the turn the tightest turn may be flown at, deg
 TURN_SIDESLIP_MAX_DEG = 10.0
@@ -65,6 +66,8 @@ _BISECTIONS = 10
 #: the largest turn rate searched, rad/s (a 1 m radius at 8 m/s)
 _TURN_RATE_MAX = 8.0
 _MARGIN_NAMES = (*SETTINGS, "alpha")
+#: the level-flight range's edges are bisected to this, m/s
+EDGE_RESOLUTION_MPS = 0.01
 
 
 @dataclass(frozen=True)
@@ -127,6 +130,9 @@ class Envelope:
     points: tuple[EnvelopePoint, ...]
     map_key: str
     sideslip_max_deg: float = TURN_SIDESLIP_MAX_DEG
+    #: (lowest, highest) airspeed of steady level flight, each edge between two of the
+    #: points bisected to EDGE_RESOLUTION_MPS (None: no feasible point)
+    level_range_mps: tuple[float, float] | None = None
 
     @property
     def feasible_speeds(self) -> list[float]:
@@ -139,13 +145,17 @@ class Envelope:
 
     @property
     def min_level_speed_mps(self) -> float | None:
-        """The lowest airspeed with a feasible level trim (None: none)."""
+        """The lowest airspeed with a feasible level trim (the bisected edge; None: none)."""
+        if self.level_range_mps is not None:
+            return self.level_range_mps[0]
         ok = self.feasible_speeds
         return min(ok) if ok else None
 
     @property
     def max_level_speed_mps(self) -> float | None:
-        """The highest airspeed with a feasible level trim (None: none)."""
+        """The highest airspeed with a feasible level trim (the bisected edge; None: none)."""
+        if self.level_range_mps is not None:
+            return self.level_range_mps[1]
         ok = self.feasible_speeds
         return max(ok) if ok else None
 
@@ -183,7 +193,8 @@ class Envelope:
         lo, hi = self.min_level_speed_mps, self.max_level_speed_mps
         best = self.min_power_point
         lines += ["", "  level flight: " + ("none" if lo is None else
-                                            f"{lo:.2f} to {hi:.2f} m/s (of the speeds above)")
+                                            f"{lo:.2f} to {hi:.2f} m/s (edges to "
+                                            f"{EDGE_RESOLUTION_MPS:g} m/s)")
                   + ("" if best is None else
                      f"; least power {best.trim.power_W:.1f} W at {best.airspeed_mps:.2f} m/s"),
                   f"  hover: {'feasible' if self.hover_feasible else 'not feasible'}"]
@@ -232,7 +243,11 @@ class Envelope:
             ax.axvspan(V[ok].min(), V[ok].max(), color="#d9f0d3", label="level flight "
                        "feasible")
         ax.plot(V[ok], P[ok], "o-", color="#1b7837", label="least-power level trim")
-        ax.plot(V[~ok], P[~ok], "x", color="0.5", label="closest try (infeasible)")
+        if (~ok).any():  # no level flight there: marked on the axis, no power to plot
+            ax.plot(V[~ok], np.zeros(int((~ok).sum())), "x", color="0.5", clip_on=False,
+                    label="no steady level flight")
+        if ok.any():
+            ax.set_ylim(0.0, 1.25 * float(P[ok].max()))
         best = self.min_power_point
         if best is not None:
             ax.annotate(f"{best.trim.power_W:.1f} W at {best.airspeed_mps:.1f} m/s",
@@ -373,4 +388,27 @@ def flight_envelope(sc: Scenario, speeds_mps: Any = None, *,
         pts.append(EnvelopePoint(V, t, margin, limits,
                                  climb_rate(wmap, V) if V > 0.0 else None, turn, side,
                                  _turn_limits(wmap, V, turn)))
-    return Envelope(sc.name, wmap.weight_N, tuple(pts), wmap.key, sideslip_max_deg)
+    return Envelope(sc.name, wmap.weight_N, tuple(pts), wmap.key, sideslip_max_deg,
+                    level_range(wmap, [p.airspeed_mps for p in pts],
+                                [p.feasible for p in pts]))
+
+
+def level_range(wmap: WrenchMap, speeds: list[float], feasible: list[bool]
+                ) -> tuple[float, float] | None:
+    """(lowest, highest) airspeed of a feasible level trim: the lowest and highest feasible
+    of `speeds`, each moved by bisection on the trim's feasibility toward its infeasible
+    neighbour to within EDGE_RESOLUTION_MPS (None: none feasible)."""
+    ok = [i for i, f in enumerate(feasible) if f]
+    if not ok:
+        return None
+
+    def edge(inside: float, outside: float) -> float:
+        while abs(outside - inside) > EDGE_RESOLUTION_MPS:
+            mid = 0.5 * (inside + outside)
+            inside, outside = (mid, outside) if wmap.trim(mid).feasible else (inside, mid)
+        return inside
+
+    i, j = ok[0], ok[-1]
+    lo = edge(speeds[i], speeds[i - 1]) if i > 0 else speeds[i]
+    hi = edge(speeds[j], speeds[j + 1]) if j + 1 < len(speeds) else speeds[j]
+    return float(lo), float(hi)
