@@ -1,4 +1,4 @@
-"""The control allocation of the flapping actuation (docs/wrench_map.md, "The allocator"): the
+"""The control allocation of the flapping actuation (docs/aero_database.md, "The allocator"): the
 body wrench demand to the five settings through a
 :class:`~fwa_mj.plants.flapping.wrench_map.WrenchMap`.
 
@@ -399,7 +399,7 @@ class WeightedLeastSquares:
             b = np.concatenate([self.scale * r, -D @ (u - u_prev),
                                 [-math.sqrt(self.mu) * proj]])
             # trf at a tight tolerance reaches the optimum (scipy's BVLS returned a
-            # non-optimal point on some of these problems, docs/wrench_map.md)
+            # non-optimal point on some of these problems, docs/aero_database.md)
             sol = lsq_linear(A, b, bounds=(self.lower - u, self.upper - u), method="trf",
                              tol=1e-13)
             du = np.asarray(sol.x)

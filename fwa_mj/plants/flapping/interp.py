@@ -1,5 +1,5 @@
 """Tensor-product Catmull-Rom interpolation on uniform grids, compiled, with its gradient
-(docs/wrench_map.md, "Interpolation").
+(docs/aero_database.md, "Interpolation").
 
 A table of k axes holds C channels at every node of a uniform grid per axis. Along each axis
 the value at x is the Catmull-Rom cubic through the four nearest nodes (C1: its slope is

@@ -1,4 +1,4 @@
-"""A small box-constrained convex quadratic programme, compiled (docs/wrench_map.md): the
+"""A small box-constrained convex quadratic programme, compiled (docs/aero_database.md): the
 step of the allocator (:mod:`.allocator`) and of the map's trim and inverse solvers
 (:mod:`.solve`), each a bounded linear least squares ``min |A x - b|^2, lo <= x <= hi`` in
 its normal-equation form ``H = A'A, g = A'b`` with a handful of variables."""

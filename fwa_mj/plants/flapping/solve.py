@@ -1,4 +1,4 @@
-"""Trim and inverse on the wrench map, compiled (docs/wrench_map.md, "Trim and inverse").
+"""Trim and inverse on the wrench map, compiled (docs/aero_database.md, "Trim and inverse").
 
 Unknowns z = (alpha, beta, f, A, delta_a, elevator, rudder): the settings are
 u = (f, A + delta_a, A - delta_a, elevator, rudder) (delta_a the half-difference of the

@@ -1,4 +1,4 @@
-"""The cycle-averaged aerodynamic database of the flapping aircraft (docs/wrench_map.md): its
+"""The cycle-averaged aerodynamic database of the flapping aircraft (docs/aero_database.md): its
 tables, their compiled interpolation, the public queries, and saving and loading them.
 
 The map. With the body held in a steady airflow, every aerodynamic element sees only its own

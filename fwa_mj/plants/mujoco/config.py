@@ -115,7 +115,7 @@ class AllocationConfig:
     regularisation_null: float = num(0.3, "weight of the allocator's pull toward the last "
                                      "command along its near-null (frequency, amplitude) "
                                      "direction, per unit of the normalised settings "
-                                     "(docs/wrench_map.md, \"The allocator\"); 0: off", lo=0,
+                                     "(docs/aero_database.md, \"The allocator\"); 0: off", lo=0,
                                      hi=1e6)
     coefficients: str | None = text(None, "wing coefficient set the map is built with; null: the "
                                     "plant's own (another set: allocation model mismatch)",

@@ -1,5 +1,5 @@
 """Flight envelope of the flapping aircraft (``fwa-mj trim SCENARIO --envelope``,
-docs/wrench_map.md, "The envelope"): over airspeed, the steady level flight at the least
+docs/aero_database.md, "The envelope"): over airspeed, the steady level flight at the least
 mechanical power with the body pitch free, whether there is one, the margin left on every
 actuator, the climb rate left and the tightest turn.
 
@@ -21,7 +21,7 @@ through its trim solvers (:mod:`fwa_mj.plants.flapping.solve`):
   the rudder); the limit is whichever setting reaches its bound first.
 
 What it cannot say: the map is the held body's beat average (no wingbeat ripple, no free-body
-heave; docs/wrench_map.md, "What it leaves out"); the turn's side force at a sideslip tilts
+heave; docs/aero_database.md, "What it leaves out"); the turn's side force at a sideslip tilts
 the bank by about side force / weight, which is reported, not balanced.
 """
 
@@ -239,9 +239,10 @@ class Envelope:
         P = np.array([p.trim.power_W for p in pts])
         fig = Figure(figsize=(7.5, 7.0))
         ax, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2]})
-        if ok.any():
-            ax.axvspan(V[ok].min(), V[ok].max(), color="#d9f0d3", label="level flight "
-                       "feasible")
+        lo, hi = self.min_level_speed_mps, self.max_level_speed_mps
+        if lo is not None and hi is not None:
+            ax.axvspan(lo, hi, color="#d9f0d3",
+                       label=f"level flight {lo:.2f}-{hi:.2f} m/s")
         ax.plot(V[ok], P[ok], "o-", color="#1b7837", label="least-power level trim")
         if (~ok).any():  # no level flight there: marked on the axis, no power to plot
             ax.plot(V[~ok], np.zeros(int((~ok).sum())), "x", color="0.5", clip_on=False,
@@ -252,7 +253,7 @@ class Envelope:
         if best is not None:
             ax.annotate(f"{best.trim.power_W:.1f} W at {best.airspeed_mps:.1f} m/s",
                         (best.airspeed_mps, best.trim.power_W), textcoords="offset points",
-                        xytext=(8, -16))
+                        xytext=(-60, -28))
         ax.set_ylabel("mechanical power, both wings (W)")
         ax.set_title(f"{self.scenario}: power curve, body pitch free ({self.weight_N:.2f} N)")
         ax.legend(loc="upper center", fontsize=8)

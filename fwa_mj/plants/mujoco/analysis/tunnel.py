@@ -1,4 +1,4 @@
-"""The virtual wind tunnel of the flapping actuation (docs/wrench_map.md, "How it is built"):
+"""The virtual wind tunnel of the flapping actuation (docs/aero_database.md, "How it is built"):
 the MuJoCo plant held at the origin in a steady airflow
 (:meth:`fwa_mj.plants.mujoco.plant.MujocoPlant.hold_run` on a plant without an allocator)
 builds the cycle-averaged wrench map (:class:`fwa_mj.plants.flapping.wrench_map.WrenchMap`)
