@@ -189,7 +189,9 @@ def test_allocation_with_body_rates_meets_the_demand_less_the_rate_wrench(alloca
     rate = m.rate_wrench(5.0, omega, u)  # at the drive of the last command
     with_rates = allocator.allocate(d, v, u, omega)
     shifted = allocator.allocate(d - rate, v, u)
-    assert np.array_equal(with_rates.settings, shifted.settings)
+    # the same problem; the rate wrench is summed in another order in each (rounding only)
+    np.testing.assert_allclose(with_rates.settings, shifted.settings, rtol=0,
+                               atol=1e-10 * allocator.span.max())
     np.testing.assert_allclose(with_rates.achievable, shifted.achievable + rate, atol=1e-12)
     np.testing.assert_allclose(with_rates.residual, d - with_rates.achievable, atol=1e-15)
     ref = allocator.allocate_reference(d, v, u, omega)
