@@ -201,6 +201,27 @@ def _null_direction(J: Array, scale: Array, span: Array, nvec: Array) -> None:
     nvec[4] = 0.0
 
 
+def _normal(J: Array, scale: Array, span: Array, lam: float, mu: float, nvec: Array,
+            proj: float, dm: Array, W: Array, u: Array, u_prev: Array, lower: Array,
+            upper: Array, H: Array, g: Array, lo: Array, hi: Array) -> None:
+    """H (5, 5), g (5,): the normal equations of [S J; D; sqrt(mu) n'/span] du =
+    [S (dm - W); -D (u - u_prev); -proj] (module doc); lo, hi the step's bounds."""
+    for i in range(5):
+        gi = 0.0
+        for c in range(6):
+            gi += scale[c] * J[c, i] * scale[c] * (dm[c] - W[c])
+        dii = lam / (span[i] * span[i])
+        ni = nvec[i] / span[i]
+        g[i] = gi - dii * (u[i] - u_prev[i]) - mu * ni * proj
+        for j in range(5):
+            hij = 0.0
+            for c in range(6):
+                hij += scale[c] * scale[c] * J[c, i] * J[c, j]
+            H[i, j] = hij + (dii if i == j else 0.0) + mu * ni * nvec[j] / span[j]
+        lo[i] = lower[i] - u[i]
+        hi[i] = upper[i] - u[i]
+
+
 def _allocate(data: Array, li: Any, lf: Array, sd: Array, sli: Any, slf: Array,
               scale: Array, lower: Array, upper: Array, span: Array, lam: float, mu: float,
               d: Array, V: float, alpha: float, beta: float, omega: Array,
@@ -243,21 +264,8 @@ def _allocate(data: Array, li: Any, lf: Array, sd: Array, sli: Any, slf: Array,
         proj = 0.0
         for j in range(5):
             proj += nvec[j] * (u[j] - u_prev[j]) / span[j]
-        # normal equations of [S J; D; sqrt(mu) n'/span] du = [S r; -D (u - u_prev); -proj]
-        for i in range(5):
-            gi = 0.0
-            for c in range(6):
-                gi += scale[c] * J[c, i] * scale[c] * (dm[c] - W[c])
-            dii = lam / (span[i] * span[i])
-            ni = nvec[i] / span[i]
-            g[i] = gi - dii * (u[i] - u_prev[i]) - mu * ni * proj
-            for j in range(5):
-                hij = 0.0
-                for c in range(6):
-                    hij += scale[c] * scale[c] * J[c, i] * J[c, j]
-                H[i, j] = hij + (dii if i == j else 0.0) + mu * ni * nvec[j] / span[j]
-            lo[i] = lower[i] - u[i]
-            hi[i] = upper[i] - u[i]
+        _normal_nb(J, scale, span, lam, mu, nvec, proj, dm, W, u, u_prev, lower, upper, H,
+                   g, lo, hi)
         box_qp(H, g, lo, hi, du)
         cost = _cost_nb(scale, span, lam, mu, nvec, u_prev, dm, W, u, u_prev)
         improved = False
@@ -290,6 +298,7 @@ _slices_nb = jit(_slices)
 _wrench_on_slices_nb = jit(_wrench_on_slices)
 _cost_nb = jit(_cost)
 _null_direction_nb = jit(_null_direction)
+_normal_nb = jit(_normal)
 _allocate_nb = jit(_allocate)
 
 

@@ -163,12 +163,27 @@ def _axis_weights(lo: float, step: float, n: int, x: float, idx: IntArray, w: Ar
 axis_weights = jit(_axis_weights)
 
 
+def _neighbourhood(off: int, k: int, idx: IntArray, stride: IntArray, comb: IntArray) -> None:
+    """comb (4^(k-1),) = the table offsets of the neighbourhood's nodes over axes 1..k-1
+    (axis 1 slowest), from the table's offset off."""
+    comb[0] = off
+    filled = 1
+    for a in range(1, k):
+        for j in range(filled - 1, -1, -1):
+            b = comb[j]
+            for d in range(4):
+                comb[4 * j + d] = b + idx[a, d] * stride[a]
+        filled *= 4
+
+
+neighbourhood_kernel = jit(_neighbourhood)
+
+
 def _interpolate(data: Array, li: IntArray, lf: Array, table: int, x: Array, nc: int,
                  want: NDArray[np.bool_], val: Array, grad: Array) -> None:
-    """val[:nc] = the first nc channels of table `table` at the point x (k,); grad[a, :nc]
-    = their derivative along each axis a with want[a] (grad (>= k, >= nc); rows of the
-    other axes are left alone). Leading axis first (module doc); the inner loops run over
-    contiguous channels and nodes."""
+    """val[:nc] = the first nc channels of table `table` at x (k,); grad[a, :nc] = their
+    derivative along each axis a with want[a] (other rows left alone). Leading axis first
+    (module doc); the inner loops run over contiguous channels and nodes."""
     off = li[table, _LI_OFFSET]
     k = li[table, _LI_K]
     C = li[table, _LI_C]
@@ -196,16 +211,8 @@ def _interpolate(data: Array, li: IntArray, lf: Array, table: int, x: Array, nc:
     nch = 2 if want[0] else 1
     axis_of[1] = 0
     size = rest * nc
-    # the table offsets of the neighbourhood's nodes over axes 1..k-1 (axis 1 slowest)
     comb = np.empty(rest, dtype=np.int64)
-    comb[0] = off
-    filled = 1
-    for a in range(1, k):
-        for j in range(filled - 1, -1, -1):
-            b = comb[j]
-            for d in range(4):
-                comb[4 * j + d] = b + idx[a, d] * stride[a]
-        filled *= 4
+    neighbourhood_kernel(off, k, idx, stride, comb)
     lead = np.empty(4, dtype=np.int64)
     for i in range(4):
         lead[i] = idx[0, i] * stride[0]

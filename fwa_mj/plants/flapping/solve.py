@@ -112,6 +112,31 @@ def _residual(data: Array, li: Any, lf: Array, V: float, z: Array, omega: Array,
 residual_kernel = jit(_residual)
 
 
+def _normal(Jz: Array, e: Array, ids: Any, span: Array, z: Array, lo: Array, hi: Array,
+            H: Array, g: Array, blo: Array, bhi: Array) -> None:
+    """The Gauss-Newton step's box QP in the free unknowns ids, scaled by their spans: H, g
+    the normal equations of Jz dz = -e (with _LEVENBERG on the diagonal), [blo, bhi] the
+    bounds left from z."""
+    nfree = ids.size
+    for a in range(nfree):
+        va = ids[a]
+        ga = 0.0
+        for i in range(6):
+            ga -= Jz[i, va] * span[va] * e[i]
+        g[a] = ga
+        for b in range(nfree):
+            vb = ids[b]
+            hab = 0.0
+            for i in range(6):
+                hab += Jz[i, va] * Jz[i, vb]
+            H[a, b] = hab * span[va] * span[vb] + (_LEVENBERG if a == b else 0.0)
+        blo[a] = (lo[va] - z[va]) / span[va]
+        bhi[a] = (hi[va] - z[va]) / span[va]
+
+
+normal_kernel = jit(_normal)
+
+
 def _solve(data: Array, li: Any, lf: Array, V: float, z: Array, free: Any, lo: Array,
            hi: Array, omega: Array, wanted: Array, scale: Array, e: Array,
            out: Array) -> float:
@@ -153,20 +178,7 @@ def _solve(data: Array, li: Any, lf: Array, V: float, z: Array, free: Any, lo: A
     for _ in range(_MAX_ITER):
         if cost < 1e-24 or nfree == 0:
             break
-        for a in range(nfree):
-            va = ids[a]
-            ga = 0.0
-            for i in range(6):
-                ga -= Jz[i, va] * span[va] * e[i]
-            g[a] = ga
-            for b in range(nfree):
-                vb = ids[b]
-                hab = 0.0
-                for i in range(6):
-                    hab += Jz[i, va] * Jz[i, vb]
-                H[a, b] = hab * span[va] * span[vb] + (_LEVENBERG if a == b else 0.0)
-            blo[a] = (lo[va] - z[va]) / span[va]
-            bhi[a] = (hi[va] - z[va]) / span[va]
+        normal_kernel(Jz, e, ids, span, z, lo, hi, H, g, blo, bhi)
         box_qp(H, g, blo, bhi, dx)
         step = 1.0
         accepted = False
@@ -223,6 +235,26 @@ def _attempt(data: Array, li: Any, lf: Array, V: float, A: float, start: Array, 
 attempt_kernel = jit(_attempt)
 
 
+def _probe(data: Array, li: Any, lf: Array, V: float, A: float, start: Array, free: Any,
+           lo: Array, hi: Array, omega: Array, wanted: Array, scale: Array, zt: Array,
+           et: Array, ot: Array, best_key: float, best_z: Array, best_e: Array,
+           best_out: Array) -> tuple[float, float]:
+    """(power at the amplitude A, or inf where it is not feasible; the best power so far):
+    one golden-section probe of :func:`_trim`, the best solution copied when it improves."""
+    r = attempt_kernel(data, li, lf, V, A, start, free, lo, hi, omega, wanted, scale, zt, et,
+                       ot)
+    pw = ot[6] if r <= 0.0 else math.inf
+    if pw < best_key:
+        best_key = pw
+        best_z[:] = zt
+        best_e[:] = et
+        best_out[:] = ot
+    return pw, best_key
+
+
+probe_kernel = jit(_probe)
+
+
 def _trim(data: Array, li: Any, lf: Array, V: float, z: Array, free: Any, scan: bool,
           lo: Array, hi: Array, omega: Array, wanted: Array, scale: Array, e: Array,
           out: Array) -> bool:
@@ -273,14 +305,9 @@ def _trim(data: Array, li: Any, lf: Array, V: float, z: Array, free: Any, scan: 
         pw = np.empty(2)
         pts[0], pts[1] = b - g * (b - a), a + g * (b - a)
         for j in range(2):
-            r = attempt_kernel(data, li, lf, V, pts[j], start, free, lo, hi, omega, wanted,
-                               scale, zt, et, ot)
-            pw[j] = ot[6] if r <= 0.0 else math.inf
-            if pw[j] < best_key:
-                best_key = pw[j]
-                best_z[:] = zt
-                best_e[:] = et
-                best_out[:] = ot
+            pw[j], best_key = probe_kernel(data, li, lf, V, pts[j], start, free, lo, hi, omega,
+                                           wanted, scale, zt, et, ot, best_key, best_z,
+                                           best_e, best_out)
         for _ in range(_GOLDEN):
             if pw[0] < pw[1]:
                 b = pts[1]
@@ -292,14 +319,9 @@ def _trim(data: Array, li: Any, lf: Array, V: float, z: Array, free: Any, scan: 
                 pts[0], pw[0] = pts[1], pw[1]
                 pts[1] = a + g * (b - a)
                 j = 1
-            r = attempt_kernel(data, li, lf, V, pts[j], start, free, lo, hi, omega, wanted,
-                               scale, zt, et, ot)
-            pw[j] = ot[6] if r <= 0.0 else math.inf
-            if pw[j] < best_key:
-                best_key = pw[j]
-                best_z[:] = zt
-                best_e[:] = et
-                best_out[:] = ot
+            pw[j], best_key = probe_kernel(data, li, lf, V, pts[j], start, free, lo, hi, omega,
+                                           wanted, scale, zt, et, ot, best_key, best_z,
+                                           best_e, best_out)
     z[:] = best_z
     e[:] = best_e
     out[:] = best_out
