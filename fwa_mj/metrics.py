@@ -36,7 +36,7 @@ __all__ = ["compute_metrics", "step_metrics", "saturation_axes", "SATURATION_TOL
 METRICS_VERSION = 1
 AXES = ("x", "y", "z")
 #: metrics that components fill in (null in a run whose components have none)
-COMPONENT_KEYS = ("eso", "wingbeat", "mpc", "actuation")
+COMPONENT_KEYS = ("eso", "wingbeat", "mpc", "actuation", "reference_feasibility")
 
 
 #: every key :func:`compute_metrics` writes itself (the components document theirs in their
@@ -67,9 +67,14 @@ METRICS_DOC: tuple[MetricDoc, ...] = (
     MetricDoc("control.force_rms_N", "N", "RMS of |F_B| commanded"),
     MetricDoc("control.torque_rms_Nm", "N m", "RMS of |M_B| commanded"),
     MetricDoc("control.saturation_fraction", "", "share of periods with any force or moment "
-              "axis at its plant.limits bound"),
-    MetricDoc("step", "", "for a step reference: the stepped axis, overshoot_pct (%), "
-              "rise_time_s (10-90 %, s) and settling_time_s (2 % band, s)"),
+              "axis at its plant.limits bound (a plant may count its own actuators' bounds "
+              "instead: the MuJoCo plant's flapping mode)"),
+    MetricDoc("step", "", "for a step reference, or a cruise reference's height step: the "
+              "stepped axis, overshoot_pct (%), rise_time_s (10-90 %, s) and settling_time_s "
+              "(2 % band, s)"),
+    MetricDoc("speed_step", "m/s, s", "for a cruise reference's speed step: target_mps, the "
+              "beat-mean airspeed_after_mps and error_after_mps judged_after_s after the step, "
+              "settling_time_s into a band_mps band"),
     MetricDoc("expectation", "", "when the scenario has an expect: section: met (bool) and the "
               "misses (text), checked against these metrics"),
     MetricDoc("wall_s", "s", "wall time of simulate(): building the plant, controller and "

@@ -1,10 +1,10 @@
 # A speed step by the wings alone (docs/autopilot.md): straight and level flight from the low
 # end of the pitch-free envelope to 90 % of its top level-flight speed (`fwa-mj trim
-# flapping_speed_step --envelope`: level flight from about 4.4 to 6.3 m/s on the shipped
-# airframe), the reference point speeding up at t = 5 s. TECS trades the pitch for the speed
-# and the frequency for the energy.
+# flapping_speed_step --envelope`: level flight from 4.5 to 7.0 m/s on the shipped airframe,
+# so 4.5 -> 6.3 m/s), the reference point speeding up at t = 5 s. TECS trades the pitch for the
+# speed and the frequency for the energy.
 name: flapping_speed_step
-description: "Level flight from 4.5 to 5.7 m/s (90 % of the top level-flight speed)"
+description: "Level flight from 4.5 to 6.3 m/s (90 % of the top level-flight speed)"
 duration_s: 20.0
 control_period_s: 0.01
 evaluation_start_s: 2.0
@@ -14,7 +14,7 @@ initial:
 reference:
   kind: cruise
   speed_mps: 4.5
-  speed_step_mps: 1.2
+  speed_step_mps: 1.8
   speed_step_time_s: 5.0
 plant:
   kind: mujoco

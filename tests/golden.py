@@ -221,6 +221,10 @@ def _copy(x: Any) -> Any:
     return x
 
 
+#: flapping scenarios also flown by the article's LADRC-MPC (case key "<path>|mujoco|ladrc_mpc")
+LADRC_ON_FLAPPING = ("flapping_cruise", "flapping_turn", "flapping_slow")
+
+
 def case_keys(root: Path) -> list[str]:
     """The case keys, "<scenario path relative to root>|<plant>", of every shipped scenario
     (scenarios/*.yaml and scenarios/faults/*.yaml, not the sweeps) on every plant that can take
@@ -241,6 +245,9 @@ def case_keys(root: Path) -> list[str]:
                     continue
                 raise
             keys.append(f"{p.relative_to(root).as_posix()}|{plant}")
+    # the article's LADRC-MPC on the flapping scenarios the autopilot flies by default (their
+    # files keep its settings): the rows README compares the autopilot with
+    keys += [f"scenarios/{name}.yaml|mujoco|ladrc_mpc" for name in LADRC_ON_FLAPPING]
     return keys
 
 
@@ -248,6 +255,7 @@ def fly_case(root: Path, key: str) -> dict[str, Any]:
     """The full metrics dict of one case, through the public API only."""
     from fwa_mj import compute_metrics, load_scenario, simulate
 
-    rel, plant = key.rsplit("|", 1)
-    sc = load_scenario(root / rel, {"plant.kind": plant})
+    rel, plant, *controller = key.split("|")
+    sc = load_scenario(root / rel, {"plant.kind": plant,
+                                    **({"controller.kind": controller[0]} if controller else {})})
     return compute_metrics(simulate(sc))

@@ -166,6 +166,6 @@ def test_the_declared_flight_metrics_are_exactly_what_flight_writes() -> None:
     from fwa_mj.plants.mujoco.metrics import FLIGHT_METRICS
 
     written = set(flight(_run(v_ref=np.array([5.0, 0.0, 0.0]), error=np.zeros(3)), ALL))
-    declared = {key.removeprefix("actuation.") for key, _, _ in FLIGHT_METRICS}
+    declared = {d.key.removeprefix("actuation.") for d in FLIGHT_METRICS}
     assert written == declared
-    assert all(doc and key.startswith("actuation.") for key, _, doc in FLIGHT_METRICS)
+    assert all(d.doc and d.key.startswith("actuation.") for d in FLIGHT_METRICS)

@@ -31,6 +31,7 @@ from fwa_mj.plants.mujoco.config import (
 )
 from fwa_mj.plants.mujoco.model.check import check_files, check_names, model_files
 from fwa_mj.plants.mujoco.model.files import model_file
+from fwa_mj.plants.mujoco.metrics import FLIGHT_METRICS
 from fwa_mj.registry import MetricDoc, PlantBuild, PlantComponent, register_plant
 from fwa_mj.schema import Issue
 
@@ -202,6 +203,11 @@ METRICS_DOC = (
               "(flapping mode)"),
     MetricDoc("actuation.frequency_mean_hz", "Hz", "mean flap frequency achieved (flapping "
               "mode)"),
+    *FLIGHT_METRICS,
+    MetricDoc("reference_feasibility", "", "flapping mode: whether the aircraft can fly the "
+              "reference (docs/aero_database.md, 'Reference feasibility'): feasible, and the "
+              "reference's speed range, tightest turn (rate, bank, airspeed) and steepest climb "
+              "and descent against the envelope, with notes saying what is not; null otherwise"),
 )
 
 
@@ -209,12 +215,14 @@ def _metrics(res: Any, window: Any) -> dict[str, Any]:
     """wingbeat and actuation (with how the aircraft flew: fwa_mj/plants/mujoco/metrics.py
     flight); in flapping mode the control section's saturation share counts the actuators' own
     bounds."""
+    from fwa_mj.plants.mujoco.analysis.feasibility import reference_feasibility
     from fwa_mj.plants.mujoco.metrics import actuation, control_saturation, flight, wingbeat
 
     act = actuation(res, window)
     if act is not None:
         act.update(flight(res, window))
-    out: dict[str, Any] = {"wingbeat": wingbeat(res, window), "actuation": act}
+    out: dict[str, Any] = {"wingbeat": wingbeat(res, window), "actuation": act,
+                           "reference_feasibility": reference_feasibility(res.scenario)}
     control = control_saturation(res)
     if control is not None:
         out["control"] = control

@@ -12,6 +12,7 @@ from fwa_mj.config import HelixRef
 from fwa_mj.metrics import AXES, SATURATION_TOL, finite, tone
 from fwa_mj.plants.flapping.settings import SETTINGS
 from fwa_mj.plants.mujoco.model.check import MOTORS, TAIL_SURFACES
+from fwa_mj.registry import MetricDoc
 from fwa_mj.rotations import vector_to_body, wrap_angle
 
 if TYPE_CHECKING:
@@ -203,7 +204,7 @@ BANK_LATE_S = 5.0
 #: (key, unit, doc) of every metrics.json key :func:`flight` adds to ``actuation`` (a key
 #: covers the keys below it), for the metrics reference; tests/test_flight_metrics.py checks
 #: that they are exactly what flight() writes
-FLIGHT_METRICS: tuple[tuple[str, str, str], ...] = (
+FLIGHT_METRICS: tuple[MetricDoc, ...] = tuple(MetricDoc(*m) for m in (
     ("actuation.commands_clipped", "", "per actuator, the periods of the whole run whose "
      "command from an actuator-output controller was beyond a bound and clipped to it; null "
      "for a wrench output"),
@@ -221,7 +222,7 @@ FLIGHT_METRICS: tuple[tuple[str, str, str], ...] = (
     ("actuation.wing_energy_J", "J", "the wings' mechanical work over the window"),
     ("actuation.path_length_m", "m", "distance flown over the window"),
     ("actuation.energy_per_metre_J_per_m", "J/m", "wing_energy_J / path_length_m"),
-)
+))
 
 
 def control_saturation(res: RunResult) -> dict[str, float | None] | None:
