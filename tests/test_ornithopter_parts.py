@@ -161,6 +161,33 @@ def test_the_climb_limit_is_the_steepest_trim_within_the_frequency_headroom():
     assert e.climb_limit(5.0) == pytest.approx(5.0 * math.sin(0.15), abs=5.0 * 0.35 / 256)
 
 
+class _ElevatorAero:
+    """A database whose least-power trim flies 25 deg of amplitude at 28 deg of elevator, and
+    every 5 deg more amplitude takes 2 deg of elevator off."""
+
+    class _T:
+        def __init__(self, A):
+            de = math.radians(28.0 - 2.0 * (math.degrees(A) - 25.0) / 5.0)
+            self.feasible, self.settings = True, np.array([6.0, A, A, de, 0.0])
+
+    def trim(self, V, amplitude_rad=None, **kw):
+        return self._T(math.radians(25.0) if amplitude_rad is None else amplitude_rad)
+
+
+def test_the_amplitude_grows_from_the_least_power_one_until_the_elevator_has_headroom():
+    from fwa_mj.control.ornithopter.config import EnergyConfig, LadrcOptionConfig, PitchConfig
+    from fwa_mj.control.ornithopter.energy import EnergyControl
+
+    e = EnergyControl(EnergyConfig(elevator_headroom=0.81), PitchConfig(), LadrcOptionConfig(),
+                      _ElevatorAero(), _Limits(), mass_kg=0.5, g=G, ts=TS)
+    # cap 0.81 x 30 = 24.3 deg: 28 - 2 k <= 24.3 at k = 2 steps of 5 deg, so 35 deg
+    assert math.degrees(e.amplitude(6.3)) == pytest.approx(35.0)
+    roomy = EnergyControl(EnergyConfig(elevator_headroom=1.0), PitchConfig(),
+                          LadrcOptionConfig(), _ElevatorAero(), _Limits(), mass_kg=0.5, g=G,
+                          ts=TS)
+    assert math.degrees(roomy.amplitude(6.3)) == pytest.approx(25.0)  # the least-power one
+
+
 def test_first_order_observer_finds_a_constant_disturbance():
     eso = FirstOrderEso(5.0, TS)
     y, d = 0.0, 0.8

@@ -56,6 +56,10 @@ class EnergyConfig:
                                         "rad/s", lo=0, hi=20)
     integrator_limit: float = num(0.3, "bound of each energy integrator (rad of flight-path "
                                   "angle equivalent)", lo=0, hi=2)
+    elevator_headroom: float = num(0.8, "share of the elevator's range a steady trim may "
+                                   "use (the amplitude flown grows from the least-power one "
+                                   "until its trim keeps within it; the rest pitches)", lo=0.1,
+                                   hi=1)
     climb_headroom: float = num(0.85, "share of the frequency range a steady climb may use "
                                 "(the guidance climbs no steeper than the database's trim "
                                 "allows within it; the rest regulates)", lo=0.1, hi=1)

@@ -49,6 +49,8 @@ _MAX_ACCEL_MPS2 = 1.5
 _SCHEDULE_STEP_MPS = 0.1
 #: the smallest thrust-per-hertz the frequency law divides by, N/Hz
 _MIN_DXDF = 0.05
+#: the amplitude step of the schedule's search for elevator headroom, rad
+_AMPLITUDE_STEP_RAD = math.radians(5.0)
 #: the steepest flight path angle the climb search tries, rad, and its bisection steps
 _CLIMB_SEARCH_RAD = 0.35
 _CLIMB_SEARCH_STEPS = 8
@@ -117,16 +119,35 @@ class EnergyControl:
 
     def amplitude(self, V: float) -> float:
         """The symmetric amplitude flown at airspeed V: the setting, or the least-power trim's
-        (cached on a 0.1 m/s grid)."""
+        whose elevator stays within ``elevator_headroom`` of its range (cached on a 0.1 m/s
+        grid): near the top of the envelope the least-power trim leaves the elevator a few
+        degrees, and a larger amplitude at a lower frequency pitches the nose down less."""
         if self.cfg.amplitude_deg is not None:
             return math.radians(self.cfg.amplitude_deg)
         key = int(round(V / _SCHEDULE_STEP_MPS))
         A = self._schedule.get(key)
         if A is None:
-            trim = self.aero.trim(key * _SCHEDULE_STEP_MPS)
-            A = float(trim.settings[1])
+            A = self._schedule_amplitude(max(key * _SCHEDULE_STEP_MPS, 0.5))
             self._schedule[key] = A
         return A
+
+    def _schedule_amplitude(self, V: float) -> float:
+        cap = self.cfg.elevator_headroom * float(self.limits.upper[3])
+        best = self.aero.trim(V)
+        A = float(best.settings[1])
+        if abs(float(best.settings[3])) <= cap:
+            return A
+        least, A_least = abs(float(best.settings[3])), A
+        A_hi = float(self.limits.upper[1])
+        while A + _AMPLITUDE_STEP_RAD <= A_hi:  # least power first: the smallest amplitude
+            A += _AMPLITUDE_STEP_RAD
+            t = self.aero.trim(V, amplitude_rad=A)
+            de = abs(float(t.settings[3]))
+            if t.feasible and de <= cap:
+                return A
+            if t.feasible and de < least:
+                least, A_least = de, A
+        return A_least
 
     def climb_limit(self, V: float) -> float:
         """The steepest steady climb rate at airspeed V whose trim (at the amplitude flown)

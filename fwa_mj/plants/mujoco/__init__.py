@@ -29,9 +29,9 @@ from fwa_mj.plants.mujoco.config import (
     WindConfig,
     physics_step,
 )
+from fwa_mj.plants.mujoco.metrics import FLIGHT_METRICS
 from fwa_mj.plants.mujoco.model.check import check_files, check_names, model_files
 from fwa_mj.plants.mujoco.model.files import model_file
-from fwa_mj.plants.mujoco.metrics import FLIGHT_METRICS
 from fwa_mj.registry import MetricDoc, PlantBuild, PlantComponent, register_plant
 from fwa_mj.schema import Issue
 
