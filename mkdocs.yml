@@ -43,6 +43,9 @@ nav:
       - Your own controller: guides/controller.md
       - Components: guides/components.md
       - The two plants, flying by the wings: guides/flapping.md
+      - The ornithopter autopilot: autopilot.md
+      - Actuator-level commands: actuator_commands.md
+      - The aerodynamic database: aero_database.md
       - Sensors, estimators and wind: guides/sensors.md
       - Comparisons and sweeps: guides/sweeps.md
       - Recordings and reports: guides/recordings.md
@@ -57,6 +60,7 @@ nav:
       - Python API: reference/api.md
   - Background:
       - What the rig found: findings.md
+      - Flapping results: flapping_results.md
       - How the rig reads the article: article.md
       - Design decisions: design.md
       - Performance: performance.md

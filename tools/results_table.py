@@ -49,7 +49,7 @@ ROWS: tuple[tuple[str, str, str, str], ...] = (
     ("flapping_turn", "mujoco", "ornithopter_tecs", "the same, flown by the ornithopter autopilot"),
     ("flapping_helix", "mujoco", "ornithopter_tecs", "the article's helix scaled to the aircraft"),
     ("flapping_altitude_step", "mujoco", "ornithopter_tecs", "the article's 5 m step at cruise"),
-    ("flapping_speed_step", "mujoco", "ornithopter_tecs", "4.5 -> 5.7 m/s at level flight"),
+    ("flapping_speed_step", "mujoco", "ornithopter_tecs", "4.5 -> 6.3 m/s at level flight"),
     ("flapping_sensors", "mujoco", "ornithopter_tecs", "cruise on IMU + mocap + Kalman filter"),
     ("flapping_turbulence", "mujoco", "ornithopter_tecs", "cruise in moderate Dryden turbulence"),
     ("flapping_slow", "mujoco", "ladrc_mpc", "4.5 m/s cruise on the wings alone"),
