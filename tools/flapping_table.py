@@ -93,8 +93,9 @@ def _fmt(v: Any, spec: str) -> str:
 
 def markdown(rows: list[dict[str, Any]]) -> str:
     head = ("| scenario | controller | status | RMSE m | along m | cross m | bank deg "
-            "(coord.) | worst at bound | power W | RT factor |")
-    out = [head, "|" + "---|" * 10]
+            "(coord.) | worst at bound | power W | RT factor | half step: RMSE ratio, worst "
+            "share change |")
+    out = [head, "|" + "---|" * 11]
     for r in rows:
         sat = r["worst_saturation"]
         sat_s = (f"{100 * sat:.1f} % {r['worst_saturation_actuator'] or ''}".strip()
@@ -107,8 +108,10 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                 f"| {_fmt(r['power_W'], '.1f')} | {_fmt(r['realtime_factor'], '.2f')} |")
         if "half_step" in r:
             h = r["half_step"]
-            line += (f" half step: RMSE x{_fmt(h['rmse_ratio'], '.3f')}, worst share "
+            line += (f" x{_fmt(h['rmse_ratio'], '.3f')}, "
                      f"{_fmt(h['saturation_change_pp'], '+.2f')} pp |")
+        else:
+            line += " - |"
         out.append(line)
     return "\n".join(out) + "\n"
 

@@ -52,7 +52,7 @@ _SLOWEST_BEAT_HZ = 1.0
 
 class AeroDatabase(Protocol):
     """What the autopilot asks of the aircraft's aerodynamic database
-    (fwa_mj/plants/flapping/wrench_map.py, docs/aerodynamic_database.md)."""
+    (fwa_mj/plants/flapping/wrench_map.py, docs/aero_database.md)."""
 
     def wrench(self, V: float, u: Array, alpha: float = 0.0, beta: float = 0.0) -> Array: ...
 

@@ -8,20 +8,16 @@ composite mass and inertia about the "com" site equal the scenario's aircraft (a
 Table 1) at the mid-stroke pose (:func:`fwa_mj.plants.mujoco.model.build._fit_fuselage`). Ids
 are looked up by name once; nothing outside this package slices qpos.
 
-Two rates (STYLE.md): :meth:`MujocoPlant.step` advances one control period ts, which must be a
-whole number of physics steps dt (default 1 ms). Within the period, at every evaluation of the
-forward dynamics (RK4: four a step) the plant's kernel runs inside ``mj_step``
-(:mod:`fwa_mj.plants.mujoco.stepping`, docs/design.md §11): at a step's first evaluation the
-wing servos get the flapping and feathering schedule with velocity and acceleration
-feedforward and the six body-wrench motors the command, clipped to the limits and passed
-through the optional first-order lag (or, in flapping mode, the flap drive and the tail their
-targets); the aerodynamics (article Eqs. 4-7, :mod:`fwa_mj.plants.mujoco.aero`) are computed
-from MuJoCo's kinematics of that evaluation's state and written to ``xfrc_applied`` (world
-frame, every row overwritten: MuJoCo never clears it), and the disturbance o1, o2 is added on
-the fuselage at the com site; at RK4's later stages the same inputs again at the stage's time
-and state (docs/design.md §9, "Stage coupling"). MuJoCo's warning counters and the state's
-finiteness are read every step: a NaN ends the run with a reason (``warnings()``), never a
-silent reset (auto-reset is disabled in the model and enforced here).
+Two rates (STYLE.md): :meth:`MujocoPlant.step` advances one control period ts, a whole number
+of physics steps dt (default 1 ms). At every evaluation of the forward dynamics (RK4: four a
+step) the plant's kernel runs inside ``mj_step`` (:mod:`fwa_mj.plants.mujoco.stepping`,
+docs/design.md §11): the wing servos get their schedule with feedforward, the six body-wrench
+motors the command (clipped, optionally lagged) or, in flapping mode, the drive and tail their
+targets; the aerodynamics (article Eqs. 4-7, :mod:`fwa_mj.plants.mujoco.aero`) of that
+evaluation's state go to ``xfrc_applied`` (world frame, every row overwritten), with the
+disturbance o1, o2 on the fuselage at the com site (docs/design.md §9, "Stage coupling").
+MuJoCo's warnings and the state's finiteness are read every step: a NaN ends the run with a
+reason (``warnings()``), never a silent reset (auto-reset is disabled and enforced here).
 """
 
 from __future__ import annotations
@@ -78,9 +74,8 @@ WindField = Callable[[float, Array], Array]
 
 __all__ = ["MujocoPlant", "flap_schedule", "FUSELAGE_DRAG_AREA_M2", "PITCH_TRANSITION_SHARPNESS"]
 
-#: kappa of the feathering schedule's tanh(kappa cos(2 pi f t)) transition: 3 keeps about 3/4
-#: of each half stroke within 10 % of its pitch, and the peak pitch acceleration at 45 deg of
-#: feathering and 5.5 Hz near 3e3 rad/s^2 (a 0.4 N m peak servo torque per wing).
+#: kappa of the feathering's tanh(kappa cos(2 pi f t)) transition: 3 keeps 3/4 of each half
+#: stroke within 10 % of its pitch, the peak servo torque near 0.4 N m per wing (45 deg, 5.5 Hz)
 PITCH_TRANSITION_SHARPNESS = 3.0
 _WARNING_NAMES = tuple(mujoco.mjtWarning(i).name for i in range(L.N_WARNINGS))
 
