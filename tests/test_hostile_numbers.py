@@ -90,8 +90,8 @@ def test_telemetry_of_the_wrong_shape_in_a_channel_the_rig_reads_is_refused(
     metrics = json.loads((out / "t-reduced-custom.metrics.json").read_text())
     assert metrics["status"] == "invalid" and channel in metrics["reason"]
     assert sorted(p.name for p in out.iterdir()) == [  # the flight's results, all kept
-        "t-reduced-custom.manifest.json", "t-reduced-custom.metrics.json",
-        "t-reduced-custom.rrd"]
+        "t-reduced-custom.histories.parquet", "t-reduced-custom.manifest.json",
+        "t-reduced-custom.metrics.json", "t-reduced-custom.rrd"]
 
 
 def test_telemetry_in_its_declared_shape_is_kept(tmp_path: Path) -> None:
@@ -131,5 +131,5 @@ def test_any_declared_channel_sent_alone_in_its_shape_is_recorded_and_measured(
     err = capsys.readouterr().err
     assert code == 0 and "Traceback" not in err, err
     assert sorted(p.name for p in out.iterdir()) == [
-        "t-reduced-custom.manifest.json", "t-reduced-custom.metrics.json",
-        "t-reduced-custom.rrd"]
+        "t-reduced-custom.histories.parquet", "t-reduced-custom.manifest.json",
+        "t-reduced-custom.metrics.json", "t-reduced-custom.rrd"]
