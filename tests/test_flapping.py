@@ -310,7 +310,8 @@ def test_cached_map_equals_a_fresh_one_and_the_key_tracks_its_inputs(tmp_path) -
 def test_flapping_plant_reports_the_allocation_every_period(tmp_path) -> None:
     from fwa_mj import simulate
 
-    sc = _scenario(tmp_path, duration_s=0.3, evaluation_start_s=0.0)
+    sc = _scenario(tmp_path, duration_s=0.3, evaluation_start_s=0.0,
+                   **{"controller.kind": "ladrc_mpc"})  # a wrench law: the allocator is asked
     res = simulate(sc)
     al = res.extra["allocation"]
     n = res.n
