@@ -121,7 +121,8 @@ def test_rate_limit_share_of_a_square_wave_through_the_tail_servos() -> None:
     at its bound all the time."""
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
-    sc = load_scenario("flapping_cruise", {
+    sc = load_scenario("flapping_cruise", {  # a wrench controller: the allocator is asked
+        "controller.kind": "ladrc_mpc",
         "duration_s": 1.25, "evaluation_start_s": 0.25, "plant.mujoco.wind.terms": [],
         "divergence.max_position_error_m": 1e6, "divergence.max_tilt_deg": 180.0,
         "divergence.max_rate_radps": 1e6})
@@ -214,7 +215,8 @@ def test_held_beat_drive_power_equals_the_joint_damping_dissipation(
 def test_metrics_of_a_diverging_flapping_run_count_only_what_flew() -> None:
     """A flapping run stopped by a tight position bound (diverged); its actuation metrics
     are over the periods flown (the last row, never flown, is left out) and finite."""
-    sc = load_scenario("flapping_cruise", {
+    sc = load_scenario("flapping_cruise", {  # the allocator's run: it has a residual
+        "controller.kind": "ladrc_mpc",
         "duration_s": 3.0, "evaluation_start_s": 0.1,
         "divergence.max_position_error_m": 0.1})
     res = simulate(sc)
@@ -256,7 +258,8 @@ def _drive_at(u: np.ndarray, torque_limit_Nm: float, monkeypatch: pytest.MonkeyP
 
     from fwa_mj.plants.mujoco.plant import MujocoPlant
 
-    sc = load_scenario("flapping_cruise", {
+    sc = load_scenario("flapping_cruise", {  # a wrench controller: the allocator is asked
+        "controller.kind": "ladrc_mpc",
         "duration_s": 1.0, "evaluation_start_s": 0.2, "plant.mujoco.wind.terms": [],
         "plant.mujoco.integrator": "implicitfast",
         "plant.mujoco.flapping_drive.torque_limit_Nm": torque_limit_Nm,
