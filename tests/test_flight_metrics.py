@@ -141,7 +141,8 @@ def test_flapping_saturation_is_counted_against_the_actuators_bounds() -> None:
     run = _run(v_ref=np.array([5.0, 0.0, 0.0]), error=np.zeros(3), command=cmd)
     assert control_saturation(run) == {"saturation_fraction": pytest.approx(0.35, abs=1e-12)}
     wrench_mode = SimpleNamespace(**{**vars(run), "scenario": load_scenario(
-        "flapping_cruise", {"plant.mujoco.actuation": "wrench"})})
+        "flapping_cruise", {"plant.mujoco.actuation": "wrench",
+                            "controller.kind": "ladrc_mpc"})})  # wrench mode: a wrench law
     assert control_saturation(wrench_mode) is None  # the motors' bounds are the wrench limits
 
 
@@ -149,7 +150,8 @@ def test_a_flapping_flights_metrics_carry_them(tmp_path: Any) -> None:
     """Through compute_metrics, on a 1 s flapping flight: the keys are there and finite."""
     from fwa_mj import simulate
 
-    sc = load_scenario("flapping_cruise", {"duration_s": 1.0, "evaluation_start_s": 0.5})
+    sc = load_scenario("flapping_cruise", {"duration_s": 1.0, "evaluation_start_s": 0.5,
+                                           "controller.kind": "ladrc_mpc"})  # the allocator's
     m = compute_metrics(simulate(sc))
     act = m["actuation"]
     assert act["air"]["airspeed_mean_mps"] == pytest.approx(5.0, abs=0.5)
