@@ -486,8 +486,8 @@ def test_flapping_recording_has_the_actuators_and_poses_the_tail_surfaces(
     from fwa_mj.rotations import quat_to_rotmat
     from fwa_mj.scenario import load_scenario
 
-    res = simulate(load_scenario("flapping_cruise", {"duration_s": 1.5,
-                                                     "evaluation_start_s": 0.5}))
+    res = simulate(load_scenario("flapping_cruise", {  # the allocator's flight: a residual
+        "duration_s": 1.5, "evaluation_start_s": 0.5, "controller.kind": "ladrc_mpc"}))
     act = res.extra["actuators"]
     path = record.write_recording(res, compute_metrics(res), tmp_path / "flap.rrd",
                                   active_tab="Actuators")
