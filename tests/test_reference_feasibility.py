@@ -55,7 +55,8 @@ def test_an_unflyable_reference_is_named_for_what_it_exceeds(overrides, what) ->
 
 
 def test_other_plants_and_modes_get_no_verdict() -> None:
-    sc = make_scenario(SCENARIOS / "flapping_turn.yaml", {"plant.mujoco.actuation": "wrench"})
+    sc = make_scenario(SCENARIOS / "flapping_turn.yaml", {"plant.mujoco.actuation": "wrench",
+                                                          "controller.kind": "ladrc_mpc"})
     assert reference_feasibility(sc) is None
     assert reference_feasibility(make_scenario(SCENARIOS / "paper_spiral.yaml")) is None
 
