@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import textwrap
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,7 +37,7 @@ from fwa_mj.outputs import (
     run_stem,
 )
 from fwa_mj.registry import CONTROLLERS, PLANTS
-from fwa_mj.scenario import load_scenario, unflown_defaults
+from fwa_mj.scenario import OutputMismatch, load_scenario, unflown_defaults
 from fwa_mj.schema import ConfigError, Issue
 from fwa_mj.sim import ExitStatus
 
@@ -89,8 +90,16 @@ class CompareResult:
 
 def plan_compare(scenario_path: Path, controllers: Sequence[str], plants: Sequence[str],
                  seeds: int | None, *, variants: bool = False,
-                 overrides: Mapping[str, Any] | None = None) -> list[CompareRun]:
+                 overrides: Mapping[str, Any] | None = None,
+                 left_out: list[Issue] | None = None) -> list[CompareRun]:
     """Every (plant, controller, seed) scenario, validated before anything flies.
+
+    A combination whose only problem is that the plant cannot take the controller's output
+    (:class:`~fwa_mj.scenario.OutputMismatch`, e.g. the ornithopter autopilot's actuator
+    commands on the reduced plant) is left out rather than refused, so that the default
+    controllers and plants fly whatever can fly together; its issue, tagged with the
+    combination, is appended to `left_out` (compare's table lists them). When every
+    combination is left out, that is the ConfigError.
 
     seeds: None flies the scenario's own seed with `fwa-mj run`'s file names; N flies seeds
     0..N-1 with ``-seed<k>`` stems. variants: a plant that declares variants
@@ -107,6 +116,7 @@ def plan_compare(scenario_path: Path, controllers: Sequence[str], plants: Sequen
     load_scenario(scenario_path, base_ov, also_flown=flown)
     plan: list[CompareRun] = []
     problems: list[Issue] = []
+    refused: list[Issue] = []
     source = str(scenario_path)
     seed_list: list[int | None] = list(range(seeds)) if seeds is not None else [None]
     for plant, label, plant_ov in _plant_variants(plants, variants):
@@ -122,10 +132,13 @@ def plan_compare(scenario_path: Path, controllers: Sequence[str], plants: Sequen
                     sc = load_scenario(scenario_path, ov)
                 except ConfigError as exc:
                     tag = f"(plant {label}, controller {controller}) "
+                    mismatch = bool(exc.issues) and all(
+                        isinstance(i, OutputMismatch) for i in exc.issues)
+                    into = refused if mismatch else problems
                     for issue in exc.issues:
                         tagged = Issue(issue.path, tag + issue.message)
-                        if tagged not in problems:
-                            problems.append(tagged)
+                        if tagged not in into:
+                            into.append(tagged)
                     continue
                 stem = run_stem(sc.name, label, controller)
                 if seed is not None:
@@ -133,6 +146,10 @@ def plan_compare(scenario_path: Path, controllers: Sequence[str], plants: Sequen
                 plan.append(CompareRun(label, controller, sc.seed, sc, stem, plant_ov))
     if problems:
         raise ConfigError(source, problems)
+    if not plan:  # nothing can fly: the mismatches are the error
+        raise ConfigError(source, refused)
+    if left_out is not None:
+        left_out.extend(refused)
     return plan
 
 
@@ -192,8 +209,9 @@ def _stats(values: list[float | None]) -> dict[str, Any]:
 
 def compare_table(scenario_path: Path, plan: Sequence[CompareRun],
                   metrics: Sequence[dict[str, Any]], files: Sequence[Path],
-                  several_seeds: bool) -> dict[str, Any]:
-    """The JSON table: one row per (plant, controller), columns of :data:`COLUMNS`."""
+                  several_seeds: bool, left_out: Sequence[Issue] = ()) -> dict[str, Any]:
+    """The JSON table: one row per (plant, controller), columns of :data:`COLUMNS`;
+    ``left_out`` lists the combinations :func:`plan_compare` left out, and why."""
     groups: dict[tuple[str, str], list[int]] = {}
     for i, run in enumerate(plan[:len(metrics)]):
         groups.setdefault((run.plant, run.controller), []).append(i)
@@ -227,6 +245,7 @@ def compare_table(scenario_path: Path, plan: Sequence[CompareRun],
         # the plant variants flown (--variants): each label's overrides, e.g. the actuation axis
         "variants": {r.plant: dict(r.variant) for r in plan if r.variant},
         "rows": rows,
+        "left_out": [issue.message for issue in left_out],
     }
 
 
@@ -278,6 +297,11 @@ def table_markdown(table: dict[str, Any], width: int = TERMINAL_WIDTH) -> str:
              if (reasons := sorted({r["reason"] for r in row["runs"] if r["reason"]}))]
     if notes:
         lines += ["", "Why runs did not complete:", *notes]
+    if table.get("left_out"):
+        lines += ["", "Left out (the plant cannot take the controller's output):",
+                  *(textwrap.fill(message, width, initial_indent="- ", subsequent_indent="  ",
+                                  break_long_words=False, break_on_hyphens=False)
+                    for message in table["left_out"])]
     return "\n".join(lines) + "\n"
 
 
@@ -310,17 +334,19 @@ def run_compare(scenario_path: Path, out: Path | None, *,
     nothing).
     """
     scenario_path = Path(scenario_path)
+    left_out: list[Issue] = []
     plan = plan_compare(scenario_path,
                         default_controllers() if controllers is None else controllers,
                         default_plants() if plants is None else plants, seeds,
-                        variants=variants, overrides=overrides)
+                        variants=variants, overrides=overrides, left_out=left_out)
     name = plan[0].scenario.name
     if out is None:
         check_plants(plan, str(scenario_path))
         folder = RunFolder(runs_root, f"{name}-compare")
         try:
             result = _fly_plan(scenario_path, plan, folder, None, force=force, record=record,
-                               several_seeds=seeds is not None, progress=progress, stop=stop)
+                               several_seeds=seeds is not None, left_out=left_out,
+                         progress=progress, stop=stop)
             folder.commit()
         except BaseException:
             folder.discard()
@@ -335,12 +361,13 @@ def run_compare(scenario_path: Path, out: Path | None, *,
         check_targets(targets, force, [scenario_path])  # a set's every file, .rrd included
         check_plants(plan, str(scenario_path))
         return _fly_plan(scenario_path, plan, None, out, force=force, record=record,
-                         several_seeds=seeds is not None, progress=progress, stop=stop)
+                         several_seeds=seeds is not None, left_out=left_out,
+                         progress=progress, stop=stop)
 
 
 def _fly_plan(scenario_path: Path, plan: Sequence[CompareRun], folder: RunFolder | None,
               out: Path | None, *, force: bool, record: bool, several_seeds: bool,
-              progress: Callable[[str], _Progress] | None,
+              left_out: Sequence[Issue], progress: Callable[[str], _Progress] | None,
               stop: Callable[[], bool] | None) -> CompareResult:
     """Fly the plan into the stage of `folder`, or set by set into `out`."""
     name = plan[0].scenario.name
@@ -367,7 +394,7 @@ def _fly_plan(scenario_path: Path, plan: Sequence[CompareRun], folder: RunFolder
         if res.status is ExitStatus.INTERRUPTED:
             interrupted = True
             break
-    table = compare_table(scenario_path, plan, metrics, metric_files, several_seeds)
+    table = compare_table(scenario_path, plan, metrics, metric_files, several_seeds, left_out)
     md = table_markdown(table)
     table_files: list[Path] = []
     if not interrupted:

@@ -53,6 +53,11 @@ def test_compare_table_equals_the_four_single_runs(tmp_path: Path, capsys) -> No
     combos = [(r["plant"], r["controller"]) for r in table["rows"]]
     assert combos == [("reduced", "ladrc_mpc"), ("reduced", "pid"), ("mujoco", "ladrc_mpc"),
                       ("mujoco", "pid")]
+    # the autopilot (a default controller) outputs actuator commands, which neither plant
+    # takes as this file configures them: left out, and said so in both tables
+    assert [m.split(")")[0] for m in table["left_out"]] == [
+        "(plant reduced, controller ornithopter_tecs", "(plant mujoco, controller ornithopter_tecs"]
+    assert "Left out (the plant cannot take the controller's output):" in md
     for row in table["rows"]:
         plant, ctrl = row["plant"], row["controller"]
         assert main(["run", str(scen), "--plant", plant, "--controller", ctrl, "--out", str(b),
