@@ -44,6 +44,21 @@ def kernel_name(dispatcher: Any) -> str:
     return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', '?')}"
 
 
+class _Stderr:
+    """Stands for sys.stderr, looked up at each write: the default stream is stderr as it is
+    when a kernel compiles, not as it was at install (a caller may swap it and close the old
+    one, as pytest's capture does per test)."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+
+_STDERR: Any = _Stderr()
+
+
 class _Progress:
     """What is compiling and how far: kernels done, the one now, the seconds so far."""
 
@@ -140,7 +155,7 @@ def install(plants: Sequence[str], *, quiet: bool = False, live: bool = False,
     quiet: say nothing (the time is still counted, :func:`compile_seconds`). A later call
     replaces the earlier one's settings."""
     global _active
-    out = None if quiet else (stream if stream is not None else sys.stderr)
+    out = None if quiet else (stream if stream is not None else _STDERR)
     with _lock:
         _active = _Progress(list(plants), out, live)
     _listen()
