@@ -1,5 +1,7 @@
-"""Every shipped scenario, on both plants, gives a recording `rerun rrd verify` accepts, and
-metrics that parse as strict JSON (issue #4). Durations are cut to keep the suite short."""
+"""Every shipped scenario, on every plant the loader accepts it on (tests/golden.py case_keys:
+the autopilot's flapping scenarios fly the MuJoCo plant only), gives a recording `rerun rrd
+verify` accepts, and metrics that parse as strict JSON (issue #4). Durations are cut to keep the
+suite short."""
 
 from __future__ import annotations
 
@@ -8,17 +10,20 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from golden import case_keys
 
 from fwa_mj import compute_metrics, load_scenario, simulate
 from fwa_mj.record import rerun_command, write_recording
 
 ROOT = Path(__file__).resolve().parent.parent
-SHIPPED = sorted((ROOT / "scenarios").glob("*.yaml")) + sorted(
-    (ROOT / "scenarios" / "faults").glob("*.yaml"))
+#: (scenario file, plant) of every shipped scenario on each plant that takes its controller's
+#: output (a refused one is the loader's exit 2, tested in tests/test_command_path.py)
+CASES = [(ROOT / rel, plant) for rel, plant, *controller in
+         (key.split("|") for key in case_keys(ROOT)) if not controller]
 
 
-@pytest.mark.parametrize("plant", ["reduced", "mujoco"])
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+@pytest.mark.parametrize(("path", "plant"), CASES,
+                         ids=[f"{path.stem}-{plant}" for path, plant in CASES])
 def test_recording_of_shipped_scenario_verifies(tmp_path, path, plant):
     sc = load_scenario(path, {"plant.kind": plant, "duration_s": 1.0,
                               "evaluation_start_s": 0.0})
