@@ -198,3 +198,26 @@ def test_variants_fly_the_mujoco_plant_in_each_actuation_mode(tmp_path: Path) ->
     assert rows["variants"] == {"mujoco-wrench": {"plant.mujoco.actuation": "wrench"},
                                 "mujoco-flapping": {"plant.mujoco.actuation": "flapping"}}
     assert "- `mujoco-flapping`: `plant.mujoco.actuation: flapping`" in res.markdown
+
+
+def test_default_compare_of_a_flapping_scenario_flies_the_autopilot_and_the_ladrc_mpc() -> None:
+    """The defaults fly every pair the loader accepts: the autopilot on the MuJoCo plant's
+    flapping mode beside the wrench controllers; its reduced-plant pair is left out, said."""
+    from fwa_mj.compare import default_controllers, default_plants, plan_compare
+
+    left_out: list = []
+    plan = plan_compare(SCEN / "flapping_cruise.yaml", default_controllers(), default_plants(),
+                        None, left_out=left_out)
+    pairs = [(r.plant, r.controller) for r in plan]
+    assert ("mujoco", "ornithopter_tecs") in pairs and ("mujoco", "ladrc_mpc") in pairs
+    assert ("reduced", "ornithopter_tecs") not in pairs
+    assert [i.message.split(")")[0] for i in left_out] == [
+        "(plant reduced, controller ornithopter_tecs"]
+    assert [i.path for i in left_out] == ["controller.kind"]
+
+
+def test_a_compare_where_nothing_can_fly_is_bad_input(capsys) -> None:
+    args = ["compare", str(SCEN / "paper_spiral_disturbed.yaml"), "--controllers",
+            "ornithopter_tecs", "--no-record", "--quiet"]
+    assert main(args) == 2
+    assert "takes a body wrench (F_B, M_B) only" in capsys.readouterr().err

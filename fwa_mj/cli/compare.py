@@ -84,6 +84,8 @@ COMMAND = Subcommand(
     name="compare", help="fly a scenario with every controller on every plant and tabulate",
     description="Fly SCENARIO for every combination of controller, plant and seed, each an "
     "ordinary run writing its own files (with --seeds N the file stems end in -seed<k>), then "
-    "print the table and write it as DIR/<scenario>.compare.md and .json. Exit codes: 0 all "
-    "completed, 3 some run diverged, 2 bad input, 130 interrupted.",
+    "print the table and write it as DIR/<scenario>.compare.md and .json. A combination whose "
+    "plant cannot take the controller's output (e.g. the ornithopter autopilot's actuator "
+    "commands on the reduced plant) is left out and listed under the table; none left is bad "
+    "input. Exit codes: 0 all completed, 3 some run diverged, 2 bad input, 130 interrupted.",
     add_arguments=add_arguments, run=run)
